@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "behavior=poulbot_behavior.behavior_node:main",
+            "robot_bridge=poulbot_behavior.robot_bridge_node:main",
         ],
     },
 )

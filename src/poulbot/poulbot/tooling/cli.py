@@ -185,6 +185,13 @@ def build_parser() -> argparse.ArgumentParser:
                                  description=calibration.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_calibrate_arguments(calibrate)
     calibrate.set_defaults(handler=_cmd_calibrate)
+
+    # The ros2 CLI's introspection verbs (topic, node, param, interface) and the recorder (bag) live in their
+    # own modules; each adds its verbs here.
+    from poulbot.tooling import cli_bag, cli_ros
+
+    cli_ros.add_verbs(verbs)
+    cli_bag.add_verbs(verbs)
     return parser
 
 
