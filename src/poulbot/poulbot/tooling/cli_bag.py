@@ -1,5 +1,137 @@
-"""(being written)"""
+"""`poulbot bag record|play|info`: rosbag2 bags (MCAP by default, or SQLITE3) recorded, replayed and described
+without rosbag2, with `ros2 bag`'s verb names and options. Built on rclpy and rosbags (poulbot.bag)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+RECORD_DESCRIPTION = """\
+Record topics of the live graph to a rosbag2 bag (MCAP by default).
+
+Topics and their types are discovered live, also those that appear during the recording. Each topic is
+recorded with a QoS that connects to all its publishers (reliable only if they all are, transient local only
+if they all are), as serialized messages stamped with their receive time. A status line with the messages and
+bytes per topic goes to stderr. Ctrl-C or SIGTERM closes the bag; if the recorder is killed (SIGKILL),
+everything but the last --flush-interval of data stays readable.
+
+examples:
+  poulbot bag record -a -o trial_03
+  poulbot bag record -o trial_03 camera/image_raw tracking/chicks experiment/events --max-bag-duration 600
+  poulbot bag record -a --exclude '^/(rosout|parameter_events)$' -o trial_03 --storage sqlite3
+"""
+
+PLAY_DESCRIPTION = """\
+Publish a bag's messages on their topics with the original timing (relative to the receive times, scaled by
+--rate) and the recorded publishers' QoS. With --clock, /clock carries the recording's time, so that nodes
+started with use_sim_time:=true (tracking, analysis) run on it.
+
+examples:
+  poulbot bag play trial_03
+  poulbot bag play trial_03 --rate 2 --topics camera/image_raw --clock
+"""
+
+INFO_DESCRIPTION = "Print a bag's files, size, storage, duration, start and end, and per topic its type and count."
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be > 0")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 0")
+    return value
+
+
+def _default_bag_name() -> str:
+    import time
+
+    return time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from poulbot.bag.live_recorder import RecordOptions, record
+    from poulbot.bag.recorder import TopicSelection
+    from poulbot.bag.writer import BagError
+
+    try:
+        selection = TopicSelection.from_arguments(args.topics, args.all, args.exclude)
+        return record(RecordOptions(args.output or _default_bag_name(), selection, args.storage,
+                                    args.max_bag_duration, args.flush_interval, args.status_interval))
+    except (ValueError, BagError, OSError) as error:
+        print(f"poulbot bag record: error: {error}", file=sys.stderr)
+        return 2
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from poulbot.bag.live_player import PlayOptions, play
+    from poulbot.bag.writer import BagError
+
+    try:
+        return play(PlayOptions(args.bag, args.rate, args.loop, args.topics, args.clock or 0.0, args.delay,
+                                args.wait_for_subscribers))
+    except (BagError, OSError, ImportError) as error:
+        print(f"poulbot bag play: error: {error}", file=sys.stderr)
+        return 2
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from poulbot.bag.info import bag_info_text
+    from poulbot.bag.writer import BagError
+
+    try:
+        print(bag_info_text(args.bag))
+    except (BagError, OSError) as error:
+        print(f"poulbot bag info: error: {error}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def add_verbs(verbs) -> None:
-    pass
+    raw = argparse.RawDescriptionHelpFormatter
+    bag = verbs.add_parser("bag", help="record, replay and describe rosbag2 bags (like `ros2 bag`)",
+                           description=__doc__, formatter_class=raw)
+    bag_verbs = bag.add_subparsers(dest="bag_verb", metavar="VERB")
+    bag_verbs.required = True
+
+    record = bag_verbs.add_parser("record", help="record live topics to a bag", description=RECORD_DESCRIPTION,
+                                  formatter_class=raw)
+    record.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record (relative names get a '/')")
+    record.add_argument("-a", "--all", action="store_true", help="record every topic (with --exclude: but those)")
+    record.add_argument("-o", "--output", default=None, metavar="DIR",
+                        help="the bag's folder, which must not exist (default rosbag2_YYYY_MM_DD-HH_MM_SS)")
+    record.add_argument("-s", "--storage", default="mcap", choices=("mcap", "sqlite3"),
+                        help="storage format (default mcap)")
+    record.add_argument("-e", "--exclude", default=None, metavar="REGEX",
+                        help="skip topics whose name matches this regular expression")
+    record.add_argument("-d", "--max-bag-duration", type=_non_negative, default=0.0, metavar="S",
+                        help="start a new file every S seconds (0: one file, the default)")
+    record.add_argument("--flush-interval", type=_positive, default=1.0, metavar="S",
+                        help="write buffered messages to disk at least every S seconds: at most this much is "
+                             "lost if the recorder is killed (default 1)")
+    record.add_argument("--status-interval", type=_non_negative, default=1.0, metavar="S",
+                        help="print the status line every S seconds (0: only at the end; default 1)")
+    record.set_defaults(handler=_cmd_record)
+
+    play = bag_verbs.add_parser("play", help="replay a bag with its original timing and QoS",
+                                description=PLAY_DESCRIPTION, formatter_class=raw)
+    play.add_argument("bag", metavar="DIR", help="the bag's folder")
+    play.add_argument("-r", "--rate", type=_positive, default=1.0, help="speed factor (default 1: real time)")
+    play.add_argument("-l", "--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    play.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
+    play.add_argument("--clock", type=_positive, nargs="?", const=40.0, default=None, metavar="HZ",
+                      help="publish /clock with the recording's time, at HZ (default 40)")
+    play.add_argument("-d", "--delay", type=_non_negative, default=0.0, metavar="S",
+                      help="wait S seconds before the first message")
+    play.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0, metavar="S",
+                      help="before starting, wait up to S seconds until every played topic has a subscriber")
+    play.set_defaults(handler=_cmd_play)
+
+    info = bag_verbs.add_parser("info", help="describe a bag (files, duration, topics, counts)",
+                                description=INFO_DESCRIPTION)
+    info.add_argument("bag", metavar="DIR", help="the bag's folder")
+    info.set_defaults(handler=_cmd_info)

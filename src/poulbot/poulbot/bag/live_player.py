@@ -1,0 +1,123 @@
+"""`poulbot bag play` on rclpy: publishes the recorded serialized messages on their topics with the original
+timing (relative to the receive times, scaled by --rate) and the recorded publishers' QoS, and /clock when
+asked, so that nodes with use_sim_time run on the recording's time."""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from poulbot.bag.live_recorder import message_class
+from poulbot.bag.player import PlaybackClock, check_bag_dir, select_topics
+from poulbot.bag.qos_profiles import playback_qos, rclpy_profile
+from poulbot.bag.writer import BagError
+
+
+@dataclass
+class PlayOptions:
+    path: str
+    rate: float = 1.0
+    loop: bool = False
+    topics: list[str] | None = None
+    clock_hz: float = 0.0  # 0: no /clock
+    delay_s: float = 0.0
+    wait_for_subscribers_s: float = 0.0
+
+
+def _log(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _clock_message(nanoseconds: int):
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    return Clock(clock=Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000))
+
+
+def play(options: PlayOptions) -> int:
+    from rosbags.highlevel import AnyReader
+
+    path = check_bag_dir(options.path)
+    if not options.rate > 0:
+        raise BagError(f"--rate {options.rate:g}: must be > 0")
+    if options.clock_hz < 0:
+        raise BagError(f"--clock {options.clock_hz:g}: the /clock rate must be > 0 Hz")
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = {"requested": False}
+
+    def request_stop(signum, _frame):
+        stop["requested"] = True
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("poulbot_bag_player", context=context, start_parameter_services=False)
+    played = 0
+    try:
+        with AnyReader([path]) as reader:
+            topics = select_topics(sorted(reader.topics), options.topics)
+            connections = [c for c in reader.connections if c.topic in topics]
+            publishers = {}
+            for topic in topics:
+                conns = [c for c in connections if c.topic == topic]
+                offered = [q for c in conns for q in getattr(c.ext, "offered_qos_profiles", [])]
+                publishers[topic] = node.create_publisher(message_class(conns[0].msgtype), topic,
+                                                          rclpy_profile(playback_qos(offered)))
+            clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), "/clock", 10) \
+                if options.clock_hz else None
+            _wait_for_subscribers(publishers, options.wait_for_subscribers_s, stop)
+            start_ns = reader.start_time
+            clock_period = 1.0 / options.clock_hz if options.clock_hz else None
+            _log(f"[play] {path}: {sum(reader.topics[t].msgcount for t in topics)} messages on {len(topics)} "
+                 f"topics, {reader.duration / 1e9:.3f} s at rate {options.rate:g}")
+            while not stop["requested"]:
+                clock = PlaybackClock(start_ns, time.monotonic() + options.delay_s, options.rate)
+                next_tick = [clock.wall_start_s]
+
+                def wait_until(due: float) -> None:
+                    while not stop["requested"]:
+                        now = time.monotonic()
+                        if clock_pub is not None and next_tick[0] <= min(now, due):
+                            clock_pub.publish(_clock_message(clock.bag_time_ns(max(now, clock.wall_start_s))))
+                            next_tick[0] += clock_period
+                            continue
+                        wake = min(due, next_tick[0]) if clock_pub is not None else due
+                        if wake <= now:
+                            return
+                        time.sleep(min(wake - now, 0.1))
+
+                for connection, timestamp, data in reader.messages(connections=connections):
+                    wait_until(clock.due(timestamp))
+                    if stop["requested"]:
+                        break
+                    publishers[connection.topic].publish(bytes(data))
+                    played += 1
+                if not options.loop:
+                    break
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    _log(f"[play] published {played} messages")
+    return 0
+
+
+def _wait_for_subscribers(publishers: dict, timeout_s: float, stop: dict) -> None:
+    if timeout_s <= 0:
+        return
+    deadline = time.monotonic() + timeout_s
+    while not stop["requested"]:
+        waiting = [t for t, p in publishers.items() if p.get_subscription_count() == 0]
+        if not waiting:
+            return
+        if time.monotonic() > deadline:
+            _log(f"[play] no subscriber after {timeout_s:g} s on {', '.join(waiting)}: playing anyway")
+            return
+        time.sleep(0.02)

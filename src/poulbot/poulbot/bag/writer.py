@@ -1,0 +1,210 @@
+"""A rosbag2 bag (version 9) written with rosbags, split into files by duration, and safe against a crash.
+
+Layout, as rosbag2's: DIR/metadata.yaml listing DIR/DIR_0.mcap, DIR/DIR_1.mcap, ... Each file is written by one
+rosbags Writer; metadata.yaml merges theirs and is rewritten whenever a file is closed, so a bag killed during
+its third file still lists the first two.
+
+Crash safety (SIGKILL, power loss of the process): rosbags keeps an MCAP chunk in memory until it reaches 1 MiB,
+and its file object buffers. Here a chunk is also closed once it is `flush_interval_s` old, and the file is
+flushed to the kernel after every closed chunk, so everything older than the pending chunk (at most
+`flush_interval_s` of data) is in complete chunks on disk. MCAP files are renamed to their final place as soon
+as they are opened (the open file descriptor follows), so a killed bag has its files where readers look. SQLITE3
+files are committed every `flush_interval_s` and stay in DIR/DIR_N/ until closed (SQLite's journal is found by
+file name; moving an open database would orphan it).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rosbags.interfaces import Qos
+from rosbags.rosbag2 import StoragePlugin, Writer
+from ruamel.yaml import YAML
+
+from poulbot.bag.typestore import BagTypestore
+
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+EXTENSIONS = {"mcap": ".mcap", "sqlite3": ".db3"}
+DEFAULT_FLUSH_INTERVAL_S = 1.0
+
+
+class BagError(Exception):
+    """A bag that cannot be written or read as asked; the message says why and what to do."""
+
+
+@dataclass
+class TopicRecord:
+    topic: str
+    msgtype: str
+    offered_qos: list[Qos]
+    type_hash: str
+    messages: int = 0
+    bytes: int = 0
+    connection: object = None  # the current file's rosbags Connection
+
+
+@dataclass
+class _OpenFile:
+    writer: Writer
+    stage_dir: Path
+    final_path: Path
+    start_ns: int | None = None
+    chunk_count: int = 0
+    chunk_opened: float | None = None  # monotonic time the pending chunk got its first message
+    last_commit: float = field(default_factory=time.monotonic)
+
+
+class SplitBagWriter:
+    def __init__(self, path: Path | str, storage: str = "mcap", max_duration_s: float = 0.0,
+                 flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S, typestore: BagTypestore | None = None):
+        if storage not in STORAGES:
+            raise BagError(f"unknown storage '{storage}': choose one of {', '.join(STORAGES)}")
+        if max_duration_s < 0:
+            raise BagError(f"--max-bag-duration {max_duration_s:g}: must be >= 0 (0 = one file)")
+        if flush_interval_s <= 0:
+            raise BagError(f"flush interval {flush_interval_s:g} s: must be > 0")
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path} exists already: give a new output folder (-o), a bag is never overwritten")
+        self.storage = storage
+        self.max_duration_ns = int(max_duration_s * 1e9)
+        self.flush_interval_s = flush_interval_s
+        self.typestore = typestore or BagTypestore()
+        self.topics: dict[str, TopicRecord] = {}
+        self.closed_files: list[dict] = []  # each closed file's rosbag2_bagfile_information
+        self.path.mkdir(parents=True)
+        self._file: _OpenFile | None = None
+        self._open_file()
+
+    # -- files ---------------------------------------------------------------------------------------------
+    def _open_file(self) -> None:
+        index = len(self.closed_files)
+        name = f"{self.path.name}_{index}"
+        stage = self.path / name
+        writer = Writer(stage, version=9, storage_plugin=STORAGES[self.storage])
+        writer.open()
+        final = self.path / f"{name}{EXTENSIONS[self.storage]}"
+        if self.storage == "mcap":
+            os.rename(writer.storage.path, final)
+            writer.storage.bio.flush()  # the header, so that even an empty killed file is an MCAP file
+        self._file = _OpenFile(writer, stage, final)
+        for record in self.topics.values():
+            record.connection = self._add_connection(record)
+
+    def _add_connection(self, record: TopicRecord):
+        return self._file.writer.add_connection(record.topic, record.msgtype, typestore=self.typestore.store,
+                                                serialization_format="cdr",
+                                                offered_qos_profiles=record.offered_qos)
+
+    def _close_file(self) -> None:
+        file, self._file = self._file, None
+        file.writer.close()
+        yaml = YAML(typ="safe")
+        stage_metadata = file.stage_dir / "metadata.yaml"
+        info = yaml.load(stage_metadata.read_text())["rosbag2_bagfile_information"]
+        stage_file = file.stage_dir / f"{file.stage_dir.name}{EXTENSIONS[self.storage]}"
+        if stage_file.exists():
+            os.replace(stage_file, file.final_path)
+        shutil.rmtree(file.stage_dir)
+        self.closed_files.append(info)
+        self._write_metadata()
+
+    def _write_metadata(self) -> None:
+        merged = merge_file_metadata(self.closed_files)
+        yaml = YAML(typ="safe")
+        yaml.default_flow_style = False
+        temporary = self.path / "metadata.yaml.tmp"
+        with temporary.open("w") as stream:
+            yaml.dump({"rosbag2_bagfile_information": merged}, stream)
+        os.replace(temporary, self.path / "metadata.yaml")
+
+    # -- topics and messages -------------------------------------------------------------------------------
+    def add_topic(self, topic: str, msgtype: str, offered_qos: list[Qos]) -> TopicRecord:
+        """Register a topic (its type from the type store: UnknownTypeError if it is nowhere)."""
+        if topic in self.topics:
+            return self.topics[topic]
+        record = TopicRecord(topic, msgtype, list(offered_qos), self.typestore.hash_rihs01(msgtype))
+        record.connection = self._add_connection(record)
+        self.topics[topic] = record
+        return record
+
+    def write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
+        file = self._file
+        if file.start_ns is None:
+            file.start_ns = timestamp_ns
+        elif self.max_duration_ns and timestamp_ns - file.start_ns >= self.max_duration_ns:
+            self._close_file()
+            self._open_file()
+            file = self._file
+            file.start_ns = timestamp_ns
+        file.writer.write(record.connection, timestamp_ns, data)
+        record.messages += 1
+        record.bytes += len(data)
+        if self.storage == "mcap":
+            if file.chunk_opened is None:
+                file.chunk_opened = time.monotonic()
+            self._flush_if_chunk_closed(file)
+
+    def _flush_if_chunk_closed(self, file: _OpenFile) -> None:
+        storage = file.writer.storage
+        if len(storage.chunks) != file.chunk_count:  # rosbags closed a full chunk: push it to the kernel
+            file.chunk_count = len(storage.chunks)
+            file.chunk_opened = time.monotonic() if storage.chunk.bio.tell() else None
+            storage.bio.flush()
+
+    def flush_due(self, now: float | None = None) -> None:
+        """Call periodically: closes and flushes an MCAP chunk older than the flush interval; commits SQLITE3."""
+        now = time.monotonic() if now is None else now
+        file = self._file
+        if file is None:
+            return
+        if self.storage == "mcap":
+            if file.chunk_opened is not None and now - file.chunk_opened >= self.flush_interval_s:
+                file.writer.storage.close_chunk()
+                self._flush_if_chunk_closed(file)
+        elif now - file.last_commit >= self.flush_interval_s:
+            file.writer.storage.conn.commit()
+            file.last_commit = now
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._close_file()
+
+    @property
+    def file_paths(self) -> list[Path]:
+        return [self.path / name for info in self.closed_files for name in info["relative_file_paths"]]
+
+
+def merge_file_metadata(files: list[dict]) -> dict:
+    """One bag's rosbag2_bagfile_information from those of its files (rosbags writes one file per bag)."""
+    first = files[0]
+    starts = [f["starting_time"]["nanoseconds_since_epoch"] for f in files if f["message_count"]]
+    ends = [f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+            for f in files if f["message_count"]]
+    start = min(starts) if starts else first["starting_time"]["nanoseconds_since_epoch"]
+    topics: dict[str, dict] = {}
+    for info in files:
+        for entry in info["topics_with_message_count"]:
+            name = entry["topic_metadata"]["name"]
+            if name in topics:
+                topics[name]["message_count"] += entry["message_count"]
+            else:
+                topics[name] = {"topic_metadata": dict(entry["topic_metadata"]),
+                                "message_count": entry["message_count"]}
+    return {
+        "version": first["version"],
+        "storage_identifier": first["storage_identifier"],
+        "relative_file_paths": [p for info in files for p in info["relative_file_paths"]],
+        "duration": {"nanoseconds": (max(ends) - start) if ends else 0},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(info["message_count"] for info in files),
+        "topics_with_message_count": list(topics.values()),
+        "compression_format": first["compression_format"],
+        "compression_mode": first["compression_mode"],
+        "files": [dict(entry, path=info["relative_file_paths"][0]) for info in files for entry in info["files"]],
+        "custom_data": first.get("custom_data"),
+        "ros_distro": first["ros_distro"],
+    }
