@@ -1,0 +1,202 @@
+"""`poulbot bag record` against a live graph in another process (bag_graph_peer.py: images at 10 Hz,
+TrackedChickArray, GroupState, transient-local ExperimentEvent): every message sent is in the bag, with its
+receive time, the publishers' type hashes and QoS, readable by independent readers; new topics are picked up;
+SIGINT and SIGTERM close a valid bag; splitting lists every file; bad input gets a clear error."""
+from __future__ import annotations
+
+import importlib
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ruamel.yaml import YAML
+
+from test.helpers.bag_readers import mcap_messages, sequence_number, sqlite_rows, stamp_ns
+from test.helpers.ros_testing import HELPERS, process, ros_node
+
+pytestmark = pytest.mark.graph
+
+PEER = HELPERS / "bag_graph_peer.py"
+WIDTH, HEIGHT = 516, 389
+TOPICS = ["/camera/image_raw", "/tracking/chicks", "/tracking/group", "/experiment/events"]
+
+
+def wait_for(predicate, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        result = predicate()
+        if result:
+            return result
+        time.sleep(0.05)
+    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+def last_status(log: Path) -> dict[str, int]:
+    lines = [line for line in log.read_text().splitlines() if line.startswith("[record] ") and " msgs " in line]
+    return {topic: int(count) for topic, count in re.findall(r"(/\S+) (\d+) msgs", lines[-1])} if lines else {}
+
+
+def type_hash(info) -> str:
+    return f"RIHS{info.topic_type_hash.version:02d}_{bytes(info.topic_type_hash.value).hex()}"
+
+
+def record_live_graph(tmp_path: Path, record_args: list[str], stop_signal: int, duration_s: float = 3.0):
+    """Start the recorder, then the graph (so every topic appears during the recording); stop the recorder
+    with `stop_signal` once the graph has sent everything. Returns the bag, the counts sent, the recorder's
+    exit code and log, and the publishers' type hashes as rclpy reports them."""
+    bag, counts = tmp_path / "bag", tmp_path / "sent.json"
+    log = tmp_path / "record.log"
+    command = ["poulbot", "bag", "record", "-o", str(bag), "--status-interval", "0.2", *record_args]
+    with process(command, log) as recorder:
+        wait_for(lambda: "recording to" in log.read_text(), 30, "the recorder to start")
+        peer = [sys.executable, str(PEER), "--duration", str(duration_s), "--counts", str(counts),
+                "--image-size", f"{WIDTH}x{HEIGHT}"]
+        with process(peer, tmp_path / "peer.log"), ros_node("bag_record_test") as ros:
+            wait_for(counts.exists, 60, "the graph to publish")
+            sent = json.loads(counts.read_text())
+            try:  # the status line says when everything arrived; if something never does, the bag shows it
+                wait_for(lambda: all(last_status(log).get(t, 0) >= n for t, n in sent.items()), 15, "the recorder")
+            except TimeoutError:
+                pass
+            hashes = {t: {type_hash(i) for i in ros.node.get_publishers_info_by_topic(t)} for t in TOPICS}
+            recorder.send_signal(stop_signal)
+            code = recorder.wait(timeout=30)
+    return bag, sent, code, log.read_text(), hashes
+
+
+def check_metadata(bag: Path, sent: dict, hashes: dict) -> dict:
+    info = YAML(typ="safe").load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    for topic in TOPICS:
+        assert topics[topic]["message_count"] == sent[topic], topic
+        assert hashes[topic] == {topics[topic]["topic_metadata"]["type_description_hash"]}, topic
+        assert topics[topic]["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+    assert info["version"] == 9
+    assert info["message_count"] == sum(t["message_count"] for t in topics.values())
+    return info
+
+
+def check_messages(messages: list[tuple[str, int, object]], sent: dict) -> None:
+    """Every sequence number once, in order; stamped with the receive time (after the send time, by little)."""
+    sequences, delays = defaultdict(list), []
+    for topic, timestamp, message in messages:
+        if topic not in sent:
+            continue
+        sequences[topic].append(sequence_number(topic, message))
+        delays.append(timestamp - stamp_ns(message))
+    for topic, count in sent.items():
+        assert sequences[topic] == list(range(count)), topic
+    assert min(delays) > 0 and np.median(delays) < 0.2e9, "timestamps are receive times"
+
+
+def get_message(msgtype: str):
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+def expected_pixels() -> bytes:
+    return np.random.default_rng(1).integers(0, 255, (HEIGHT, WIDTH, 3), dtype=np.uint8).tobytes()
+
+
+def test_mcap_recording_of_a_live_graph_loses_nothing_and_splits(tmp_path):
+    bag, sent, code, log, hashes = record_live_graph(
+        tmp_path, ["--max-bag-duration", "1", "camera/image_raw", "tracking/chicks", "tracking/group",
+                   "experiment/events"], signal.SIGINT)
+    assert code == 0, log
+    assert sent["/camera/image_raw"] >= 25 and sent["/experiment/events"] >= 5
+    info = check_metadata(bag, sent, hashes)
+    files = info["relative_file_paths"]
+    assert len(files) >= 3 and sorted(p.name for p in bag.glob("*.mcap")) == sorted(files)  # 3 s in 1 s files
+    messages, complete = [], True
+    for name in files:
+        file_messages, file_complete = mcap_messages(bag / name)
+        messages += file_messages
+        complete &= file_complete
+    assert complete
+    check_messages(messages, sent)
+    image = next(m for t, _s, m in messages if t == "/camera/image_raw")
+    assert (image.width, image.height, image.encoding) == (WIDTH, HEIGHT, "bgr8")
+    assert bytes(image.data) == expected_pixels()
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import QosDurability, QosReliability
+
+    with AnyReader([bag]) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
+        assert (qos["/experiment/events"].reliability, qos["/experiment/events"].durability) == \
+            (QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)
+        assert qos["/camera/image_raw"].reliability == QosReliability.BEST_EFFORT
+        assert qos["/tracking/chicks"].reliability == QosReliability.RELIABLE
+    assert re.search(r"/camera/image_raw \d+ msgs [\d.]+ [KM]iB", log)  # the status line
+    assert "subscribed to /experiment/events (poulbot_msgs/msg/ExperimentEvent, reliable, transient_local)" in log
+
+
+def test_sqlite3_recording_of_every_topic_is_closed_by_sigterm(tmp_path):
+    bag, sent, code, log, hashes = record_live_graph(
+        tmp_path, ["-a", "--exclude", "^/(rosout|parameter_events)$", "--storage", "sqlite3"], signal.SIGTERM)
+    assert code == 0, log
+    info = check_metadata(bag, sent, hashes)
+    assert info["storage_identifier"] == "sqlite3" and info["relative_file_paths"] == ["bag_0.db3"]
+    rows = sqlite_rows(bag / "bag_0.db3")
+    assert {topic for topic, _type, _t, _d in rows} == set(TOPICS)  # excluded topics are not there
+
+    from rclpy.serialization import deserialize_message
+
+    messages = [(topic, stamp, deserialize_message(data, get_message(msgtype))) for topic, msgtype, stamp, data in rows]
+    check_messages(messages, sent)
+
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        decoded = [(c.topic, t, reader.deserialize(d, c.msgtype)) for c, t, d in reader.messages()]
+    check_messages(decoded, sent)
+    image = next(m for topic, _t, m in decoded if topic == "/camera/image_raw")
+    assert image.data.tobytes() == expected_pixels()
+
+
+def test_a_topic_never_seen_is_an_error_and_the_bag_is_still_closed(tmp_path):
+    bag, log = tmp_path / "bag", tmp_path / "record.log"
+    with process(["poulbot", "bag", "record", "-o", str(bag), "/no/such/topic"], log) as recorder:
+        wait_for(lambda: "recording to" in log.read_text(), 30, "the recorder to start")
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=30) == 1
+    assert "never saw a publisher of /no/such/topic" in log.read_text()
+    assert (bag / "metadata.yaml").exists()
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["poulbot", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_bad_arguments_get_a_clear_error(tmp_path):
+    result = run_cli("bag", "record", "-a", "--storage", "rosbag1", "-o", str(tmp_path / "x"))
+    assert result.returncode == 2 and "invalid choice: 'rosbag1'" in result.stderr
+    result = run_cli("bag", "record", "-o", str(tmp_path / "x"))
+    assert result.returncode == 2 and "nothing to record" in result.stderr
+    (tmp_path / "exists").mkdir()
+    result = run_cli("bag", "record", "-a", "-o", str(tmp_path / "exists"))
+    assert result.returncode == 2 and "exists already" in result.stderr
+    for verb in ("info", "play"):
+        result = run_cli("bag", verb, str(tmp_path / "missing"))
+        assert result.returncode == 2 and f"poulbot bag {verb}: error: no bag at" in result.stderr
+
+
+@pytest.mark.parametrize("verb, expected", [
+    ("record", ["-o DIR", "--storage {mcap,sqlite3}", "--exclude REGEX", "--max-bag-duration S", "-a, --all",
+                "receive time", "examples:"]),
+    ("play", ["--rate RATE", "--loop", "--topics TOPIC", "--clock [HZ]", "original timing", "examples:"]),
+    ("info", ["DIR", "files, size, storage, duration"]),
+])
+def test_help_of_each_verb(verb, expected):
+    result = run_cli("bag", verb, "--help")
+    assert result.returncode == 0
+    text = " ".join(result.stdout.split())
+    for fragment in expected:
+        assert fragment in text, fragment
