@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from poulbot.arena import Arena
+from poulbot.behavior.types import Command, Observation
 
 
 @dataclass
@@ -25,6 +26,12 @@ class RandomWalk:
         self._turn_left_s = 0.0
         self._turn_sign = 1.0
         self._avoiding = False
+
+    def step(self, observation: Observation, dt_s: float) -> Command:
+        """The primitive's verb: the twist from the observed pose; stopped while the pose is unknown."""
+        if observation.pose is None:
+            return Command.stop()
+        return Command(*self.update(np.asarray(observation.pose, dtype=float), dt_s))
 
     def update(self, pose: np.ndarray, dt_s: float) -> tuple[float, float]:
         """Twist (linear m/s, angular rad/s) for a robot at `pose` (x, y, heading) after `dt_s`."""

@@ -1,0 +1,83 @@
+# The paper's group (leadership) test (Gribovskiy et al. 2010, VI-B; DESIGN.md "Group test"): robot and chicks
+# released in corner A; the robot heads for corner B. When the group lags (robot-group distance) or spreads
+# (dispersion) past its threshold, the robot stops, calls and waits for the group to join; if the group is far
+# behind, or does not come, it goes back to fetch it. In the corner it rests for a set time, then leads the
+# group back to A: N trials, back and forth. Every $name is a live-tunable parameter of the behaviour node.
+experiment:
+  name: leadership_test
+  description: lead the group from corner A to corner B and back; wait, call or fetch when it lags or spreads
+  trials: $trials
+  start: corner_a
+  goal: corner_b
+  alternate: true            # trial 2 goes from B back to A, and so on
+  corner_inset_m: $corner_inset_m
+  require_tracking: true
+
+parameters:
+  trials: 4
+  corner_inset_m: 0.3
+  speed_mps: 0.08
+  fetch_speed_mps: 0.08
+  arrival_radius_m: 0.15
+  wait_distance_m: 0.6
+  fetch_distance_m: 1.2
+  dispersion_threshold_m: 0.6
+  group_near_m: 0.4
+  wait_timeout_s: 15.0
+  react_after_s: 5.0
+  rest_s: 20.0
+  avoid_distance_m: 0.08
+  led_pattern: imprinting
+  led_red: 1.0
+  led_green: 0.0
+  led_blue: 0.0
+  led_intensity: 1.0
+  led_blink_period_s: 0.0
+  call_sound: maternal
+  call_volume: 0.8
+  call_duration_s: 0.3
+  call_rate_hz: 1.0
+
+thresholds:                  # reported in behavior/status and as events when crossed
+  group_lagging: robot_group_distance_m > $wait_distance_m
+  group_dispersed: group_dispersion_m > $dispersion_threshold_m
+  group_far: robot_group_distance_m > $fetch_distance_m
+
+primitives:
+  lead: {primitive: goal_following, target: goal, speed_mps: $speed_mps, arrival_radius_m: $arrival_radius_m}
+  wait_for_group: {primitive: wait, join_distance_m: $group_near_m}
+  fetch_group: {primitive: fetch, near_distance_m: $group_near_m, speed_mps: $fetch_speed_mps}
+  rest_in_corner: {primitive: rest, duration_s: $rest_s}
+  pattern: {primitive: colour_pattern, pattern_name: $led_pattern, red: $led_red, green: $led_green,
+            blue: $led_blue, intensity: $led_intensity, blink_period_s: $led_blink_period_s}
+  call: {primitive: calling, sound_name: $call_sound, volume: $call_volume, duration_s: $call_duration_s,
+         repetition_rate_hz: $call_rate_hz}
+
+layers:                      # above the states: steer round what the IR sensors see ahead
+  - {primitive: obstacle_avoidance, when: obstacle_ahead and not at_goal, avoid_distance_m: $avoid_distance_m,
+     speed_mps: $speed_mps}
+
+initial: leading
+states:
+  leading:
+    do: [lead, pattern]
+    transitions:
+      - {when: at_goal, to: resting, end_trial: true}
+      # React only after leading a while, so that a group that never gathers still gets led somewhere.
+      - {when: group_far and elapsed_s > $react_after_s, to: fetching}
+      - {when: group_lagging and elapsed_s > $react_after_s, to: waiting}
+      - {when: group_dispersed and elapsed_s > $react_after_s, to: waiting}
+  waiting:
+    do: [wait_for_group, pattern, call]
+    transitions:
+      - {when: group_near and not group_dispersed, to: leading}
+      - {when: group_far, to: fetching}
+      - {when: elapsed_s > $wait_timeout_s, to: fetching}
+  fetching:
+    do: [fetch_group, pattern, call]
+    transitions:
+      - {when: done, to: leading}
+  resting:
+    do: [rest_in_corner, pattern]
+    transitions:
+      - {when: done, to: leading, start_trial: true}

@@ -1,0 +1,96 @@
+"""Safety for the chicks, above every behaviour: the robot stops when what it knows is stale (its own pose, the
+tracking), when its link is down, on an emergency stop, and it stops advancing when a chick (anything the IR
+sensors see ahead that is not a wall) is closer than a threshold in front. Then the commanded speeds and
+accelerations are capped."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from poulbot.arena import Arena
+from poulbot.behavior.proximity import non_wall_ranges, sector
+from poulbot.behavior.types import Observation
+
+
+@dataclass
+class SafetyParams:
+    pose_timeout_s: float = 0.5
+    tracking_timeout_s: float = 0.5
+    require_tracking: bool = True       # an experiment that uses no tracking may run without it
+    chick_stop_distance_m: float = 0.03  # IR range (from the bumper) ahead below which the robot stops advancing
+    front_half_width_rad: float = 0.8
+    wall_tolerance_m: float = 0.03      # an IR reading this close to the wall's expected range is the wall
+    body_radius_m: float = 0.085
+    arena: Arena = field(default_factory=Arena)
+
+
+@dataclass(frozen=True)
+class SafetyVerdict:
+    reason: str = ""           # empty: nothing to say
+    halt: bool = False         # every motor stopped
+    no_advance: bool = False   # forward motion stopped; turning on the spot stays allowed (it cannot push
+                               # a chick in front, and lets the robot turn away from it)
+
+
+class SafetyLayer:
+    def __init__(self, params: SafetyParams | None = None):
+        self.params = params or SafetyParams()
+
+    def check(self, observation: Observation, emergency_stop: bool = False) -> SafetyVerdict:
+        p = self.params
+        if emergency_stop:
+            return SafetyVerdict("emergency stop", halt=True)
+        if observation.link_lost:
+            return SafetyVerdict("robot link lost", halt=True)
+        if observation.pose is None or not observation.pose_age_s <= p.pose_timeout_s:
+            return SafetyVerdict("robot pose stale", halt=True)
+        if p.require_tracking and not observation.tracking_age_s <= p.tracking_timeout_s:
+            return SafetyVerdict("tracking stale", halt=True)
+        if self.chick_in_front(observation):
+            return SafetyVerdict("chick in front", no_advance=True)
+        return SafetyVerdict()
+
+    def chick_in_front(self, observation: Observation) -> bool:
+        p = self.params
+        ranges = non_wall_ranges(observation.ir_ranges_m, observation.ir_bearings_rad, observation.pose, p.arena,
+                                 p.body_radius_m, p.wall_tolerance_m)
+        front = sector(observation.ir_bearings_rad, 0.0, p.front_half_width_rad)
+        return bool(np.any(ranges[front] < p.chick_stop_distance_m))
+
+
+@dataclass
+class LimiterParams:
+    max_linear_mps: float = 0.2
+    max_angular_radps: float = 2.0
+    max_linear_accel_mps2: float = 0.3
+    max_angular_accel_radps2: float = 4.0
+
+
+class CommandLimiter:
+    """Caps speed and acceleration of the commands sent to the robot. A safety stop brakes at once (it is not
+    rate-limited): stopping is always the safe side."""
+
+    def __init__(self, params: LimiterParams | None = None):
+        self.params = params or LimiterParams()
+        self.velocity = np.zeros(2)
+
+    def limit(self, linear_mps: float, angular_radps: float, dt_s: float) -> tuple[float, float]:
+        p = self.params
+        target = np.array([np.clip(linear_mps, -p.max_linear_mps, p.max_linear_mps),
+                           np.clip(angular_radps, -p.max_angular_radps, p.max_angular_radps)])
+        max_change = np.array([p.max_linear_accel_mps2, p.max_angular_accel_radps2]) * max(dt_s, 0.0)
+        self.velocity = self.velocity + np.clip(target - self.velocity, -max_change, max_change)
+        return float(self.velocity[0]), float(self.velocity[1])
+
+    def stop(self, keep_angular_radps: float | None = None, dt_s: float = 0.0) -> tuple[float, float]:
+        """Linear speed to zero at once; the angular one too, unless `keep_angular_radps` (then rate-limited)."""
+        angular = 0.0
+        if keep_angular_radps is not None and math.isfinite(keep_angular_radps):
+            p = self.params
+            target = float(np.clip(keep_angular_radps, -p.max_angular_radps, p.max_angular_radps))
+            step = p.max_angular_accel_radps2 * max(dt_s, 0.0)
+            angular = float(self.velocity[1] + np.clip(target - self.velocity[1], -step, step))
+        self.velocity = np.array([0.0, angular])
+        return 0.0, angular
