@@ -1,0 +1,251 @@
+"""The robot's ASEBA events and variables, read from a YAML table because the firmware's layout is not public
+(poulbot_behavior/config/aseba_table.yaml is the reference; its comments document the format).
+
+Each event has an id (a user event type, 0..0x7FFF), a direction (`to_robot` or `from_robot`) and arguments
+in order; an argument is `count` int16 words holding `round(value * scale)` of a value in SI units (e.g. m/s
+with scale 1000 puts mm/s on the wire). An argument may name a raw `none` value that stands for "no reading"
+(decoded as +inf, encoded from any non-finite value). Variables are slices of the node's memory (address,
+size, scale) read and written with GET/SET_VARIABLES.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from poulbot.robot.aseba_codec import FIRST_SYSTEM_TYPE, MAX_PAYLOAD_BYTES, Message, user_event
+from poulbot.robot.aseba_stream import FrameRules
+from poulbot.yaml_files import read_yaml
+
+INT16_MIN, INT16_MAX = -0x8000, 0x7FFF
+DIRECTIONS = ("to_robot", "from_robot")
+# What the bridge needs from the table: event -> argument names, in order.
+BRIDGE_EVENTS = {
+    "set_speed": ("left", "right"),
+    "set_leds": ("ring", "blink_period", "rgb"),
+    "play_call": ("sound", "frequency", "duration", "repetition_rate", "repetitions", "volume"),
+    "stop_call": (),
+    "battery": ("voltage", "percentage"),
+    "proximity": ("ranges",),
+    "robot_state": ("behavior", "motors_enabled", "left", "right"),
+}
+
+
+class TableError(ValueError):
+    """A table file or a value that does not fit it; the message names the file, event or argument."""
+
+
+@dataclass(frozen=True)
+class ArgumentSpec:
+    name: str
+    count: int = 1
+    scale: float = 1.0
+    unit: str = ""
+    none: int | None = None  # raw word meaning "no reading"
+
+    def encode(self, value: Any, event: str) -> list[int]:
+        values = list(value) if self.count > 1 else [value]
+        if len(values) != self.count:
+            raise TableError(f"{event}.{self.name} takes {self.count} value(s), got {len(values)}")
+        words = []
+        for v in values:
+            v = float(v)
+            if not math.isfinite(v):
+                if self.none is None:
+                    raise TableError(f"{event}.{self.name}: {v} cannot be sent (no 'none' value in the table)")
+                words.append(self.none)
+                continue
+            raw = round(v * self.scale)
+            if not INT16_MIN <= raw <= INT16_MAX:
+                raise TableError(f"{event}.{self.name} = {v:g} gives raw {raw}, outside int16 "
+                                 f"[{INT16_MIN}, {INT16_MAX}] (scale {self.scale:g}): "
+                                 f"values must lie in [{INT16_MIN / self.scale:g}, {INT16_MAX / self.scale:g}]")
+            words.append(raw)
+        return words
+
+    def decode(self, words: Sequence[int]) -> float | tuple[float, ...]:
+        values = tuple(math.inf if self.none is not None and w == self.none else w / self.scale for w in words)
+        return values[0] if self.count == 1 else values
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    name: str
+    id: int
+    direction: str
+    arguments: tuple[ArgumentSpec, ...]
+
+    @property
+    def word_count(self) -> int:
+        return sum(a.count for a in self.arguments)
+
+
+@dataclass(frozen=True)
+class Event:
+    """A decoded user event: values by argument name, in SI units."""
+
+    name: str
+    source: int
+    values: dict[str, float | tuple[float, ...]]
+
+
+@dataclass(frozen=True)
+class VariableSpec:
+    name: str
+    address: int
+    size: int = 1
+    scale: float = 1.0
+    unit: str = ""
+
+
+@dataclass(frozen=True)
+class AsebaTable:
+    node_id: int
+    events: Mapping[str, EventSpec]
+    variables: Mapping[str, VariableSpec]
+    sounds: tuple[str, ...]  # SoundCall.sound_name -> its index, the `sound` argument of play_call
+    behaviors: tuple[str, ...]  # robot_state's behavior code -> name
+    source: str = "<table>"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_by_id", {e.id: e for e in self.events.values()})
+
+    def event(self, name: str) -> EventSpec:
+        try:
+            return self.events[name]
+        except KeyError:
+            raise TableError(f"{self.source}: no event '{name}' (events: {', '.join(self.events)})") from None
+
+    def encode(self, name: str, **values) -> Message:
+        spec = self.event(name)
+        expected = [a.name for a in spec.arguments]
+        if sorted(values) != sorted(expected):
+            raise TableError(f"{name} takes arguments {expected}, got {sorted(values)}")
+        words = [w for a in spec.arguments for w in a.encode(values[a.name], name)]
+        return user_event(spec.id, words)
+
+    def decode(self, message: Message) -> Event | None:
+        """The event of a user-event message; None if its id is not in the table. A known id with the wrong
+        payload size raises TableError."""
+        spec = self._by_id.get(message.type)
+        if spec is None or not message.is_user_event:
+            return None
+        words = message.signed_words
+        if len(message.payload) != 2 * spec.word_count:
+            raise TableError(f"{spec.name} (id {spec.id}) carries {spec.word_count} words, received "
+                             f"{len(message.payload)} bytes")
+        values, index = {}, 0
+        for argument in spec.arguments:
+            values[argument.name] = argument.decode(words[index:index + argument.count])
+            index += argument.count
+        return Event(spec.name, message.source, values)
+
+    def frame_rules(self) -> FrameRules:
+        return FrameRules({e.id: 2 * e.word_count for e in self.events.values()})
+
+    def sound_index(self, sound_name: str) -> int:
+        try:
+            return self.sounds.index(sound_name)
+        except ValueError:
+            raise TableError(f"sound '{sound_name}' is not in {self.source} (sounds: {', '.join(self.sounds)})") \
+                from None
+
+    def behavior_name(self, code: float) -> str:
+        code = int(code)
+        return self.behaviors[code] if 0 <= code < len(self.behaviors) else f"unknown({code})"
+
+
+# --- reading the YAML ---------------------------------------------------------------------------------------------
+
+def _int(value: Any, where: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise TableError(f"{where} must be an integer in [{low}, {high}], got {value!r}")
+    return value
+
+
+def _scale(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or not math.isfinite(value):
+        raise TableError(f"{where} must be a positive number, got {value!r}")
+    return float(value)
+
+
+def _argument(doc: Any, where: str) -> ArgumentSpec:
+    if not isinstance(doc, Mapping) or not isinstance(doc.get("name"), str):
+        raise TableError(f"{where} must be a mapping with a 'name', got {doc!r}")
+    unknown = set(doc) - {"name", "count", "scale", "unit", "none"}
+    if unknown:
+        raise TableError(f"{where}: unknown keys {sorted(unknown)} (allowed: name, count, scale, unit, none)")
+    none = doc.get("none")
+    return ArgumentSpec(name=doc["name"], count=_int(doc.get("count", 1), f"{where}.count", 1, MAX_PAYLOAD_BYTES // 2),
+                        scale=_scale(doc.get("scale", 1.0), f"{where}.scale"), unit=str(doc.get("unit", "")),
+                        none=None if none is None else _int(none, f"{where}.none", INT16_MIN, INT16_MAX))
+
+
+def _event(name: str, doc: Any, where: str) -> EventSpec:
+    if not isinstance(doc, Mapping):
+        raise TableError(f"{where} must be a mapping (id, direction, args), got {doc!r}")
+    unknown = set(doc) - {"id", "direction", "args", "description"}
+    if unknown:
+        raise TableError(f"{where}: unknown keys {sorted(unknown)} (allowed: id, direction, args, description)")
+    if doc.get("direction") not in DIRECTIONS:
+        raise TableError(f"{where}.direction must be one of {', '.join(DIRECTIONS)}, got {doc.get('direction')!r}")
+    arguments = tuple(_argument(a, f"{where}.args[{i}]") for i, a in enumerate(doc.get("args") or []))
+    spec = EventSpec(name, _int(doc.get("id"), f"{where}.id", 0, FIRST_SYSTEM_TYPE - 1), doc["direction"], arguments)
+    if 2 * spec.word_count > MAX_PAYLOAD_BYTES:
+        raise TableError(f"{where}: {spec.word_count} words exceed ASEBA's {MAX_PAYLOAD_BYTES // 2}")
+    return spec
+
+
+def _names(doc: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(doc, list) or not all(isinstance(n, str) for n in doc):
+        raise TableError(f"{where} must be a list of names, got {doc!r}")
+    return tuple(doc)
+
+
+def table_from_dict(doc: Any, source: str = "<table>") -> AsebaTable:
+    if not isinstance(doc, Mapping):
+        raise TableError(f"{source}: expected a mapping with node_id, events, variables, sounds, behaviors")
+    unknown = set(doc) - {"node_id", "events", "variables", "sounds", "behaviors"}
+    if unknown:
+        raise TableError(f"{source}: unknown keys {sorted(unknown)}")
+    events_doc = doc.get("events")
+    if not isinstance(events_doc, Mapping):
+        raise TableError(f"{source}: 'events' must be a mapping of event name -> id, direction, args")
+    events = {name: _event(name, e, f"{source}: events.{name}") for name, e in events_doc.items()}
+    ids = [e.id for e in events.values()]
+    duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    if duplicates:
+        raise TableError(f"{source}: event ids {duplicates} are used by more than one event")
+    variables = {}
+    for name, v in (doc.get("variables") or {}).items():
+        where = f"{source}: variables.{name}"
+        if not isinstance(v, Mapping):
+            raise TableError(f"{where} must be a mapping (address, size, scale), got {v!r}")
+        variables[name] = VariableSpec(name, _int(v.get("address"), f"{where}.address", 0, 0xFFFF),
+                                       _int(v.get("size", 1), f"{where}.size", 1, MAX_PAYLOAD_BYTES // 2 - 1),
+                                       _scale(v.get("scale", 1.0), f"{where}.scale"), str(v.get("unit", "")))
+    return AsebaTable(node_id=_int(doc.get("node_id"), f"{source}: node_id", 1, 0xFFFE), events=events,
+                      variables=variables, sounds=_names(doc.get("sounds", []), f"{source}: sounds"),
+                      behaviors=_names(doc.get("behaviors", []), f"{source}: behaviors"), source=source)
+
+
+def load_table(path: str | Path) -> AsebaTable:
+    return table_from_dict(read_yaml(path, TableError, "ASEBA table"), str(path))
+
+
+def check_bridge_events(table: AsebaTable) -> None:
+    """The events the robot bridge sends and reads, with the arguments it fills in, in the right direction."""
+    for name, arguments in BRIDGE_EVENTS.items():
+        spec = table.event(name)
+        got = tuple(a.name for a in spec.arguments)
+        if got != arguments:
+            raise TableError(f"{table.source}: event {name} must have arguments {list(arguments)} in this order, "
+                             f"has {list(got)}")
+        expected_direction = "from_robot" if name in ("battery", "proximity", "robot_state") else "to_robot"
+        if spec.direction != expected_direction:
+            raise TableError(f"{table.source}: event {name} must be {expected_direction}, is {spec.direction}")
+    if table.event("proximity").word_count != 24:
+        raise TableError(f"{table.source}: proximity must carry 24 values (one per IR sensor)")
+    if table.event("set_leds").arguments[2].count != 72:
+        raise TableError(f"{table.source}: set_leds.rgb must carry 72 values (24 LEDs x r, g, b of one ring)")

@@ -1,0 +1,129 @@
+"""ASEBA codec, event table and wheel speeds: bytes on the wire, SI units in and out, bad tables refused."""
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+
+import pytest
+import yaml
+
+from poulbot.robot import aseba_codec as codec
+from poulbot.robot.aseba_table import TableError, check_bridge_events, load_table, table_from_dict
+from poulbot.robot.wheels import cap_wheels, twist_to_wheels, wheels_to_twist
+
+TABLE_PATH = Path(__file__).resolve().parents[3] / "poulbot_behavior" / "config" / "aseba_table.yaml"
+
+
+@pytest.fixture(scope="module")
+def table():
+    return load_table(TABLE_PATH)
+
+
+def test_user_event_frame_is_little_endian_length_source_type_then_int16_words():
+    frame = codec.user_event(3, [100, -200, 0x7FFF], source=7).encode()
+    assert frame == struct.pack("<HHHhhh", 6, 7, 3, 100, -200, 0x7FFF)
+    message = codec.decode_frame(frame)
+    assert (message.source, message.type, message.signed_words) == (7, 3, (100, -200, 0x7FFF))
+    assert message.is_user_event
+
+
+def test_system_messages_carry_their_fields_in_order():
+    assert codec.get_variables(1, 2, 5).encode() == struct.pack("<HHHHHH", 6, 0, 0xA00B, 1, 2, 5)
+    assert codec.set_variables(1, 2, [11, -22]).encode() == struct.pack("<HHHHHhh", 8, 0, 0xA00C, 1, 2, 11, -22)
+    assert codec.list_nodes().encode() == struct.pack("<HHHH", 2, 0, 0xA011, 5)
+    variables = codec.parse_variables(codec.decode_frame(struct.pack("<HHHHhh", 6, 1, 0x9005, 2, 11, -22)))
+    assert (variables.node_id, variables.start, variables.values) == (1, 2, (11, -22))
+    assert codec.parse_node_present(codec.decode_frame(struct.pack("<HHHH", 2, 1, 0x900C, 5))) == (1, 5)
+
+
+@pytest.mark.parametrize("bad, problem", [
+    (lambda: codec.user_event(0x8000, []), "0..32767"),
+    (lambda: codec.user_event(1, [70000]), "16-bit word"),
+    (lambda: codec.decode_frame(b"\x04\x00\x00"), "shorter than the 6-byte header"),
+    (lambda: codec.decode_frame(struct.pack("<HHHh", 4, 0, 1, 5)), "announces 4 payload bytes, frame has 2"),
+    (lambda: codec.Message(0, 1, bytes(600)), "exceeds ASEBA's 516"),
+    (lambda: codec.parse_variables(codec.user_event(1, [1])), "not a VARIABLES message"),
+])
+def test_malformed_values_and_frames_are_refused_with_the_reason(bad, problem):
+    with pytest.raises(codec.CodecError, match=problem):
+        bad()
+
+
+def test_table_encodes_si_values_as_scaled_words(table):
+    check_bridge_events(table)
+    message = table.encode("set_speed", left=0.1234, right=-0.05)
+    assert message.type == table.event("set_speed").id and message.signed_words == (123, -50)
+    colours = [0.5] * 72
+    message = table.encode("set_leds", ring=2, blink_period=0.25, rgb=colours)
+    assert message.signed_words == (2, 250, *([50] * 72))
+
+
+def test_table_decodes_robot_events_to_si_units_and_no_reading_to_inf(table):
+    ranges_mm = [-1] * 24
+    ranges_mm[3] = 42
+    decoded = table.decode(codec.user_event(table.event("proximity").id, ranges_mm, source=1))
+    assert decoded.name == "proximity" and decoded.source == 1
+    assert decoded.values["ranges"][3] == pytest.approx(0.042) and math.isinf(decoded.values["ranges"][0])
+    battery = table.decode(codec.user_event(table.event("battery").id, [3912, 640]))
+    assert battery.values == {"voltage": pytest.approx(3.912), "percentage": pytest.approx(0.64)}
+    assert table.decode(codec.user_event(999, [1])) is None
+    with pytest.raises(TableError, match="carries 2 words"):
+        table.decode(codec.user_event(table.event("battery").id, [1]))
+
+
+def test_values_that_do_not_fit_the_table_are_refused_with_the_range(table):
+    with pytest.raises(TableError, match=r"set_speed.left = 40 .* values must lie in \[-32.768, 32.767\]"):
+        table.encode("set_speed", left=40.0, right=0.0)
+    with pytest.raises(TableError, match="takes 72 value"):
+        table.encode("set_leds", ring=0, blink_period=0.0, rgb=[0.0] * 3)
+    with pytest.raises(TableError, match=r"takes arguments \['left', 'right'\]"):
+        table.encode("set_speed", left=0.0)
+    with pytest.raises(TableError, match="no 'none' value"):
+        table.encode("set_speed", left=math.nan, right=0.0)
+
+
+def _doc():
+    return yaml.safe_load(TABLE_PATH.read_text())
+
+
+@pytest.mark.parametrize("edit, problem", [
+    (lambda d: d["events"]["battery"].update(id=0), r"event ids \[0\] are used by more than one event"),
+    (lambda d: d["events"]["battery"].update(id=40000), r"events.battery.id must be an integer in \[0, 32767\]"),
+    (lambda d: d["events"]["battery"].update(direction="up"), "direction must be one of to_robot, from_robot"),
+    (lambda d: d["events"]["battery"]["args"][0].update(scale=0), "scale must be a positive number"),
+    (lambda d: d["events"]["battery"]["args"][0].update(colour=1), "unknown keys"),
+    (lambda d: d.update(node_id="one"), r"node_id must be an integer in \[1, 65534\]"),
+    (lambda d: d["variables"]["speed_limit"].update(address=-1), r"address must be an integer in \[0, 65535\]"),
+])
+def test_malformed_tables_are_refused_naming_the_entry(edit, problem):
+    doc = _doc()
+    edit(doc)
+    with pytest.raises(TableError, match=problem):
+        table_from_dict(doc, "t.yaml")
+
+
+def test_the_bridge_refuses_a_table_without_its_events_or_arguments(tmp_path):
+    doc = _doc()
+    del doc["events"]["proximity"]
+    with pytest.raises(TableError, match="no event 'proximity'"):
+        check_bridge_events(table_from_dict(doc))
+    doc = _doc()
+    doc["events"]["set_speed"]["args"].reverse()
+    with pytest.raises(TableError, match=r"set_speed must have arguments \['left', 'right'\] in this order"):
+        check_bridge_events(table_from_dict(doc))
+    with pytest.raises(TableError, match="no such ASEBA table file"):
+        load_table(tmp_path / "missing.yaml")
+
+
+def test_twist_to_wheels_round_trips_and_turns_counter_clockwise_for_positive_rate():
+    left, right = twist_to_wheels(0.1, 1.0, 0.12)
+    assert (left, right) == pytest.approx((0.04, 0.16))
+    assert wheels_to_twist(left, right, 0.12) == pytest.approx((0.1, 1.0))
+
+
+def test_wheel_cap_keeps_the_curvature():
+    left, right = cap_wheels(0.2, 0.6, 0.3)
+    assert (left, right) == pytest.approx((0.1, 0.3))
+    assert cap_wheels(0.1, -0.2, 0.3) == (0.1, -0.2)
+    assert cap_wheels(math.nan, 0.1, 0.3) == (0.0, 0.0)
