@@ -1,88 +1,350 @@
-"""behavior: drives one robot. For now it runs the random-walk primitive from the robot's perceived pose,
-stops the robot when that pose is stale, and reports what it does on `behavior/status` and
-`experiment/events`."""
+"""behavior: drives one robot through an experiment declared in YAML (poulbot.behavior: primitives, a state
+machine on named conditions, priority layers, the safety layer and the speed and acceleration caps).
+
+Subscribes `vision/robots` (its pose), `tracking/group`, `tracking/chicks`, `<robot>/proximity`, `<robot>/state`;
+publishes `<robot>/cmd_vel`, `<robot>/leds`, `<robot>/call`, `behavior/status` at every tick and
+`experiment/events` (transient local) at every change. Services: `behavior/emergency_stop` and `behavior/pause`
+(std_srvs/SetBool), `behavior/set_behavior` (SetBehavior), `experiment/start` (StartExperiment),
+`experiment/stop` (StopExperiment). Every parameter the experiment uses is a live-tunable parameter of this node,
+with its range; the experiment file gives its values, a params file or `-p` overrides them."""
 from __future__ import annotations
 
-from poulbot_msgs.msg import BehaviorStatus, ExperimentEvent, RobotDetectionArray
+import collections
+import dataclasses
+import math
+from datetime import datetime, timezone
+from pathlib import Path
+
+import yaml
 from geometry_msgs.msg import Twist
+from poulbot_msgs.msg import (BehaviorStatus, ExperimentEvent, GroupState, LedPattern, Proximity, RobotDetectionArray,
+                              RobotState, SoundCall, TrackedChickArray)
+from poulbot_msgs.srv import SetBehavior, StartExperiment, StopExperiment
 from rclpy.node import Node
+from std_srvs.srv import SetBool
 
-from poulbot.behavior.random_walk import RandomWalk
+from poulbot.behavior.experiment import Experiment, ExperimentError
+from poulbot.behavior.primitives import PRIMITIVES
+from poulbot.behavior.runner import ExperimentRunner
+from poulbot.behavior.types import Observation
 from poulbot.tooling.node_runner import main_for
+from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
-from poulbot_behavior.conversions import robot_pose, twist
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot_behavior.conversions import (call_message, chick_positions, event_message, group_measures,
+                                          led_message, proximity_arrays, robot_pose, stamp_s, status_message, twist)
 
+EXPERIMENT = ParamSpec("experiment", "individual_test", "experiment YAML: a path, or the name of one in "
+                       "poulbot_behavior's config/experiments/ (its values are this node's defaults)", read_only=True)
 PARAMETERS = [
+    EXPERIMENT,
     ParamSpec("robot_id", "poulbot1", "namespace of the robot to drive", read_only=True),
-    ParamSpec("control_rate_hz", 10.0, "rate of the control loop", range=(1.0, 50.0), read_only=True),
-    ParamSpec("speed_mps", 0.08, "random-walk speed", range=(0.0, 0.3)),
-    ParamSpec("turn_rate_radps", 1.0, "angular speed of the random turns", range=(0.0, 3.0)),
-    ParamSpec("mean_run_s", 4.0, "mean time between random turns", range=(0.5, 60.0)),
-    ParamSpec("wall_margin_m", 0.35, "the robot turns back when it could travel less than this before touching a wall",
-              range=(0.1, 1.0)),
-    ParamSpec("pose_timeout_s", 0.5, "the robot stops when its pose is older than this", range=(0.05, 5.0)),
+    ParamSpec("control_rate_hz", 20.0, "rate of the control loop", range=(1.0, 50.0), read_only=True),
+    ParamSpec("autostart", True, "start the experiment at once (else on experiment/start)", read_only=True),
     ParamSpec("seed", 0, "seed of the random walk", range=(0, 2**31 - 1), read_only=True),
+    # Motion.
+    ParamSpec("speed_mps", 0.08, "cruising speed (random walk, leading)", range=(0.0, 0.3)),
+    ParamSpec("fetch_speed_mps", 0.08, "speed when going back to fetch the group", range=(0.0, 0.3)),
+    ParamSpec("turn_rate_radps", 1.0, "angular speed of the random turns", range=(0.0, 3.0)),
+    ParamSpec("mean_run_s", 4.0, "random walk: mean time between random turns", range=(0.5, 60.0)),
+    ParamSpec("wall_margin_m", 0.35, "random walk: turns back when it could travel less than this before a wall",
+              range=(0.1, 1.0)),
+    ParamSpec("arrival_radius_m", 0.15, "a goal is reached within this distance", range=(0.02, 1.0)),
+    ParamSpec("corner_inset_m", 0.3, "corner_a / corner_b: this far in from both walls", range=(0.1, 1.4)),
+    ParamSpec("avoid_distance_m", 0.08, "obstacle avoidance: IR range ahead below which the robot turns away",
+              range=(0.0, 0.25)),
+    # Thresholds.
+    ParamSpec("wait_distance_m", 0.6, "robot-group distance above which the robot waits", range=(0.05, 4.0)),
+    ParamSpec("fetch_distance_m", 1.2, "robot-group distance above which it goes back to fetch the group",
+              range=(0.05, 4.0)),
+    ParamSpec("dispersion_threshold_m", 0.6, "group dispersion above which the robot waits", range=(0.01, 3.0)),
+    ParamSpec("group_near_m", 0.4, "the group has joined when its centre is this close", range=(0.05, 2.0)),
+    # Durations and counts.
+    ParamSpec("wait_timeout_s", 15.0, "after waiting this long the robot goes to fetch the group",
+              range=(0.0, 3600.0)),
+    ParamSpec("react_after_s", 5.0, "the robot leads at least this long before reacting to the group again",
+              range=(0.0, 3600.0)),
+    ParamSpec("rest_s", 20.0, "rest in the corner this long between trials", range=(0.0, 3600.0)),
+    ParamSpec("experiment_duration_s", 600.0, "length of a timed experiment (individual test)",
+              range=(0.0, 86400.0)),
+    ParamSpec("trials", 4, "trials of the experiment (0 = unbounded)", range=(0, 10000)),
+    # LEDs and calls.
+    ParamSpec("led_pattern", "imprinting", "name of the LED pattern (for the record)"),
+    ParamSpec("led_red", 1.0, "LED colour, red", range=(0.0, 1.0)),
+    ParamSpec("led_green", 0.0, "LED colour, green", range=(0.0, 1.0)),
+    ParamSpec("led_blue", 0.0, "LED colour, blue", range=(0.0, 1.0)),
+    ParamSpec("led_intensity", 1.0, "LED intensity", range=(0.0, 1.0)),
+    ParamSpec("led_blink_period_s", 0.0, "LED blink period (0 = steady)", range=(0.0, 10.0)),
+    ParamSpec("call_sound", "maternal", "sound the robot calls with"),
+    ParamSpec("call_volume", 0.8, "call volume", range=(0.0, 1.0)),
+    ParamSpec("call_duration_s", 0.3, "length of one call", range=(0.01, 10.0)),
+    ParamSpec("call_rate_hz", 1.0, "calls per second while calling", range=(0.0, 10.0)),
+    # Safety.
+    ParamSpec("pose_timeout_s", 0.5, "the robot stops when its pose is older than this", range=(0.05, 5.0)),
+    ParamSpec("tracking_timeout_s", 0.5, "the robot stops when the tracking is older than this",
+              range=(0.05, 5.0)),
+    ParamSpec("chick_stop_distance_m", 0.03, "the robot stops advancing when a chick is this close in front (IR)",
+              range=(0.0, 0.25)),
+    ParamSpec("max_linear_mps", 0.2, "speed cap", range=(0.0, 0.3)),
+    ParamSpec("max_angular_radps", 2.0, "turn-rate cap", range=(0.0, 3.0)),
+    ParamSpec("max_linear_accel_mps2", 0.3, "acceleration cap", range=(0.01, 2.0)),
+    ParamSpec("max_angular_accel_radps2", 4.0, "angular acceleration cap", range=(0.1, 20.0)),
 ]
+
+
+def _rules(values) -> str | None:
+    if not values["group_near_m"] < values["wait_distance_m"] <= values["fetch_distance_m"]:
+        return (f"need group_near_m ({values['group_near_m']}) < wait_distance_m ({values['wait_distance_m']}) "
+                f"<= fetch_distance_m ({values['fetch_distance_m']})")
+    return None
+
+
+def experiment_path(value: str) -> Path:
+    path = Path(value)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    try:
+        return package_share("poulbot_behavior") / "config" / "experiments" / f"{value}.yaml"
+    except PackageNotFoundError:
+        return Path(__file__).resolve().parents[1] / "config" / "experiments" / f"{value}.yaml"
+
+
+def _with_experiment_defaults(experiment: Experiment) -> list[ParamSpec]:
+    """The table, with the experiment's values as defaults and its own new parameters added."""
+    specs = []
+    for spec in PARAMETERS[1:]:
+        if spec.name in experiment.extra_parameters:
+            raise ParameterError(f"{experiment.source}: '{spec.name}' is a behaviour-node parameter: give only its "
+                                 f"value under parameters:")
+        if spec.name not in experiment.parameters:
+            specs.append(spec)
+            continue
+        value = experiment.parameters[spec.name]
+        if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not type(spec.default):
+            raise ParameterError(f"{experiment.source}: parameters.{spec.name} must be a "
+                                 f"{type(spec.default).__name__} (e.g. {spec.default!r}), got {value!r}")
+        try:
+            specs.append(dataclasses.replace(spec, default=value))
+        except ValueError:
+            raise ParameterError(f"{experiment.source}: parameters.{spec.name} = {value!r} is outside the node's "
+                                 f"range {list(spec.range)}") from None
+    for extra in experiment.extra_parameters.values():
+        specs.append(ParamSpec(extra.name, extra.value, extra.description or f"parameter of {experiment.name}",
+                               range=extra.range))
+    return specs
 
 
 class BehaviorNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("behavior", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
+        source = self.declare_parameter(EXPERIMENT.name, EXPERIMENT.default, EXPERIMENT.descriptor()).value
+        try:
+            experiment = Experiment.load(experiment_path(source))
+        except ExperimentError as error:
+            raise ParameterError(str(error)) from None
+        self.params = ParameterTable(_with_experiment_defaults(experiment), validate=_rules)
         p = self.params.declare(self)
         self.robot_id = p["robot_id"]
-        self.walk = RandomWalk(speed_mps=p["speed_mps"], turn_rate_radps=p["turn_rate_radps"],
-                               mean_run_s=p["mean_run_s"], wall_margin_m=p["wall_margin_m"], seed=p["seed"])
-        self.add_post_set_parameters_callback(self._retune)
-        self.pose = None
-        self.pose_time = None
-        self.last_tick = None
-        self.safety_stop = None  # reason, or None while driving
+        self.experiment = experiment
+        self.runner = self._runner(experiment)
+        self.session_id = ""
+        self.emergency_stop = False
+        self.paused = False
+        self.observation = Observation()
+        self.pose_stamp = None
+        self.pose_time_s = self.tracking_time_s = self.proximity_time_s = -math.inf
+        self.last_tick_s = None
+        self.last_leds = self.last_call = None
+        self.signal_subscribers = (0, 0)
+        self.autostart_pending = p["autostart"]
 
         self.cmd_pub = self.create_publisher(Twist, f"{self.robot_id}/cmd_vel", command_qos())
+        self.leds_pub = self.create_publisher(LedPattern, f"{self.robot_id}/leds", state_qos())
+        self.call_pub = self.create_publisher(SoundCall, f"{self.robot_id}/call", state_qos())
         self.status_pub = self.create_publisher(BehaviorStatus, "behavior/status", state_qos())
         self.event_pub = self.create_publisher(ExperimentEvent, "experiment/events", event_qos())
         self.create_subscription(RobotDetectionArray, "vision/robots", self._on_robots, sensor_qos())
+        self.create_subscription(GroupState, "tracking/group", self._on_group, state_qos())
+        self.create_subscription(TrackedChickArray, "tracking/chicks", self._on_chicks, state_qos())
+        self.create_subscription(Proximity, f"{self.robot_id}/proximity", self._on_proximity, state_qos())
+        self.create_subscription(RobotState, f"{self.robot_id}/state", self._on_state, state_qos())
+        self.create_service(SetBool, "behavior/emergency_stop", self._on_emergency_stop)
+        self.create_service(SetBool, "behavior/pause", self._on_pause)
+        self.create_service(SetBehavior, "behavior/set_behavior", self._on_set_behavior)
+        self.create_service(StartExperiment, "experiment/start", self._on_start)
+        self.create_service(StopExperiment, "experiment/stop", self._on_stop)
         self.create_timer(1.0 / p["control_rate_hz"], self._tick)
+        self.get_logger().info(f"{self.robot_id}: experiment '{experiment.name}' from {experiment.source}"
+                               f"{'' if p['autostart'] else ' (waiting for experiment/start)'}")
 
-    def _retune(self, _parameters) -> None:
-        p = self.params.values
-        self.walk.speed_mps, self.walk.turn_rate_radps = p["speed_mps"], p["turn_rate_radps"]
-        self.walk.mean_run_s, self.walk.wall_margin_m = p["mean_run_s"], p["wall_margin_m"]
+    def _runner(self, experiment: Experiment) -> ExperimentRunner:
+        # The node's live values first; an experiment started later may bring values the node does not have.
+        values = collections.ChainMap(self.params.values, experiment.parameters)
+        return ExperimentRunner(experiment, values, seed=self.params.values["seed"])
+
+    # --- inputs ----------------------------------------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _stamp_or_now(self, header) -> float:
+        stamp = stamp_s(header.stamp)
+        return stamp if stamp > 0 else self._now_s()
 
     def _on_robots(self, message: RobotDetectionArray) -> None:
         pose = robot_pose(message, self.robot_id)
         if pose is not None:
-            self.pose, self.pose_time = pose, self.get_clock().now()
+            self.observation.pose = pose
+            self.pose_time_s, self.pose_stamp = self._stamp_or_now(message.header), message.header.stamp
 
-    def _event(self, kind: int, description: str) -> None:
-        event = ExperimentEvent(type=kind, source=self.get_fully_qualified_name(), robot_id=self.robot_id,
-                                description=description)
-        event.header.stamp = self.get_clock().now().to_msg()
-        self.event_pub.publish(event)
-        self.get_logger().info(description)
+    def _on_group(self, message: GroupState) -> None:
+        count, centre, dispersion, distance = group_measures(message, self.robot_id)
+        o = self.observation
+        o.group_count, o.group_centre_m, o.group_dispersion_m, o.robot_group_distance_m = (count, centre, dispersion,
+                                                                                          distance)
+        self.tracking_time_s = self._stamp_or_now(message.header)
 
-    def _tick(self) -> None:
-        now = self.get_clock().now()
-        dt_s = 0.0 if self.last_tick is None else (now - self.last_tick).nanoseconds * 1e-9
-        self.last_tick = now
-        stale = self.pose_time is None or (now - self.pose_time).nanoseconds * 1e-9 > self.params.values[
-            "pose_timeout_s"]
-        reason = "robot pose stale" if stale else None
-        if reason != self.safety_stop:
-            if reason:
-                self._event(ExperimentEvent.TYPE_SAFETY_STOP, f"{self.robot_id} stopped: {reason}")
+    def _on_chicks(self, message: TrackedChickArray) -> None:
+        self.observation.chick_positions_m = chick_positions(message)
+
+    def _on_proximity(self, message: Proximity) -> None:
+        self.observation.ir_ranges_m, self.observation.ir_bearings_rad = proximity_arrays(message)
+        self.proximity_time_s = self._stamp_or_now(message.header)
+
+    def _on_state(self, message: RobotState) -> None:
+        self.observation.link_lost = message.link == RobotState.LINK_LOST
+
+    # --- services --------------------------------------------------------------------------------------------
+    def _on_emergency_stop(self, request, response):
+        if request.data != self.emergency_stop:
+            self.emergency_stop = bool(request.data)
+            self._publish_event("safety_stop" if request.data else "info",
+                                "emergency stop engaged" if request.data else "emergency stop released",
+                                {"by": "service"})
+        response.success = True
+        response.message = "emergency stop " + ("engaged: motors held" if request.data else "released")
+        return response
+
+    def _on_pause(self, request, response):
+        if request.data != self.paused:
+            self.paused = bool(request.data)
+            self._publish_event("pause" if request.data else "resume", "paused" if request.data else "resumed", {})
+        response.success, response.message = True, "paused" if request.data else "running"
+        return response
+
+    def _on_set_behavior(self, request, response):
+        if request.robot_id and request.robot_id != self.robot_id:
+            response.success, response.message = False, f"this node drives {self.robot_id}, not {request.robot_id}"
+            return response
+        try:
+            settings = {kv.key: yaml.safe_load(kv.value) for kv in request.parameters}
+            if request.behavior in self.runner.experiment.states and not settings:
+                self.runner.jump(request.behavior)
+            elif request.behavior in PRIMITIVES:
+                self._switch(Experiment.single(request.behavior, settings))
             else:
-                self._event(ExperimentEvent.TYPE_BEHAVIOR_CHANGE, f"{self.robot_id}: random walk")
-            self.safety_stop = reason
-        linear, angular = (0.0, 0.0) if reason else self.walk.update(self.pose, dt_s)
-        self.cmd_pub.publish(twist(linear, angular))
-        status = BehaviorStatus(robot_id=self.robot_id, active_primitive="stop" if reason else "random_walk",
-                                running=reason is None, safety_stop=reason is not None, safety_reason=reason or "",
-                                robot_group_distance_m=float("nan"), group_dispersion_m=float("nan"))
-        status.header.stamp = now.to_msg()
-        self.status_pub.publish(status)
+                raise ExperimentError(f"unknown behaviour '{request.behavior}': a state of "
+                                      f"{self.runner.experiment.name} ({', '.join(self.runner.experiment.states)}) "
+                                      f"or a primitive ({', '.join(PRIMITIVES)}, with parameters)")
+        except (ExperimentError, yaml.YAMLError, TypeError, ValueError) as error:
+            response.success, response.message = False, str(error)
+            return response
+        self._drain(self.runner.step(self.observation, 0.0, self.emergency_stop, self.paused))
+        response.success, response.message = True, f"{self.robot_id}: {request.behavior}"
+        return response
+
+    def _on_start(self, request, response):
+        try:
+            experiment = (Experiment.load(experiment_path(request.experiment)) if request.experiment
+                          else self.experiment)
+            if request.trials > 0:
+                experiment = dataclasses.replace(experiment, settings={**experiment.settings,
+                                                                       "trials": int(request.trials)})
+            self._switch(experiment, request.operator_note)
+        except ExperimentError as error:
+            response.success, response.message = False, str(error)
+            return response
+        response.success, response.session_id = True, self.session_id
+        response.message = f"started {experiment.name} ({self.session_id})"
+        return response
+
+    def _on_stop(self, request, response):
+        if not self.runner.running:
+            response.success, response.message = False, "no experiment is running"
+            return response
+        self.runner.stop(request.reason or "stopped by the operator")
+        self._drain(self.runner.step(self.observation, 0.0, self.emergency_stop, self.paused))
+        response.success, response.message = True, f"stopped {self.runner.experiment.name}"
+        return response
+
+    def _switch(self, experiment: Experiment, note: str = "") -> None:
+        runner = self._runner(experiment)
+        if self.runner.running:
+            self.runner.stop(f"replaced by {experiment.name}")
+            self._drain(self.runner.step(self.observation, 0.0, self.emergency_stop, self.paused))
+        self.runner = runner
+        self._start(note)
+
+    def _start(self, note: str = "") -> None:
+        self.session_id = f"{datetime.now(timezone.utc):%Y-%m-%dT%H-%M-%S}_{self.runner.experiment.name}"
+        self.runner.start()
+        if note:
+            self.runner.note(f"operator note: {note}", note=note)
+
+    # --- the tick --------------------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        now_s = self._now_s()
+        dt_s = 0.0 if self.last_tick_s is None else min(max(now_s - self.last_tick_s, 0.0), 1.0)
+        self.last_tick_s = now_s
+        if self.autostart_pending:
+            self.autostart_pending = False
+            self._start()
+        o = self.observation
+        o.time_s = now_s
+        o.pose_age_s = now_s - self.pose_time_s
+        o.tracking_age_s = now_s - self.tracking_time_s
+        o.proximity_age_s = now_s - self.proximity_time_s
+        self._drain(self.runner.step(o, dt_s, self.emergency_stop, self.paused))
+
+    def _drain(self, decision) -> None:
+        stamp = self.get_clock().now().to_msg()
+        self.cmd_pub.publish(twist(decision.linear_mps, decision.angular_radps))
+        if decision.leds is not None:
+            self.last_leds = decision.leds
+            self.leds_pub.publish(led_message(decision.leds, stamp))
+        for call in decision.calls:
+            self.last_call = call
+            self.call_pub.publish(call_message(call, stamp))
+        # A robot (or simulator) that joins late gets what it should be showing and playing.
+        subscribers = (self.leds_pub.get_subscription_count(), self.call_pub.get_subscription_count())
+        if subscribers[0] > self.signal_subscribers[0] and self.last_leds is not None and decision.leds is None:
+            self.leds_pub.publish(led_message(self.last_leds, stamp))
+        if (subscribers[1] > self.signal_subscribers[1] and self.last_call is not None and self.last_call.play
+                and not decision.calls):
+            self.call_pub.publish(call_message(self.last_call, stamp))
+        self.signal_subscribers = subscribers
+        for event in decision.events:
+            self._publish_event(event.kind, event.description, event.data)
+        self.status_pub.publish(status_message(decision.status, self.robot_id, stamp, self.pose_stamp))
+
+    def _publish_event(self, kind: str, description: str, data: dict) -> None:
+        trial = int(data.get("trial", self.runner.trial))
+        self.event_pub.publish(event_message(kind, description, data, self.get_clock().now().to_msg(),
+                                             self.get_fully_qualified_name(), self.robot_id, self.session_id,
+                                             self.runner.experiment.name, trial))
+        if kind != "call":
+            self.get_logger().info(f"{self.robot_id}: {description}")
+
+    def close(self) -> None:
+        """Leave the robot stopped and silent."""
+        try:
+            self.cmd_pub.publish(twist(0.0, 0.0))
+            if self.last_call is not None and self.last_call.play:
+                self.call_pub.publish(call_message(dataclasses.replace(self.last_call, play=False),
+                                                   self.get_clock().now().to_msg()))
+        except Exception:  # noqa: BLE001 - the context may already be shut down by the signal
+            pass
 
 
 main = main_for(BehaviorNode)

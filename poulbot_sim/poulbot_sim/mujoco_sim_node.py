@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Twist
-from poulbot_msgs.msg import GroundTruthAgentArray, LedPattern, Proximity, RobotState, SoundCall
+from poulbot_msgs.msg import BehaviorStatus, GroundTruthAgentArray, LedPattern, Proximity, RobotState, SoundCall
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState, CameraInfo, Image
@@ -98,6 +98,8 @@ class MujocoSimNode(Node):
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", sensor_qos())
         self.truth_pub = self.create_publisher(GroundTruthAgentArray, "sim/ground_truth", state_qos())
         self.robot_pubs = {}
+        self.behaviors = {}  # robot id -> (active primitive, safety stop) from behavior/status, for <robot>/state
+        self.create_subscription(BehaviorStatus, "behavior/status", self._on_behavior_status, state_qos())
         for robot_id in self.arena.robots:
             self.robot_pubs[robot_id] = (
                 self.create_publisher(Proximity, f"{robot_id}/proximity", state_qos()),
@@ -155,6 +157,10 @@ class MujocoSimNode(Node):
         for robot in self.arena.robots.values():
             for name in LIMIT_PARAMETERS:
                 setattr(robot.drive.limits, name, self.params.values[name])
+
+    def _on_behavior_status(self, message: BehaviorStatus) -> None:
+        if message.robot_id in self.arena.robots:
+            self.behaviors[message.robot_id] = (message.active_primitive, message.safety_stop)
 
     def _on_leds(self, robot_id: str, message: LedPattern) -> None:
         self.arena.set_leds(robot_id, led_colours(message), message.intensity, message.pattern_name)
@@ -218,9 +224,10 @@ class MujocoSimNode(Node):
             battery_pub.publish(battery_message(robot_id, stamp, robot.battery))
             heading = poses[index, 2]
             linear = float(velocities[index, 0] * np.cos(heading) + velocities[index, 1] * np.sin(heading))
+            behavior, safety_stop = self.behaviors.get(robot_id, ("", False))
             state_pub.publish(robot_state_message(robot_id, stamp, robot.battery, linear, float(velocities[index, 2]),
-                                                  not robot.drive.timed_out and not robot.battery.empty,
-                                                  robot.pattern_name))
+                                                  not robot.drive.timed_out and not robot.battery.empty
+                                                  and not safety_stop, robot.pattern_name, behavior))
 
     def close(self) -> None:
         self.arena.close()

@@ -212,6 +212,10 @@ class ExperimentRunner:
         motion = self.state.motion if self.state else None
         return motion.primitive if motion else "stop"
 
+    def note(self, description: str, **data: str) -> None:
+        """An operator's note, kept in the record with the next decision's events."""
+        self._event("info", description, **data)
+
     def _event(self, kind: str, description: str, **data: str) -> None:
         self._events.append(Event(kind, description, {k: str(v) for k, v in data.items()}))
 
