@@ -5,12 +5,9 @@ SIGINT and SIGTERM close a valid bag; splitting lists every file; bad input gets
 from __future__ import annotations
 
 import importlib
-import json
 import re
 import signal
 import subprocess
-import sys
-import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -19,56 +16,10 @@ import pytest
 from ruamel.yaml import YAML
 
 from test.helpers.bag_readers import mcap_messages, sequence_number, sqlite_rows, stamp_ns
-from test.helpers.ros_testing import HELPERS, process, ros_node
+from test.helpers.bag_live import HEIGHT, TOPICS, WIDTH, record_live_graph, wait_for
+from test.helpers.ros_testing import process
 
 pytestmark = pytest.mark.graph
-
-PEER = HELPERS / "bag_graph_peer.py"
-WIDTH, HEIGHT = 516, 389
-TOPICS = ["/camera/image_raw", "/tracking/chicks", "/tracking/group", "/experiment/events"]
-
-
-def wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        time.sleep(0.05)
-    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
-
-
-def last_status(log: Path) -> dict[str, int]:
-    lines = [line for line in log.read_text().splitlines() if line.startswith("[record] ") and " msgs " in line]
-    return {topic: int(count) for topic, count in re.findall(r"(/\S+) (\d+) msgs", lines[-1])} if lines else {}
-
-
-def type_hash(info) -> str:
-    return f"RIHS{info.topic_type_hash.version:02d}_{bytes(info.topic_type_hash.value).hex()}"
-
-
-def record_live_graph(tmp_path: Path, record_args: list[str], stop_signal: int, duration_s: float = 3.0):
-    """Start the recorder, then the graph (so every topic appears during the recording); stop the recorder
-    with `stop_signal` once the graph has sent everything. Returns the bag, the counts sent, the recorder's
-    exit code and log, and the publishers' type hashes as rclpy reports them."""
-    bag, counts = tmp_path / "bag", tmp_path / "sent.json"
-    log = tmp_path / "record.log"
-    command = ["poulbot", "bag", "record", "-o", str(bag), "--status-interval", "0.2", *record_args]
-    with process(command, log) as recorder:
-        wait_for(lambda: "recording to" in log.read_text(), 30, "the recorder to start")
-        peer = [sys.executable, str(PEER), "--duration", str(duration_s), "--counts", str(counts),
-                "--image-size", f"{WIDTH}x{HEIGHT}"]
-        with process(peer, tmp_path / "peer.log"), ros_node("bag_record_test") as ros:
-            wait_for(counts.exists, 60, "the graph to publish")
-            sent = json.loads(counts.read_text())
-            try:  # the status line says when everything arrived; if something never does, the bag shows it
-                wait_for(lambda: all(last_status(log).get(t, 0) >= n for t, n in sent.items()), 15, "the recorder")
-            except TimeoutError:
-                pass
-            hashes = {t: {type_hash(i) for i in ros.node.get_publishers_info_by_topic(t)} for t in TOPICS}
-            recorder.send_signal(stop_signal)
-            code = recorder.wait(timeout=30)
-    return bag, sent, code, log.read_text(), hashes
 
 
 def check_metadata(bag: Path, sent: dict, hashes: dict) -> dict:

@@ -38,7 +38,8 @@ def mcap_messages(path: Path) -> tuple[list[tuple[str, int, object]], bool]:
 
 def sqlite_rows(path: Path) -> list[tuple[str, str, int, bytes]]:
     """(topic, type, timestamp, data) of every committed message, with no rosbags code."""
-    with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as connection:
+    # Read-write: after a kill, SQLite rolls the hot journal (the uncommitted transaction) back on opening.
+    with sqlite3.connect(path) as connection:
         return connection.execute("SELECT topics.name, topics.type, messages.timestamp, messages.data FROM messages "
                                   "JOIN topics ON messages.topic_id = topics.id ORDER BY messages.id").fetchall()
 

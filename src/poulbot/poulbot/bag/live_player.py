@@ -100,6 +100,7 @@ def play(options: PlayOptions) -> int:
                     played += 1
                 if not options.loop:
                     break
+            _wait_for_acknowledgements(publishers.values())
     finally:
         node.destroy_node()
         context.try_shutdown()
@@ -107,6 +108,16 @@ def play(options: PlayOptions) -> int:
             signal.signal(signum, handler)
     _log(f"[play] published {played} messages")
     return 0
+
+
+def _wait_for_acknowledgements(publishers, timeout_s: float = 3.0) -> None:
+    """Reliable subscribers get the last messages too: they may still be in flight when playback ends."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    for publisher in publishers:
+        remaining = max(0.0, deadline - time.monotonic())
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
 
 
 def _wait_for_subscribers(publishers: dict, timeout_s: float, stop: dict) -> None:
