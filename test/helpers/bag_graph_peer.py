@@ -5,7 +5,8 @@ group state (GroupState, reliable) at the same rate, experiment events (Experime
 
 It waits until every topic has --subscribers subscriptions, publishes for --duration s, writes the counts it
 sent as JSON to --counts (atomically), then keeps running (a transient-local history stays available) until
-SIGINT/SIGTERM.
+SIGINT/SIGTERM. With --extra-topics, also a filled message of every other poulbot_msgs type and a CameraInfo,
+each on /extra/<Type> at --rate Hz (the rest of the arena's traffic, for the benchmark).
 
     python test/helpers/bag_graph_peer.py --duration 3 --counts sent.json [--image-size 1032x778] [--rate 10]
 """
@@ -38,6 +39,7 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=10.0)
     parser.add_argument("--subscribers", type=int, default=1)
     parser.add_argument("--chicks", type=int, default=10)
+    parser.add_argument("--extra-topics", action="store_true")
     args = parser.parse_args()
     width, height = (int(v) for v in args.image_size.split("x"))
 
@@ -53,10 +55,19 @@ def main() -> None:
         "/tracking/group": node.create_publisher(GroupState, "/tracking/group", state_qos()),
         "/experiment/events": node.create_publisher(ExperimentEvent, "/experiment/events", event_qos()),
     }
+    extra = []
+    if args.extra_topics:
+        from sensor_msgs.msg import CameraInfo
+        from test.helpers.message_values import filled, interface_types
+
+        for cls in [*interface_types("poulbot_msgs", "msg"), CameraInfo]:
+            topic = f"/extra/{cls.__name__}"
+            publishers[topic] = node.create_publisher(cls, topic, state_qos())
+            extra.append((topic, filled(cls)))
     pixels = np.random.default_rng(1).integers(0, 255, (height, width, 3), dtype=np.uint8)
     image = Image(height=height, width=width, encoding="bgr8", is_bigendian=0, step=width * 3)
     image.data = pixels.tobytes()
-    counts = {topic: 0 for topic in publishers}
+    counts = {topic: 0 for topic in publishers}  # after the extra publishers: they are counted too
     state = {"started": None, "done": False}
 
     def stamp(header) -> None:
@@ -82,7 +93,9 @@ def main() -> None:
         group = GroupState(count=seq)
         stamp(group.header)
         publishers["/tracking/group"].publish(group)
-        for topic in ("/camera/image_raw", "/tracking/chicks", "/tracking/group"):
+        for topic, message in extra:
+            publishers[topic].publish(message)
+        for topic in ("/camera/image_raw", "/tracking/chicks", "/tracking/group", *(t for t, _m in extra)):
             counts[topic] += 1
 
     def event_tick() -> None:

@@ -106,7 +106,7 @@ def add_verbs(verbs) -> None:
                         help="the bag's folder, which must not exist (default rosbag2_YYYY_MM_DD-HH_MM_SS)")
     record.add_argument("-s", "--storage", default="mcap", choices=("mcap", "sqlite3"),
                         help="storage format (default mcap)")
-    record.add_argument("-e", "--exclude", default=None, metavar="REGEX",
+    record.add_argument("-x", "--exclude", default=None, metavar="REGEX",
                         help="skip topics whose name matches this regular expression")
     record.add_argument("-d", "--max-bag-duration", type=_non_negative, default=0.0, metavar="S",
                         help="start a new file every S seconds (0: one file, the default)")
