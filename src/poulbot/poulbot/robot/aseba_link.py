@@ -214,10 +214,11 @@ class AsebaLink:
                         self._lose(f"read failed: {error}")
                 continue
             now = time.monotonic()
+            # A read that times out empty means the line paused: the decoder may then deliver a last frame.
+            for message in self.decoder.feed(data) if data else self.decoder.idle():
+                self._events.put(LinkEvent(message=message))
             if data:
                 last_rx = now
-                for message in self.decoder.feed(data):
-                    self._events.put(LinkEvent(message=message))
             elif self.silence_timeout_s > 0 and now - last_rx > self.silence_timeout_s:
                 with self._write_lock:
                     if self._port is port:

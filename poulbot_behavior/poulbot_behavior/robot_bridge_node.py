@@ -1,0 +1,299 @@
+"""robot_bridge: the real PoulBot behind the simulator's topic interface, so that the behaviour node cannot tell
+them apart. It talks ASEBA over a serial link (pyserial URL: a Bluetooth serial device, or socket://host:port)
+with the event table of a YAML file (poulbot.robot.aseba_table).
+
+In the robot's namespace: subscribes `cmd_vel` (-> set_speed, capped), `leds` (-> set_leds, one per ring),
+`call` (-> play_call / stop_call); publishes `state` (link, behaviour, battery, measured velocity), `battery`,
+`proximity` from the robot's events. Also `experiment/events` on link loss and recovery.
+
+Safety: the robot is sent a stop (speed 0) as the first message of every connection (it may still run the last
+command it heard before the link broke, and the behaviour node's commands are stale by then), when no cmd_vel
+arrived within `cmd_timeout_s`, and at shutdown (SIGINT, SIGTERM) before the port is closed. Commands given
+while the link is down are dropped, not replayed.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+from geometry_msgs.msg import Twist
+from poulbot_msgs.msg import ExperimentEvent, LedPattern, Proximity, RobotState, SoundCall
+from rclpy.node import Node
+from sensor_msgs.msg import BatteryState
+
+from poulbot.robot import aseba_codec as codec
+from poulbot.robot.aseba_link import AsebaLink, Backoff, LinkState, check_port_url
+from poulbot.robot.aseba_table import TableError, check_bridge_events, load_table
+from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, cap_wheels, twist_to_wheels, wheels_to_twist
+from poulbot.sim.diff_drive import DiffDriveLimits
+from poulbot.tooling.node_runner import main_for
+from poulbot.tooling.packages import PackageNotFoundError, package_share
+from poulbot.tooling.qos import command_qos, event_qos, state_qos
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot_behavior.conversions import (bridge_battery_message, bridge_proximity_message, bridge_state_message,
+                                          led_ring_values)
+
+_LIMITS = DiffDriveLimits()  # the robot's limits, shared with the simulator
+PARAMETERS = [
+    ParamSpec("robot_id", "poulbot1", "namespace of the robot's topics", read_only=True),
+    ParamSpec("port_url", "/dev/rfcomm0", "pyserial URL of the robot: a serial device (Bluetooth: /dev/rfcommN) or "
+              "socket://HOST:PORT", read_only=True),
+    ParamSpec("baudrate", 115200, "serial baud rate (ignored by socket://)", range=(1200, 4_000_000), read_only=True),
+    ParamSpec("table_file", "", "ASEBA event/variable table (YAML); empty = poulbot_behavior's "
+              "config/aseba_table.yaml", read_only=True),
+    ParamSpec("reconnect_initial_s", 0.2, "first delay before reconnecting; doubles after each failed attempt",
+              range=(0.01, 10.0)),
+    ParamSpec("reconnect_max_s", 5.0, "longest delay between reconnection attempts", range=(0.1, 120.0),
+              constraints="reconnect_initial_s <= reconnect_max_s"),
+    ParamSpec("link_timeout_s", 2.0, "the link counts as lost when nothing arrived for this long (0 = only on a "
+              "port error; a dead Bluetooth link may give none)", range=(0.0, 60.0), read_only=True),
+    ParamSpec("cmd_timeout_s", 0.5, "the robot is stopped when no cmd_vel arrived for this long",
+              range=(0.05, 5.0)),
+    ParamSpec("max_linear_mps", _LIMITS.max_linear_mps, "cap on the commanded linear speed", range=(0.0, 0.5)),
+    ParamSpec("max_angular_radps", _LIMITS.max_angular_radps, "cap on the commanded angular speed",
+              range=(0.0, 10.0)),
+    ParamSpec("max_wheel_mps", _LIMITS.max_linear_mps, "cap on each treel's speed (both scaled together, so the "
+              "path's curvature is kept); also written to the robot's speed_limit variable", range=(0.0, 0.5)),
+    ParamSpec("wheel_base_m", MARXBOT_WHEEL_BASE_M, "distance between the treels", range=(0.05, 0.5),
+              read_only=True),
+    ParamSpec("ir_range_max_m", 0.25, "IR readings at or beyond this distance mean nothing in range",
+              range=(0.01, 2.0), read_only=True),
+    ParamSpec("state_rate_hz", 10.0, "rate of `state`", range=(1.0, 50.0), read_only=True),
+]
+
+
+def _check_rules(values) -> str | None:
+    if values["reconnect_initial_s"] > values["reconnect_max_s"]:
+        return (f"reconnect_initial_s ({values['reconnect_initial_s']}) must not exceed reconnect_max_s "
+                f"({values['reconnect_max_s']})")
+    return None
+
+
+def _table_path(value: str) -> Path:
+    if value:
+        return Path(value)
+    try:
+        return package_share("poulbot_behavior") / "config" / "aseba_table.yaml"
+    except PackageNotFoundError:
+        return Path(__file__).resolve().parents[1] / "config" / "aseba_table.yaml"
+
+
+_LINK_FIELD = {LinkState.CONNECTING: RobotState.LINK_UNKNOWN, LinkState.CONNECTED: RobotState.LINK_CONNECTED,
+               LinkState.LOST: RobotState.LINK_LOST}
+
+
+class RobotBridgeNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("robot_bridge", **node_kwargs)
+        self.params = ParameterTable(PARAMETERS, validate=_check_rules)
+        p = self.params.declare(self)
+        self.robot_id = p["robot_id"]
+        try:
+            check_port_url(p["port_url"])
+            self.table = load_table(_table_path(p["table_file"]))
+            check_bridge_events(self.table)
+        except (ValueError, TableError) as error:
+            raise ParameterError(str(error)) from None
+        self.stop_message = self.table.encode("set_speed", left=0.0, right=0.0)
+
+        # What the robot said of itself (NaN / empty until it says it).
+        self.voltage_v = self.fraction = math.nan
+        self.behavior, self.measured_twist, self.motors_enabled = "", (math.nan, math.nan), False
+        self.led_pattern = ""
+        self.counts = {"unknown_events": 0, "malformed_events": 0, "commands_dropped": 0, "watchdog_stops": 0}
+        self.last_command_time = None  # monotonic time of the last cmd_vel acted on; None = stopped
+        self.speed_limit_confirmed = None
+        self.rejected_reported = 0
+
+        self.state_pub = self.create_publisher(RobotState, f"{self.robot_id}/state", state_qos())
+        self.battery_pub = self.create_publisher(BatteryState, f"{self.robot_id}/battery", state_qos())
+        self.proximity_pub = self.create_publisher(Proximity, f"{self.robot_id}/proximity", state_qos())
+        self.event_pub = self.create_publisher(ExperimentEvent, "experiment/events", event_qos())
+        self.create_subscription(Twist, f"{self.robot_id}/cmd_vel", self._on_cmd_vel, command_qos())
+        self.create_subscription(LedPattern, f"{self.robot_id}/leds", self._on_leds, state_qos())
+        self.create_subscription(SoundCall, f"{self.robot_id}/call", self._on_call, state_qos())
+
+        self.link = AsebaLink(p["port_url"], rules=self.table.frame_rules(),
+                              backoff=Backoff(p["reconnect_initial_s"], p["reconnect_max_s"]),
+                              baudrate=p["baudrate"], silence_timeout_s=p["link_timeout_s"],
+                              on_connected=self._greet)
+        self.add_post_set_parameters_callback(self._retune)
+        self.link_state = LinkState.CONNECTING
+        self.create_timer(0.01, self._drain_link)
+        self.create_timer(0.05, self._watchdog)
+        self.create_timer(1.0 / p["state_rate_hz"], self._publish_state)
+        self.link.start()
+        self.get_logger().info(f"{self.robot_id}: ASEBA robot node {self.table.node_id} on {p['port_url']}, "
+                               f"table {self.table.source}")
+
+    # --- commands to the robot ----------------------------------------------------------------------------------
+
+    def _greet(self, link: AsebaLink) -> None:
+        """In the link thread, first thing on every connection: stop, then find the node and set its limit."""
+        self.last_command_time = None
+        link.send(self.stop_message, codec.list_nodes(), *self._speed_limit_messages())
+
+    def _wheel_speeds(self, message: Twist) -> tuple[float, float]:
+        p = self.params.values
+        linear = min(max(message.linear.x, -p["max_linear_mps"]), p["max_linear_mps"])
+        angular = min(max(message.angular.z, -p["max_angular_radps"]), p["max_angular_radps"])
+        return cap_wheels(*twist_to_wheels(linear, angular, p["wheel_base_m"]), p["max_wheel_mps"])
+
+    def _on_cmd_vel(self, message: Twist) -> None:
+        left, right = self._wheel_speeds(message)
+        if self.link.send(self.table.encode("set_speed", left=left, right=right)):
+            self.last_command_time = time.monotonic() if (left, right) != (0.0, 0.0) else None
+        else:
+            self.counts["commands_dropped"] += 1
+
+    def _watchdog(self) -> None:
+        if self.last_command_time is None:
+            return
+        if time.monotonic() - self.last_command_time > self.params.values["cmd_timeout_s"]:
+            self.last_command_time = None
+            self.counts["watchdog_stops"] += 1
+            self.link.send(self.stop_message)
+            self.get_logger().warning(f"{self.robot_id}: no cmd_vel for {self.params.values['cmd_timeout_s']:g} s:"
+                                      " robot stopped")
+
+    def _on_leds(self, message: LedPattern) -> None:
+        blink_s = max(float(message.blink_period_s), 0.0)
+        events = [self.table.encode("set_leds", ring=ring, blink_period=blink_s, rgb=values)
+                  for ring, values in enumerate(led_ring_values(message))]
+        if self.link.send(*events):
+            self.led_pattern = message.pattern_name
+        else:
+            self.counts["commands_dropped"] += 1
+
+    def _on_call(self, message: SoundCall) -> None:
+        if message.action == SoundCall.ACTION_STOP:
+            event = self.table.encode("stop_call")
+        else:
+            try:
+                event = self.table.encode(
+                    "play_call", sound=self.table.sound_index(message.sound_name),
+                    frequency=max(message.frequency_hz, 0.0), duration=max(message.duration_s, 0.0),
+                    repetition_rate=max(message.repetition_rate_hz, 0.0),
+                    repetitions=min(message.repetitions, 32767), volume=min(max(message.volume, 0.0), 1.0))
+            except TableError as error:
+                self.counts["commands_dropped"] += 1
+                self.get_logger().warning(f"{self.robot_id}: call not sent: {error}")
+                return
+        if not self.link.send(event):
+            self.counts["commands_dropped"] += 1
+
+    def _speed_limit_messages(self) -> list[codec.Message]:
+        """Write the wheel cap to the robot's own speed_limit variable (if the table has one) and read it back."""
+        spec = self.table.variables.get("speed_limit")
+        if spec is None:
+            return []
+        raw = round(self.params.values["max_wheel_mps"] * spec.scale)
+        return [codec.set_variables(self.table.node_id, spec.address, [raw] * spec.size),
+                codec.get_variables(self.table.node_id, spec.address, spec.size)]
+
+    def _retune(self, parameters) -> None:
+        # rclpy runs post-set callbacks newest first, so the table's own update of `values` comes after this.
+        p = {**self.params.values, **{parameter.name: parameter.value for parameter in parameters}}
+        self.params.values.update(p)
+        self.link.backoff.initial_s, self.link.backoff.max_s = p["reconnect_initial_s"], p["reconnect_max_s"]
+        if any(parameter.name == "max_wheel_mps" for parameter in parameters):
+            self.link.send(*self._speed_limit_messages())
+
+    # --- what the robot says --------------------------------------------------------------------------------
+
+    def _drain_link(self) -> None:
+        for item in self.link.poll():
+            if item.status is not None:
+                self._on_link_status(item.status)
+            else:
+                self._on_message(item.message)
+
+    def _on_link_status(self, status) -> None:
+        self.link_state = status.state
+        stamp = self.get_clock().now().to_msg()
+        if status.state is LinkState.CONNECTED:
+            self.get_logger().info(f"{self.robot_id}: link up on {self.link.url} (stop sent)")
+            if self.link.connections > 1:
+                self._event(ExperimentEvent.TYPE_LINK_RESTORED, f"{self.robot_id}: link restored", stamp)
+        elif status.attempt == 0:  # just lost
+            self.motors_enabled, self.measured_twist = False, (math.nan, math.nan)
+            self.get_logger().warning(f"{self.robot_id}: link lost ({status.reason}); reconnecting in "
+                                      f"{status.retry_in_s:.2f} s")
+            self._event(ExperimentEvent.TYPE_LINK_LOST, f"{self.robot_id}: link lost: {status.reason}", stamp)
+        else:
+            # (rclpy refuses two severities from one call site, hence no conditional logger)
+            self.get_logger().info(f"{self.robot_id}: connection attempt {status.attempt} to {self.link.url} failed "
+                                   f"({status.reason}); next in {status.retry_in_s:.2f} s")
+        self._publish_state()
+
+    def _on_message(self, message: codec.Message) -> None:
+        if message.type == codec.MessageType.NODE_PRESENT:
+            node, version = codec.parse_node_present(message)
+            self.get_logger().info(f"{self.robot_id}: ASEBA node {node} present (protocol {version})")
+            return
+        if message.type == codec.MessageType.VARIABLES:
+            self._on_variables(codec.parse_variables(message))
+            return
+        try:
+            event = self.table.decode(message)
+        except TableError:
+            self.counts["malformed_events"] += 1
+            return
+        if event is None or event.name not in ("battery", "proximity", "robot_state"):
+            self.counts["unknown_events"] += 1
+            return
+        stamp = self.get_clock().now().to_msg()
+        values = event.values
+        if event.name == "battery":
+            self.voltage_v, self.fraction = values["voltage"], values["percentage"]
+            self.battery_pub.publish(bridge_battery_message(self.robot_id, stamp, self.voltage_v, self.fraction))
+        elif event.name == "proximity":
+            self.proximity_pub.publish(bridge_proximity_message(self.robot_id, stamp, values["ranges"],
+                                                                self.params.values["ir_range_max_m"]))
+        else:
+            self.behavior = self.table.behavior_name(values["behavior"])
+            self.motors_enabled = bool(values["motors_enabled"])
+            self.measured_twist = wheels_to_twist(values["left"], values["right"], self.params.values["wheel_base_m"])
+
+    def _on_variables(self, variables: codec.Variables) -> None:
+        spec = self.table.variables.get("speed_limit")
+        if spec is None or variables.start != spec.address or not variables.values:
+            return
+        limit_mps = variables.values[0] / spec.scale
+        wanted = self.params.values["max_wheel_mps"]
+        self.speed_limit_confirmed = abs(limit_mps - wanted) <= 1.0 / spec.scale
+        if self.speed_limit_confirmed:
+            self.get_logger().info(f"{self.robot_id}: robot speed_limit = {limit_mps:g} m/s, as set")
+        else:
+            self.get_logger().warning(f"{self.robot_id}: robot speed_limit = {limit_mps:g} m/s, not the "
+                                      f"{wanted:g} m/s written: check the table's variables")
+
+    def _event(self, kind: int, description: str, stamp) -> None:
+        event = ExperimentEvent(type=kind, source=self.get_fully_qualified_name(), robot_id=self.robot_id,
+                                description=description)
+        event.header.stamp = stamp
+        self.event_pub.publish(event)
+
+    def _publish_state(self) -> None:
+        stats = self.link.stream_stats
+        if stats.rejected != self.rejected_reported:
+            self.rejected_reported = stats.rejected
+            self.get_logger().warning(f"{self.robot_id}: line noise: {stats.garbage_runs} garbage run(s) "
+                                      f"({stats.garbage_bytes} bytes), {stats.truncated_frames} truncated frame(s) "
+                                      f"dropped; {stats.frames} frames decoded")
+        linear, angular = self.measured_twist
+        self.state_pub.publish(bridge_state_message(
+            self.robot_id, self.get_clock().now().to_msg(), _LINK_FIELD[self.link_state], self.behavior,
+            self.voltage_v, self.fraction, linear, angular,
+            self.motors_enabled and self.link_state is LinkState.CONNECTED, self.led_pattern))
+
+    def close(self) -> None:
+        """Stop the robot, then close the link (run by node_runner on SIGINT/SIGTERM, before the node goes)."""
+        sent = self.link.connected and self.link.send(self.stop_message)
+        self.link.close()
+        # After a signal the context is shut down and the logger could not reach /rosout.
+        print(f"[INFO] [robot_bridge]: {self.robot_id}: {'stop sent, ' if sent else ''}link closed", flush=True)
+
+
+main = main_for(RobotBridgeNode)

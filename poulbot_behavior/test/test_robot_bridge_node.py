@@ -1,0 +1,324 @@
+"""The robot bridge node in its own process against a robot peer on a TCP socket (the test plays the robot's
+firmware): cmd_vel becomes set_speed bytes with the right wheel speeds and caps, LEDs and calls their events;
+the robot's events become the simulator's topics; a stop goes out first on every connection, after a cmd_vel
+timeout and at shutdown; a lost peer is reported as link lost and retried with back-off until it returns.
+Every malformed parameter is refused with its range."""
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from poulbot.robot import aseba_codec as codec
+from poulbot.robot.aseba_stream import StreamDecoder
+from poulbot.robot.aseba_table import load_table
+from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, twist_to_wheels
+from test.helpers.ros_testing import process, ros_node
+
+pytestmark = pytest.mark.graph
+
+TABLE = load_table(Path(__file__).resolve().parents[1] / "config" / "aseba_table.yaml")
+IDS = {name: spec.id for name, spec in TABLE.events.items()}
+
+
+class FakeRobot:
+    """A TCP server playing the robot: records the messages the bridge sends, sends events back."""
+
+    def __init__(self, port: int = 0):
+        self.server = socket.socket()
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind(("127.0.0.1", port))
+        self.server.listen(1)
+        self.port = self.server.getsockname()[1]
+        self.received: list[codec.Message] = []
+        self.connections = 0
+        self.connection = None
+        self.lock = threading.Lock()
+        self.closed = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        while not self.closed.is_set():
+            try:
+                connection, _ = self.server.accept()
+            except OSError:
+                return
+            self.connection, decoder = connection, StreamDecoder(TABLE.frame_rules())
+            self.connections += 1
+            connection.settimeout(0.05)
+            while not self.closed.is_set():
+                try:
+                    data = connection.recv(4096)
+                except socket.timeout:
+                    messages = decoder.idle()
+                except OSError:
+                    data = b""
+                    self.closed.set()
+                else:
+                    messages = decoder.feed(data) if data else decoder.idle()  # (EOF: the last frame is whole)
+                with self.lock:
+                    self.received += [(self.connections, m) for m in messages]
+                if not data:
+                    break
+
+    def messages(self, connection: int | None = None) -> list[codec.Message]:
+        with self.lock:
+            return [m for c, m in self.received if connection is None or c == connection]
+
+    def events(self, name: str, connection: int | None = None) -> list[tuple[int, ...]]:
+        return [m.signed_words for m in self.messages(connection) if m.type == IDS[name]]
+
+    def send(self, *messages: codec.Message) -> None:
+        self.connection.sendall(b"".join(m.encode() for m in messages))
+
+    def close(self) -> None:
+        self.closed.set()
+        for sock in (self.connection, self.server):
+            if sock is not None:
+                try:
+                    sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+                sock.close()
+        self.thread.join(timeout=2)
+
+
+class BridgeObserver:
+    def __init__(self, ros, robot_id: str = "poulbot1"):
+        from geometry_msgs.msg import Twist
+        from poulbot_msgs.msg import ExperimentEvent, LedPattern, Proximity, RobotState, SoundCall
+        from sensor_msgs.msg import BatteryState
+
+        from poulbot.tooling.qos import command_qos, event_qos, state_qos
+
+        self.ros, node = ros, ros.node
+        self.states, self.battery, self.proximity, self.events = [], [], [], []
+        node.create_subscription(RobotState, f"{robot_id}/state", self.states.append, state_qos(100))
+        node.create_subscription(BatteryState, f"{robot_id}/battery", self.battery.append, state_qos(100))
+        node.create_subscription(Proximity, f"{robot_id}/proximity", self.proximity.append, state_qos(100))
+        node.create_subscription(ExperimentEvent, "experiment/events", self.events.append, event_qos())
+        self.cmd = node.create_publisher(Twist, f"{robot_id}/cmd_vel", command_qos())
+        self.leds = node.create_publisher(LedPattern, f"{robot_id}/leds", state_qos())
+        self.call = node.create_publisher(SoundCall, f"{robot_id}/call", state_qos())
+        self.Twist, self.RobotState = Twist, RobotState
+
+    def twist(self, linear: float, angular: float):
+        message = self.Twist()
+        message.linear.x, message.angular.z = linear, angular
+        return message
+
+    def link(self):
+        return self.states[-1].link if self.states else None
+
+    def wait_link(self, link: int, timeout_s: float, what: str):
+        self.ros.spin_until(lambda: self.link() == link, timeout_s, what)
+
+
+def _bridge(port: int, tmp_path: Path, *extra: str, log: str = "bridge.log"):
+    args = ["poulbot", "run", "poulbot_behavior", "robot_bridge", "--ros-args",
+            "-p", f"port_url:=socket://127.0.0.1:{port}", "-p", "reconnect_initial_s:=0.1",
+            "-p", "reconnect_max_s:=0.8", "-p", "link_timeout_s:=0.0", "-p", "cmd_timeout_s:=0.3", *extra]
+    return process(args, tmp_path / log)
+
+
+def _stop():
+    return codec.user_event(IDS["set_speed"], [0, 0])
+
+
+def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
+    from poulbot_msgs.msg import ExperimentEvent, LedPattern, SoundCall
+    from std_msgs.msg import ColorRGBA
+
+    peer = FakeRobot()
+    port = peer.port
+    with _bridge(port, tmp_path) as bridge, ros_node("bridge_observer") as ros:
+        observer = BridgeObserver(ros)
+        # First words on the link: stop, then node discovery and the speed limit written and read back.
+        ros.spin_until(lambda: len(peer.messages()) >= 4, 30.0, "the bridge's greeting")
+        greeting = peer.messages()[:4]
+        assert greeting[0] == _stop()
+        assert [m.type for m in greeting[1:]] == [codec.MessageType.LIST_NODES, codec.MessageType.SET_VARIABLES,
+                                                  codec.MessageType.GET_VARIABLES]
+        assert greeting[2].words == (TABLE.node_id, TABLE.variables["speed_limit"].address, 300)
+        observer.wait_link(observer.RobotState.LINK_CONNECTED, 30.0, "link up in state")
+
+        # The robot's events -> the simulator's topics, in SI units.
+        ranges_mm = [-1] * 24
+        ranges_mm[0], ranges_mm[6] = 120, 300  # 300 mm is beyond the IR range: nothing
+        peer.send(codec.Message(1, IDS["battery"], codec.pack_words([3950, 720])),
+                  codec.Message(1, IDS["proximity"], codec.pack_words(ranges_mm)),
+                  codec.Message(1, IDS["robot_state"], codec.pack_words([1, 1, 40, 160])))
+        ros.spin_until(lambda: observer.battery and observer.proximity, 10.0, "battery and proximity")
+        assert observer.battery[-1].voltage == pytest.approx(3.95) and observer.battery[-1].percentage == \
+            pytest.approx(0.72)
+        ranges = observer.proximity[-1].ranges_m
+        assert ranges[0] == pytest.approx(0.12) and math.isinf(ranges[6]) and math.isinf(ranges[1])
+        ros.spin_until(lambda: observer.states[-1].behavior == "remote", 10.0, "behaviour in state")
+        state = observer.states[-1]
+        assert state.battery_voltage_v == pytest.approx(3.95) and state.motors_enabled
+        assert state.linear_velocity_mps == pytest.approx(0.1)
+        assert state.angular_velocity_radps == pytest.approx(0.12 / MARXBOT_WHEEL_BASE_M)
+
+        # cmd_vel -> set_speed in mm/s; over the caps, both treels scaled together.
+        observer.cmd.publish(observer.twist(0.1, 0.5))
+        ros.spin_until(lambda: peer.events("set_speed")[1:], 10.0, "a set_speed")
+        left, right = twist_to_wheels(0.1, 0.5, MARXBOT_WHEEL_BASE_M)
+        assert peer.events("set_speed")[1] == (round(left * 1000), round(right * 1000))
+        observer.cmd.publish(observer.twist(1.0, 3.0))
+        ros.spin_until(lambda: peer.events("set_speed")[2:], 10.0, "a capped set_speed")
+        left, right = twist_to_wheels(0.3, 3.0, MARXBOT_WHEEL_BASE_M)
+        scale = 0.3 / max(abs(left), abs(right))
+        assert peer.events("set_speed")[2] == (round(left * scale * 1000), round(right * scale * 1000))
+        # cmd_vel stops coming: the watchdog stops the robot (cmd_timeout_s 0.3).
+        sent_at = time.monotonic()
+        ros.spin_until(lambda: peer.events("set_speed")[3:], 10.0, "the watchdog's stop")
+        assert peer.events("set_speed")[3] == (0, 0) and time.monotonic() - sent_at >= 0.25
+
+        # LEDs: one event per ring, intensity applied; a call with its sound's index.
+        leds = LedPattern(pattern_name="imprinting", intensity=0.5, blink_period_s=0.5,
+                          colors=[ColorRGBA(r=1.0, g=0.2, b=0.0, a=1.0)] * 72)
+        observer.leds.publish(leds)
+        observer.call.publish(SoundCall(action=SoundCall.ACTION_PLAY, sound_name="imprinting", frequency_hz=3500.0,
+                                        duration_s=0.2, repetition_rate_hz=2.5, repetitions=4, volume=0.8))
+        ros.spin_until(lambda: len(peer.events("set_leds")) == 3 and peer.events("play_call"), 10.0, "leds, call")
+        assert [e[:2] for e in peer.events("set_leds")] == [(0, 500), (1, 500), (2, 500)]
+        assert peer.events("set_leds")[0][2:5] == (50, 10, 0)
+        assert peer.events("play_call")[0] == (TABLE.sounds.index("imprinting"), 3500, 200, 250, 4, 80)
+        ros.spin_until(lambda: observer.states[-1].led_pattern == "imprinting", 10.0, "led pattern in state")
+
+        # The peer dies: link lost in state and events, retries with doubling delays (capped at 0.8 s).
+        peer.close()
+        observer.wait_link(observer.RobotState.LINK_LOST, 10.0, "link lost in state")
+        assert not observer.states[-1].motors_enabled
+        log = tmp_path / "bridge.log"
+        ros.spin_until(lambda: len(re.findall(r"attempt \d+ .* next in", log.read_text())) >= 5, 30.0,
+                       "five failed reconnection attempts")
+        delays = [float(d) for d in re.findall(r"attempt \d+ .* next in ([\d.]+) s", log.read_text())]
+        assert delays[:5] == pytest.approx([0.2, 0.4, 0.8, 0.8, 0.8])  # 0.1 s went before the first attempt
+
+        # The peer returns on the same port: reconnected, and the stop is the first thing it hears.
+        peer = FakeRobot(port)
+        try:
+            ros.spin_until(lambda: peer.messages(), 10.0, "the reconnection")
+            observer.wait_link(observer.RobotState.LINK_CONNECTED, 10.0, "link up again")
+            assert peer.messages()[0] == _stop()
+            ros.spin_until(lambda: {e.type for e in observer.events} >= {ExperimentEvent.TYPE_LINK_LOST,
+                                                                         ExperimentEvent.TYPE_LINK_RESTORED},
+                           10.0, "link lost and restored events")
+            # Shutdown (SIGTERM): a stop goes out before the port closes.
+            observer.cmd.publish(observer.twist(0.1, 0.0))
+            ros.spin_until(lambda: peer.events("set_speed")[1:], 10.0, "a command after reconnection")
+            os.killpg(bridge.pid, signal.SIGTERM)
+            assert bridge.wait(timeout=20) == 0
+            ros.spin_until(lambda: peer.events("set_speed")[-1] == (0, 0), 5.0, "the stop at shutdown")
+            assert "stop sent, link closed" in log.read_text()
+        finally:
+            peer.close()
+
+
+# --- parameters --------------------------------------------------------------------------------------------
+
+def _ranged_parameters():
+    from poulbot_behavior.robot_bridge_node import PARAMETERS
+
+    return [spec for spec in PARAMETERS if spec.range is not None]
+
+
+@pytest.fixture
+def rclpy_context():
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    context.try_shutdown()
+
+
+def _out_of_range(spec, above: bool):
+    low, high = spec.range
+    if isinstance(spec.default, int):
+        return int(high) + 1 if above else int(low) - 1
+    return float(high) * 2 + 1 if above else float(low) - 1.0
+
+
+@pytest.mark.parametrize("spec", _ranged_parameters(), ids=lambda s: s.name)
+def test_every_ranged_parameter_out_of_range_is_refused_at_start_up_with_its_range(spec, rclpy_context):
+    from rclpy.parameter import Parameter
+
+    from poulbot.tooling.ros_params import ParameterError
+    from poulbot_behavior.robot_bridge_node import RobotBridgeNode
+
+    for above in (False, True):
+        value = _out_of_range(spec, above)
+        with pytest.raises(ParameterError) as error:
+            RobotBridgeNode(context=rclpy_context, parameter_overrides=[Parameter(spec.name, value=value)])
+        low, high = spec.range
+        assert spec.name in str(error.value) and f"Min: {low}, Max: {high}" in str(error.value), str(error.value)
+
+
+def test_live_parameters_are_refused_out_of_range_read_only_or_against_the_rules(rclpy_context):
+    from rclpy.parameter import Parameter
+
+    from poulbot_behavior.robot_bridge_node import RobotBridgeNode
+
+    unused = socket.socket()
+    unused.bind(("127.0.0.1", 0))  # bound, never listening: connections are refused
+    node = RobotBridgeNode(context=rclpy_context, parameter_overrides=[
+        Parameter("port_url", value=f"socket://127.0.0.1:{unused.getsockname()[1]}")])
+    try:
+        for spec in _ranged_parameters():
+            if spec.read_only:
+                continue
+            (result,) = node.set_parameters([Parameter(spec.name, value=_out_of_range(spec, True))])
+            low, high = spec.range
+            assert not result.successful and f"Min: {low}, Max: {high}" in result.reason, (spec.name, result.reason)
+        (result,) = node.set_parameters([Parameter("reconnect_initial_s", value=6.0)])
+        assert not result.successful and "must not exceed reconnect_max_s (5.0)" in result.reason
+        (result,) = node.set_parameters([Parameter("port_url", value="socket://elsewhere:1")])
+        assert not result.successful and "read-only" in result.reason
+        (result,) = node.set_parameters([Parameter("reconnect_max_s", value=2.0)])
+        assert result.successful and node.link.backoff.max_s == 2.0
+    finally:
+        node.close()
+        node.destroy_node()
+        unused.close()
+
+
+@pytest.mark.parametrize("overrides, problem", [
+    ({"port_url": "socket://127.0.0.1"}, "must look like socket://HOST:PORT"),
+    ({"port_url": "bogus://x"}, "not usable by pyserial"),
+    ({"port_url": ""}, "port URL is empty"),
+    ({"table_file": "/nonexistent/table.yaml"}, "no such ASEBA table file"),
+    ({"reconnect_initial_s": 8.0}, "reconnect_initial_s (8.0) must not exceed reconnect_max_s (5.0)"),
+])
+def test_malformed_start_up_values_are_refused_saying_what_is_wrong(overrides, problem, rclpy_context):
+    from rclpy.parameter import Parameter
+
+    from poulbot.tooling.ros_params import ParameterError
+    from poulbot_behavior.robot_bridge_node import RobotBridgeNode
+
+    with pytest.raises(ParameterError) as error:
+        RobotBridgeNode(context=rclpy_context, parameter_overrides=[Parameter(k, value=v)
+                                                                    for k, v in overrides.items()])
+    assert problem in str(error.value)
+
+
+def test_a_table_without_the_bridge_events_is_refused(tmp_path, rclpy_context):
+    from rclpy.parameter import Parameter
+
+    from poulbot.tooling.ros_params import ParameterError
+    from poulbot_behavior.robot_bridge_node import RobotBridgeNode
+
+    text = (Path(__file__).resolve().parents[1] / "config" / "aseba_table.yaml").read_text()
+    table = tmp_path / "table.yaml"
+    table.write_text(text.replace("  stop_call:", "  halt_call:"))
+    with pytest.raises(ParameterError, match="no event 'stop_call'"):
+        RobotBridgeNode(context=rclpy_context, parameter_overrides=[Parameter("table_file", value=str(table))])
