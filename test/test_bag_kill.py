@@ -1,6 +1,7 @@
 """A recorder killed with SIGKILL mid-recording (no chance to close anything) leaves a bag whose complete
 chunks (MCAP) or commits (SQLITE3) hold every message received up to one flush interval before the kill, in
-order and without a gap, readable by independent readers; `bag info` then says what happened."""
+order and without a gap, readable by independent readers; `bag info` then says what to do, and after
+`bag reindex` the bag is whole again."""
 from __future__ import annotations
 
 import importlib
@@ -86,7 +87,21 @@ def test_sigkill_leaves_every_complete_mcap_chunk_readable(tmp_path):
                  for topic in CHECKED}
     check_prefix(per_topic, killed_ns, witnessed)
     info = subprocess.run(["poulbot", "bag", "info", str(bag)], capture_output=True, text=True, timeout=60)
-    assert info.returncode == 2 and "no metadata.yaml" in info.stderr and "killed" in info.stderr
+    assert info.returncode == 2 and "no metadata.yaml" in info.stderr and "poulbot bag reindex" in info.stderr
+    check_reindexed(bag, len(messages))
+
+
+def check_reindexed(bag: Path, survivors: int) -> None:
+    """After `bag reindex`, the bag is whole: info and rosbags read exactly what survived."""
+    from rosbags.highlevel import AnyReader
+
+    result = subprocess.run(["poulbot", "bag", "reindex", str(bag)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert f"recovered {survivors} messages" in result.stdout
+    info = subprocess.run(["poulbot", "bag", "info", str(bag)], capture_output=True, text=True, timeout=60)
+    assert info.returncode == 0 and f"Messages:          {survivors}" in info.stdout
+    with AnyReader([bag]) as reader:
+        assert sum(1 for _ in reader.messages()) == survivors
 
 
 def test_sigkill_leaves_every_sqlite3_commit_readable(tmp_path):
@@ -100,3 +115,4 @@ def test_sigkill_leaves_every_sqlite3_commit_readable(tmp_path):
             message = deserialize_message(data, get_message(msgtype))
             per_topic[topic].append((sequence_number(topic, message), stamp_ns(message)))
     check_prefix(per_topic, killed_ns, witnessed)
+    check_reindexed(bag, len(rows))

@@ -137,6 +137,10 @@ def test_bad_arguments_get_a_clear_error(tmp_path):
     for verb in ("info", "play"):
         result = run_cli("bag", verb, str(tmp_path / "missing"))
         assert result.returncode == 2 and f"poulbot bag {verb}: error: no bag at" in result.stderr
+    result = run_cli("bag", "reindex", str(tmp_path / "missing"))
+    assert result.returncode == 2 and "poulbot bag reindex: error: no bag folder at" in result.stderr
+    result = run_cli("bag", "reindex", str(tmp_path / "exists"))
+    assert result.returncode == 2 and "holds no bag file" in result.stderr
 
 
 @pytest.mark.parametrize("verb, expected", [
@@ -144,6 +148,7 @@ def test_bad_arguments_get_a_clear_error(tmp_path):
                 "receive time", "examples:"]),
     ("play", ["--rate RATE", "--loop", "--topics TOPIC", "--clock [HZ]", "original timing", "examples:"]),
     ("info", ["DIR", "files, size, storage, duration"]),
+    ("reindex", ["DIR", "recorder was killed", "metadata.yaml lists every file"]),
 ])
 def test_help_of_each_verb(verb, expected):
     result = run_cli("bag", verb, "--help")

@@ -210,3 +210,34 @@ def test_info_reports_what_independent_readers_count(tmp_path):
     assert "Topic: /experiment/events | Type: poulbot_msgs/msg/ExperimentEvent | Count: 3 |" in text
     with AnyReader([tmp_path / "trial"]) as reader:
         assert reader.message_count == 33
+
+
+def _crash_image(source: Path, target: Path) -> Path:
+    """The bag's folder as a SIGKILL at this instant leaves it: what the kernel has (the files), nothing the
+    writer still holds in memory."""
+    shutil.copytree(source, target)
+    return target
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_reindex_recovers_a_killed_bag_up_to_its_last_flush(tmp_path, storage):
+    from poulbot.bag.reindex import reindex
+
+    store = BagTypestore()
+    writer = SplitBagWriter(tmp_path / "trial", storage, max_duration_s=1.0, flush_interval_s=0.5, typestore=store)
+    _write_messages(writer, store, count=30, period_ns=50_000_000, start_ns=10**18)  # 1.45 s: file 0 closed
+    writer.flush_due(10**9)  # a flush: every message so far is on disk...
+    _write_messages(writer, store, count=5, period_ns=1_000_000, start_ns=10**18 + 1_600_000_000)  # ...not these
+    killed = _crash_image(tmp_path / "trial", tmp_path / "killed")
+    writer.close()
+    with AnyReader([killed]) as reader:
+        assert reader.message_count == 22  # metadata.yaml lists the closed file only
+    extension = ".mcap" if storage == "mcap" else ".db3"
+    assert reindex(killed, store) == [f"trial_1{extension}: recovered 11 messages"]
+    with AnyReader([killed]) as reader:
+        frames = [reader.deserialize(data, c.msgtype).frame_number
+                  for c, _t, data in reader.messages() if c.topic == "/tracking/chicks"]
+        assert frames == list(range(30))  # the flushed 30 of 35, in order, over the two files
+        assert reader.message_count == 33
+    assert reindex(killed, store) == [f"nothing to do: metadata.yaml lists every file of {killed}"]
+    assert "Messages:          33" in bag_info_text(killed)

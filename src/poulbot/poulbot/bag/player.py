@@ -15,9 +15,8 @@ def check_bag_dir(path: Path | str) -> Path:
     if not path.is_dir():
         raise BagError(f"{path} is a file: give the bag's folder (the one holding metadata.yaml)")
     if not (path / "metadata.yaml").is_file():
-        raise BagError(f"{path} has no metadata.yaml: not a bag, or its recording was killed before its first "
-                       f"file was closed (the MCAP file's complete chunks are still readable with the mcap "
-                       f"library)")
+        raise BagError(f"{path} has no metadata.yaml: not a bag, or its recorder was killed before closing a file; "
+                       f"`poulbot bag reindex {path}` recovers what it wrote")
     return path
 
 

@@ -113,13 +113,7 @@ class SplitBagWriter:
         self._write_metadata()
 
     def _write_metadata(self) -> None:
-        merged = merge_file_metadata(self.closed_files)
-        yaml = YAML(typ="safe")
-        yaml.default_flow_style = False
-        temporary = self.path / "metadata.yaml.tmp"
-        with temporary.open("w") as stream:
-            yaml.dump({"rosbag2_bagfile_information": merged}, stream)
-        os.replace(temporary, self.path / "metadata.yaml")
+        write_metadata(self.path, merge_file_metadata(self.closed_files))
 
     # -- topics and messages -------------------------------------------------------------------------------
     def add_topic(self, topic: str, msgtype: str, offered_qos: list[Qos]) -> TopicRecord:
@@ -178,8 +172,19 @@ class SplitBagWriter:
         return [self.path / name for info in self.closed_files for name in info["relative_file_paths"]]
 
 
+def write_metadata(path: Path, information: dict) -> None:
+    """DIR/metadata.yaml, replaced atomically (a reader never sees half of it)."""
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    temporary = path / "metadata.yaml.tmp"
+    with temporary.open("w") as stream:
+        yaml.dump({"rosbag2_bagfile_information": information}, stream)
+    os.replace(temporary, path / "metadata.yaml")
+
+
 def merge_file_metadata(files: list[dict]) -> dict:
-    """One bag's rosbag2_bagfile_information from those of its files (rosbags writes one file per bag)."""
+    """One bag's rosbag2_bagfile_information from those of its parts (each a file rosbags wrote, or an
+    already merged bag)."""
     first = files[0]
     starts = [f["starting_time"]["nanoseconds_since_epoch"] for f in files if f["message_count"]]
     ends = [f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
@@ -204,7 +209,8 @@ def merge_file_metadata(files: list[dict]) -> dict:
         "topics_with_message_count": list(topics.values()),
         "compression_format": first["compression_format"],
         "compression_mode": first["compression_mode"],
-        "files": [dict(entry, path=info["relative_file_paths"][0]) for info in files for entry in info["files"]],
+        "files": [dict(entry, path=entry.get("path") or info["relative_file_paths"][0])
+                  for info in files for entry in info["files"]],
         "custom_data": first.get("custom_data"),
         "ros_distro": first["ros_distro"],
     }

@@ -1,4 +1,4 @@
-"""`poulbot bag record|play|info`: rosbag2 bags (MCAP by default, or SQLITE3) recorded, replayed and described
+"""`poulbot bag record|play|info|reindex`: rosbag2 bags (MCAP by default, or SQLITE3) recorded, replayed and described
 without rosbag2, with `ros2 bag`'s verb names and options. Built on rclpy and rosbags (poulbot.bag)."""
 from __future__ import annotations
 
@@ -28,6 +28,12 @@ started with use_sim_time:=true (tracking, analysis) run on it.
 examples:
   poulbot bag play trial_03
   poulbot bag play trial_03 --rate 2 --topics camera/image_raw --clock
+"""
+
+REINDEX_DESCRIPTION = """\
+Make a bag whose recorder was killed (SIGKILL, power cut) whole again: the file it was writing gets an index
+(its complete chunks, or committed SQLITE3 transactions, are kept) and metadata.yaml lists every file. Run it
+before `bag info` or `bag play` on such a bag; on a closed bag it does nothing.
 """
 
 INFO_DESCRIPTION = "Print a bag's files, size, storage, duration, start and end, and per topic its type and count."
@@ -91,6 +97,19 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reindex(args: argparse.Namespace) -> int:
+    from poulbot.bag.reindex import reindex
+    from poulbot.bag.writer import BagError
+
+    try:
+        for line in reindex(args.bag):
+            print(line)
+    except (BagError, OSError) as error:
+        print(f"poulbot bag reindex: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def add_verbs(verbs) -> None:
     raw = argparse.RawDescriptionHelpFormatter
     bag = verbs.add_parser("bag", help="record, replay and describe rosbag2 bags (like `ros2 bag`)",
@@ -135,3 +154,8 @@ def add_verbs(verbs) -> None:
                                 description=INFO_DESCRIPTION)
     info.add_argument("bag", metavar="DIR", help="the bag's folder")
     info.set_defaults(handler=_cmd_info)
+
+    reindex = bag_verbs.add_parser("reindex", help="recover a bag whose recorder was killed",
+                                   description=REINDEX_DESCRIPTION, formatter_class=raw)
+    reindex.add_argument("bag", metavar="DIR", help="the bag's folder")
+    reindex.set_defaults(handler=_cmd_reindex)
