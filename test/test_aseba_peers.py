@@ -1,0 +1,215 @@
+"""The robot bridge against Debian's reference ASEBA tools, run as real processes over TCP (dashel targets):
+`asebadump` decodes what the bridge sends (speed, LEDs, call, with the right values), `asebacmd` (through
+`asebaswitch`, the ASEBA hub) sends the events the bridge must turn into topics, and `asebadummynode` (a VM
+node) answers node listing and serves variables that the bridge writes and reads back."""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from poulbot.robot import aseba_codec as codec
+from poulbot.robot.aseba_link import AsebaLink, Backoff
+from poulbot.robot.aseba_table import load_table
+from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, twist_to_wheels
+from test.helpers.ros_testing import ROOT, process, ros_node
+
+pytestmark = pytest.mark.graph
+
+TABLE = load_table(ROOT / "poulbot_behavior" / "config" / "aseba_table.yaml")
+IDS = {name: spec.id for name, spec in TABLE.events.items()}
+
+
+def _tool(name: str) -> str:
+    path = shutil.which(name)
+    if path is None:
+        pytest.skip(f"{name} is not installed (Debian package 'aseba', see apt-packages.txt)")
+    return path
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _wait_for(predicate, timeout_s: float, what: str, ros=None):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        result = predicate()
+        if result:
+            return result
+        if ros is not None:
+            ros.executor.spin_once(timeout_sec=0.05)
+        else:
+            time.sleep(0.02)
+    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+def _bridge(port: int, log: Path, *extra: str):
+    return process(["poulbot", "run", "poulbot_behavior", "robot_bridge", "--ros-args",
+                    "-p", f"port_url:=socket://127.0.0.1:{port}", "-p", "reconnect_initial_s:=0.05",
+                    "-p", "reconnect_max_s:=0.5", "-p", "link_timeout_s:=0.0", "-p", "cmd_timeout_s:=2.0", *extra],
+                   log)
+
+
+USER_MESSAGE = re.compile(r"([0-9a-f]{4}) user message from (\d+) : user message of size (\d+) :([-\d ]*)$")
+
+
+def _dumped_events(text: str) -> list[tuple[int, tuple[int, ...]]]:
+    """(type, words) of every user message asebadump printed."""
+    events = []
+    for line in text.splitlines():
+        match = USER_MESSAGE.search(line)
+        if match:
+            words = tuple(int(w) for w in match.group(4).split())
+            assert len(words) == int(match.group(3)), line
+            events.append((int(match.group(1), 16), words))
+    return events
+
+
+def test_asebadump_decodes_the_speed_led_and_call_events_the_bridge_sends(tmp_path):
+    from geometry_msgs.msg import Twist
+    from poulbot_msgs.msg import LedPattern, RobotState, SoundCall
+    from std_msgs.msg import ColorRGBA
+
+    from poulbot.tooling.qos import command_qos, state_qos
+
+    port = _free_port()
+    dump_log = tmp_path / "asebadump.log"
+    with process([_tool("asebadump"), f"tcpin:port={port}"], dump_log), \
+            _bridge(port, tmp_path / "bridge.log") as bridge, ros_node("dump_observer") as ros:
+        states = []
+        ros.node.create_subscription(RobotState, "poulbot1/state", states.append, state_qos(50))
+        cmd = ros.node.create_publisher(Twist, "poulbot1/cmd_vel", command_qos())
+        leds = ros.node.create_publisher(LedPattern, "poulbot1/leds", state_qos())
+        call = ros.node.create_publisher(SoundCall, "poulbot1/call", state_qos())
+        _wait_for(lambda: states and states[-1].link == RobotState.LINK_CONNECTED, 30.0, "the link up", ros)
+        dumped = lambda: dump_log.read_text()  # noqa: E731
+
+        # The greeting, as asebadump reads it: the stop, node listing, the speed limit written and read.
+        _wait_for(lambda: "get variables" in dumped(), 10.0, "the greeting in asebadump", ros)
+        assert _dumped_events(dumped())[0] == (IDS["set_speed"], (0, 0))
+        assert "list nodes from 0 : protocol version 5" in dumped()
+        assert "set variables from 0 : dest 1 start 2, variables vector of size 1" in dumped()  # (values not shown)
+        assert "get variables from 0 : dest 1 start 2, length 1" in dumped()
+
+        twist = Twist()
+        twist.linear.x, twist.angular.z = 0.12, -0.8
+        cmd.publish(twist)
+        led = LedPattern(pattern_name="p", intensity=1.0, blink_period_s=0.0,
+                         colors=[ColorRGBA(r=0.0, g=0.0, b=1.0, a=1.0)] * 24
+                         + [ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)] * 48)
+        leds.publish(led)
+        call.publish(SoundCall(action=SoundCall.ACTION_PLAY, sound_name="maternal", frequency_hz=0.0, duration_s=0.15,
+                               repetition_rate_hz=1.0, repetitions=0, volume=0.5))
+        call.publish(SoundCall(action=SoundCall.ACTION_STOP))
+        _wait_for(lambda: any(t == IDS["stop_call"] for t, _ in _dumped_events(dumped())), 10.0,
+                  "every event in asebadump", ros)
+        events = _dumped_events(dumped())
+        left, right = twist_to_wheels(0.12, -0.8, MARXBOT_WHEEL_BASE_M)
+        assert (IDS["set_speed"], (round(left * 1000), round(right * 1000))) in events
+        rings = [words for kind, words in events if kind == IDS["set_leds"]]
+        assert [r[:2] for r in rings] == [(0, 0), (1, 0), (2, 0)]
+        assert rings[0][2:] == (0, 0, 100) * 24 and rings[1][2:] == (100,) * 72
+        assert (IDS["play_call"], (TABLE.sounds.index("maternal"), 0, 150, 100, 0, 50)) in events
+        assert events[-1] == (IDS["stop_call"], ())
+
+        # SIGINT: the last thing asebadump sees from the bridge is a stop.
+        before = len(events)
+        os.killpg(bridge.pid, signal.SIGINT)
+        assert bridge.wait(timeout=20) == 0
+        _wait_for(lambda: "connection closed" in dumped(), 10.0, "the bridge's disconnection")
+        assert _dumped_events(dumped())[before:] == [(IDS["set_speed"], (0, 0))]
+
+
+def test_events_sent_by_asebacmd_through_asebaswitch_become_the_bridge_topics(tmp_path):
+    from poulbot_msgs.msg import Proximity, RobotState
+    from sensor_msgs.msg import BatteryState
+
+    from poulbot.tooling.qos import state_qos
+
+    asebacmd = _tool("asebacmd")
+    port = _free_port()
+    target = f"tcp:127.0.0.1;{port}"
+    with process([_tool("asebaswitch"), "-p", str(port)], tmp_path / "asebaswitch.log"), \
+            _bridge(port, tmp_path / "bridge.log") as _bridge_process, ros_node("cmd_observer") as ros:
+        battery, proximity, states = [], [], []
+        ros.node.create_subscription(BatteryState, "poulbot1/battery", battery.append, state_qos(50))
+        ros.node.create_subscription(Proximity, "poulbot1/proximity", proximity.append, state_qos(50))
+        ros.node.create_subscription(RobotState, "poulbot1/state", states.append, state_qos(50))
+        _wait_for(lambda: states and states[-1].link == RobotState.LINK_CONNECTED, 30.0, "the link up", ros)
+
+        def send(*words: int) -> None:
+            result = subprocess.run([asebacmd, "-t", target, "usermsg", *map(str, words)], capture_output=True,
+                                    text=True, timeout=20)
+            assert result.returncode == 0, result.stdout + result.stderr
+
+        send(IDS["battery"], 3712, 410)
+        ranges_mm = [-1] * 24
+        ranges_mm[12], ranges_mm[23] = 35, 180
+        send(IDS["proximity"], *ranges_mm)
+        send(IDS["robot_state"], 3, 0, -50, 50)
+        _wait_for(lambda: battery and proximity and states[-1].behavior == "low_battery", 20.0,
+                  "battery, proximity and state from asebacmd's events", ros)
+        assert battery[-1].voltage == pytest.approx(3.712) and battery[-1].percentage == pytest.approx(0.41)
+        ranges = list(proximity[-1].ranges_m)
+        assert ranges[12] == pytest.approx(0.035) and ranges[23] == pytest.approx(0.18)
+        assert all(r == float("inf") for i, r in enumerate(ranges) if i not in (12, 23))
+        state = states[-1]
+        assert not state.motors_enabled and state.linear_velocity_mps == pytest.approx(0.0)
+        assert state.angular_velocity_radps == pytest.approx(0.1 / MARXBOT_WHEEL_BASE_M)
+        assert state.battery_voltage_v == pytest.approx(3.712)
+
+
+def test_asebadummynode_lists_itself_and_serves_the_variables_the_link_writes(tmp_path):
+    """The core link alone against the VM node: LIST_NODES, SET_VARIABLES, GET_VARIABLES."""
+    port = _free_port()
+    with process([_tool("asebadummynode"), "--port", str(port), "0"], tmp_path / "dummynode.log"):
+        link = AsebaLink(f"socket://127.0.0.1:{port}", rules=TABLE.frame_rules(), backoff=Backoff(0.05, 0.5)).start()
+        try:
+            _wait_for(lambda: link.connected, 20.0, "a connection to the node")
+
+            def ask(*messages, kind) -> codec.Message:
+                assert link.send(*messages)
+                return _wait_for(lambda: next((e.message for e in link.poll() if e.message and e.message.type == kind),
+                                              None), 10.0, f"an answer of type 0x{kind:04x}")
+
+            present = ask(codec.list_nodes(), kind=codec.MessageType.NODE_PRESENT)
+            assert codec.parse_node_present(present) == (1, codec.PROTOCOL_VERSION)  # dummynode-0 is node 1
+            values = [123, -456, 7890]
+            answer = ask(codec.set_variables(1, 2, values), codec.get_variables(1, 0, 6),
+                         kind=codec.MessageType.VARIABLES)
+            variables = codec.parse_variables(answer)
+            assert (variables.node_id, variables.start) == (1, 0)
+            assert variables.values[2:5] == tuple(values)
+            assert link.stream_stats.rejected == 0
+        finally:
+            link.close()
+
+
+def test_the_bridge_sets_and_confirms_the_robot_speed_limit_on_asebadummynode(tmp_path):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    port = _free_port()
+    log = tmp_path / "bridge.log"
+    with process([_tool("asebadummynode"), "--port", str(port), "0"], tmp_path / "dummynode.log"), \
+            _bridge(port, log), ros_node("param_caller") as ros:
+        _wait_for(lambda: "ASEBA node 1 present (protocol 5)" in log.read_text(), 30.0, "the node listing", ros)
+        _wait_for(lambda: "robot speed_limit = 0.3 m/s, as set" in log.read_text(), 10.0, "the limit read back", ros)
+        client = ros.node.create_client(SetParameters, "/robot_bridge/set_parameters")
+        _wait_for(client.service_is_ready, 30.0, "the parameter service", ros)
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter("max_wheel_mps", value=0.2).to_parameter_msg()]))
+        _wait_for(future.done, 10.0, "the parameter answer", ros)
+        assert future.result().results[0].successful
+        _wait_for(lambda: "robot speed_limit = 0.2 m/s, as set" in log.read_text(), 10.0,
+                  "the new limit written and read back", ros)
