@@ -104,7 +104,7 @@ class RobotBridgeNode(Node):
         self.counts = {"unknown_events": 0, "malformed_events": 0, "commands_dropped": 0, "watchdog_stops": 0}
         self.last_command_time = None  # monotonic time of the last cmd_vel acted on; None = stopped
         self.speed_limit_confirmed = None
-        self.rejected_reported = 0
+        self.dropped_reported = (0, 0, 0, 0)
 
         self.state_pub = self.create_publisher(RobotState, f"{self.robot_id}/state", state_qos())
         self.battery_pub = self.create_publisher(BatteryState, f"{self.robot_id}/battery", state_qos())
@@ -277,11 +277,15 @@ class RobotBridgeNode(Node):
 
     def _publish_state(self) -> None:
         stats = self.link.stream_stats
-        if stats.rejected != self.rejected_reported:
-            self.rejected_reported = stats.rejected
-            self.get_logger().warning(f"{self.robot_id}: line noise: {stats.garbage_runs} garbage run(s) "
-                                      f"({stats.garbage_bytes} bytes), {stats.truncated_frames} truncated frame(s) "
-                                      f"dropped; {stats.frames} frames decoded")
+        dropped = (stats.rejected, self.counts["unknown_events"], self.counts["malformed_events"],
+                   self.counts["commands_dropped"])
+        if dropped != self.dropped_reported:  # counted as they happen, reported at most at the state rate
+            self.dropped_reported = dropped
+            self.get_logger().warning(
+                f"{self.robot_id}: dropped so far: {stats.garbage_runs} garbage run(s) ({stats.garbage_bytes} bytes) "
+                f"and {stats.truncated_frames} truncated frame(s) on the line ({stats.frames} frames decoded), "
+                f"{self.counts['unknown_events']} unknown and {self.counts['malformed_events']} malformed event(s), "
+                f"{self.counts['commands_dropped']} command(s) not sent (link down, or a sound not in the table)")
         linear, angular = self.measured_twist
         self.state_pub.publish(bridge_state_message(
             self.robot_id, self.get_clock().now().to_msg(), _LINK_FIELD[self.link_state], self.behavior,

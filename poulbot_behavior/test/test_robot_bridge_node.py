@@ -77,7 +77,10 @@ class FakeRobot:
         return [m.signed_words for m in self.messages(connection) if m.type == IDS[name]]
 
     def send(self, *messages: codec.Message) -> None:
-        self.connection.sendall(b"".join(m.encode() for m in messages))
+        self.send_bytes(b"".join(m.encode() for m in messages))
+
+    def send_bytes(self, data: bytes) -> None:
+        self.connection.sendall(data)
 
     def close(self) -> None:
         self.closed.set()
@@ -167,6 +170,20 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
         assert state.linear_velocity_mps == pytest.approx(0.1)
         assert state.angular_velocity_radps == pytest.approx(0.12 / MARXBOT_WHEEL_BASE_M)
 
+        # Line noise: a truncated frame right before valid ones, then garbage; both counted, sync regained.
+        proximity = codec.Message(1, IDS["proximity"], codec.pack_words([200] * 24)).encode()
+        peer.send_bytes(proximity[:20] + codec.Message(1, IDS["battery"], codec.pack_words([3900, 700])).encode()
+                        + codec.Message(1, IDS["robot_state"], codec.pack_words([2, 1, 0, 0])).encode() + proximity)
+        ros.spin_until(lambda: observer.states[-1].behavior == "stopped"
+                       and abs(observer.battery[-1].voltage - 3.9) < 1e-4,
+                       10.0, "the frames after a truncated one")
+        peer.send_bytes(bytes(range(250, 200, -3)) + codec.Message(1, IDS["battery"],
+                                                                   codec.pack_words([3800, 690])).encode())
+        ros.spin_until(lambda: abs(observer.battery[-1].voltage - 3.8) < 1e-4, 10.0, "the frame after garbage")
+        log = tmp_path / "bridge.log"
+        ros.spin_until(lambda: "1 garbage run(s) (17 bytes) and 1 truncated frame(s)" in log.read_text(), 10.0,
+                       "the line noise reported")
+
         # cmd_vel -> set_speed in mm/s; over the caps, both treels scaled together.
         observer.cmd.publish(observer.twist(0.1, 0.5))
         ros.spin_until(lambda: peer.events("set_speed")[1:], 10.0, "a set_speed")
@@ -198,7 +215,6 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
         peer.close()
         observer.wait_link(observer.RobotState.LINK_LOST, 10.0, "link lost in state")
         assert not observer.states[-1].motors_enabled
-        log = tmp_path / "bridge.log"
         ros.spin_until(lambda: len(re.findall(r"attempt \d+ .* next in", log.read_text())) >= 5, 30.0,
                        "five failed reconnection attempts")
         delays = [float(d) for d in re.findall(r"attempt \d+ .* next in ([\d.]+) s", log.read_text())]

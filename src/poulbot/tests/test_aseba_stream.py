@@ -43,7 +43,8 @@ def test_frames_split_at_every_byte_are_decoded_whole():
     data = b"".join(f.encode() for f in frames)
     decoder = StreamDecoder(RULES)
     out = [m for byte in range(len(data)) for m in decoder.feed(data[byte:byte + 1])]
-    assert out == frames[:-1] and decoder.idle() == frames[-1:] and decoder.stats.rejected == 0 and decoder.pending_bytes == 0
+    assert out == frames[:-1] and decoder.idle() == frames[-1:]
+    assert decoder.stats.rejected == 0 and decoder.pending_bytes == 0
 
 
 def test_a_frame_is_delivered_when_the_next_one_starts_or_the_line_goes_idle():

@@ -52,8 +52,8 @@ class Backoff:
         self._next_s = self.initial_s
 
     def next_delay(self) -> float:
-        delay = self._next_s
-        self._next_s = min(self._next_s * 2.0, self.max_s)
+        delay = min(self._next_s, self.max_s)  # (max_s may have been lowered since)
+        self._next_s = min(delay * 2.0, self.max_s)
         return delay
 
 
