@@ -5,7 +5,6 @@ order and without a gap, readable by independent readers; `bag info` then says w
 from __future__ import annotations
 
 import importlib
-import json
 import os
 import re
 import signal

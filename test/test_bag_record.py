@@ -8,6 +8,7 @@ import importlib
 import re
 import signal
 import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -156,3 +157,25 @@ def test_help_of_each_verb(verb, expected):
     text = " ".join(result.stdout.split())
     for fragment in expected:
         assert fragment in text, fragment
+
+
+def test_a_late_recorder_still_gets_the_transient_local_history(tmp_path):
+    """DESIGN.md: events are transient local so that a recorder started late still gets the session's events."""
+    import json
+
+    from test.helpers.bag_live import PEER, last_status
+
+    counts, bag, log = tmp_path / "sent.json", tmp_path / "bag", tmp_path / "record.log"
+    peer = [sys.executable, str(PEER), "--duration", "1.2", "--counts", str(counts), "--image-size", "8x8",
+            "--subscribers", "0"]
+    with process(peer, tmp_path / "peer.log"):
+        wait_for(counts.exists, 60, "the graph to publish")  # every event is sent before the recorder exists
+        events = json.loads(counts.read_text())["/experiment/events"]
+        assert events >= 2
+        with process(["poulbot", "bag", "record", "-o", str(bag), "--status-interval", "0.2",
+                      "experiment/events"], log) as recorder:
+            wait_for(lambda: last_status(log).get("/experiment/events", 0) >= events, 30, "the history")
+            recorder.send_signal(signal.SIGINT)
+            assert recorder.wait(timeout=30) == 0
+    messages, complete = mcap_messages(bag / "bag_0.mcap")
+    assert complete and [sequence_number(t, m) for t, _s, m in messages] == list(range(events))

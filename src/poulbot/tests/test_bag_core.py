@@ -8,6 +8,7 @@ import shutil
 import sqlite3
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -241,3 +242,19 @@ def test_reindex_recovers_a_killed_bag_up_to_its_last_flush(tmp_path, storage):
         assert reader.message_count == 33
     assert reindex(killed, store) == [f"nothing to do: metadata.yaml lists every file of {killed}"]
     assert "Messages:          33" in bag_info_text(killed)
+
+
+def test_a_message_that_fills_a_chunk_is_on_disk_at_once(tmp_path):
+    """Full camera frames (2.4 MB, over rosbags' 1 MiB chunk size) each close their chunk, flushed there and then."""
+    store = BagTypestore()
+    writer = SplitBagWriter(tmp_path / "bag", "mcap", flush_interval_s=60.0, typestore=store)
+    record = writer.add_topic("/camera/image_raw", "sensor_msgs/msg/Image", [qos(False, False)])
+    types = store.store.types
+    image = types["sensor_msgs/msg/Image"](
+        header=types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=1, nanosec=2),
+                                            frame_id="7"),
+        height=778, width=1032, encoding="bgr8", is_bigendian=0, step=3096,
+        data=np.full(1032 * 778 * 3, 9, dtype="uint8"))
+    writer.write(record, 10**18, bytes(store.store.serialize_cdr(image, "sensor_msgs/msg/Image")))
+    assert _mcap_messages_on_disk(tmp_path / "bag" / "bag_0.mcap") == [10**18]
+    writer.close()

@@ -7,7 +7,6 @@ import signal
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 from poulbot.bag.live_recorder import message_class
 from poulbot.bag.player import PlaybackClock, check_bag_dir, select_topics

@@ -73,7 +73,9 @@ class Recorder:
                 _log(f"[record] cannot record {topic} ({msgtype}): {error}")
                 continue
             for publisher in publishers:
-                if publisher.topic_type == msgtype and type_hash_string(publisher.topic_type_hash) != record.type_hash:
+                if publisher.topic_type != msgtype or publisher.topic_type_hash.version <= 0:
+                    continue  # another type, or an rmw that does not report type hashes
+                if type_hash_string(publisher.topic_type_hash) != record.type_hash:
                     _log(f"[record] warning: {topic}: publisher {publisher.node_name} has type hash "
                          f"{type_hash_string(publisher.topic_type_hash)}, the bag's definition {record.type_hash} "
                          f"(the publisher's {msgtype} differs from the installed one)")
