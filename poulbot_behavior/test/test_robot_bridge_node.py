@@ -240,6 +240,34 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
             peer.close()
 
 
+ROBOT_TOPICS = {"subscriptions": ("cmd_vel", "leds", "call"), "publishers": ("state", "battery", "proximity")}
+
+
+def test_bridge_offers_the_simulator_topic_interface(tmp_path):
+    """The behaviour node cannot tell them apart: same robot topics, types and QoS as the MuJoCo simulator."""
+    peer = FakeRobot()
+    sim = ["poulbot", "run", "poulbot_sim", "mujoco_sim", "--ros-args", "-p", "publish_images:=false",
+           "-p", "chick_count:=0"]
+    try:
+        with _bridge(peer.port, tmp_path), process(sim, tmp_path / "sim.log"), ros_node("interface_probe") as ros:
+            def endpoints(kind: str, topic: str):
+                infos = getattr(ros.node, f"get_{kind}_info_by_topic")(f"/poulbot1/{topic}")
+                return {info.node_name: (info.topic_type, info.qos_profile.reliability, info.qos_profile.durability)
+                        for info in infos}
+
+            def both_seen():
+                return all({"robot_bridge", "mujoco_sim"} <= set(endpoints(kind, topic))
+                           for kind, topics in ROBOT_TOPICS.items() for topic in topics)
+
+            ros.spin_until(both_seen, 60.0, "the robot topics of the bridge and of the simulator")
+            for kind, topics in ROBOT_TOPICS.items():
+                for topic in topics:
+                    seen = endpoints(kind, topic)
+                    assert seen["robot_bridge"] == seen["mujoco_sim"], (kind, topic, seen)
+    finally:
+        peer.close()
+
+
 # --- parameters --------------------------------------------------------------------------------------------
 
 def _ranged_parameters():
