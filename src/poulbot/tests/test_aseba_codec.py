@@ -77,6 +77,8 @@ def test_values_that_do_not_fit_the_table_are_refused_with_the_range(table):
         table.encode("set_speed", left=40.0, right=0.0)
     with pytest.raises(TableError, match="takes 72 value"):
         table.encode("set_leds", ring=0, blink_period=0.0, rgb=[0.0] * 3)
+    with pytest.raises(TableError, match="takes 72 values, got the single value 0.5"):
+        table.encode("set_leds", ring=0, blink_period=0.0, rgb=0.5)
     with pytest.raises(TableError, match=r"takes arguments \['left', 'right'\]"):
         table.encode("set_speed", left=0.0)
     with pytest.raises(TableError, match="no 'none' value"):

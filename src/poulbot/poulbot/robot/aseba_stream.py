@@ -5,8 +5,8 @@ ASEBA frames carry no sync byte and no checksum, so after line noise, a reconnec
 truncated frame, nothing marks where the next frame starts. The decoder's resync heuristic uses what is known of
 the traffic instead (`FrameRules`): the 16-bit type must be one the bridge knows (an event of the YAML table or
 a system message), and the 16-bit length must be the one that type has (exact for table events and
-fixed-size system messages, a range for the variable ones). A random 6-byte window passes that test with odds
-of about one in 10^8, so:
+fixed-size system messages, a range for the variable ones such as VARIABLES). A random 6-byte window passes
+that test with odds of about one in 10^7 (mostly VARIABLES and SET_VARIABLES, whose lengths vary), so:
 
 - In sync (the previous frame ended here), a header may be accepted under lenient rules
   (`accept_unknown_events`): also any other user event with an even length up to 516 bytes, provided the frame

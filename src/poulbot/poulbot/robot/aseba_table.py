@@ -45,6 +45,8 @@ class ArgumentSpec:
     none: int | None = None  # raw word meaning "no reading"
 
     def encode(self, value: Any, event: str) -> list[int]:
+        if self.count > 1 and not hasattr(value, "__len__"):
+            raise TableError(f"{event}.{self.name} takes {self.count} values, got the single value {value!r}")
         values = list(value) if self.count > 1 else [value]
         if len(values) != self.count:
             raise TableError(f"{event}.{self.name} takes {self.count} value(s), got {len(values)}")
