@@ -73,6 +73,15 @@ def test_mcap_recording_of_a_live_graph_loses_nothing_and_splits(tmp_path):
         complete &= file_complete
     assert complete
     check_messages(messages, sent)
+    from mcap.reader import make_reader  # the indexed path: each file's summary and chunk index
+    from mcap_ros2.decoder import DecoderFactory
+
+    indexed = []
+    for name in files:
+        with (bag / name).open("rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            indexed += [(c.topic, m.log_time, d) for _s, c, m, d in reader.iter_decoded_messages(log_time_order=True)]
+    check_messages(indexed, sent)
     image = next(m for t, _s, m in messages if t == "/camera/image_raw")
     assert (image.width, image.height, image.encoding) == (WIDTH, HEIGHT, "bgr8")
     assert bytes(image.data) == expected_pixels()
