@@ -101,6 +101,7 @@ def check_reindexed(bag: Path, survivors: int) -> None:
     assert info.returncode == 0 and f"Messages:          {survivors}" in info.stdout
     with AnyReader([bag]) as reader:
         assert sum(1 for _ in reader.messages()) == survivors
+    assert sorted(p.name for p in bag.iterdir()) in (["bag_0.mcap", "metadata.yaml"], ["bag_0.db3", "metadata.yaml"])
 
 
 def test_sigkill_leaves_every_sqlite3_commit_readable(tmp_path):

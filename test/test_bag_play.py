@@ -31,8 +31,8 @@ def recording(tmp_path_factory):
     stamps = {}
     with AnyReader([bag]) as reader:
         for connection, timestamp, data in reader.messages():
-            stamps[(connection.topic, sequence_number(connection.topic, reader.deserialize(data, connection.msgtype)))] \
-                = timestamp
+            message = reader.deserialize(data, connection.msgtype)
+            stamps[(connection.topic, sequence_number(connection.topic, message))] = timestamp
         span = (reader.start_time, reader.end_time)
     return bag, sent, stamps, span
 

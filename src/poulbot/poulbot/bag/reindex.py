@@ -135,6 +135,10 @@ def reindex(path: Path | str, typestore: BagTypestore | None = None) -> list[str
             info, count = _recover_sqlite3(stage, store)
             recovered.append(info)
             report.append(f"{stage.name}.db3: recovered {count} messages")
+    staging = re.compile(re.escape(path.name) + r"_\d+")
+    for folder in path.iterdir():  # a killed MCAP recording's staging folder, empty
+        if folder.is_dir() and staging.fullmatch(folder.name) and not any(folder.iterdir()):
+            folder.rmdir()
     if not recovered:
         if old is None:
             raise BagError(f"{path} holds no bag file (*.mcap, or DIR_N/DIR_N.db3 of a killed SQLITE3 recording)")

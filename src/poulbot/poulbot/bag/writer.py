@@ -58,6 +58,10 @@ class _OpenFile:
 
 
 class SplitBagWriter:
+    """One bag: topics added as they are discovered, messages written in arrival order, a new file every
+    `max_duration_s` of receive time (0: one file). The flush policy reaches into rosbags 0.11.9's storage
+    writers (the pending MCAP chunk, its file object, the SQLite connection); the kill tests pin that down."""
+
     def __init__(self, path: Path | str, storage: str = "mcap", max_duration_s: float = 0.0,
                  flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S, typestore: BagTypestore | None = None):
         if storage not in STORAGES:
