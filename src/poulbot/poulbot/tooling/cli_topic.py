@@ -1,0 +1,334 @@
+"""`poulbot topic list|echo|hz|info|pub`: the ros2 CLI's topic verbs, with its options and output."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from poulbot.tooling.ros_graph import DEFAULT_SPIN_TIME_S, GraphError, absolute_name, add_spin_time_argument, graph_session
+
+RELIABILITY = ("reliable", "best_effort")
+DURABILITY = ("volatile", "transient_local")
+HISTORY = ("keep_last", "keep_all")
+
+
+# ------------------------------------------------------------------------------------------------------- QoS
+
+def add_qos_arguments(parser: argparse.ArgumentParser, role: str, default_text: str) -> None:
+    group = parser.add_argument_group("QoS", f"the {role}'s QoS ({default_text})")
+    group.add_argument("--qos-reliability", choices=RELIABILITY, default=None)
+    group.add_argument("--qos-durability", choices=DURABILITY, default=None)
+    group.add_argument("--qos-history", choices=HISTORY, default=None)
+    group.add_argument("--qos-depth", type=int, default=None, metavar="N", help="queue depth (keep_last)")
+
+
+def adapted_qos(publishers, args: argparse.Namespace):
+    """A subscription QoS that connects to every discovered publisher (the rule of topic_tools and of
+    `ros2 topic echo`): reliable only if all of them are, transient local only if all of them are; options given
+    on the command line win."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    profiles = [info.qos_profile for info in publishers]
+    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    depth = max([10] + [p.depth for p in profiles if latched])  # a latched history is received whole
+    return QoSProfile(
+        depth=args.qos_depth or depth,
+        history=HistoryPolicy.KEEP_ALL if args.qos_history == "keep_all" else HistoryPolicy.KEEP_LAST,
+        reliability=_reliability(args.qos_reliability) if args.qos_reliability else (
+            ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT),
+        durability=_durability(args.qos_durability) if args.qos_durability else (
+            DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE),
+    )
+
+
+def publisher_qos(args: argparse.Namespace):
+    """Reliable and transient local by default, so that every subscriber matches and a late one still gets the
+    last message."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        depth=args.qos_depth or 1,
+        history=HistoryPolicy.KEEP_ALL if args.qos_history == "keep_all" else HistoryPolicy.KEEP_LAST,
+        reliability=_reliability(args.qos_reliability or "reliable"),
+        durability=_durability(args.qos_durability or "transient_local"),
+    )
+
+
+def _reliability(name: str):
+    from rclpy.qos import ReliabilityPolicy
+
+    return ReliabilityPolicy.RELIABLE if name == "reliable" else ReliabilityPolicy.BEST_EFFORT
+
+
+def _durability(name: str):
+    from rclpy.qos import DurabilityPolicy
+
+    return DurabilityPolicy.TRANSIENT_LOCAL if name == "transient_local" else DurabilityPolicy.VOLATILE
+
+
+def _one_type(topic: str, types: list[str]) -> str:
+    if len(types) > 1:
+        raise GraphError(f"topic '{topic}' carries several types ({', '.join(types)}): give the type to use "
+                         f"after the topic name")
+    return types[0]
+
+
+# ------------------------------------------------------------------------------------------------------- list
+
+def cmd_list(args: argparse.Namespace) -> int:
+    with graph_session(args.spin_time) as graph:
+        def snapshot():
+            topics = graph.topics(include_hidden=args.include_hidden_topics)
+            return tuple((name, tuple(types), graph.node.count_publishers(name), graph.node.count_subscribers(name))
+                         for name, types in topics.items())
+
+        listing = graph.settle(snapshot)
+    if args.count_topics:
+        print(len(listing))
+    elif args.verbose:
+        for title, count_index in (("Published topics:", 2), ("Subscribed topics:", 3)):
+            print(title)
+            for entry in listing:
+                count = entry[count_index]
+                if count:
+                    noun = ("publisher" if count_index == 2 else "subscriber") + ("s" if count > 1 else "")
+                    print(f" * {entry[0]} [{', '.join(entry[1])}] {count} {noun}")
+            print()
+    else:
+        for name, types, _, _ in listing:
+            print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------------- echo
+
+def cmd_echo(args: argparse.Namespace) -> int:
+    from poulbot.tooling.message_yaml import get_field, get_message, message_to_csv, value_to_yaml
+
+    topic = absolute_name(args.topic)
+    truncate = None if args.full_length else args.truncate_length
+    with graph_session(args.spin_time) as graph:
+        if args.message_type:
+            message_class = get_message(args.message_type)
+            # Publishers discovered within the spin time set the QoS; the subscription waits for later ones too.
+            graph.wait_for(lambda: graph.node.count_publishers(topic) > 0)
+        else:
+            types = graph.wait_for_topic(topic, need_publisher=False)
+            graph.wait_for(lambda: graph.node.count_publishers(topic) > 0)
+            message_class = get_message(_one_type(topic, types))
+        if args.field:
+            get_field(message_class(), args.field)  # a wrong field name fails now, not at the first message
+        qos = adapted_qos(graph.node.get_publishers_info_by_topic(topic), args)
+        received = []
+
+        def on_message(message):
+            value = get_field(message, args.field) if args.field else message
+            if args.csv:
+                text = message_to_csv(value) if hasattr(value, "get_fields_and_field_types") else str(value)
+                print(text, flush=True)
+            else:
+                print(value_to_yaml(value, truncate_length=truncate, no_arrays=args.no_arr, no_strings=args.no_str,
+                                    flow_style=args.flow_style), end="---\n", flush=True)
+            received.append(1)
+
+        graph.node.create_subscription(message_class, topic, on_message, qos)
+        deadline = time.monotonic() + args.timeout if args.timeout else None
+        while not (args.once and received):
+            if deadline is not None and time.monotonic() > deadline:
+                print(f"poulbot topic echo: no message on '{topic}' within --timeout {args.timeout:g} s",
+                      file=sys.stderr)
+                return 1
+            graph.spin_once(0.1)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------- hz
+
+def cmd_hz(args: argparse.Namespace) -> int:
+    from poulbot.tooling.topic_rate import RateWindow
+
+    topic = absolute_name(args.topic)
+    rates = RateWindow(args.window)
+    with graph_session(args.spin_time) as graph:
+        types = graph.wait_for_topic(topic, need_publisher=True)
+        from poulbot.tooling.message_yaml import get_message
+
+        message_class = get_message(_one_type(topic, types))
+        qos = adapted_qos(graph.node.get_publishers_info_by_topic(topic), args)
+        # The middleware's receive time, not the callback's (which waits for the executor), and raw bytes: the
+        # rate of 2 MB images is measured without paying for their deserialisation.
+        graph.node.create_subscription(message_class, topic,
+                                       lambda _, info: rates.add(info["received_timestamp"] * 1e-9), qos, raw=True)
+        reported = 0
+        next_report = time.monotonic() + 1.0
+        while True:
+            graph.spin_once(max(0.0, min(0.1, next_report - time.monotonic())))
+            if time.monotonic() < next_report:
+                continue
+            next_report += 1.0
+            statistics = rates.statistics()
+            if rates.received == reported or statistics is None:
+                print("no new messages", flush=True)
+                continue
+            reported = rates.received
+            print(statistics.report(), flush=True)
+
+
+# ------------------------------------------------------------------------------------------------------- info
+
+def cmd_info(args: argparse.Namespace) -> int:
+    topic = absolute_name(args.topic)
+    with graph_session(args.spin_time) as graph:
+        types = graph.wait_for_topic(topic)
+
+        def snapshot():
+            publishers, subscriptions = graph.topic_endpoints(topic)
+            return tuple(bytes(e.endpoint_gid) for e in publishers), tuple(bytes(e.endpoint_gid) for e in subscriptions)
+
+        graph.settle(snapshot)
+        types = graph.topics(include_hidden=True).get(topic, types)
+        publishers, subscriptions = graph.topic_endpoints(topic)
+    print(f"Type: {', '.join(types)}")
+    if args.verbose:
+        print()
+    for label, endpoints in (("Publisher count", publishers), ("Subscription count", subscriptions)):
+        print(f"{label}: {len(endpoints)}")
+        if args.verbose:
+            print()
+            for endpoint in endpoints:
+                print(endpoint)
+                print()
+    return 0
+
+
+# -------------------------------------------------------------------------------------------------------- pub
+
+def cmd_pub(args: argparse.Namespace) -> int:
+    from poulbot.tooling.message_yaml import get_message, message_from_yaml, type_name_of
+
+    topic = absolute_name(args.topic)
+    message_class = get_message(args.message_type)
+    if args.rate <= 0:
+        raise GraphError(f"--rate must be positive, got {args.rate:g}")
+    times = 1 if args.once else args.times
+    wait_matching = args.wait_matching_subscriptions
+    if wait_matching is None:
+        wait_matching = 1 if times else 0
+    with graph_session(DEFAULT_SPIN_TIME_S) as graph:
+        now = lambda: graph.node.get_clock().now().to_msg()  # noqa: E731 - 'now' and 'auto' stamps
+        message = message_from_yaml(message_class, args.values, now=now)  # bad values fail before anything starts
+        publisher = graph.node.create_publisher(message_class, topic, publisher_qos(args))
+        if wait_matching > 0:
+            print(f"Waiting for at least {wait_matching} matching subscription(s)...", flush=True)
+            matched = graph.wait_for(lambda: publisher.get_subscription_count() >= wait_matching,
+                                     timeout_s=args.max_wait_time_secs if args.max_wait_time_secs else 10 ** 9)
+            if not matched:
+                raise GraphError(f"no {wait_matching} matching subscription(s) on '{topic}' within "
+                                 f"{args.max_wait_time_secs:g} s (see `poulbot topic info {topic} -v`)")
+        known = graph.topics(include_hidden=True).get(topic)
+        if known and type_name_of(message_class) not in known:
+            raise GraphError(f"topic '{topic}' carries {', '.join(known)}, not {type_name_of(message_class)}: "
+                             f"its subscribers would never receive these messages")
+        print("publisher: beginning loop", flush=True)
+        count = 0
+        period = 1.0 / args.rate
+        next_time = time.monotonic()
+        while times is None or times == 0 or count < times:
+            count += 1
+            message = message_from_yaml(message_class, args.values, now=now)
+            publisher.publish(message)
+            if args.print and count % args.print == 0:
+                print(f"publishing #{count}: {message!r}\n", flush=True)
+            if times and count >= times:
+                break
+            next_time += period
+            graph.spin_for(max(0.0, next_time - time.monotonic()))
+        # Reliable readers acknowledge what they got; then stay a little so late joiners can still match.
+        publisher.wait_for_all_acked()
+        graph.spin_for(args.keep_alive)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------- parsers
+
+def add_verbs(verbs, run) -> None:
+    """`run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling."""
+    topic = verbs.add_parser("topic", help="inspect and publish topics (like `ros2 topic`)",
+                             description="Inspect and publish topics. Every command first waits for DDS discovery "
+                                         "(see --spin-time).")
+    sub = topic.add_subparsers(dest="topic_verb", metavar="VERB")
+    sub.required = True
+
+    listing = sub.add_parser("list", help="the topics in the graph", description="Print the topics of the graph, "
+                             "once discovery has settled (the graph unchanged for a moment, at most --spin-time).")
+    listing.add_argument("-t", "--show-types", action="store_true", help="also show each topic's type")
+    listing.add_argument("-c", "--count-topics", action="store_true", help="only print how many topics there are")
+    listing.add_argument("-v", "--verbose", action="store_true", help="publishers and subscribers per topic")
+    listing.add_argument("--include-hidden-topics", action="store_true", help="also topics with a '_' token")
+    add_spin_time_argument(listing)
+    listing.set_defaults(handler=run(cmd_list, "topic list"))
+
+    echo = sub.add_parser("echo", help="print the messages of a topic", formatter_class=argparse.RawDescriptionHelpFormatter,
+                          description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the "
+                                      "first one with --once).\nThe QoS connects to every discovered publisher: "
+                                      "best effort unless they are all reliable, transient local if they all are.\n"
+                                      "Example: poulbot topic echo tracking/group --field centre.x")
+    echo.add_argument("topic", help="topic name (relative names are resolved from '/')")
+    echo.add_argument("message_type", nargs="?", default=None, metavar="TYPE",
+                      help="e.g. std_msgs/msg/String (default: the type discovered on the topic)")
+    echo.add_argument("--once", action="store_true", help="print the first message and exit")
+    echo.add_argument("--field", default=None, metavar="a.b",
+                      help="print only this field (dotted path; a number indexes a sequence: chicks.0.id)")
+    echo.add_argument("--csv", action="store_true", help="one comma-separated line per message")
+    echo.add_argument("--flow-style", action="store_true", help="YAML flow style ({a: 1, b: [2, 3]})")
+    echo.add_argument("-f", "--full-length", action="store_true", help="do not truncate long arrays and strings")
+    echo.add_argument("-l", "--truncate-length", type=int, default=128, metavar="N",
+                      help="keep the first N elements of arrays and characters of strings (default 128)")
+    echo.add_argument("--no-arr", action="store_true", help="show arrays by their type and length only")
+    echo.add_argument("--no-str", action="store_true", help="show strings by their length only")
+    echo.add_argument("--timeout", type=float, default=None, metavar="S",
+                      help="exit with status 1 if no message arrived within S seconds (with --once)")
+    add_qos_arguments(echo, "subscription", "default: adapted to the publishers")
+    add_spin_time_argument(echo)
+    echo.set_defaults(handler=run(cmd_echo, "topic echo"))
+
+    hz = sub.add_parser("hz", help="print the rate of a topic",
+                        description="Print the average rate of TOPIC every second (receive times, over the last "
+                                    "--window messages), until Ctrl-C.")
+    hz.add_argument("topic")
+    hz.add_argument("-w", "--window", type=int, default=10000, metavar="N",
+                    help="messages in the averaging window (default 10000)")
+    add_qos_arguments(hz, "subscription", "default: adapted to the publishers")
+    add_spin_time_argument(hz)
+    hz.set_defaults(handler=run(cmd_hz, "topic hz"))
+
+    info = sub.add_parser("info", help="type and endpoints of a topic",
+                          description="Print the type of TOPIC and how many publishers and subscriptions it has; "
+                                      "with -v, each endpoint's node, type hash, GID and QoS.")
+    info.add_argument("topic")
+    info.add_argument("-v", "--verbose", action="store_true", help="each endpoint's node, GID and QoS profile")
+    add_spin_time_argument(info)
+    info.set_defaults(handler=run(cmd_info, "topic info"))
+
+    pub = sub.add_parser("pub", help="publish messages on a topic", formatter_class=argparse.RawDescriptionHelpFormatter,
+                         description="Publish a message given in YAML, at --rate Hz until Ctrl-C, or --once, or "
+                                     "--times N.\nA Header given as 'auto' and a Time given as 'now' are stamped "
+                                     "with the current time.\nExample: poulbot topic pub poulbot1/cmd_vel "
+                                     "geometry_msgs/msg/Twist '{linear: {x: 0.08}}' --rate 10")
+    pub.add_argument("topic")
+    pub.add_argument("message_type", metavar="TYPE", help="e.g. geometry_msgs/msg/Twist")
+    pub.add_argument("values", nargs="?", default="{}", help="the message's fields in YAML (default: all defaults)")
+    pub.add_argument("-r", "--rate", type=float, default=1.0, metavar="HZ", help="publishing rate (default 1)")
+    pub.add_argument("-1", "--once", action="store_true", help="publish one message and exit")
+    pub.add_argument("-t", "--times", type=int, default=None, metavar="N", help="publish N messages and exit")
+    pub.add_argument("-w", "--wait-matching-subscriptions", type=int, default=None, metavar="N",
+                     help="first wait for N matching subscriptions (default 1 with --once or --times, else 0)")
+    pub.add_argument("--max-wait-time-secs", type=float, default=None, metavar="S",
+                     help="give up (status 1) if those subscriptions do not match within S seconds (default: wait)")
+    pub.add_argument("--keep-alive", type=float, default=0.1, metavar="S",
+                     help="stay this long after the last message (default 0.1)")
+    pub.add_argument("-p", "--print", type=int, default=1, metavar="N",
+                     help="print every N-th message published (0: none; default 1)")
+    add_qos_arguments(pub, "publisher", "default: reliable, transient local, depth 1")
+    pub.set_defaults(handler=run(cmd_pub, "topic pub"))
