@@ -1,12 +1,13 @@
 # The demo experiment, in closed loop: the MuJoCo arena (8 chicks, one robot, the overhead camera); the
 # detector finds the robot's markers and the chicks' foreground in the camera images, with the calibration
 # that `make demo` computes first (POULBOT_CALIBRATION); the tracker follows every chick (VB-GMM seeded by
-# particle filters) and publishes the group's statistics; the robot random-walks from its detected pose; a
-# CSV log of the group and a camera snapshot every 10 sim seconds. Run it with `make demo`, or `poulbot launch
+# particle filters) and publishes the group's statistics; the behaviour node runs the leadership test from the
+# robot's detected pose and the tracked group (short trials, corner to corner and back, waiting, calling and
+# fetching when the group lags); a CSV log of the group and a camera snapshot every 10 sim seconds. Run it with `make demo`, or `poulbot launch
 # experiments/demo.launch.yaml` after `poulbot calibrate --simulate ... -o FILE` and POULBOT_CALIBRATION=FILE.
 launch:
   name: demo
-  duration_s: 20
+  duration_s: 40
   output_dir: runs
 nodes:
   - name: mujoco_sim
@@ -32,7 +33,11 @@ nodes:
     executable: behavior
     parameters:
       - $(find-pkg-share poulbot_behavior)/config/behavior.yaml
-      - {use_sim_time: true}
+      # The leadership test with short trials, so that the demo shows several: corners 0.7 m in, faster
+      # robot, short rest.
+      - {use_sim_time: true, experiment: leadership_test, trials: 3, corner_inset_m: 1.0, speed_mps: 0.15,
+         fetch_speed_mps: 0.15, rest_s: 2.0, react_after_s: 3.0, wait_timeout_s: 3.0, pose_timeout_s: 1.0,
+         tracking_timeout_s: 1.0}
   - name: group_logger
     package: poulbot_monitor
     executable: group_logger

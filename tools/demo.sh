@@ -31,5 +31,25 @@ distances = [float(r["robot_group_distance_m"]) for r in rows if not math.isnan(
 print(f"group.csv: {len(rows)} frames, {rows[-1]['count']} chicks, last dispersion "
       f"{float(rows[-1]['dispersion_m']):.3f} m, mean robot-group distance "
       f"{sum(distances) / max(len(distances), 1):.3f} m")
+
+# The behaviour's record (its log carries every experiment event): trials done, behaviour changes, reactions.
+import collections, re
+events = [line.split("]: ", 1)[1].split(": ", 1)[1] for line in (run / "logs" / "behavior.log").read_text().splitlines()
+          if "]: " in line and ": " in line.split("]: ", 1)[1]]
+done = [e for e in events if re.match(r"trial \d+ done", e)]
+changes = [e for e in events if re.match(r"\S+ -> \S+ \(", e)]
+entered = collections.Counter(c.split(" -> ")[1].split(" ")[0] for c in changes)
+stops = collections.Counter(e.split(": ", 1)[1] for e in events if e.startswith("safety stop: "))
+lines = ["", "behaviour (leadership test):",
+         f"  trials done: {len(done)}" + "".join(f"\n    {d}" for d in done),
+         f"  behaviour changes: {len(changes)} (" + ", ".join(f"{k} x{v}" for k, v in sorted(entered.items())) + ")",
+         f"  thresholds crossed: {sum(e.startswith('threshold crossed') for e in events)}",
+         f"  safety stops: " + (", ".join(f"{k} x{v}" for k, v in sorted(stops.items())) or "none"),
+         "  last events:"] + [f"    {e}" for e in events[-8:]]
+with open(run / "summary.txt", "a") as summary:
+    summary.write("\n".join(lines) + "\n")
+print("\n".join(lines))
+if not changes:
+    sys.exit("demo: the behaviour node reported no behaviour (see logs/behavior.log)")
 PY
 exit $status

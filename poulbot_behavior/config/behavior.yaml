@@ -10,7 +10,8 @@
     seed: 0
     pose_timeout_s: 0.5
     tracking_timeout_s: 0.5
-    chick_stop_distance_m: 0.03
+    chick_stop_distance_m: 0.005
+    chick_slow_distance_m: 0.02
     max_linear_mps: 0.2
     max_angular_radps: 2.0
     max_linear_accel_mps2: 0.3

@@ -51,8 +51,8 @@ PARAMETERS = [
               range=(0.1, 1.0)),
     ParamSpec("arrival_radius_m", 0.15, "a goal is reached within this distance", range=(0.02, 1.0)),
     ParamSpec("corner_inset_m", 0.3, "corner_a / corner_b: this far in from both walls", range=(0.1, 1.4)),
-    ParamSpec("avoid_distance_m", 0.08, "obstacle avoidance: IR range ahead below which the robot turns away",
-              range=(0.0, 0.25)),
+    ParamSpec("avoid_distance_m", 0.0, "obstacle avoidance: IR range ahead below which the robot turns away "
+              "(0 = off)", range=(0.0, 0.25)),
     # Thresholds.
     ParamSpec("wait_distance_m", 0.6, "robot-group distance above which the robot waits", range=(0.05, 4.0)),
     ParamSpec("fetch_distance_m", 1.2, "robot-group distance above which it goes back to fetch the group",
@@ -60,7 +60,7 @@ PARAMETERS = [
     ParamSpec("dispersion_threshold_m", 0.6, "group dispersion above which the robot waits", range=(0.01, 3.0)),
     ParamSpec("group_near_m", 0.4, "the group has joined when its centre is this close", range=(0.05, 2.0)),
     # Durations and counts.
-    ParamSpec("wait_timeout_s", 15.0, "after waiting this long the robot goes to fetch the group",
+    ParamSpec("wait_timeout_s", 15.0, "after waiting this long the robot gives up waiting",
               range=(0.0, 3600.0)),
     ParamSpec("react_after_s", 5.0, "the robot leads at least this long before reacting to the group again",
               range=(0.0, 3600.0)),
@@ -83,7 +83,9 @@ PARAMETERS = [
     ParamSpec("pose_timeout_s", 0.5, "the robot stops when its pose is older than this", range=(0.05, 5.0)),
     ParamSpec("tracking_timeout_s", 0.5, "the robot stops when the tracking is older than this",
               range=(0.05, 5.0)),
-    ParamSpec("chick_stop_distance_m", 0.03, "the robot stops advancing when a chick is this close in front (IR)",
+    ParamSpec("chick_stop_distance_m", 0.005, "the robot stops advancing when a chick is this close in front (IR)",
+              range=(0.0, 0.25)),
+    ParamSpec("chick_slow_distance_m", 0.02, "the robot slows down when a chick is this close in front (IR)",
               range=(0.0, 0.25)),
     ParamSpec("max_linear_mps", 0.2, "speed cap", range=(0.0, 0.3)),
     ParamSpec("max_angular_radps", 2.0, "turn-rate cap", range=(0.0, 3.0)),
@@ -93,6 +95,9 @@ PARAMETERS = [
 
 
 def _rules(values) -> str | None:
+    if values["chick_slow_distance_m"] < values["chick_stop_distance_m"]:
+        return (f"chick_slow_distance_m ({values['chick_slow_distance_m']}) must not be below "
+                f"chick_stop_distance_m ({values['chick_stop_distance_m']})")
     if not values["group_near_m"] < values["wait_distance_m"] <= values["fetch_distance_m"]:
         return (f"need group_near_m ({values['group_near_m']}) < wait_distance_m ({values['wait_distance_m']}) "
                 f"<= fetch_distance_m ({values['fetch_distance_m']})")

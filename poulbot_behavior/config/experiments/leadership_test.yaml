@@ -1,7 +1,7 @@
 # The paper's group (leadership) test (Gribovskiy et al. 2010, VI-B; DESIGN.md "Group test"): robot and chicks
 # released in corner A; the robot heads for corner B. When the group lags (robot-group distance) or spreads
-# (dispersion) past its threshold, the robot stops, calls and waits for the group to join; if the group is far
-# behind, or does not come, it goes back to fetch it. In the corner it rests for a set time, then leads the
+# (dispersion) past its threshold, the robot stops, calls and waits for the group to join (for a while: chicks
+# that never follow must not hold it for ever); if the group is far behind, it goes back to fetch it. In the corner it rests for a set time, then leads the
 # group back to A: N trials, back and forth. Every $name is a live-tunable parameter of the behaviour node.
 experiment:
   name: leadership_test
@@ -26,7 +26,7 @@ parameters:
   wait_timeout_s: 15.0
   react_after_s: 5.0
   rest_s: 20.0
-  avoid_distance_m: 0.08
+  avoid_distance_m: 0.0       # obstacle-avoidance layer off: see layers
   led_pattern: imprinting
   led_red: 1.0
   led_green: 0.0
@@ -53,9 +53,13 @@ primitives:
   call: {primitive: calling, sound_name: $call_sound, volume: $call_volume, duration_s: $call_duration_s,
          repetition_rate_hz: $call_rate_hz}
 
-layers:                      # above the states: steer round what the IR sensors see ahead
-  - {primitive: obstacle_avoidance, when: obstacle_ahead and not at_goal, avoid_distance_m: $avoid_distance_m,
-     speed_mps: $speed_mps}
+# Above the states: turn away from anything ahead that is not a wall (another robot, an object), closer than
+# avoid_distance_m. Off (0) by default: imprinted chicks keep close round the robot, and turning away from each
+# keeps it turning on the spot; the safety layer instead slows the robot near a chick ahead and stops it short of
+# touching one.
+layers:
+  - {primitive: obstacle_avoidance, when: front_obstacle_m < $avoid_distance_m and not at_goal, hold_s: 0.2,
+     avoid_distance_m: $avoid_distance_m, stop_distance_m: $avoid_distance_m, speed_mps: $speed_mps}
 
 initial: leading
 states:
@@ -70,9 +74,9 @@ states:
   waiting:
     do: [wait_for_group, pattern, call]
     transitions:
-      - {when: group_near and not group_dispersed, to: leading}
+      - {when: group_near and not group_dispersed, to: leading}   # the group has joined
       - {when: group_far, to: fetching}
-      - {when: elapsed_s > $wait_timeout_s, to: fetching}
+      - {when: elapsed_s > $wait_timeout_s, to: leading}          # some never come: lead on with the rest
   fetching:
     do: [fetch_group, pattern, call]
     transitions:

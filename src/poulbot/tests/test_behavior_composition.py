@@ -159,11 +159,12 @@ def test_safety_stops_the_experiment_on_stale_pose_stale_tracking_and_a_chick_in
     stale.tracking_age_s, stale.pose_age_s = 0.0, 0.7
     assert runner.step(stale, DT).status.safety_reason == "robot pose stale"
     ranges = np.full(IR_SENSOR_COUNT, np.inf)
-    ranges[0] = 0.02
-    decision = runner.step(_observe(pose, [0.9, 0.9], ir_ranges_m=ranges), DT)
-    assert decision.linear_mps == 0.0 and decision.status.safety_reason == "chick in front"
-    decision = runner.step(_observe(pose, [0.9, 0.9]), DT)
-    assert "safety_clear" in [e.kind for e in decision.events] and not decision.status.safety_stop
+    ranges[0] = 0.002
+    decisions = [runner.step(_observe(pose, [0.9, 0.9], ir_ranges_m=ranges), DT) for _ in range(7)]
+    assert decisions[0].status.safety_reason == "robot pose stale"  # held a moment after the pose came back
+    assert decisions[-1].linear_mps == 0.0 and decisions[-1].status.safety_reason == "chick in front"
+    decisions = [runner.step(_observe(pose, [0.9, 0.9]), DT) for _ in range(7)]
+    assert "safety_clear" in _kinds(decisions) and not decisions[-1].status.safety_stop
     assert runner.step(_observe(pose, [0.9, 0.9]), DT, emergency_stop=True).linear_mps == 0.0
 
 
@@ -226,3 +227,32 @@ def test_with_mixed_chicks_the_robot_waits_and_fetches_on_the_kinematic_arena():
     _runner, events = _lead(0.5, 200.0, trials=1)
     targets = [e.data["to"] for e in events if e.kind == "behavior_change" and "to" in e.data]
     assert targets.count("waiting") >= 2 and targets.count("fetching") >= 1
+
+
+def test_the_obstacle_avoidance_layer_takes_over_above_the_state_and_hands_back_after_its_hold():
+    runner = _runner("leadership_test", react_after_s=100.0, avoid_distance_m=0.08)
+    pose = [1.0, 1.0, np.pi / 4]
+    ranges = np.full(IR_SENSOR_COUNT, np.inf)
+    ranges[2] = 0.06  # 30 degrees to the left, beyond the safety stop distance
+    decisions = [runner.step(_observe(pose, [0.9, 0.9], ir_ranges_m=ranges), DT) for _ in range(3)]
+    assert decisions[-1].status.active_primitive == "obstacle_avoidance" and runner.phase == "leading"
+    assert decisions[-1].angular_radps < 0  # turning right, away from it
+    assert [e.data["active"] for e in decisions[0].events if "layer" in e.data] == ["true"]
+    hold_ticks = int(round(runner.experiment.layers[0].hold_s / DT))
+    decisions = [runner.step(_observe(pose, [0.9, 0.9]), DT) for _ in range(hold_ticks + 2)]
+    primitives = [d.status.active_primitive for d in decisions]
+    assert primitives[:hold_ticks - 1] == ["obstacle_avoidance"] * (hold_ticks - 1)
+    assert primitives[-1] == "goal_following"
+    assert [e.data["active"] for d in decisions for e in d.events if "layer" in e.data] == ["false"]
+
+
+def test_the_robot_creeps_near_a_chick_ahead():
+    runner = _runner("leadership_test", react_after_s=100.0)
+    pose = [1.0, 1.0, np.pi / 4]
+    for _ in range(20):
+        free = runner.step(_observe(pose, [0.9, 0.9]), DT).linear_mps
+    ranges = np.full(IR_SENSOR_COUNT, np.inf)
+    ranges[23] = 0.0125  # half-way into the slow-down zone (0.005 to 0.02 m), 15 degrees to the right
+    near = runner.step(_observe(pose, [0.9, 0.9], ir_ranges_m=ranges), DT)
+    assert free == pytest.approx(0.08) and near.linear_mps == pytest.approx(0.04)  # half the speed
+    assert not near.status.safety_stop

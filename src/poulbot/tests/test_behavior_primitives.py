@@ -154,32 +154,49 @@ def test_colour_pattern_is_sent_when_it_changes():
 def test_safety_stops_on_stale_pose_stale_tracking_link_loss_and_emergency_stop():
     safety = SafetyLayer(SafetyParams(pose_timeout_s=0.5, tracking_timeout_s=0.5))
     fresh = _observe([1.5, 1.5, 0.0])
-    assert safety.check(fresh).reason == ""
+    assert safety.check(fresh, dt_s=1.0).reason == ""
     fresh.pose_age_s = 0.6
-    assert safety.check(fresh) == safety.check(fresh) and safety.check(fresh).reason == "robot pose stale"
+    assert safety.check(fresh, dt_s=1.0) == safety.check(fresh, dt_s=1.0) and safety.check(fresh, dt_s=1.0).reason == "robot pose stale"
     fresh.pose_age_s, fresh.tracking_age_s = 0.1, 0.6
-    verdict = safety.check(fresh)
+    verdict = safety.check(fresh, dt_s=1.0)
     assert verdict.halt and verdict.reason == "tracking stale"
     safety.params.require_tracking = False
-    assert safety.check(fresh).reason == ""
-    assert safety.check(Observation(pose=None)).reason == "robot pose stale"
-    assert safety.check(fresh, emergency_stop=True).reason == "emergency stop"
+    assert safety.check(fresh, dt_s=1.0).reason == ""
+    assert safety.check(Observation(pose=None), dt_s=1.0).reason == "robot pose stale"
+    assert safety.check(fresh, emergency_stop=True, dt_s=1.0).reason == "emergency stop"
     fresh.link_lost = True
-    assert safety.check(fresh).halt
+    assert safety.check(fresh, dt_s=1.0).halt
 
 
 def test_safety_stops_advancing_for_a_chick_in_front_but_not_for_a_wall():
-    safety = SafetyLayer(SafetyParams(chick_stop_distance_m=0.03))
+    safety = SafetyLayer(SafetyParams(chick_stop_distance_m=0.03, chick_slow_distance_m=0.05))
     chick = _observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(0.0, 0.02))
-    verdict = safety.check(chick)
+    verdict = safety.check(chick, dt_s=1.0)
     assert verdict.no_advance and not verdict.halt and verdict.reason == "chick in front"
-    assert safety.check(_observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(0.0, 0.05))).reason == ""
-    assert safety.check(_observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(math.pi, 0.01))).reason == ""  # behind
+    assert safety.check(_observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(0.0, 0.05)), dt_s=1.0).reason == ""
+    assert safety.check(_observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(math.pi, 0.01)), dt_s=1.0).reason == ""  # behind
     # Against the east wall, facing it: the same short reading is the wall, expected from the pose.
     at_wall = np.array([3.0 - 0.085 - 0.02, 1.5, 0.0])
-    assert safety.check(_observe(at_wall, ir_ranges_m=_ir_from_walls(at_wall))).reason == ""
+    assert safety.check(_observe(at_wall, ir_ranges_m=_ir_from_walls(at_wall)), dt_s=1.0).reason == ""
     off_wall = np.array([3.0 - 0.085 - 0.2, 1.5, 0.0])
-    assert safety.check(_observe(off_wall, ir_ranges_m=_ir_with(0.0, 0.02))).reason == "chick in front"
+    assert safety.check(_observe(off_wall, ir_ranges_m=_ir_with(0.0, 0.02)), dt_s=1.0).reason == "chick in front"
+    # Between the stop and the slow-down distances the forward speed is scaled down in proportion.
+    assert safety.speed_factor(_observe(off_wall, ir_ranges_m=_ir_with(0.3, 0.04))) == pytest.approx(0.5)
+    assert safety.speed_factor(_observe(off_wall)) == 1.0
+    assert safety.speed_factor(_observe(at_wall, ir_ranges_m=_ir_from_walls(at_wall))) == 1.0
+
+
+def test_a_safety_stop_holds_a_moment_after_its_cause_is_gone():
+    safety = SafetyLayer(SafetyParams(hold_s=0.5))
+    chick = _observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(0.0, 0.002))
+    clear = _observe([1.5, 1.5, 0.0])
+    assert safety.check(chick, dt_s=0.1).reason == "chick in front"
+    reasons = [safety.check(clear, dt_s=0.1).reason for _ in range(6)]
+    assert reasons == ["chick in front"] * 4 + ["", ""]
+    stale = _observe([1.5, 1.5, 0.0])
+    stale.pose_age_s = 1.0
+    assert safety.check(stale, dt_s=0.1).halt
+    assert safety.check(chick, dt_s=0.1).reason == "robot pose stale"  # a lesser cause does not replace a halt
 
 
 def test_the_limiter_caps_speed_and_acceleration_and_brakes_at_once_for_safety():

@@ -20,7 +20,7 @@ key but `states` optional; see poulbot_behavior/config/experiments/ for the pape
     primitives:                # configured primitives, named for the states
       lead: {primitive: goal_following, target: goal, speed_mps: $speed_mps}
     layers:                    # above the state machine, highest first: a layer drives while its condition holds
-      - {primitive: obstacle_avoidance, when: obstacle_ahead}
+      - {primitive: obstacle_avoidance, when: obstacle_ahead, hold_s: 0.5}
     initial: heading
     states:
       heading:
@@ -42,8 +42,8 @@ from poulbot.yaml_files import read_yaml
 
 # What conditions can measure (the runner fills them at every tick) and the flags it computes.
 MEASURES = ("robot_group_distance_m", "group_dispersion_m", "group_count", "elapsed_s", "trial_elapsed_s",
-            "session_elapsed_s", "goal_distance_m", "start_distance_m", "trial", "front_range_m", "pose_age_s",
-            "tracking_age_s")
+            "session_elapsed_s", "goal_distance_m", "start_distance_m", "trial", "front_range_m", "front_obstacle_m",
+            "pose_age_s", "tracking_age_s")  # front_obstacle_m: nearest IR reading ahead that is not a wall
 FLAGS = ("done", "at_goal", "group_near", "group_known", "obstacle_ahead")
 SETTINGS = {"trials": 0, "duration_s": 0.0, "start": "corner_a", "goal": "corner_b", "alternate": True,
             "corner_inset_m": 0.3, "require_tracking": True}
@@ -95,6 +95,7 @@ class StateSpec:
 class LayerSpec:
     primitive: PrimitiveSpec
     when: Condition
+    hold_s: float = 0.5  # keeps driving this long after its condition stops holding (no stutter at a threshold)
 
 
 @dataclass
@@ -196,10 +197,13 @@ class _Parser:
             if "when" not in layer:
                 self.fail(where, "needs 'when:' (the condition under which the layer drives)")
             when = self.condition(layer.pop("when"), f"{where}.when")
+            hold_s = layer.pop("hold_s", 0.5)
+            if not isinstance(hold_s, (int, float)) or hold_s < 0:
+                self.fail(f"{where}.hold_s", f"expected seconds >= 0, got {hold_s!r}")
             spec = self.primitive(layer, where)
             if PRIMITIVES[spec.primitive].kind != "motion":
                 self.fail(where, f"'{spec.primitive}' does not move the robot: a layer must")
-            layers.append(LayerSpec(spec, when))
+            layers.append(LayerSpec(spec, when, float(hold_s)))
         states_doc = self.mapping(document.get("states"), "states")
         if not states_doc:
             self.fail("states", "an experiment needs at least one state")

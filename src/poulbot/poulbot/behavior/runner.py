@@ -16,7 +16,7 @@ import numpy as np
 from poulbot.arena import Arena
 from poulbot.behavior.experiment import Experiment, ExperimentError, PrimitiveSpec, StateSpec, field_types
 from poulbot.behavior.primitives import PRIMITIVES, Calling, Primitive, make_primitive
-from poulbot.behavior.proximity import sector
+from poulbot.behavior.proximity import non_wall_ranges, sector
 from poulbot.behavior.safety import CommandLimiter, LimiterParams, SafetyLayer, SafetyParams
 from poulbot.behavior.types import CallCommand, Command, LedCommand, Observation
 
@@ -79,6 +79,7 @@ class ExperimentRunner:
         self.state: StateSpec | None = None
         self.primitives: list[tuple[PrimitiveSpec, Primitive]] = []
         self.active_layer: str | None = None
+        self.layer_clear_s = 0.0
         self.trial = 0
         self.session_elapsed_s = self.trial_elapsed_s = self.state_elapsed_s = 0.0
         self.safety_reason = ""
@@ -169,8 +170,8 @@ class ExperimentRunner:
         self._leave_state()
         if self.trial_open:
             self.trial_open = False
-            self._event("trial_end", f"trial {self.trial} end ({reason})", trial=str(self.trial), reason=reason,
-                        completed="false")
+            self._event("trial_end", f"trial {self.trial} ended unfinished ({reason})", trial=str(self.trial),
+                        reason=reason, completed="false")
         self._leds = LEDS_OFF
         self.phase, self.state, self.primitives = "finished", None, []
         self._event("session_end", f"session end: {reason}", reason=reason, trials_done=str(self.trials_done))
@@ -233,6 +234,7 @@ class ExperimentRunner:
             "session_elapsed_s": self.session_elapsed_s,
             "goal_distance_m": distance(goal), "start_distance_m": distance(start), "trial": float(self.trial),
             "front_range_m": float(np.min(np.where(front, observation.ir_ranges_m, np.inf))),
+            "front_obstacle_m": float(np.min(np.where(front, self._non_wall(observation), np.inf))),
             "pose_age_s": observation.pose_age_s, "tracking_age_s": observation.tracking_age_s,
         }
         value = lambda name: float(self.values.get(name, FLAG_DEFAULTS[name]))  # noqa: E731
@@ -248,10 +250,15 @@ class ExperimentRunner:
             flags[name] = condition(measures, flags, self.values)
         return measures, flags
 
+    def _non_wall(self, observation: Observation) -> np.ndarray:
+        p = self.safety.params
+        return non_wall_ranges(observation.ir_ranges_m, observation.ir_bearings_rad, observation.pose, self.arena,
+                               p.body_radius_m, p.wall_tolerance_m)
+
     def step(self, observation: Observation, dt_s: float, emergency_stop: bool = False,
              paused: bool = False) -> Decision:
         self._apply_safety_values()
-        verdict = self.safety.check(observation, emergency_stop) if self.running or emergency_stop else None
+        verdict = self.safety.check(observation, emergency_stop, dt_s) if self.running or emergency_stop else None
         reason = verdict.reason if verdict else ""
         if reason != self.safety_reason:
             if reason:
@@ -313,6 +320,10 @@ class ExperimentRunner:
         if verdict and verdict.no_advance:
             linear, angular = self.limiter.stop(keep_angular_radps=command.angular_radps, dt_s=dt_s)
         else:
+            # Near a chick ahead the forward speed is scaled down; slowing for it is braking, not rate-limited.
+            if command.linear_mps > 0:
+                command.linear_mps *= self.safety.speed_factor(observation)
+                self.limiter.velocity[0] = min(self.limiter.velocity[0], command.linear_mps)
             linear, angular = self.limiter.limit(command.linear_mps, command.angular_radps or 0.0, dt_s)
         return self._decision(linear, angular, status)
 
@@ -323,7 +334,8 @@ class ExperimentRunner:
             if transition.end_trial:
                 self.trials_done += 1
                 self.trial_open = False
-                self._event("trial_end", f"trial {self.trial} end ({transition.when.text})", trial=str(self.trial),
+                self._event("trial_end", f"trial {self.trial} done in {self.trial_elapsed_s:.1f} s "
+                            f"({transition.when.text})", trial=str(self.trial),
                             duration_s=f"{self.trial_elapsed_s:.2f}", completed="true")
                 if self.trials_total and self.trial >= self.trials_total:
                     self.stop(f"all {self.trials_total} trials done")
@@ -336,23 +348,35 @@ class ExperimentRunner:
             return
 
     def _layer_command(self, observation: Observation, flags: dict[str, bool], dt_s: float):
-        measures = None
+        """The first layer whose condition holds drives; the active one keeps driving for its hold_s after its
+        condition stops holding."""
+        measures = self.measures(observation)[0] if self.layers else {}
+        chosen = None
         for layer, primitive in self.layers:
-            if measures is None:
-                measures = self.measures(observation)[0]
             if layer.when(measures, flags, self.values):
-                if self.active_layer != layer.primitive.name:
-                    primitive.reset()
-                    self._event("behavior_change", f"layer {layer.primitive.name} takes over ({layer.when.text})",
-                                layer=layer.primitive.name, active="true")
-                    self.active_layer = layer.primitive.name
-                self._retune(layer.primitive, primitive)
-                return primitive.step(observation, dt_s), layer.primitive.primitive
-        if self.active_layer is not None:
-            self._event("behavior_change", f"layer {self.active_layer} releases", layer=self.active_layer,
-                        active="false")
-            self.active_layer = None
-        return None, None
+                chosen = (layer, primitive)
+                break
+        if chosen is None and self.active_layer is not None:
+            layer, primitive = next((lp for lp in self.layers if lp[0].primitive.name == self.active_layer))
+            self.layer_clear_s += dt_s
+            if self.layer_clear_s < layer.hold_s:
+                chosen = (layer, primitive)
+        elif chosen is not None:
+            self.layer_clear_s = 0.0
+        if chosen is None:
+            if self.active_layer is not None:
+                self._event("behavior_change", f"layer {self.active_layer} releases", layer=self.active_layer,
+                            active="false")
+                self.active_layer = None
+            return None, None
+        layer, primitive = chosen
+        if self.active_layer != layer.primitive.name:
+            primitive.reset()
+            self._event("behavior_change", f"layer {layer.primitive.name} takes over ({layer.when.text})",
+                        layer=layer.primitive.name, active="true")
+            self.active_layer = layer.primitive.name
+        self._retune(layer.primitive, primitive)
+        return primitive.step(observation, dt_s), layer.primitive.primitive
 
     def _decision(self, linear: float, angular: float, status: Status) -> Decision:
         decision = Decision(linear, angular, self._leds, self._calls, self._events, status)

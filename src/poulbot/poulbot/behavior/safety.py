@@ -19,10 +19,17 @@ class SafetyParams:
     pose_timeout_s: float = 0.5
     tracking_timeout_s: float = 0.5
     require_tracking: bool = True       # an experiment that uses no tracking may run without it
-    chick_stop_distance_m: float = 0.03  # IR range (from the bumper) ahead below which the robot stops advancing
+    # IR range (from the bumper) ahead below which the robot stops advancing: about touching. Imprinted chicks
+    # settle 0-3 cm from a standing robot's bumper, so a larger value can hold the robot for ever; between it and
+    # chick_slow_distance_m the speed is capped in proportion, so that the robot only creeps into a chick's space
+    # (and an imprinted chick steps back before it).
+    chick_stop_distance_m: float = 0.005
+    chick_slow_distance_m: float = 0.02
     front_half_width_rad: float = 0.8
     wall_tolerance_m: float = 0.03      # an IR reading this close to the wall's expected range is the wall
     body_radius_m: float = 0.085
+    hold_s: float = 0.5                 # a stop lasts at least this long after its cause last held, so that a
+                                        # cause at its threshold does not stutter the motors (and the record)
     arena: Arena = field(default_factory=Arena)
 
 
@@ -37,8 +44,26 @@ class SafetyVerdict:
 class SafetyLayer:
     def __init__(self, params: SafetyParams | None = None):
         self.params = params or SafetyParams()
+        self._held: SafetyVerdict | None = None
+        self._since_cause_s = 0.0  # time since the held verdict's cause last held
 
-    def check(self, observation: Observation, emergency_stop: bool = False) -> SafetyVerdict:
+    def check(self, observation: Observation, emergency_stop: bool = False, dt_s: float = 0.0) -> SafetyVerdict:
+        """The verdict after `dt_s` more: the present cause, else the last one until it has been gone for
+        `hold_s` (a halt is not replaced by a lesser cause while it is held)."""
+        cause = self.cause(observation, emergency_stop)
+        self._since_cause_s += dt_s
+        held = self._held is not None and self._since_cause_s < self.params.hold_s
+        if cause.reason:
+            if not held or cause.halt or not self._held.halt:
+                self._held, self._since_cause_s = cause, 0.0
+            return self._held
+        if held:
+            return self._held
+        self._held = None
+        return cause
+
+    def cause(self, observation: Observation, emergency_stop: bool = False) -> SafetyVerdict:
+        """What stops the robot in this observation alone."""
         p = self.params
         if emergency_stop:
             return SafetyVerdict("emergency stop", halt=True)
@@ -52,12 +77,24 @@ class SafetyLayer:
             return SafetyVerdict("chick in front", no_advance=True)
         return SafetyVerdict()
 
-    def chick_in_front(self, observation: Observation) -> bool:
+    def nearest_chick_ahead_m(self, observation: Observation) -> float:
+        """Nearest IR reading in the front sector that is not a wall (+inf if none)."""
         p = self.params
         ranges = non_wall_ranges(observation.ir_ranges_m, observation.ir_bearings_rad, observation.pose, p.arena,
                                  p.body_radius_m, p.wall_tolerance_m)
         front = sector(observation.ir_bearings_rad, 0.0, p.front_half_width_rad)
-        return bool(np.any(ranges[front] < p.chick_stop_distance_m))
+        return float(np.min(ranges[front], initial=np.inf))
+
+    def chick_in_front(self, observation: Observation) -> bool:
+        return self.nearest_chick_ahead_m(observation) < self.params.chick_stop_distance_m
+
+    def speed_factor(self, observation: Observation) -> float:
+        """Fraction of the commanded forward speed allowed with the nearest chick ahead: 1 beyond
+        chick_slow_distance_m, down to 0 at chick_stop_distance_m."""
+        p = self.params
+        room = (self.nearest_chick_ahead_m(observation) - p.chick_stop_distance_m) / max(
+            p.chick_slow_distance_m - p.chick_stop_distance_m, 1e-6)
+        return float(np.clip(room, 0.0, 1.0))
 
 
 @dataclass
