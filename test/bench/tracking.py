@@ -25,6 +25,7 @@ def foreground_frames(chicks: int, count: int):
 
     from poulbot.sim.mujoco_arena import MujocoArena
     from poulbot.sim.scenario import load_scenario
+    from poulbot.tracking.sequences import observation
     from poulbot.vision.foreground import ForegroundDetector
     from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel
 
@@ -41,14 +42,7 @@ def foreground_frames(chicks: int, count: int):
         arena.step_frame()
         image = arena.render()
         poses = np.array([r.pose for r in robots.detect(image) if r.status == STATUS_OK]).reshape(-1, 3)
-        result = foreground.detect(image, poses)
-        blobs = []
-        for b in result.blobs:
-            xx, xy, yy = b.covariance_m2
-            blobs.append((b.x_m, b.y_m, b.pixel_count, np.sqrt(0.5 * (xx + yy) + np.sqrt(0.25 * (xx - yy) ** 2 + xy * xy)),
-                          b.orientation_rad))
-        frames.append((arena.time_s, np.column_stack([result.x_m, result.y_m]), result.weight,
-                       np.array(blobs).reshape(-1, 5), poses[:, :2]))
+        frames.append(observation(arena.time_s, foreground.detect(image, poses), poses[:, :2]))
     arena.close()
     return frames
 
@@ -71,7 +65,9 @@ def main() -> None:
             frames = foreground_frames(chicks, count)
             tracker = ChickTracker()
             ours, theirs = [], []
-            for index, (time_s, points, weights, blobs, robots) in enumerate(frames):
+            for index, frame in enumerate(frames):
+                time_s, points, weights, blobs, robots = (frame.time_s, frame.points, frame.weights, frame.blobs,
+                                                          frame.robots)
                 started = time.perf_counter()
                 tracker.update(time_s, points, weights, blobs, robots)
                 elapsed = time.perf_counter() - started

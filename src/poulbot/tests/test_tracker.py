@@ -12,18 +12,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from poulbot.behavior.random_walk import RandomWalk  # noqa: E402
 from poulbot.sim.mujoco_arena import MujocoArena  # noqa: E402
 from poulbot.sim.scenario import RobotSpec, Scenario  # noqa: E402
+from poulbot.tracking.sequences import blob_rows  # noqa: E402
 from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, ChickTracker, Correction  # noqa: E402
 from poulbot.vision.foreground import ForegroundDetector  # noqa: E402
 from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel  # noqa: E402
-
-
-def blob_rows(blobs):
-    rows = []
-    for b in blobs:
-        xx, xy, yy = b.covariance_m2
-        major = np.sqrt(0.5 * (xx + yy) + np.sqrt(0.25 * (xx - yy) ** 2 + xy * xy))
-        rows.append((b.x_m, b.y_m, b.pixel_count, major, b.orientation_rad))
-    return np.array(rows, dtype=float).reshape(-1, 5)
 
 
 def run(scenario: Scenario, frames: int, speed=0.1):

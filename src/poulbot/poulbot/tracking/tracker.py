@@ -6,7 +6,8 @@ paper's section V).
 Around that loop, the life of a track:
 - birth: foreground far from every prediction (a chick enters the view, or the first frame) seeds a new
   component; a component that survives starts a tentative track, confirmed after `confirm_frames` frames;
-- a blob much bigger than the chicks predicted in it gets extra seeds, so a dense group can split again;
+- a component holding more than one chick's weight gets extra seeds and the frame is fitted again, so a
+  dense group can split again;
 - a chick hidden by the robot (its prediction near a robot, its component pruned) coasts on its filter's
   prediction and keeps its identity for `hidden_timeout_s`; elsewhere an unseen chick coasts for
   `coast_timeout_s`, then is lost (kept in the record, no longer predicted);
@@ -31,13 +32,14 @@ class TrackerConfig:
     chick_sigma_m: float = 0.02  # a chick's spread as a Gaussian on the floor (its prior)
     birth_distance_m: float = 0.06  # foreground farther than this from every prediction seeds a new chick
     birth_min_fraction: float = 0.3  # a new chick's component must hold this much of a usual chick's weight
-    split_ratio: float = 1.6  # a blob holding this many times its predicted chicks' weight gets another seed
+    split_margin: float = 0.6  # a blob holding (predicted chicks + this) chicks' weight gets another seed
     confirm_frames: int = 3
     coast_timeout_s: float = 3.0
     hidden_timeout_s: float = 30.0  # while the prediction is under or beside a robot
     robot_radius_m: float = 0.085
     hidden_margin_m: float = 0.08  # a prediction within robot radius + this of a robot may be hidden by it
     max_jump_m: float = 0.15  # a correction farther than this from the prediction is not taken as this chick
+    reacquire_distance_m: float = 0.2  # a new chick this close to an unseen track's last position is that chick
     confidence_time_s: float = 2.0  # confidence decays with this time constant while coasting
 
 
@@ -72,9 +74,10 @@ class ChickTracker:
 
     def __init__(self, config: TrackerConfig | None = None, mixture: VBGMM | None = None,
                  filters: ParticleFilterBank | None = None):
-        self.config = config or TrackerConfig()
-        self.mixture = mixture or VBGMM(chick_sigma_m=self.config.chick_sigma_m)
-        self.filters = filters or ParticleFilterBank()
+        # `is None`, not `or`: an empty filter bank has len 0, so it is falsy.
+        self.config = config if config is not None else TrackerConfig()
+        self.mixture = mixture if mixture is not None else VBGMM(chick_sigma_m=self.config.chick_sigma_m)
+        self.filters = filters if filters is not None else ParticleFilterBank()
         self.tracks: dict[int, Track] = {}  # every track ever made, lost ones included
         self.next_id = 0
         self.time_s: float | None = None
@@ -92,27 +95,33 @@ class ChickTracker:
         distance = np.linalg.norm(positions[:, None, :] - robots[None, :, :], axis=2)
         return np.any(distance < self.config.robot_radius_m + self.config.hidden_margin_m, axis=1)
 
-    def _seeds(self, predicted: np.ndarray, points: np.ndarray, weights: np.ndarray, blobs: np.ndarray) -> np.ndarray:
-        """Birth and split seeds from the blobs: (B, 2) extra initial means."""
-        extra = []
+    def _birth_seeds(self, predicted: np.ndarray, blobs: np.ndarray) -> np.ndarray:
+        """(B, 2) extra initial means: the centre of each blob with no prediction in it (a chick comes into
+        view, or the first frame)."""
+        if len(blobs) == 0:
+            return np.zeros((0, 2))
+        if len(predicted) == 0:
+            return blobs[:, :2].copy()
+        radius = np.maximum(2.0 * blobs[:, 3], self.config.birth_distance_m)
+        distance = np.linalg.norm(blobs[:, None, :2] - predicted[None, :, :], axis=2)
+        return blobs[~np.any(distance < radius[:, None], axis=1), :2].copy()
+
+    def _split_seeds(self) -> np.ndarray:
+        """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
+        touch but do not pile up (seen from above), so a component's weight counts its chicks; each whole
+        chick's weight beyond the first (less `split_margin`) is one more seed, along the component's long
+        axis, so a dense group splits again."""
         typical = self.typical_weight
-        for x, y, weight, major_sigma, angle in blobs:  # one iteration per blob
-            centre = np.array([x, y])
-            inside = (np.linalg.norm(predicted - centre, axis=1) < max(2.0 * major_sigma, self.config.birth_distance_m)
-                      if len(predicted) else np.zeros(0, bool))
-            if not inside.any():
-                extra.append(centre)
-                continue
-            if typical is None:
-                continue
-            expected = inside.sum()
-            want = int(np.floor(weight / (typical * self.config.split_ratio))) + 1 if weight > typical * (
-                expected * self.config.split_ratio) else expected
-            # A dense group bigger than the chicks predicted in it: seeds along its long axis.
-            for k in range(want - expected):
-                offset = (k + 1) * self.config.chick_sigma_m * np.array([np.cos(angle), np.sin(angle)])
-                extra.append(centre + (offset if k % 2 == 0 else -offset))
-        return np.array(extra, dtype=float).reshape(-1, 2)
+        if typical is None or len(self.mixture.nk_) == 0:
+            return np.zeros((0, 2))
+        extra = np.floor(self.mixture.nk_ / typical - self.config.split_margin).astype(int)
+        seeds = []
+        for j in np.flatnonzero(extra > 0):  # one iteration per heavy component (a few at most)
+            values, vectors = np.linalg.eigh(self.mixture.covariances_[j])
+            axis = vectors[:, -1] * max(np.sqrt(values[-1]), self.config.chick_sigma_m)
+            for k in range(int(extra[j])):
+                seeds.append(self.mixture.means_[j] + (k // 2 + 1) * (axis if k % 2 == 0 else -axis))
+        return np.array(seeds, dtype=float).reshape(-1, 2)
 
     # -- the frame loop --------------------------------------------------------------------------------------
     def update(self, time_s: float, points: np.ndarray, weights: np.ndarray, blobs: np.ndarray | None = None,
@@ -132,7 +141,7 @@ class ChickTracker:
         active = self.active()
         predicted, _, _ = self.filters.estimate()
         predicted = predicted.reshape(-1, 2)
-        seeds = np.vstack([predicted, self._seeds(predicted, points, weights, blobs)])
+        seeds = np.vstack([predicted, self._birth_seeds(predicted, blobs)])
         observed = np.zeros(len(active), dtype=bool)
         corrected = predicted.copy()
         component_weight = np.zeros(len(active))
@@ -140,6 +149,9 @@ class ChickTracker:
         births = []
         if len(points) and len(seeds):
             self.mixture.fit(points, weights, seeds)
+            split = self._split_seeds()
+            if len(split):  # fit again with the extra seeds (only in frames where a component holds several)
+                self.mixture.fit(points, weights, np.vstack([seeds, split]))
             for j, seed in enumerate(self.mixture.kept_):
                 mean, nk = self.mixture.means_[j], float(self.mixture.nk_[j])
                 if seed < len(active):
@@ -151,6 +163,7 @@ class ChickTracker:
                 elif self.typical_weight is None or nk >= cfg.birth_min_fraction * self.typical_weight:
                     births.append((mean, nk, self.mixture.covariances_[j]))
 
+        births = self._reacquire(births, active, observed, corrected, component_weight, component_cov)
         if observed.any():
             self.filters.update(corrected, observed)
         estimate, velocity, covariance = self.filters.estimate()
@@ -199,6 +212,31 @@ class ChickTracker:
             self.filters.add(track.track_id, mean)
             self.next_id += 1
         return [t for t in self.tracks.values()]
+
+    def _reacquire(self, births, active, observed, corrected, component_weight, component_cov) -> list:
+        """A chick that reappears (from behind the robot, out of a clump) near the prediction of a coasting
+        track is that track's chick, not a new one: births within `reacquire_distance_m` of unseen confirmed
+        tracks are given to them (nearest first, one each), their filters restarted there. Returns the births
+        left."""
+        unseen = [row for row, track in enumerate(active) if not observed[row] and track.status != TENTATIVE]
+        if not births or not unseen:
+            return births
+        from scipy.optimize import linear_sum_assignment
+
+        means = np.array([b[0] for b in births])
+        last = np.array([active[row].position for row in unseen])
+        distance = np.linalg.norm(last[:, None, :] - means[None, :, :], axis=2)
+        reach = self.config.reacquire_distance_m
+        rows, cols = linear_sum_assignment(np.where(distance <= reach, distance, 1e6))
+        taken = set()
+        for r, c in zip(rows, cols):
+            if distance[r, c] <= reach:
+                row = unseen[r]
+                observed[row], corrected[row] = True, means[c]
+                component_weight[row], component_cov[row] = births[c][1], births[c][2]
+                self.filters.set_position(active[row].track_id, means[c])
+                taken.add(int(c))
+        return [b for i, b in enumerate(births) if i not in taken]
 
     # -- manual corrections ----------------------------------------------------------------------------------
     def correct(self, correction: Correction) -> None:

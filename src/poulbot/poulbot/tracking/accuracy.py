@@ -1,0 +1,122 @@
+"""Score our tracker and its peers on the same sequence (sequences.py) with the same metric (evaluation.py):
+every tracker sees the same detector output, frame by frame, and reports ids and positions per frame."""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from poulbot.tracking.evaluation import TrackingEvaluation, TrackingScore
+from poulbot.tracking.peers import BlobNearestNeighbourTracker, FrameTracks, SklearnMixture, trackpy_tracks
+from poulbot.tracking.sequences import Sequence, TruthFrame
+from poulbot.tracking.tracker import COASTING, CONFIRMED, ChickTracker, TrackerConfig
+
+TrackerRun = Callable[[Sequence], list[FrameTracks]]
+
+# The settings of each kind of sequence, for `standard_trackers` (ours and the mixture peer share the tracker,
+# priors and filters; the two linkers share the gate and memory).
+CHICK_SETTINGS = dict(config={}, mixture_options={},
+                      filter_options=dict(alpha_per_s=0.05, beta_mps=0.1, gamma_per_m=100.0),
+                      link_gate_m=0.1, memory_frames=5)
+# Fish dart and turn within a few frames (25 Hz): a short velocity memory (alpha) and a large kick (beta);
+# their bodies are long and thin (a weak shape prior, nu0) and their size varies (no split below 1.9 fish).
+FISH_SETTINGS = dict(config=dict(chick_sigma_m=0.015, birth_distance_m=0.08, split_margin=0.9),
+                     mixture_options=dict(nu0=10.0),
+                     filter_options=dict(alpha_per_s=3.0, beta_mps=1.0, gamma_per_m=300.0),
+                     link_gate_m=0.075, memory_frames=5, min_blob_pixels=30)
+
+
+def chick_tracker_tracks(sequence: Sequence, config: TrackerConfig | None = None, mixture=None,
+                         filters=None) -> list[FrameTracks]:
+    """Our ChickTracker over the sequence; it reports its confirmed and coasting tracks (tentative ones are not
+    yet chicks, lost ones are no longer)."""
+    tracker = ChickTracker(config, mixture=mixture, filters=filters)
+    out = []
+    for frame in sequence.observations:
+        tracks = [t for t in tracker.update(frame.time_s, frame.points, frame.weights, frame.blobs, frame.robots)
+                  if t.status in (CONFIRMED, COASTING)]
+        out.append((np.array([t.track_id for t in tracks], dtype=int),
+                    np.array([t.position for t in tracks], dtype=float).reshape(-1, 2)))
+    return out
+
+
+def settings_trackers(settings: dict) -> dict[str, TrackerRun]:
+    """`standard_trackers` from one of the settings above."""
+    options = dict(settings)
+    return standard_trackers(TrackerConfig(**options.pop("config")), **options)
+
+
+def standard_trackers(config: TrackerConfig | None = None, mixture_options: dict | None = None,
+                      filter_options: dict | None = None, link_gate_m: float = 0.1, memory_frames: int = 5,
+                      min_blob_pixels: float = 0.0) -> dict[str, TrackerRun]:
+    """Ours and the three peers, configured alike: the same priors (`mixture_options` for VBGMM, beside the
+    animal's size from `config`) and particle filters (`filter_options` for ParticleFilterBank) for both
+    mixtures, the same linking distance and memory for both blob linkers."""
+    from poulbot.tracking.particle_filter import ParticleFilterBank
+    from poulbot.tracking.vbgmm import VBGMM
+
+    config = config or TrackerConfig()
+    mixture_options, filter_options = dict(mixture_options or {}), dict(filter_options or {})
+
+    def prior():
+        return VBGMM(chick_sigma_m=config.chick_sigma_m, **mixture_options)
+
+    def ours(sequence):
+        return chick_tracker_tracks(sequence, config, prior(), ParticleFilterBank(**filter_options))
+
+    def sklearn_seeded(sequence):
+        return chick_tracker_tracks(sequence, config, SklearnMixture(prior()), ParticleFilterBank(**filter_options))
+
+    def nearest_neighbour(sequence):
+        linker = BlobNearestNeighbourTracker(gate_m=link_gate_m, memory_frames=memory_frames, min_pixels=min_blob_pixels)
+        return [linker.update(frame) for frame in sequence.observations]
+
+    def trackpy(sequence):
+        return trackpy_tracks(sequence.observations, link_gate_m, memory_frames, min_blob_pixels)
+
+    return {"ours (VB-GMM + particle filters)": ours,
+            "blobs + nearest-neighbour linking": nearest_neighbour,
+            "scikit-learn BGM, seeded alike": sklearn_seeded,
+            "trackpy link on blobs": trackpy}
+
+
+def without_ignored(truth: TruthFrame, ids: np.ndarray, positions: np.ndarray, gate_m: float):
+    """Drop the tracks inside an ignore region that are farther than the gate from every truth object."""
+    if len(truth.ignore_radii) == 0 or len(ids) == 0:
+        return ids, positions
+    to_region = np.linalg.norm(positions[:, None, :] - truth.ignore_centres[None, :, :], axis=2)
+    inside = np.any(to_region <= truth.ignore_radii[None, :], axis=1)
+    if len(truth.ids):
+        inside &= np.linalg.norm(positions[:, None, :] - truth.positions[None, :, :], axis=2).min(axis=1) > gate_m
+    return ids[~inside], positions[~inside]
+
+
+def score(sequence: Sequence, tracks: list[FrameTracks]) -> TrackingScore:
+    if len(tracks) != len(sequence.truth):
+        raise ValueError(f"{len(tracks)} frames of tracks for {len(sequence.truth)} frames of truth")
+    evaluation = TrackingEvaluation(gate_m=sequence.gate_m)
+    for truth, (ids, positions) in zip(sequence.truth, tracks):
+        ids, positions = without_ignored(truth, np.asarray(ids), np.asarray(positions).reshape(-1, 2), sequence.gate_m)
+        evaluation.add(truth.ids, truth.positions, ids, positions)
+    return evaluation.score()
+
+
+def compare(sequence: Sequence, trackers: dict[str, TrackerRun]) -> dict[str, TrackingScore]:
+    return {name: score(sequence, run(sequence)) for name, run in trackers.items()}
+
+
+def switches_per_chick_per_10_min(result: TrackingScore, chicks: int, duration_s: float) -> float:
+    return result.id_switches / max(chicks, 1) / max(duration_s, 1e-9) * 600.0
+
+
+def format_table(title: str, results: dict[str, TrackingScore], chicks: int | None = None,
+                 duration_s: float | None = None) -> str:
+    lines = [title, f"  {'tracker':36s} {'MOTA':>7s} {'IDF1':>7s} {'ID sw':>6s} {'misses':>7s} {'false +':>8s}"
+             + ("  sw/chick/10min" if chicks else "")]
+    for name, result in results.items():
+        line = (f"  {name:36s} {result.mota:7.3f} {result.idf1:7.3f} {result.id_switches:6d} {result.misses:7d} "
+                f"{result.false_positives:8d}")
+        if chicks:
+            line += f"  {switches_per_chick_per_10_min(result, chicks, duration_s):14.2f}"
+        lines.append(line)
+    return "\n".join(lines)

@@ -1,0 +1,146 @@
+"""The obvious alternatives to our tracker, run on the same detector output for the accuracy tables:
+
+- `BlobNearestNeighbourTracker`: one detection per connected blob (its centroid), linked frame to frame by a
+  gated minimum-distance assignment, tracks kept a few frames when unmatched: the approach the paper rejected,
+  since touching chicks make one blob.
+- `SklearnMixture`: scikit-learn's BayesianGaussianMixture with our priors and seeded with our particle
+  filters' predictions, as a drop-in for our VB-GMM inside the same ChickTracker (it takes no sample weights,
+  so each foreground bin is repeated by its weight).
+- `trackpy_tracks`: trackpy's linker (`link` with a search range and memory) on the blob centroids.
+
+Each returns, per frame, the ids and positions of the tracks it reports.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from poulbot.tracking.sequences import Observation
+
+FrameTracks = tuple[np.ndarray, np.ndarray]  # ids (K,), positions (K, 2)
+
+
+@dataclass
+class BlobNearestNeighbourTracker:
+    gate_m: float = 0.1  # a blob farther than this from a track's last position starts a new track
+    memory_frames: int = 5  # frames a track survives unmatched
+    min_pixels: float = 0.0  # blobs smaller than this are ignored
+    positions_: dict[int, np.ndarray] = field(default_factory=dict)
+    unmatched_: dict[int, int] = field(default_factory=dict)
+    next_id_: int = 0
+
+    def update(self, frame: Observation) -> FrameTracks:
+        blobs = frame.blobs[frame.blobs[:, 2] >= self.min_pixels, :2]
+        ids = list(self.positions_)
+        matched_blobs: set[int] = set()
+        reported = []
+        if ids and len(blobs):
+            last = np.array([self.positions_[i] for i in ids])
+            distance = np.linalg.norm(last[:, None, :] - blobs[None, :, :], axis=2)
+            rows, cols = linear_sum_assignment(np.where(distance <= self.gate_m, distance, 1e6))
+            for row, col in zip(rows, cols):
+                if distance[row, col] <= self.gate_m:
+                    self.positions_[ids[row]] = blobs[col]
+                    self.unmatched_[ids[row]] = 0
+                    matched_blobs.add(int(col))
+                    reported.append(ids[row])
+        for track_id in ids:
+            if track_id not in reported:
+                self.unmatched_[track_id] += 1
+                if self.unmatched_[track_id] > self.memory_frames:
+                    del self.positions_[track_id], self.unmatched_[track_id]
+        for col in range(len(blobs)):
+            if col not in matched_blobs:
+                self.positions_[self.next_id_] = blobs[col]
+                self.unmatched_[self.next_id_] = 0
+                reported.append(self.next_id_)
+                self.next_id_ += 1
+        return np.array(reported, dtype=int), np.array([self.positions_[i] for i in reported]).reshape(-1, 2)
+
+
+def _seeded_bayesian_mixture(seeds: np.ndarray, sigma_m: float, **options):
+    """scikit-learn's BayesianGaussianMixture, its initial responsibilities taken from `seeds` (a Gaussian of
+    the animal's size around each) instead of k-means or random draws: it has no `means_init`."""
+    from sklearn.mixture import BayesianGaussianMixture
+
+    class SeededBayesianGaussianMixture(BayesianGaussianMixture):
+        def _initialize_parameters(self, X, random_state, xp=None):
+            d2 = ((X[:, None, :] - seeds[None, :, :]) ** 2).sum(axis=2)
+            log_resp = -0.5 * d2 / sigma_m ** 2
+            resp = np.exp(log_resp - log_resp.max(axis=1, keepdims=True))
+            self._initialize(X, resp / resp.sum(axis=1, keepdims=True))
+
+    return SeededBayesianGaussianMixture(n_components=len(seeds), **options)
+
+
+class SklearnMixture:
+    """The VBGMM interface (`fit(points, weights, init_means)`, then `means_`, `covariances_`, `nk_`,
+    `kept_`) over scikit-learn's BayesianGaussianMixture, with the same priors as a given VBGMM."""
+
+    def __init__(self, like, prune_nk: float = 1.0, max_iter: int = 100):
+        self.chick_sigma_m = like.chick_sigma_m
+        self.alpha0, self.beta0, self.nu0 = like.alpha0, like.beta0, like.nu0
+        self.covariance_prior = like.covariance_prior
+        self.prune_nk = prune_nk
+        self.max_iter = max_iter
+
+    def fit(self, points, weights, init_means) -> "SklearnMixture":
+        import warnings
+
+        from sklearn.exceptions import ConvergenceWarning
+
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        init_means = np.asarray(init_means, dtype=float).reshape(-1, 2)
+        repeats = np.maximum(np.round(np.asarray(weights, dtype=float)).astype(int), 1)
+        data = np.repeat(points, repeats, axis=0)
+        if len(init_means) == 0 or len(data) < 2:
+            self.means_, self.covariances_ = np.zeros((0, 2)), np.zeros((0, 2, 2))
+            self.nk_, self.kept_ = np.zeros(0), np.zeros(0, dtype=int)
+            return self
+        peer = _seeded_bayesian_mixture(
+            init_means, self.chick_sigma_m, covariance_type="full",
+            weight_concentration_prior_type="dirichlet_distribution", weight_concentration_prior=self.alpha0,
+            mean_precision_prior=self.beta0, mean_prior=data.mean(axis=0), degrees_of_freedom_prior=self.nu0,
+            covariance_prior=self.covariance_prior, max_iter=self.max_iter, random_state=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            peer.fit(data)
+        nk = peer.weights_ * len(data)
+        keep = np.nonzero(nk > self.prune_nk)[0]
+        self.means_, self.covariances_, self.nk_ = peer.means_[keep], peer.covariances_[keep], nk[keep]
+        self.kept_ = keep
+        return self
+
+
+def trackpy_tracks(observations: list[Observation], search_range_m: float = 0.1, memory_frames: int = 5,
+                   min_pixels: float = 0.0) -> list[FrameTracks]:
+    """trackpy's `link` over every frame's blob centroids (offline, as trackpy is used)."""
+    import logging
+    import warnings
+
+    import pandas
+    import trackpy
+
+    trackpy.quiet()
+    logging.getLogger("trackpy").setLevel(logging.WARNING)
+    rows = []
+    for index, frame in enumerate(observations):
+        blobs = frame.blobs[frame.blobs[:, 2] >= min_pixels]
+        rows.extend((index, x, y) for x, y in blobs[:, :2])
+    features = pandas.DataFrame(rows, columns=["frame", "x", "y"])
+    if features.empty:
+        return [(np.zeros(0, dtype=int), np.zeros((0, 2))) for _ in observations]
+    with warnings.catch_warnings():  # trackpy 0.7 uses pandas options that pandas 3 deprecates
+        warnings.simplefilter("ignore")
+        linked = trackpy.link(features, search_range=search_range_m, memory=memory_frames, pos_columns=["x", "y"])
+    out: list[FrameTracks] = []
+    by_frame = {int(k): g for k, g in linked.groupby("frame")}
+    for index in range(len(observations)):
+        group = by_frame.get(index)
+        if group is None:
+            out.append((np.zeros(0, dtype=int), np.zeros((0, 2))))
+        else:
+            out.append((group["particle"].to_numpy(dtype=int), group[["x", "y"]].to_numpy(dtype=float)))
+    return out

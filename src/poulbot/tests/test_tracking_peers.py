@@ -1,0 +1,151 @@
+"""The accuracy harness and the peers: the tracker keeps the estimators it is given, splits a clump by its
+weight, gives a reappearing chick back its identity; the peers link; ignore regions; FastTrack's reference;
+and the real zebrafish frames through our detector and tracker."""
+import numpy as np
+import pytest
+
+from poulbot.tracking.accuracy import FISH_SETTINGS, score, settings_trackers, without_ignored
+from poulbot.tracking.particle_filter import ParticleFilterBank
+from poulbot.tracking.peers import BlobNearestNeighbourTracker, SklearnMixture, trackpy_tracks
+from poulbot.tracking.sequences import (ZEBRAFISH_FOLDER, Observation, Sequence, TruthFrame,
+                                        read_fasttrack_reference, zebrafish_sequence)
+from poulbot.tracking.tracker import CONFIRMED, ChickTracker, TrackerConfig
+from poulbot.tracking.vbgmm import VBGMM
+
+SIGMA = 0.02
+
+
+def chick_points(centres, rng, per_chick=60):
+    """Weighted points of chicks as the detector gives them: 1 cm bins of a Gaussian of a chick's size."""
+    points = np.vstack([c + SIGMA * rng.standard_normal((per_chick, 2)) for c in np.reshape(centres, (-1, 2))])
+    return np.round(points / 0.01) * 0.01 + 0.005, np.full(len(points), 4.0)
+
+
+def blobs_for(groups):
+    """(B, 5) blob rows: one per group of chick centres (touching chicks make one blob)."""
+    rows = []
+    for group in groups:
+        group = np.reshape(group, (-1, 2))
+        rows.append((*group.mean(axis=0), 240.0 * len(group), SIGMA * len(group), 0.0))
+    return np.array(rows)
+
+
+def test_the_tracker_keeps_the_filter_bank_and_mixture_it_is_given():
+    # An empty bank has len 0: `filters or default` used to replace it, ignoring the node's alpha/beta/gamma.
+    bank = ParticleFilterBank(n_particles=17, alpha_per_s=3.0)
+    mixture = VBGMM(chick_sigma_m=0.03)
+    tracker = ChickTracker(TrackerConfig(), mixture=mixture, filters=bank)
+    assert tracker.filters is bank and tracker.mixture is mixture
+    rng = np.random.default_rng(0)
+    points, weights = chick_points([[1.0, 1.0]], rng)
+    tracker.update(0.0, points, weights, blobs_for([[[1.0, 1.0]]]))
+    assert bank.particles.shape == (1, 17, 4)
+
+
+def test_a_clump_holding_one_chick_more_than_predicted_gets_a_new_track():
+    rng = np.random.default_rng(1)
+    tracker = ChickTracker()
+    pair = np.array([[1.0, 1.0], [1.05, 1.0]])
+    for frame in range(6):  # two touching chicks, learnt as two
+        points, weights = chick_points(pair, rng)
+        # Seen apart at first (two blobs, two births), then touching (one blob).
+        tracker.update(0.1 * frame, points, weights, blobs_for([pair]) if frame else blobs_for([pair[:1], pair[1:]]))
+    assert sum(t.status == CONFIRMED for t in tracker.tracks.values()) == 2
+    trio = np.vstack([pair, [[1.025, 1.045]]])  # a third chick walks into the clump, touching both
+    for frame in range(6, 12):
+        points, weights = chick_points(trio, rng)
+        tracks = tracker.update(0.1 * frame, points, weights, blobs_for([trio]))
+    confirmed = [t for t in tracks if t.status == CONFIRMED]
+    assert len(confirmed) == 3
+    # Each chick has one track, and the two old identities stayed on the two old chicks.
+    distance = np.linalg.norm(np.array([t.position for t in confirmed])[:, None] - trio[None], axis=2)
+    assert np.all(distance.min(axis=0) < 0.02)
+    old = {t.track_id: t.position for t in confirmed if t.track_id < 2}
+    assert np.linalg.norm(old[0] - pair[0]) < 0.02 and np.linalg.norm(old[1] - pair[1]) < 0.02
+
+
+def test_a_chick_reappearing_near_its_coasting_track_gets_its_identity_back():
+    rng = np.random.default_rng(2)
+    tracker = ChickTracker()
+    chicks = np.array([[1.0, 1.0], [2.0, 2.0]])
+    for frame in range(5):
+        points, weights = chick_points(chicks, rng)
+        tracker.update(0.1 * frame, points, weights, blobs_for([chicks[:1], chicks[1:]]))
+    for frame in range(5, 15):  # the first chick is hidden for a second
+        points, weights = chick_points(chicks[1:], rng)
+        tracker.update(0.1 * frame, points, weights, blobs_for([chicks[1:]]))
+    back = chicks[0] + [0.12, 0.0]  # it comes back 12 cm from where it went, farther than a correction jump
+    points, weights = chick_points(np.vstack([back, chicks[1]]), rng)
+    tracks = tracker.update(1.5, points, weights, blobs_for([[back], chicks[1:]]))
+    assert sorted(t.track_id for t in tracks) == [0, 1]
+    assert np.linalg.norm(tracker.tracks[0].position - back) < 0.02
+
+
+def test_the_nearest_neighbour_linker_keeps_ids_and_gives_new_ones_beyond_its_gate():
+    linker = BlobNearestNeighbourTracker(gate_m=0.05, memory_frames=1)
+    blobs = lambda xy: Observation(0.0, np.zeros((0, 2)), np.zeros(0),  # noqa: E731
+                                   np.column_stack([xy, np.full(len(xy), 100.0), np.zeros((len(xy), 2))]),
+                                   np.zeros((0, 2)))
+    ids, _ = linker.update(blobs(np.array([[0.0, 0.0], [1.0, 0.0]])))
+    ids2, xy2 = linker.update(blobs(np.array([[1.02, 0.0], [0.03, 0.0]])))
+    assert dict(zip(ids2.tolist(), xy2[:, 0].round(2).tolist())) == {ids[0]: 0.03, ids[1]: 1.02}
+    ids3, _ = linker.update(blobs(np.array([[0.2, 0.0]])))  # beyond the gate: a new track
+    assert ids3.tolist() == [2]
+
+
+def test_trackpy_links_the_same_blobs_into_the_same_tracks():
+    frames = [Observation(0.1 * k, np.zeros((0, 2)), np.zeros(0),
+                          np.array([[0.01 * k, 0.0, 100, 0, 0], [1.0, 0.01 * k, 100, 0, 0]]), np.zeros((0, 2)))
+              for k in range(5)]
+    tracks = trackpy_tracks(frames, search_range_m=0.05, memory_frames=1)
+    first = {round(x, 2): i for i, (x, _) in zip(*tracks[0])}
+    last = {round(x, 2): i for i, (x, _) in zip(*tracks[-1])}
+    assert first[0.0] == last[0.04] and first[1.0] == last[1.0] and first[0.0] != first[1.0]
+
+
+def test_the_seeded_scikit_learn_mixture_finds_the_same_chicks_as_ours():
+    rng = np.random.default_rng(3)
+    centres = np.array([[1.0, 1.0], [1.1, 1.0], [1.5, 1.4]])
+    points, weights = chick_points(centres, rng)
+    seeds = centres + 0.015
+    ours = VBGMM(chick_sigma_m=SIGMA).fit(points, weights, seeds)
+    theirs = SklearnMixture(VBGMM(chick_sigma_m=SIGMA)).fit(points, weights, seeds)
+    assert len(theirs.means_) == len(ours.means_) == 3
+    assert np.allclose(theirs.means_, ours.means_, atol=0.005)
+    assert np.allclose(theirs.nk_, ours.nk_, rtol=0.05)
+
+
+def test_tracks_in_an_ignore_region_that_match_no_truth_are_dropped():
+    truth = TruthFrame(np.array([0]), np.array([[0.0, 0.0]]), np.array([True]),
+                       ignore_centres=np.array([[1.0, 1.0]]), ignore_radii=np.array([0.1]))
+    ids, xy = without_ignored(truth, np.array([5, 6, 7]), np.array([[0.01, 0.0], [1.05, 1.0], [2.0, 2.0]]), 0.05)
+    assert ids.tolist() == [5, 7]  # the one in the region goes; a plain false positive stays one
+    sequence = Sequence("t", [Observation(0.0, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), np.zeros((0, 2)))],
+                        [truth], gate_m=0.05)
+    result = score(sequence, [(np.array([5, 6, 7]), np.array([[0.01, 0.0], [1.05, 1.0], [2.0, 2.0]]))])
+    assert (result.false_positives, result.misses) == (1, 0)
+
+
+needs_zebrafish = pytest.mark.skipif(not (ZEBRAFISH_FOLDER / "frames").is_dir(),
+                                     reason=f"the zebrafish frames are not at {ZEBRAFISH_FOLDER}")
+
+
+@needs_zebrafish
+def test_fasttrack_reference_is_read_by_image_number():
+    reference = read_fasttrack_reference(ZEBRAFISH_FOLDER / "reference" / "Tracking_Result" / "tracking.txt")
+    assert min(reference) == 0 and max(reference) == 199
+    counts = [len(ids) for ids, _ in reference.values()]
+    assert 7 <= min(counts) and max(counts) == 14
+    ids, pixels = reference[0]
+    assert set(ids.tolist()) <= set(range(14)) and np.all((pixels >= 0) & (pixels < 524))
+
+
+@needs_zebrafish
+def test_our_tracker_follows_the_real_zebrafish_better_than_nearest_neighbour_linking():
+    sequence = zebrafish_sequence(frames=60)
+    assert [len(o.blobs) for o in sequence.observations[:3]] == [14, 14, 14]  # FastTrack's threshold finds all
+    trackers = settings_trackers(FISH_SETTINGS)
+    ours = score(sequence, trackers["ours (VB-GMM + particle filters)"](sequence))
+    linked = score(sequence, trackers["blobs + nearest-neighbour linking"](sequence))
+    assert ours.mota > 0.9 and ours.idf1 > 0.85
+    assert ours.id_switches < linked.id_switches

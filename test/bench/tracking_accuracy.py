@@ -1,0 +1,93 @@
+"""Tracking accuracy, ours and three peers side by side on the same detector output (MOTA, IDF1, identity
+switches, with motmetrics):
+(a) simulated group tests with 1, 5, 10 and 20 chicks: the robot shuttles along a wall and turns back through
+    the group that follows it (clumps, chicks beside and behind its body); truth from the simulator, gate 5 cm;
+(b) the real frames of FastTrack's 14 zebrafish against FastTrack's reference tracking (gate 15 px; touching
+    fish, which the reference leaves out, are ignore regions).
+Peers: blob centroids + nearest-neighbour linking (the approach the paper rejected), scikit-learn's
+BayesianGaussianMixture seeded like ours inside the same tracker, and trackpy's linker on the blob centroids.
+Goals: (a) with 10 chicks MOTA >= 0.97, IDF1 >= 0.95, at most 1 switch per chick per 10 minutes; (b) IDF1 >=
+0.85 and fewer switches than every peer.
+
+    python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--no-sklearn]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+def trackers(settings: dict, with_sklearn: bool):
+    from poulbot.tracking.accuracy import settings_trackers
+
+    chosen = settings_trackers(settings)
+    if not with_sklearn:
+        chosen.pop("scikit-learn BGM, seeded alike")
+    return chosen
+
+
+def run_table(sequence, settings: dict, with_sklearn: bool, chicks: int | None) -> dict:
+    from poulbot.tracking.accuracy import format_table, score
+
+    results, seconds = {}, {}
+    for name, run in trackers(settings, with_sklearn).items():
+        started = time.process_time()
+        results[name] = score(sequence, run(sequence))
+        seconds[name] = time.process_time() - started
+    print(format_table(f"{sequence.name}: {len(sequence.observations)} frames, {sequence.duration_s:.0f} s", results,
+                       chicks, sequence.duration_s))
+    hidden = sum(int((~frame.visible).sum()) for frame in sequence.truth)
+    objects = sum(len(frame.ids) for frame in sequence.truth)
+    print(f"  truth: {objects} objects over the frames, {hidden} hidden behind the robot; tracker CPU s: "
+          + ", ".join(f"{name.split(' ')[0]} {s:.1f}" for name, s in seconds.items()))
+    sys.stdout.flush()
+    return results
+
+
+def main() -> None:
+    from threadpoolctl import threadpool_limits
+
+    from poulbot.tracking.accuracy import CHICK_SETTINGS, FISH_SETTINGS, switches_per_chick_per_10_min
+    from poulbot.tracking.sequences import ZEBRAFISH_FOLDER, simulated_sequence, zebrafish_sequence
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--smoke", action="store_true", help="a short run (CI): 5 chicks for 8 s, 40 fish frames")
+    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per scenario")
+    parser.add_argument("--chicks", type=int, nargs="+", default=[1, 5, 10, 20])
+    parser.add_argument("--no-sklearn", action="store_true", help="leave out the (slow) scikit-learn peer")
+    parser.add_argument("--no-zebrafish", action="store_true")
+    args = parser.parse_args()
+    duration, counts = (8.0, [5]) if args.smoke else (args.duration, args.chicks)
+    with_sklearn = not args.no_sklearn
+    goals = []
+    with threadpool_limits(1):
+        for chicks in counts:
+            sequence = simulated_sequence(chicks, duration)
+            results = run_table(sequence, CHICK_SETTINGS, with_sklearn, chicks)
+            if chicks == 10:
+                ours = results["ours (VB-GMM + particle filters)"]
+                rate = switches_per_chick_per_10_min(ours, chicks, sequence.duration_s)
+                met = ours.mota >= 0.97 and ours.idf1 >= 0.95 and rate <= 1.0
+                goals.append(f"(a) 10 chicks: MOTA {ours.mota:.3f} >= 0.97, IDF1 {ours.idf1:.3f} >= 0.95, "
+                             f"{rate:.2f} switches per chick per 10 min <= 1: {'met' if met else 'NOT met'}")
+        if not args.no_zebrafish:
+            if not (ZEBRAFISH_FOLDER / "frames").is_dir():
+                print(f"zebrafish: no frames at {ZEBRAFISH_FOLDER}; skipped")
+            else:
+                sequence = zebrafish_sequence(frames=40 if args.smoke else None)
+                results = run_table(sequence, FISH_SETTINGS, with_sklearn, None)
+                ours = results.pop("ours (VB-GMM + particle filters)")
+                fewest = min(r.id_switches for r in results.values())
+                met = ours.idf1 >= 0.85 and ours.id_switches < fewest
+                goals.append(f"(b) zebrafish: IDF1 {ours.idf1:.3f} >= 0.85, {ours.id_switches} switches < every "
+                             f"peer's (fewest {fewest}): {'met' if met else 'NOT met'}")
+    for line in goals:
+        print("goal " + line)
+
+
+if __name__ == "__main__":
+    main()
