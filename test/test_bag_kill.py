@@ -55,7 +55,7 @@ def kill_while_recording(tmp_path: Path, storage: str):
                                 (ExperimentEvent, "/experiment/events", event_qos())):
             ros.node.create_subscription(cls, topic, lambda m, t=topic: witnessed.get(t, []).append(stamp_ns(m)), qos)
         peer = [sys.executable, str(PEER), "--duration", "60", "--counts", str(tmp_path / "sent.json"),
-                "--image-size", "516x389", "--subscribers", "2"]  # 600 KB images: chunks close on time, not size
+                "--image-size", "64x48", "--subscribers", "2"]  # ~170 KB/s: chunks close on time, not at 1 MiB
         with process(peer, tmp_path / "peer.log"):
             ros.spin_until(lambda: recorded(log, "/tracking/chicks") >= 30, 60, "3 s of recording")
             killed_ns = time.time_ns()
