@@ -110,7 +110,8 @@ class ParameterSession:
         return list(self.call(self.client.set_parameters(parameters), "set_parameters").results)
 
     def require(self, name: str) -> int:
-        kind = self.types([name])[0]
+        kinds = self.types([name])
+        kind = kinds[0] if kinds else 0
         if kind == 0:
             raise GraphError(f"node '{self.fq}' has no parameter '{name}'; see `poulbot param list {self.fq}`")
         return kind
@@ -149,8 +150,9 @@ def cmd_param_list(args: argparse.Namespace) -> int:
 def cmd_param_get(args: argparse.Namespace) -> int:
     with graph_session(args.spin_time) as graph:
         session = ParameterSession(graph, args.node_name)
-        value = session.values([args.parameter_name])[0]
-        if value.type == 0:
+        values = session.values([args.parameter_name])  # rclpy answers an undeclared name with no value at all
+        value = values[0] if values else None
+        if value is None or value.type == 0:
             raise GraphError(f"node '{session.fq}' has no parameter '{args.parameter_name}'; see "
                              f"`poulbot param list {session.fq}`")
     text = _value_text(value)
