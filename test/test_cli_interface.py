@@ -156,7 +156,8 @@ def test_rate_window_matches_a_regular_stream():
     assert statistics.window == 50 and statistics.rate_hz == pytest.approx(49 / (49 * 0.05 + 0.002))
     assert (round(statistics.min_s, 3), round(statistics.max_s, 3), round(statistics.std_dev_s, 4)) == (
         0.048, 0.052, 0.002)
-    assert statistics.report().startswith("average rate: 20.0")
+    assert statistics.report() == ("average rate: 19.984\n\tmin: 0.048s max: 0.052s std dev: 0.00200s "
+                                   "window: 50")  # `ros2 topic hz`'s layout
 
 
 # ------------------------------------------------------------------------------------------------- --help
