@@ -40,6 +40,8 @@ PARAMETERS = [
     EXPERIMENT,
     ParamSpec("robot_id", "poulbot1", "namespace of the robot to drive", read_only=True),
     ParamSpec("control_rate_hz", 20.0, "rate of the control loop", range=(1.0, 50.0), read_only=True),
+    ParamSpec("tick_on_pose", True, "also decide at once on each new pose (camera frame to command latency)",
+              read_only=True),
     ParamSpec("autostart", True, "start the experiment at once (else on experiment/start)", read_only=True),
     ParamSpec("seed", 0, "seed of the random walk", range=(0, 2**31 - 1), read_only=True),
     # Motion.
@@ -202,6 +204,8 @@ class BehaviorNode(Node):
         if pose is not None:
             self.observation.pose = pose
             self.pose_time_s, self.pose_stamp = self._stamp_or_now(message.header), message.header.stamp
+            if self.params.values["tick_on_pose"]:
+                self._tick()
 
     def _on_group(self, message: GroupState) -> None:
         count, centre, dispersion, distance = group_measures(message, self.robot_id)

@@ -112,7 +112,7 @@ def test_live_tuning_applies_and_is_refused_out_of_range_or_against_a_rule(tmp_p
         assert leds[-1].intensity == pytest.approx(0.5)
 
 
-def test_emergency_stop_over_dds_holds_the_motors_until_released(tmp_path):
+def test_emergency_stop_and_pause_over_dds_hold_the_motors_until_released(tmp_path):
     from std_srvs.srv import SetBool
 
     with _behavior(tmp_path), ros_node("behavior_estop") as ros:
@@ -130,6 +130,11 @@ def test_emergency_stop_over_dds_holds_the_motors_until_released(tmp_path):
         assert any(e.type == e.TYPE_SAFETY_STOP and "emergency" in e.description for e in feed.events)
         _call(ros, SetBool, "behavior/emergency_stop", SetBool.Request(data=False))
         ros.spin_until(lambda: feed.speed() > 0.05, 10.0, "the robot moving again")
+        assert _call(ros, SetBool, "behavior/pause", SetBool.Request(data=True)).success
+        ros.spin_until(lambda: feed.speed() == 0.0 and not feed.statuses[-1].running, 5.0, "the robot paused")
+        assert any(e.type == e.TYPE_PAUSE for e in feed.events)
+        assert _call(ros, SetBool, "behavior/pause", SetBool.Request(data=False)).success
+        ros.spin_until(lambda: feed.speed() > 0.05, 10.0, "the robot moving after the pause")
 
 
 def test_stale_tracking_stops_the_robot_within_0_2_s(tmp_path):
