@@ -3,6 +3,8 @@ command against the project's group_stats node in its own process: the names, va
 are the node's own, and a dumped params file starts the node again with the same values."""
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -64,6 +66,25 @@ def test_run_names_a_missing_package_or_executable():
     assert package.returncode == 2 and "package 'poulbot_nothing' not found" in package.stderr
     assert executable.returncode == 2
     assert "no executable 'tracking'" in executable.stderr and "group_stats, tracker" in executable.stderr
+
+
+def test_run_gives_the_executable_default_signal_handling(tmp_path):
+    """Python ignores SIGPIPE and SIGXFSZ and exec keeps ignored signals ignored: `poulbot run` must restore them,
+    or a non-Python executable would not stop when its reader goes away."""
+    prefix = tmp_path / "prefix"
+    (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (prefix / "share" / "ament_index" / "resource_index" / "packages" / "signal_probe").touch()
+    executable = prefix / "lib" / "signal_probe" / "ignored_signals"
+    executable.parent.mkdir(parents=True)
+    executable.write_text("#!/bin/sh\nsed -n 's/^SigIgn:[[:space:]]*//p' /proc/self/status\necho \"$@\"\n")
+    executable.chmod(0o755)
+    env = dict(os.environ, AMENT_PREFIX_PATH=f"{prefix}{os.pathsep}{os.environ.get('AMENT_PREFIX_PATH', '')}")
+    ran = subprocess.run([POULBOT, "run", "signal_probe", "ignored_signals", "--ros-args", "-p", "a:=1"],
+                         capture_output=True, text=True, timeout=60, env=env)
+    assert ran.returncode == 0, ran.stderr
+    ignored_mask, arguments = ran.stdout.splitlines()
+    assert int(ignored_mask, 16) & (1 << (signal.SIGPIPE - 1) | 1 << (signal.SIGXFSZ - 1)) == 0
+    assert arguments == "--ros-args -p a:=1"
 
 
 def test_node_info_lists_its_topics_and_services(group_stats):

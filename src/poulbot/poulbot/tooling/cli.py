@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -42,6 +43,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except PackageNotFoundError as error:
         print(f"poulbot run: {error}", file=sys.stderr)
         return 2
+    # Python ignores SIGPIPE and SIGXFSZ, and an ignored signal stays ignored across exec: give the node the
+    # defaults it would get from a shell (as subprocess's restore_signals does), e.g. to die quietly under `| head`.
+    for name in ("SIGPIPE", "SIGXFSZ"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
     os.execv(str(path), [str(path), *args.arguments])
     return 0  # not reached
 
