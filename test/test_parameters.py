@@ -111,3 +111,21 @@ def test_choices_and_cross_parameter_rules_are_checked_on_set():
                               ParamSpec("max_speed_mps", 0.1, "upper", range=(0.0, 0.3))], validate=rule)
         with pytest.raises(ParameterError, match="must not exceed"):
             bad.declare(host.node)
+
+
+def test_a_nodes_own_post_set_callback_sees_the_new_values():
+    """rclpy runs post-set callbacks newest first: a node's retune callback, registered after the table's,
+    must still read the accepted values from the table; a refused value (out of range) changes nothing."""
+    from rclpy.parameter import Parameter
+
+    from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+
+    with ros_node("table_retune") as host:
+        table = ParameterTable([ParamSpec("speed_mps", 0.08, "speed", range=(0.0, 0.3))])
+        table.declare(host.node)
+        seen = []
+        host.node.add_post_set_parameters_callback(lambda _parameters: seen.append(table.values["speed_mps"]))
+        assert host.node.set_parameters([Parameter("speed_mps", value=0.12)])[0].successful
+        refused = host.node.set_parameters([Parameter("speed_mps", value=0.5)])[0]
+        assert not refused.successful and "0.3" in refused.reason
+        assert seen == [0.12] and table.values["speed_mps"] == 0.12

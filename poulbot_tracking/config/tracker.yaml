@@ -10,4 +10,6 @@
     coast_timeout_s: 3.0
     hidden_timeout_s: 30.0
     birth_distance_m: 0.06
+    split_margin: 0.6
+    reacquire_distance_m: 0.2
     seed: 0

@@ -34,6 +34,10 @@ PARAMETERS = [
               range=(0.1, 3600.0)),
     ParamSpec("birth_distance_m", 0.06, "foreground this far from every prediction starts a new track",
               range=(0.01, 1.0)),
+    ParamSpec("split_margin", 0.6, "a component holding (1 + this) chicks' weight is split into two",
+              range=(0.1, 10.0)),
+    ParamSpec("reacquire_distance_m", 0.2, "a new chick this close to an unseen track's last position is that "
+              "track's chick", range=(0.0, 1.0)),
     ParamSpec("seed", 0, "seed of the particle filters", range=(0, 2**31 - 1), read_only=True),
 ]
 
@@ -46,7 +50,8 @@ class TrackerNode(Node):
         self.tracker = ChickTracker(
             TrackerConfig(chick_sigma_m=p["chick_sigma_m"], confirm_frames=p["confirm_frames"],
                           coast_timeout_s=p["coast_timeout_s"], hidden_timeout_s=p["hidden_timeout_s"],
-                          birth_distance_m=p["birth_distance_m"]),
+                          birth_distance_m=p["birth_distance_m"], split_margin=p["split_margin"],
+                          reacquire_distance_m=p["reacquire_distance_m"]),
             mixture=VBGMM(chick_sigma_m=p["chick_sigma_m"]),
             filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"],
                                        beta_mps=p["beta_mps"], gamma_per_m=p["gamma_per_m"], seed=p["seed"]))
@@ -63,8 +68,10 @@ class TrackerNode(Node):
         p, config, filters = self.params.values, self.tracker.config, self.tracker.filters
         config.chick_sigma_m, config.confirm_frames = p["chick_sigma_m"], p["confirm_frames"]
         config.coast_timeout_s, config.hidden_timeout_s = p["coast_timeout_s"], p["hidden_timeout_s"]
-        config.birth_distance_m = p["birth_distance_m"]
-        self.tracker.mixture.chick_sigma_m = p["chick_sigma_m"]
+        config.birth_distance_m, config.split_margin = p["birth_distance_m"], p["split_margin"]
+        config.reacquire_distance_m = p["reacquire_distance_m"]
+        if self.tracker.mixture.chick_sigma_m != p["chick_sigma_m"]:  # its prior's constants follow the size
+            self.tracker.mixture = VBGMM(chick_sigma_m=p["chick_sigma_m"])
         filters.alpha_per_s, filters.beta_mps, filters.gamma_per_m = p["alpha_per_s"], p["beta_mps"], p["gamma_per_m"]
 
     def _on_robots(self, message: RobotDetectionArray) -> None:

@@ -123,7 +123,13 @@ class ParameterTable:
     def _on_set(self, parameters):
         from rcl_interfaces.msg import SetParametersResult
 
-        problem = self._check({p.name: p.value for p in parameters})
+        proposed = {p.name: p.value for p in parameters}
+        problem = self._check(proposed)
+        if problem is None and len(self.values) == len(self.specs):
+            # Accepted: `values` follows now, because rclpy runs post-set callbacks newest first, so a node's
+            # own post-set callback (registered after `declare`) runs before `_after_set` and would read the
+            # old values. (The table is the node's one validator: cross-parameter rules go in `validate`.)
+            self.values.update({name: value for name, value in proposed.items() if name in self._by_name})
         return SetParametersResult(successful=problem is None, reason=problem or "")
 
     def _after_set(self, parameters) -> None:

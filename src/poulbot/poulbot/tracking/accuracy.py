@@ -15,9 +15,8 @@ TrackerRun = Callable[[Sequence], list[FrameTracks]]
 
 # The settings of each kind of sequence, for `standard_trackers` (ours and the mixture peer share the tracker,
 # priors and filters; the two linkers share the gate and memory).
-CHICK_SETTINGS = dict(config={}, mixture_options={},
-                      filter_options=dict(alpha_per_s=0.05, beta_mps=0.1, gamma_per_m=100.0),
-                      link_gate_m=0.1, memory_frames=5)
+# Chicks: the defaults, which are the tracker node's (the paper's alpha and beta).
+CHICK_SETTINGS = dict(config={}, mixture_options={}, filter_options={}, link_gate_m=0.1, memory_frames=5)
 # Fish dart and turn within a few frames (25 Hz): a short velocity memory (alpha) and a large kick (beta);
 # their bodies are long and thin (a weak shape prior, nu0) and their size varies (no split below 1.9 fish).
 FISH_SETTINGS = dict(config=dict(chick_sigma_m=0.015, birth_distance_m=0.08, split_margin=0.9),
