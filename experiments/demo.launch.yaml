@@ -37,7 +37,7 @@ nodes:
       # robot, short rest.
       - {use_sim_time: true, experiment: leadership_test, trials: 3, corner_inset_m: 1.0, speed_mps: 0.15,
          fetch_speed_mps: 0.15, rest_s: 2.0, react_after_s: 3.0, wait_timeout_s: 3.0, pose_timeout_s: 1.0,
-         tracking_timeout_s: 1.0}
+         tracking_timeout_s: 1.0, trace_csv: $(run_dir)/behavior_trace.csv}
   - name: group_logger
     package: poulbot_monitor
     executable: group_logger

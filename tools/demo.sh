@@ -46,6 +46,19 @@ lines = ["", "behaviour (leadership test):",
          f"  thresholds crossed: {sum(e.startswith('threshold crossed') for e in events)}",
          f"  safety stops: " + (", ".join(f"{k} x{v}" for k, v in sorted(stops.items())) or "none"),
          "  last events:"] + [f"    {e}" for e in events[-8:]]
+# Leadership (paper, Fig. 8): robot and group centre on the A-B diagonal, their correlation and the group's lag.
+import numpy as np
+from poulbot.behavior.leadership import diagonal_svg, following
+trace = list(csv.DictReader(open(run / "behavior_trace.csv")))
+if trace:
+    times = np.array([float(r["time_s"]) for r in trace])
+    robot = np.array([(float(r["robot_x_m"]), float(r["robot_y_m"])) for r in trace])
+    group = np.array([(float(r["group_x_m"]), float(r["group_y_m"])) for r in trace])
+    result = following(times, robot, group)
+    (run / "diagonal.svg").write_text(diagonal_svg(times, robot, group))
+    lines += [f"  robot and group centre on the A-B diagonal ({result.duration_s:.0f} s): correlation "
+              f"{result.correlation:.2f}; best at a lag of {result.lag_s:.1f} s ({result.lagged_correlation:.2f}); "
+              f"plot: diagonal.svg"]
 with open(run / "summary.txt", "a") as summary:
     summary.write("\n".join(lines) + "\n")
 print("\n".join(lines))

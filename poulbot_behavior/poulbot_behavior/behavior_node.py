@@ -10,6 +10,7 @@ with its range; the experiment file gives its values, a params file or `-p` over
 from __future__ import annotations
 
 import collections
+import csv
 import dataclasses
 import math
 from datetime import datetime, timezone
@@ -44,6 +45,8 @@ PARAMETERS = [
               read_only=True),
     ParamSpec("autostart", True, "start the experiment at once (else on experiment/start)", read_only=True),
     ParamSpec("seed", 0, "seed of the random walk", range=(0, 2**31 - 1), read_only=True),
+    ParamSpec("trace_csv", "", "write every decision (pose, group, phase, command) to this CSV (empty = none)",
+              read_only=True),
     # Motion.
     ParamSpec("speed_mps", 0.08, "cruising speed (random walk, leading)", range=(0.0, 0.3)),
     ParamSpec("fetch_speed_mps", 0.08, "speed when going back to fetch the group", range=(0.0, 0.3)),
@@ -94,6 +97,11 @@ PARAMETERS = [
     ParamSpec("max_linear_accel_mps2", 0.3, "acceleration cap", range=(0.01, 2.0)),
     ParamSpec("max_angular_accel_radps2", 4.0, "angular acceleration cap", range=(0.1, 20.0)),
 ]
+
+
+TRACE_COLUMNS = ["time_s", "robot_x_m", "robot_y_m", "robot_heading_rad", "group_x_m", "group_y_m", "group_count",
+                 "group_dispersion_m", "robot_group_distance_m", "phase", "active_primitive", "trial", "linear_mps",
+                 "angular_radps", "safety_reason"]
 
 
 def _rules(values) -> str | None:
@@ -166,6 +174,11 @@ class BehaviorNode(Node):
         self.last_leds = self.last_call = None
         self.signal_subscribers = (0, 0)
         self.autostart_pending = p["autostart"]
+        self.trace = None
+        if p["trace_csv"]:
+            self.trace_file = open(p["trace_csv"], "w", newline="")
+            self.trace = csv.writer(self.trace_file)
+            self.trace.writerow(TRACE_COLUMNS)
 
         self.cmd_pub = self.create_publisher(Twist, f"{self.robot_id}/cmd_vel", command_qos())
         self.leds_pub = self.create_publisher(LedPattern, f"{self.robot_id}/leds", state_qos())
@@ -336,6 +349,16 @@ class BehaviorNode(Node):
         for event in decision.events:
             self._publish_event(event.kind, event.description, event.data)
         self.status_pub.publish(status_message(decision.status, self.robot_id, stamp, self.pose_stamp))
+        if self.trace is not None:
+            self._trace(decision)
+
+    def _trace(self, decision) -> None:
+        o, s = self.observation, decision.status
+        pose = o.pose if o.pose is not None else (math.nan, math.nan, math.nan)
+        self.trace.writerow([f"{o.time_s:.3f}", *(f"{v:.4f}" for v in pose),
+                             *(f"{v:.4f}" for v in o.group_centre_m), o.group_count, f"{o.group_dispersion_m:.4f}",
+                             f"{o.robot_group_distance_m:.4f}", s.phase, s.active_primitive, s.trial,
+                             f"{decision.linear_mps:.4f}", f"{decision.angular_radps:.4f}", s.safety_reason])
 
     def _publish_event(self, kind: str, description: str, data: dict) -> None:
         trial = int(data.get("trial", self.runner.trial))
@@ -347,6 +370,8 @@ class BehaviorNode(Node):
 
     def close(self) -> None:
         """Leave the robot stopped and silent."""
+        if self.trace is not None:
+            self.trace_file.close()
         try:
             self.cmd_pub.publish(twist(0.0, 0.0))
             if self.last_call is not None and self.last_call.play:
