@@ -5,6 +5,7 @@ import numpy as np
 from poulbot_msgs.msg import GroupState, RobotDetection, RobotDetectionArray, TrackedChick, TrackedChickArray
 
 from poulbot.tracking.group_stats import GroupStatistics
+from poulbot.tracking.retrack import foreground_arrays  # noqa: F401  (the same fields live and in bags)
 
 
 def tracked_positions(message: TrackedChickArray) -> np.ndarray:
@@ -32,18 +33,6 @@ def group_state_message(stats: GroupStatistics, robot_ids: list[str], header) ->
     cov = stats.covariance_m2
     message.covariance_m2 = [float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])]
     return message
-
-
-def foreground_arrays(message) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N, 2) points, (N,) weights and (B, 5) blobs (x, y, weight, major-axis sigma, angle) of a Foreground."""
-    points = np.column_stack([np.asarray(message.x_m, dtype=float), np.asarray(message.y_m, dtype=float)])
-    weights = np.asarray(message.weight, dtype=float)
-    blobs = []
-    for blob in message.blobs:
-        xx, xy, yy = blob.covariance_m2
-        major = np.sqrt(max(0.5 * (xx + yy) + np.sqrt(max(0.25 * (xx - yy) ** 2 + xy * xy, 0.0)), 0.0))
-        blobs.append((blob.x_m, blob.y_m, float(blob.pixel_count), major, blob.orientation_rad))
-    return points, weights, np.array(blobs, dtype=float).reshape(-1, 5)
 
 
 def tracked_chicks_message(tracks, header, frame_number: int, feature_height_m: float) -> TrackedChickArray:

@@ -5,6 +5,9 @@
     poulbot sim render SCENARIO [-o frame.png] [--time S]   write a PNG of a simulated camera frame
     poulbot calibrate --images DIR_OR_GLOB --board 9x6 --square-mm 30 --floor-points points.csv -o calibration.yaml
     poulbot calibrate --simulate SCENARIO -o calibration.yaml   calibrate the camera (error in mm on held-out points)
+    poulbot track BAG [--corrections YAML] [-o tracks.csv]  re-track a recording, applying manual corrections
+    poulbot topic|node|param|interface ...                  look at the running graph, as the ros2 CLI does
+    poulbot bag record|play|info|reindex ...                record and replay bags, as `ros2 bag` does
 """
 from __future__ import annotations
 
@@ -115,6 +118,26 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_track(args: argparse.Namespace) -> int:
+    from poulbot.bag.writer import BagError
+    from poulbot.tracking.retrack import RetrackError, read_corrections, retrack, write_tracks_csv
+
+    try:
+        corrections = read_corrections(args.corrections) if args.corrections else []
+        result = retrack(args.bag, corrections, use_recorded_corrections=args.recorded_corrections)
+    except (RetrackError, BagError, OSError) as error:
+        print(f"poulbot track: {error}", file=sys.stderr)
+        return 2
+    path = write_tracks_csv(result.frames, args.output)
+    ids = {t.track_id for frame in result.frames for t in frame.tracks}
+    print(f"re-tracked {len(result.frames)} frames: {len(ids)} tracks; {len(result.applied)} corrections applied")
+    for correction, reason in result.refused:
+        print(f"poulbot track: correction {correction.action} of track {correction.track_id} from "
+              f"{correction.from_s:.3f} s not applied: {reason}", file=sys.stderr)
+    print(f"wrote {path}")
+    return 1 if result.refused else 0
+
+
 def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     from poulbot.vision.calibration import METHODS
 
@@ -195,6 +218,16 @@ def build_parser() -> argparse.ArgumentParser:
     # The ros2 CLI's introspection verbs (topic, node, param, interface) and the recorder (bag) live in their
     # own modules; each adds its verbs here.
     from poulbot.tooling import cli_bag, cli_ros
+    from poulbot.tracking import retrack as retrack_module
+
+    track = verbs.add_parser("track", help="re-track a recording offline, applying manual corrections",
+                             description=retrack_module.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    track.add_argument("bag", help="the recording's bag folder (with vision/foreground and vision/robots)")
+    track.add_argument("--corrections", default=None, metavar="YAML", help="corrections to apply (format above)")
+    track.add_argument("--recorded-corrections", action="store_true",
+                       help="also apply the corrections recorded in the bag's experiment/events")
+    track.add_argument("-o", "--output", default="tracks.csv", help="CSV of the corrected tracks to write")
+    track.set_defaults(handler=_cmd_track)
 
     cli_ros.add_verbs(verbs)
     cli_bag.add_verbs(verbs)

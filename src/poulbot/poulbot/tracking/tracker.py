@@ -83,6 +83,7 @@ class ChickTracker:
         self.time_s: float | None = None
         self.typical_weight: float | None = None  # a lone chick's foreground weight, learnt as it goes
         self.corrections: list[Correction] = []
+        self.refused_corrections: list[tuple[Correction, str]] = []
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def active(self) -> list[Track]:
@@ -255,6 +256,11 @@ class ChickTracker:
         due = [c for c in self.corrections if c.from_s <= now]
         self.corrections = [c for c in self.corrections if c.from_s > now]
         for c in due:
+            unknown = [i for i in ((c.track_id, c.other_track_id) if c.action == "swap" else (c.track_id,))
+                       if i not in self.tracks]
+            if unknown:  # only offline, where corrections are queued before their tracks exist
+                self.refused_corrections.append((c, f"no track {unknown[0]} at {now:.3f} s"))
+                continue
             track = self.tracks[c.track_id]
             if c.action == "move":
                 if c.track_id in set(int(i) for i in self.filters.ids):

@@ -1,0 +1,134 @@
+"""The offline re-tracker on a real bag (written with rosbags, the project's types from their .msg files):
+without corrections it tracks as live; a swap from a given time on exchanges the identities from then on only,
+whether given in a YAML file or recorded in the bag's experiment/events; `poulbot track` writes the CSV and
+refuses what it cannot apply."""
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from poulbot.tracking.retrack import RetrackError, read_corrections, retrack
+
+pytest.importorskip("rosbags")
+
+START_S = 1_765_550_000
+FRAMES = 30  # 3 s at 10 Hz
+
+
+def chick_a(t):  # left to right along y = 1
+    return np.array([0.8 + 0.1 * t, 1.0])
+
+
+def chick_b(t):  # right to left along y = 1.6: the two never meet
+    return np.array([1.6 - 0.1 * t, 1.6])
+
+
+def write_bag(path, swap_event_at_s=None):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from poulbot.bag.typestore import BagTypestore
+
+    bag = BagTypestore()
+    for name in ("poulbot_msgs/msg/Foreground", "poulbot_msgs/msg/RobotDetectionArray",
+                 "poulbot_msgs/msg/ExperimentEvent"):
+        bag.ensure(name)
+    types = bag.store.types
+    Time, Header = types["builtin_interfaces/msg/Time"], types["std_msgs/msg/Header"]
+    Blob, Foreground = types["poulbot_msgs/msg/ForegroundBlob"], types["poulbot_msgs/msg/Foreground"]
+    rng = np.random.default_rng(0)
+
+    def header(t):
+        whole = int(np.floor(t))
+        return Header(stamp=Time(sec=START_S + whole, nanosec=int(round((t - whole) * 1e9))), frame_id="arena")
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        fg = writer.add_connection("/vision/foreground", "poulbot_msgs/msg/Foreground", typestore=bag.store)
+        events = writer.add_connection("/experiment/events", "poulbot_msgs/msg/ExperimentEvent", typestore=bag.store)
+        for frame in range(FRAMES):
+            t = 0.1 * frame
+            centres = [chick_a(t), chick_b(t)]
+            points = np.vstack([c + 0.02 * rng.standard_normal((60, 2)) for c in centres])
+            blobs = [Blob(x_m=c[0], y_m=c[1], u_px=0.0, v_px=0.0, area_m2=0.005, pixel_count=240,
+                          covariance_m2=np.array([4e-4, 0.0, 4e-4]), orientation_rad=0.0, compactness=0.9)
+                     for c in centres]
+            message = Foreground(header=header(t), frame_number=frame, feature_height_m=0.04, bin_size_m=0.01,
+                                 x_m=points[:, 0].astype(np.float32), y_m=points[:, 1].astype(np.float32),
+                                 weight=np.full(len(points), 4.0, np.float32), foreground_pixel_count=480,
+                                 blobs=blobs)
+            stamp_ns = (START_S * 10 + frame) * 100_000_000
+            writer.write(fg, stamp_ns, bag.store.serialize_cdr(message, "poulbot_msgs/msg/Foreground"))
+        if swap_event_at_s is not None:
+            KeyValue, Event = types["diagnostic_msgs/msg/KeyValue"], types["poulbot_msgs/msg/ExperimentEvent"]
+            values = {"action": "swap", "from_s": f"{START_S + swap_event_at_s:.9f}", "track_id": "0",
+                      "other_track_id": "1", "x_m": "nan", "y_m": "nan"}
+            event = Event(header=header(swap_event_at_s), type=8, session_id="", source="/tracker", experiment="",
+                          trial=0, robot_id="",
+                          description="track correction: swap 0 <-> 1",
+                          data=[KeyValue(key=k, value=v) for k, v in values.items()])
+            writer.write(events, (START_S * 10 + FRAMES) * 100_000_000,
+                         bag.store.serialize_cdr(event, "poulbot_msgs/msg/ExperimentEvent"))
+
+
+def owners(result):
+    """Per frame {track id: 'a' or 'b'}: which chick each confirmed track is on."""
+    out = []
+    for frame in result.frames:
+        t = frame.time_s - START_S
+        out.append({track.track_id: ("a" if np.linalg.norm(track.position - chick_a(t))
+                                     < np.linalg.norm(track.position - chick_b(t)) else "b")
+                    for track in frame.tracks if track.status == 1})
+    return out
+
+
+def test_without_corrections_each_chick_keeps_its_track(tmp_path):
+    write_bag(tmp_path / "bag")
+    result = retrack(tmp_path / "bag")
+    assert len(result.frames) == FRAMES
+    seen = owners(result)
+    assert seen[5] == {0: "a", 1: "b"} and seen[-1] == {0: "a", 1: "b"}
+
+
+@pytest.mark.parametrize("source", ["yaml", "recorded event"])
+def test_a_swap_applies_from_its_time_on(tmp_path, source):
+    if source == "yaml":
+        write_bag(tmp_path / "bag")
+        (tmp_path / "fix.yaml").write_text(
+            f"corrections:\n  - {{action: swap, from_s: {START_S + 1.5}, track_id: 0, other_track_id: 1}}\n")
+        result = retrack(tmp_path / "bag", read_corrections(tmp_path / "fix.yaml"))
+    else:
+        write_bag(tmp_path / "bag", swap_event_at_s=1.5)
+        result = retrack(tmp_path / "bag", use_recorded_corrections=True)
+    assert [c.action for c in result.applied] == ["swap"] and not result.refused
+    seen = owners(result)
+    before = [s for f, s in zip(result.frames, seen) if 0.4 < f.time_s - START_S < 1.45]
+    after = [s for f, s in zip(result.frames, seen) if f.time_s - START_S >= 1.5]
+    assert before and all(s == {0: "a", 1: "b"} for s in before)
+    assert after and all(s == {0: "b", 1: "a"} for s in after)
+
+
+def test_the_command_writes_the_csv_and_refuses_an_unknown_track(tmp_path):
+    write_bag(tmp_path / "bag")
+    (tmp_path / "fix.yaml").write_text(f"corrections:\n  - {{action: delete, from_s: {START_S + 1.0}, track_id: 42}}\n")
+    out = tmp_path / "tracks.csv"
+    run = subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "bag"),
+                          "--corrections", str(tmp_path / "fix.yaml"), "-o", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run.stderr
+    assert "not applied: no track 42" in run.stderr
+    rows = list(csv.DictReader(out.open()))
+    assert {r["track_id"] for r in rows} == {"0", "1"}
+    assert len({r["frame"] for r in rows}) == FRAMES
+    missing = subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "nothing")],
+                             capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 2 and "no bag at" in missing.stderr
+
+
+def test_malformed_corrections_are_refused_naming_the_entry(tmp_path):
+    (tmp_path / "bad.yaml").write_text("corrections:\n  - {action: swap, from_s: 3.0, track_id: 1}\n")
+    with pytest.raises(RetrackError, match=r"corrections\[0\]: a swap needs other_track_id"):
+        read_corrections(tmp_path / "bad.yaml")
+    (tmp_path / "bad2.yaml").write_text("corrections:\n  - {action: teleport, from_s: 3.0, track_id: 1}\n")
+    with pytest.raises(RetrackError, match="'teleport' is not one of move, swap, delete"):
+        read_corrections(tmp_path / "bad2.yaml")
