@@ -141,7 +141,10 @@ def test_the_individual_test_ends_after_its_duration_with_pattern_and_call():
     first = decisions[0]
     assert first.leds is not None and first.leds.pattern_name == "imprinting" and first.calls[0].play
     assert "session_end" in _kinds(decisions) and not runner.running
-    assert _kinds(decisions).count("trial_end") == 1
+    (end,) = [e for d in decisions for e in d.events if e.kind == "trial_end"]
+    assert end.data["completed"] == "true" and runner.trials_done == 1
+    last = next(d for d in decisions if "session_end" in _kinds([d]))
+    assert last.leds.intensity == 0.0 and [c.play for c in last.calls] == [False]  # dark and silent
 
 
 def test_safety_stops_the_experiment_on_stale_pose_stale_tracking_and_a_chick_in_front():

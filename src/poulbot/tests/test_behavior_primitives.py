@@ -156,7 +156,8 @@ def test_safety_stops_on_stale_pose_stale_tracking_link_loss_and_emergency_stop(
     fresh = _observe([1.5, 1.5, 0.0])
     assert safety.check(fresh, dt_s=1.0).reason == ""
     fresh.pose_age_s = 0.6
-    assert safety.check(fresh, dt_s=1.0) == safety.check(fresh, dt_s=1.0) and safety.check(fresh, dt_s=1.0).reason == "robot pose stale"
+    verdict = safety.check(fresh, dt_s=1.0)
+    assert verdict.halt and verdict.reason == "robot pose stale"
     fresh.pose_age_s, fresh.tracking_age_s = 0.1, 0.6
     verdict = safety.check(fresh, dt_s=1.0)
     assert verdict.halt and verdict.reason == "tracking stale"

@@ -164,14 +164,18 @@ class ExperimentRunner:
         self._start_trial_event()
         self._enter(self.experiment.initial)
 
-    def stop(self, reason: str) -> None:
+    def stop(self, reason: str, completed: bool = False) -> None:
+        """End the session; an open trial ends with it, `completed` when its end is the session's (a timed
+        experiment), unfinished otherwise."""
         if not self.running:
             return
         self._leave_state()
         if self.trial_open:
             self.trial_open = False
-            self._event("trial_end", f"trial {self.trial} ended unfinished ({reason})", trial=str(self.trial),
-                        reason=reason, completed="false")
+            self.trials_done += int(completed)
+            self._event("trial_end", f"trial {self.trial} " + ("done" if completed else "ended unfinished")
+                        + f" ({reason})", trial=str(self.trial), reason=reason, completed=str(completed).lower(),
+                        duration_s=f"{self.trial_elapsed_s:.2f}")
         self._leds = LEDS_OFF
         self.phase, self.state, self.primitives = "finished", None, []
         self._event("session_end", f"session end: {reason}", reason=reason, trials_done=str(self.trials_done))
@@ -218,6 +222,7 @@ class ExperimentRunner:
         self._event("info", description, **data)
 
     def _event(self, kind: str, description: str, **data: str) -> None:
+        assert kind in EVENT_KINDS, kind
         self._events.append(Event(kind, description, {k: str(v) for k, v in data.items()}))
 
     # --- the tick --------------------------------------------------------------------------------------------
@@ -279,7 +284,9 @@ class ExperimentRunner:
         self.state_elapsed_s += dt_s
         duration = float(self.setting("duration_s"))
         if duration > 0 and self.session_elapsed_s >= duration:
-            self.stop(f"duration of {duration:g} s reached")
+            # A timed experiment whose states never end a trial (the individual test) completes its trial here.
+            timed = not any(t.end_trial for state in self.experiment.states.values() for t in state.transitions)
+            self.stop(f"duration of {duration:g} s reached", completed=timed)
             linear, angular = self.limiter.stop()
             status.phase, status.running = self.phase, False
             return self._decision(linear, angular, status)
