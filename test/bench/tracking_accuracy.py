@@ -36,14 +36,16 @@ def run_table(sequence, settings: dict, with_sklearn: bool, chicks: int | None) 
     results, seconds = {}, {}
     for name, run in trackers(settings, with_sklearn).items():
         started = time.process_time()
-        results[name] = score(sequence, run(sequence))
+        tracks = run(sequence)
         seconds[name] = time.process_time() - started
+        results[name] = (score(sequence, tracks), score(sequence, tracks, visible=True))
     print(format_table(f"{sequence.name}: {len(sequence.observations)} frames, {sequence.duration_s:.0f} s", results,
                        chicks, sequence.duration_s))
     hidden = sum(int((~frame.visible).sum()) for frame in sequence.truth)
     objects = sum(len(frame.ids) for frame in sequence.truth)
-    print(f"  truth: {objects} objects over the frames, {hidden} hidden behind the robot; tracker CPU s: "
-          + ", ".join(f"{name.split(' ')[0]} {s:.1f}" for name, s in seconds.items()))
+    print(f"  truth: {objects} objects over the frames, {hidden} of them hidden behind the robot (a tracker that "
+          f"never guesses where a hidden chick is scores MOTA <= {1 - hidden / max(objects, 1):.3f}); "
+          "tracker CPU s: " + ", ".join(f"{name.split(' ')[0]} {s:.1f}" for name, s in seconds.items()))
     sys.stdout.flush()
     return results
 
@@ -69,7 +71,7 @@ def main() -> None:
             sequence = simulated_sequence(chicks, duration)
             results = run_table(sequence, CHICK_SETTINGS, with_sklearn, chicks)
             if chicks == 10:
-                ours = results["ours (VB-GMM + particle filters)"]
+                ours = results["ours (VB-GMM + particle filters)"][0]
                 rate = switches_per_chick_per_10_min(ours, chicks, sequence.duration_s)
                 met = ours.mota >= 0.97 and ours.idf1 >= 0.95 and rate <= 1.0
                 goals.append(f"(a) 10 chicks: MOTA {ours.mota:.3f} >= 0.97, IDF1 {ours.idf1:.3f} >= 0.95, "
@@ -80,8 +82,8 @@ def main() -> None:
             else:
                 sequence = zebrafish_sequence(frames=40 if args.smoke else None)
                 results = run_table(sequence, FISH_SETTINGS, with_sklearn, None)
-                ours = results.pop("ours (VB-GMM + particle filters)")
-                fewest = min(r.id_switches for r in results.values())
+                ours = results.pop("ours (VB-GMM + particle filters)")[0]
+                fewest = min(r[0].id_switches for r in results.values())
                 met = ours.idf1 >= 0.85 and ours.id_switches < fewest
                 goals.append(f"(b) zebrafish: IDF1 {ours.idf1:.3f} >= 0.85, {ours.id_switches} switches < every "
                              f"peer's (fewest {fewest}): {'met' if met else 'NOT met'}")

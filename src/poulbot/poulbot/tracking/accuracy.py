@@ -90,32 +90,53 @@ def without_ignored(truth: TruthFrame, ids: np.ndarray, positions: np.ndarray, g
     return ids[~inside], positions[~inside]
 
 
-def score(sequence: Sequence, tracks: list[FrameTracks]) -> TrackingScore:
+def visible_only(truth: TruthFrame, radius_m: float) -> TruthFrame:
+    """The frame's truth without the objects the camera cannot see (behind a robot): those become ignore
+    regions of `radius_m`, so a track that coasts near one is neither right nor wrong."""
+    hidden = ~truth.visible
+    if not hidden.any():
+        return truth
+    return TruthFrame(truth.ids[~hidden], truth.positions[~hidden], truth.visible[~hidden],
+                      np.vstack([truth.ignore_centres, truth.positions[hidden]]),
+                      np.concatenate([truth.ignore_radii, np.full(int(hidden.sum()), radius_m)]))
+
+
+def score(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) -> TrackingScore:
+    """MOTA, IDF1 and switches over the sequence; `visible`: scored on the objects in view only (see
+    `visible_only`, within three gates of a hidden object), identities still counted across the frames where
+    objects were hidden."""
     if len(tracks) != len(sequence.truth):
         raise ValueError(f"{len(tracks)} frames of tracks for {len(sequence.truth)} frames of truth")
     evaluation = TrackingEvaluation(gate_m=sequence.gate_m)
     for truth, (ids, positions) in zip(sequence.truth, tracks):
+        if visible:
+            truth = visible_only(truth, 3.0 * sequence.gate_m)
         ids, positions = without_ignored(truth, np.asarray(ids), np.asarray(positions).reshape(-1, 2), sequence.gate_m)
         evaluation.add(truth.ids, truth.positions, ids, positions)
     return evaluation.score()
 
 
-def compare(sequence: Sequence, trackers: dict[str, TrackerRun]) -> dict[str, TrackingScore]:
-    return {name: score(sequence, run(sequence)) for name, run in trackers.items()}
+def compare(sequence: Sequence, trackers: dict[str, TrackerRun]) -> dict[str, tuple[TrackingScore, TrackingScore]]:
+    """Per tracker: (score on every object, score on the objects in view)."""
+    out = {}
+    for name, run in trackers.items():
+        tracks = run(sequence)
+        out[name] = (score(sequence, tracks), score(sequence, tracks, visible=True))
+    return out
 
 
 def switches_per_chick_per_10_min(result: TrackingScore, chicks: int, duration_s: float) -> float:
     return result.id_switches / max(chicks, 1) / max(duration_s, 1e-9) * 600.0
 
 
-def format_table(title: str, results: dict[str, TrackingScore], chicks: int | None = None,
+def format_table(title: str, results: dict[str, tuple[TrackingScore, TrackingScore]], chicks: int | None = None,
                  duration_s: float | None = None) -> str:
     lines = [title, f"  {'tracker':36s} {'MOTA':>7s} {'IDF1':>7s} {'ID sw':>6s} {'misses':>7s} {'false +':>8s}"
-             + ("  sw/chick/10min" if chicks else "")]
-    for name, result in results.items():
-        line = (f"  {name:36s} {result.mota:7.3f} {result.idf1:7.3f} {result.id_switches:6d} {result.misses:7d} "
-                f"{result.false_positives:8d}")
+             f" | {'in view: MOTA':>13s} {'IDF1':>6s} {'ID sw':>6s}" + ("  sw/chick/10min" if chicks else "")]
+    for name, (every, in_view) in results.items():
+        line = (f"  {name:36s} {every.mota:7.3f} {every.idf1:7.3f} {every.id_switches:6d} {every.misses:7d} "
+                f"{every.false_positives:8d} | {in_view.mota:13.3f} {in_view.idf1:6.3f} {in_view.id_switches:6d}")
         if chicks:
-            line += f"  {switches_per_chick_per_10_min(result, chicks, duration_s):14.2f}"
+            line += f"  {switches_per_chick_per_10_min(every, chicks, duration_s):14.2f}"
         lines.append(line)
     return "\n".join(lines)
