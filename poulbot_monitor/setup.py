@@ -23,6 +23,8 @@ setup(
     entry_points={
         "console_scripts": [
             "group_logger=poulbot_monitor.group_logger_node:main",
+            "swistrack_server=poulbot_monitor.swistrack_server_node:main",
+            "web_monitor=poulbot_monitor.web_monitor_node:main",
         ],
     },
 )

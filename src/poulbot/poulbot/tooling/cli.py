@@ -217,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     # The ros2 CLI's introspection verbs (topic, node, param, interface) and the recorder (bag) live in their
     # own modules; each adds its verbs here.
-    from poulbot.tooling import cli_bag, cli_ros
+    from poulbot.tooling import cli_analyze, cli_bag, cli_ros
     from poulbot.tracking import retrack as retrack_module
 
     track = verbs.add_parser("track", help="re-track a recording offline, applying manual corrections",
@@ -231,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_ros.add_verbs(verbs)
     cli_bag.add_verbs(verbs)
+    cli_analyze.add_verbs(verbs)
     return parser
 
 
