@@ -262,6 +262,8 @@ class BehaviorNode(Node):
         try:
             settings = {kv.key: yaml.safe_load(kv.value) for kv in request.parameters}
             if request.behavior in self.runner.experiment.states and not settings:
+                if not self.runner.running:
+                    self._start()
                 self.runner.jump(request.behavior)
             elif request.behavior in PRIMITIVES:
                 self._switch(Experiment.single(request.behavior, settings))

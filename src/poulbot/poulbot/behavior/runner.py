@@ -157,6 +157,7 @@ class ExperimentRunner:
         self.trials_done = 0
         self.trial_elapsed_s = 0.0
         self.crossed = set()
+        self.active_layer, self.layer_clear_s = None, 0.0
         self.phase = "starting"
         total = self.trials_total
         self._event("session_start", f"session start: {self.experiment.name}"
