@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from test.helpers.ros_testing import process
+from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
 
@@ -45,7 +45,10 @@ def run_group_stats(log: Path, node_name: str, *ros_args: str):
 @pytest.fixture(scope="module")
 def group_stats(tmp_path_factory):
     log = tmp_path_factory.mktemp("node") / "group_stats.log"
-    with run_group_stats(log, NODE.lstrip("/"), "-p", "robot_pose_timeout_s:=0.7") as popen:
+    with run_group_stats(log, NODE.lstrip("/"), "-p", "robot_pose_timeout_s:=0.7") as popen, \
+            ros_node("node_ready") as ros:
+        # Started, not just spawned: a listing must not race the node's own start-up.
+        ros.spin_until(lambda: ros.node.count_publishers("/tracking/group"), 60, f"{NODE} ({log})")
         yield popen, log
 
 

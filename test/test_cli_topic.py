@@ -96,33 +96,31 @@ def peers(tmp_path_factory):
          peer("--topic", "cli/camera", "--type", "image", "--rate", "10", "--best-effort",
               "--node-name", "camera_peer", log=logs / "camera.log"), \
          peer("--topic", "cli/twist", "--type", "twist", "--rate", "10", "--transient-local",
-              "--node-name", "twist_peer", log=logs / "twist.log"):
+              "--node-name", "twist_peer", log=logs / "twist.log"), ros_node("peers_ready") as ros:
+        # Started, not just spawned: the listings must not race the peers' own start-up.
+        ros.spin_until(lambda: all(ros.node.count_publishers(t) for t in ("/cli/counter", "/cli/camera",
+                                                                             "/cli/twist")), 60, "the three peers")
         yield logs
 
 
-def listing_until(args: tuple[str, ...], expected: set[str], timeout_s: float = 60) -> list[str]:
-    """A listing verb's lines, run again until they hold `expected`: a list is what a new participant discovered
-    before the graph settled, and on a loaded machine a peer can announce itself later than that."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        result = poulbot(*args, *SPIN)
-        assert result.returncode == 0, result.stderr
-        lines = result.stdout.splitlines()
-        if expected <= set(lines) or time.monotonic() > deadline:
-            assert expected <= set(lines), result.stdout
-            return lines
-
-
 def test_list_shows_every_published_topic_with_its_type(peers):
-    lines = listing_until(("topic", "list", "-t"), {
-        "/cli/counter [std_msgs/msg/String]", "/cli/camera [sensor_msgs/msg/Image]",
-        "/cli/twist [geometry_msgs/msg/Twist]", "/rosout [rcl_interfaces/msg/Log]"})
-    assert lines == sorted(lines)
-    names = listing_until(("topic", "list"), {"/cli/counter", "/cli/camera", "/cli/twist"})
-    assert all(" " not in name for name in names)
+    expected = {"/cli/counter": "std_msgs/msg/String", "/cli/camera": "sensor_msgs/msg/Image",
+                "/cli/twist": "geometry_msgs/msg/Twist", "/rosout": "rcl_interfaces/msg/Log"}
     deadline = time.monotonic() + 60
-    while int(poulbot("topic", "list", "-c", *SPIN).stdout) < len(names):  # counts what the listing shows
-        assert time.monotonic() < deadline, "topic list -c never counted every topic"
+    while True:
+        # A list is what a new participant discovered before the graph settled; on a loaded machine a peer can
+        # announce itself later than that, so the three listings are taken again until each shows every peer.
+        typed, plain, count = poulbot_together(("topic", "list", "-t", *SPIN), ("topic", "list", *SPIN),
+                                               ("topic", "list", "-c", *SPIN))
+        assert typed.returncode == plain.returncode == count.returncode == 0, typed.stderr + plain.stderr
+        typed_lines, names = typed.stdout.splitlines(), plain.stdout.splitlines()
+        complete = ({f"{name} [{kind}]" for name, kind in expected.items()} <= set(typed_lines)
+                    and set(expected) <= set(names) and int(count.stdout) >= len(expected))
+        if complete or time.monotonic() > deadline:
+            break
+    assert complete, f"{typed.stdout}\n{plain.stdout}\n{count.stdout}"
+    assert typed_lines == sorted(typed_lines) and names == sorted(names)
+    assert all(" " not in name for name in names)
 
 
 def test_echo_once_prints_the_published_message_as_yaml(peers):
@@ -270,15 +268,18 @@ def test_pub_times_publishes_that_many_at_the_rate(tmp_path):
     assert "publishing #" not in log
 
 
-def test_pub_refuses_bad_values_and_types_before_publishing():
-    field = poulbot("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twist", "{linear: {w: 1}}")
+def test_pub_refuses_bad_values_types_and_names_before_publishing():
+    field, value, unknown, name = poulbot_together(
+        ("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twist", "{linear: {w: 1}}"),
+        ("topic", "pub", "--once", "cli/x", "std_msgs/msg/UInt8", "{data: 300}"),
+        ("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twistt"),
+        ("topic", "pub", "--once", "cli/9x", "std_msgs/msg/Empty"))
     assert field.returncode == 1
     assert "no field 'linear.w'" in field.stderr and "x, y, z" in field.stderr
-    value = poulbot("topic", "pub", "--once", "cli/x", "std_msgs/msg/UInt8", "{data: 300}")
     assert value.returncode == 1 and "'data'" in value.stderr and "300" in value.stderr
-    unknown = poulbot("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twistt")
     assert unknown.returncode == 1 and "geometry_msgs/msg/Twistt" in unknown.stderr
-    assert "Traceback" not in field.stderr + value.stderr + unknown.stderr
+    assert name.returncode == 1 and "Invalid topic name" in name.stderr and "'/cli/9x'" in name.stderr
+    assert "Traceback" not in field.stderr + value.stderr + unknown.stderr + name.stderr
 
 
 def test_pub_at_a_rate_stops_cleanly_on_ctrl_c():

@@ -5,7 +5,8 @@ import argparse
 import sys
 import time
 
-from poulbot.tooling.ros_graph import DEFAULT_SPIN_TIME_S, GraphError, absolute_name, add_spin_time_argument, graph_session
+from poulbot.tooling.ros_graph import (DEFAULT_SPIN_TIME_S, GraphError, add_spin_time_argument, graph_session,
+                                       topic_name)
 
 RELIABILITY = ("reliable", "best_effort")
 DURABILITY = ("volatile", "transient_local")
@@ -31,7 +32,9 @@ def adapted_qos(publishers, args: argparse.Namespace):
     profiles = [info.qos_profile for info in publishers]
     reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
     latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
-    depth = max([10] + [p.depth for p in profiles if latched])  # a latched history is received whole
+    # Remote endpoints do not announce their depth: take enough of a latched history (the project's events
+    # keep 100) to receive it whole.
+    depth = 100 if latched else 10
     return QoSProfile(
         depth=args.qos_depth or depth,
         history=HistoryPolicy.KEEP_ALL if args.qos_history == "keep_all" else HistoryPolicy.KEEP_LAST,
@@ -42,13 +45,14 @@ def adapted_qos(publishers, args: argparse.Namespace):
     )
 
 
-def publisher_qos(args: argparse.Namespace):
+def publisher_qos(args: argparse.Namespace, times: int | None):
     """Reliable and transient local by default, so that every subscriber matches and a late one still gets the
-    last message."""
+    last message; with --times N (or --once) the history holds all N, so a subscriber that matches late or
+    acknowledges slowly still receives every one."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
-        depth=args.qos_depth or 1,
+        depth=args.qos_depth or max(1, times or 1),
         history=HistoryPolicy.KEEP_ALL if args.qos_history == "keep_all" else HistoryPolicy.KEEP_LAST,
         reliability=_reliability(args.qos_reliability or "reliable"),
         durability=_durability(args.qos_durability or "transient_local"),
@@ -106,7 +110,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_echo(args: argparse.Namespace) -> int:
     from poulbot.tooling.message_yaml import get_field, get_message, message_to_csv, value_to_yaml
 
-    topic = absolute_name(args.topic)
+    topic = topic_name(args.topic)
     truncate = None if args.full_length else args.truncate_length
     with graph_session(args.spin_time) as graph:
         if args.message_type:
@@ -148,7 +152,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
 def cmd_hz(args: argparse.Namespace) -> int:
     from poulbot.tooling.topic_rate import RateWindow
 
-    topic = absolute_name(args.topic)
+    topic = topic_name(args.topic)
     rates = RateWindow(args.window)
     with graph_session(args.spin_time) as graph:
         types = graph.wait_for_topic(topic, need_publisher=True)
@@ -178,7 +182,7 @@ def cmd_hz(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------------- info
 
 def cmd_info(args: argparse.Namespace) -> int:
-    topic = absolute_name(args.topic)
+    topic = topic_name(args.topic)
     with graph_session(args.spin_time) as graph:
         types = graph.wait_for_topic(topic)
 
@@ -207,7 +211,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_pub(args: argparse.Namespace) -> int:
     from poulbot.tooling.message_yaml import get_message, message_from_yaml, type_name_of
 
-    topic = absolute_name(args.topic)
+    topic = topic_name(args.topic)
     message_class = get_message(args.message_type)
     if args.rate <= 0:
         raise GraphError(f"--rate must be positive, got {args.rate:g}")
@@ -218,7 +222,7 @@ def cmd_pub(args: argparse.Namespace) -> int:
     with graph_session(DEFAULT_SPIN_TIME_S) as graph:
         now = lambda: graph.node.get_clock().now().to_msg()  # noqa: E731 - 'now' and 'auto' stamps
         message = message_from_yaml(message_class, args.values, now=now)  # bad values fail before anything starts
-        publisher = graph.node.create_publisher(message_class, topic, publisher_qos(args))
+        publisher = graph.node.create_publisher(message_class, topic, publisher_qos(args, times))
         if wait_matching > 0:
             print(f"Waiting for at least {wait_matching} matching subscription(s)...", flush=True)
             matched = graph.wait_for(lambda: publisher.get_subscription_count() >= wait_matching,
@@ -330,5 +334,5 @@ def add_verbs(verbs, run) -> None:
                      help="stay this long after the last message (default 0.1)")
     pub.add_argument("-p", "--print", type=int, default=1, metavar="N",
                      help="print every N-th message published (0: none; default 1)")
-    add_qos_arguments(pub, "publisher", "default: reliable, transient local, depth 1")
+    add_qos_arguments(pub, "publisher", "default: reliable, transient local, depth 1 or the --times count")
     pub.set_defaults(handler=run(cmd_pub, "topic pub"))

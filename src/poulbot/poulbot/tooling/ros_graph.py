@@ -32,6 +32,35 @@ def absolute_name(name: str) -> str:
     return name if name.startswith("/") else "/" + name
 
 
+def topic_name(name: str) -> str:
+    """The absolute topic name, or GraphError saying what is wrong with it."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    full = absolute_name(name)
+    try:
+        validate_full_topic_name(full)
+    except InvalidTopicNameException as error:
+        raise GraphError(" ".join(str(error).split("\n")[0].split()).rstrip(":") + f": '{full}'") from None
+    return full
+
+
+def node_name(name: str) -> str:
+    """The fully qualified node name, or GraphError saying what is wrong with it."""
+    from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
+    from rclpy.validate_namespace import validate_namespace
+    from rclpy.validate_node_name import validate_node_name
+
+    full = absolute_name(name)
+    namespace, _, base = full.rpartition("/")
+    try:
+        validate_node_name(base)
+        validate_namespace(namespace or "/")
+    except (InvalidNodeNameException, InvalidNamespaceException) as error:
+        raise GraphError(" ".join(str(error).split("\n")[0].split()).rstrip(":") + f": '{full}'") from None
+    return full
+
+
 def is_hidden(name: str) -> bool:
     """A name with a token starting with '_' is hidden (the ros2 CLI's rule), e.g. '/_action/...'."""
     return any(token.startswith("_") for token in name.split("/") if token)
@@ -140,13 +169,13 @@ class Graph:
                              f"{self.spin_time_s:g} s; see `poulbot topic list` (or wait longer with --spin-time)")
         return types
 
-    def split_node_name(self, node_name: str) -> tuple[str, str]:
-        fq = absolute_name(node_name)
+    def split_node_name(self, name: str) -> tuple[str, str]:
+        fq = node_name(name)
         namespace, _, name = fq.rpartition("/")
         return name, namespace or "/"
 
-    def wait_for_node(self, node_name: str) -> str:
-        fq = absolute_name(node_name)
+    def wait_for_node(self, name: str) -> str:
+        fq = node_name(name)
         if self.wait_for(lambda: fq in self.node_names(include_hidden=True)) is None:
             known = self.node_names()
             raise GraphError(f"node '{fq}' not found within {self.spin_time_s:g} s (nodes seen: "
