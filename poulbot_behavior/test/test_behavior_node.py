@@ -178,6 +178,17 @@ def test_events_are_kept_for_late_joiners_and_experiments_start_and_stop(tmp_pat
         ros.spin_until(lambda: feed.statuses[-1].phase == "waiting", 5.0, "the waiting state")
         bad = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(behavior="dance"))
         assert not bad.success and "unknown behaviour 'dance'" in bad.message and "random_walk" in bad.message
+        from diagnostic_msgs.msg import KeyValue
+
+        answer = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(
+            behavior="goal_following", parameters=[KeyValue(key="target", value="centre"),
+                                                   KeyValue(key="speed_mps", value="0.05")]))
+        assert answer.success, answer.message
+        ros.spin_until(lambda: feed.statuses[-1].experiment == "manual_goal_following"
+                       and abs(feed.speed() - 0.05) < 1e-6, 10.0, "the robot heading for the centre at 5 cm/s")
+        bad = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(
+            behavior="rest", parameters=[KeyValue(key="speed_mps", value="0.1")]))
+        assert not bad.success and "rest has no parameter 'speed_mps'" in bad.message
 
         answer = _call(ros, StartExperiment, "experiment/start",
                        StartExperiment.Request(experiment="individual_test", operator_note="chick 7"))
