@@ -1,0 +1,316 @@
+"""web_monitor: the arena live in a web page (top view and 3D), served on loopback by default.
+
+Subscribes `tracking/chicks` (one frame pushed per tracked frame, so at the camera rate), `tracking/group`,
+`vision/robots`, `<robot>/state`, `<robot>/leds`, `<robot>/battery`, `behavior/status`, `experiment/events` and
+`/parameter_events`. The page's parameter panel and its start / pause / resume / stop buttons go to the behaviour
+node through its parameter services and its `experiment/start`, `behavior/pause`, `experiment/stop` services;
+each of them needs the token read from `token_file`. The HTTP + WebSocket server (poulbot.monitor.web_server)
+runs in a thread of its own; requests cross to the executor through a guard condition."""
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from pathlib import Path
+
+from poulbot_msgs.msg import BehaviorStatus, ExperimentEvent, GroupState, LedPattern, RobotDetectionArray, RobotState
+from poulbot_msgs.msg import TrackedChickArray
+from poulbot_msgs.srv import StartExperiment, StopExperiment
+from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.node import Node
+from sensor_msgs.msg import BatteryState
+from std_srvs.srv import SetBool
+
+from poulbot.arena import Arena
+from poulbot.monitor.web_control import (CONTROL_OPS, ControlToken, ParameterPanel, RequestError, parse_request,
+                                         reply)
+from poulbot.monitor.web_server import MonitorServer
+from poulbot.monitor.web_state import ArenaMonitor
+from poulbot.tooling.node_runner import main_for
+from poulbot.tooling.packages import PackageNotFoundError, package_share
+from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot_monitor.conversions import (battery_fields, behavior_view, chick_views, event_view, group_view,
+                                         led_fields, parameter_info, parameter_message, parameter_python_value,
+                                         robot_poses, robot_state_fields, stamp_to_s)
+
+PARAMETERS = [
+    ParamSpec("host", "127.0.0.1", "address the page is served on (loopback by default; 0.0.0.0 serves every "
+              "interface: then only the token protects control)", read_only=True),
+    ParamSpec("port", 8080, "HTTP and WebSocket port (0 = any free port, logged)", range=(0, 65535),
+              read_only=True),
+    ParamSpec("web_root", "", "folder of the page (empty = the package's web/ folder)", read_only=True),
+    ParamSpec("robot_ids", ["poulbot1"], "namespaces of the robots shown", read_only=True),
+    ParamSpec("behavior_node", "behavior", "name of the behaviour node whose parameters and services the panel "
+              "uses (relative names resolve in this node's namespace)", read_only=True),
+    ParamSpec("token_file", "", "file holding the control token (one line, at least 8 characters); empty = "
+              "view only: every change is refused", read_only=True),
+    ParamSpec("arena_size_m", 3.0, "side of the square arena", range=(0.5, 20.0), read_only=True),
+    ParamSpec("trail_length", 20, "positions kept in each chick's trail (one per tracked frame)", range=(1, 500)),
+    ParamSpec("event_count", 20, "latest experiment events shown", range=(1, 200), read_only=True),
+    ParamSpec("max_rate_hz", 30.0, "frames pushed to the page at most this often (the camera rate below it)",
+              range=(1.0, 60.0)),
+    ParamSpec("idle_rate_hz", 2.0, "frames pushed this often when no tracked frame arrives (status, events)",
+              range=(0.1, 10.0)),
+    ParamSpec("service_timeout_s", 5.0, "a request to the behaviour node not answered within this is refused",
+              range=(0.5, 60.0)),
+    ParamSpec("parameter_refresh_s", 5.0, "period of the retries to read the behaviour node's parameters while "
+              "it is not reachable", range=(0.5, 600.0)),
+]
+
+
+def default_web_root() -> Path:
+    # The build installs this module as a symlink (colcon --symlink-install): its source tree holds web/, with
+    # three.js under web/node_modules from the build's npm ci.
+    source = Path(__file__).resolve().parents[1] / "web"
+    if (source / "index.html").is_file():
+        return source
+    try:
+        return package_share("poulbot_monitor") / "web"
+    except PackageNotFoundError:
+        return source
+
+
+class WebMonitorNode(Node):
+    def __init__(self, **node_kwargs):
+        super().__init__("web_monitor", **node_kwargs)
+        self.params = ParameterTable(PARAMETERS)
+        p = self.params.declare(self)
+        web_root = Path(p["web_root"]) if p["web_root"] else default_web_root()
+        if not (web_root / "index.html").is_file():
+            raise ParameterError(f"web_root {web_root} has no index.html: give the folder of the monitor's page")
+        if not (web_root / "node_modules" / "three" / "build" / "three.module.js").is_file():
+            self.get_logger().warning(f"three.js is not installed under {web_root}/node_modules: the 3D view will "
+                                      f"not load (run `make build`, which runs npm ci there)")
+        self.token = ControlToken.from_file(p["token_file"])
+        self.monitor = ArenaMonitor(Arena(size_m=p["arena_size_m"]), trail_length=p["trail_length"],
+                                    event_count=p["event_count"])
+        behavior = p["behavior_node"]
+        self.behavior_name = behavior if behavior.startswith("/") else \
+            f"{self.get_namespace().rstrip('/')}/{behavior}"
+        self.panel = ParameterPanel(self.behavior_name)
+        self.panel_loaded = False
+        self.requests: collections.deque = collections.deque(maxlen=256)
+        self.requests_lock = threading.Lock()
+        self.requests_handled = self.requests_refused = 0
+        self.pending: list[tuple[object, int, object, float, str]] = []
+        self.last_push_s = -1e9
+        self.frames_pushed = 0
+
+        self.behavior_services = {
+            "list": self.create_client(ListParameters, f"{behavior}/list_parameters"),
+            "describe": self.create_client(DescribeParameters, f"{behavior}/describe_parameters"),
+            "get": self.create_client(GetParameters, f"{behavior}/get_parameters"),
+            "set": self.create_client(SetParameters, f"{behavior}/set_parameters"),
+            "start": self.create_client(StartExperiment, "experiment/start"),
+            "pause": self.create_client(SetBool, "behavior/pause"),
+            "stop": self.create_client(StopExperiment, "experiment/stop"),
+        }
+        self.create_subscription(TrackedChickArray, "tracking/chicks", self._on_chicks, state_qos())
+        self.create_subscription(GroupState, "tracking/group", self._on_group, state_qos())
+        self.create_subscription(RobotDetectionArray, "vision/robots", self._on_robots, sensor_qos())
+        self.create_subscription(BehaviorStatus, "behavior/status", self._on_status, state_qos())
+        self.create_subscription(ExperimentEvent, "experiment/events", self._on_event, event_qos())
+        self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, state_qos(depth=50))
+        for robot_id in p["robot_ids"]:
+            self.monitor.robot(robot_id)
+            self.create_subscription(RobotState, f"{robot_id}/state",
+                                     lambda m, r=robot_id: self.monitor.update_robot(r, **robot_state_fields(m)),
+                                     state_qos())
+            self.create_subscription(LedPattern, f"{robot_id}/leds",
+                                     lambda m, r=robot_id: self.monitor.update_robot(r, **led_fields(m)), state_qos())
+            self.create_subscription(BatteryState, f"{robot_id}/battery",
+                                     lambda m, r=robot_id: self.monitor.update_robot(r, **battery_fields(m)),
+                                     state_qos())
+        self.wake = self.create_guard_condition(self._drain_requests)
+        self.create_timer(1.0 / p["idle_rate_hz"], self._on_idle)
+        self.create_timer(0.25, self._expire_pending)
+        self.create_timer(p["parameter_refresh_s"], self._load_panel_if_needed)
+        self.add_post_set_parameters_callback(self._on_own_parameters)
+
+        self.server = MonitorServer(web_root, p["host"], p["port"], on_message=self._on_page_message)
+        try:
+            self.server.start()
+        except OSError as error:
+            raise ParameterError(f"cannot serve on {p['host']}:{p['port']}: {error.strerror or error} (choose "
+                                 f"another port with -p port:=N)") from None
+        self.get_logger().info(f"web monitor on http://{p['host']}:{self.server.port}/ (page from {web_root}; "
+                               f"control {'needs the token of ' + self.token.source if self.token.enabled else 'disabled: view only'})")
+        self._load_panel_if_needed()
+
+    # --- arena data --------------------------------------------------------------------------------------------
+    def _on_chicks(self, message: TrackedChickArray) -> None:
+        self.monitor.update_chicks(message.frame_number, stamp_to_s(message.header.stamp), chick_views(message))
+        if time.monotonic() - self.last_push_s >= 1.0 / self.params.values["max_rate_hz"] * 0.9:
+            self._push()
+
+    def _on_group(self, message: GroupState) -> None:
+        self.monitor.update_group(group_view(message))
+
+    def _on_robots(self, message: RobotDetectionArray) -> None:
+        for robot_id, pose in robot_poses(message):
+            self.monitor.update_robot_pose(robot_id, pose)
+
+    def _on_status(self, message: BehaviorStatus) -> None:
+        self.monitor.update_behavior(behavior_view(message))
+        if message.robot_id in self.monitor.robots and message.active_primitive:
+            self.monitor.update_robot(message.robot_id, behavior=message.active_primitive)
+
+    def _on_event(self, message: ExperimentEvent) -> None:
+        self.monitor.add_event(event_view(message))
+
+    def _on_idle(self) -> None:
+        if time.monotonic() - self.last_push_s >= 1.0 / self.params.values["idle_rate_hz"]:
+            self._push()
+
+    def _push(self) -> None:
+        self.last_push_s = time.monotonic()
+        self.server.publish_frame(self.monitor.encode_frame())
+        self.frames_pushed += 1
+
+    def _on_own_parameters(self, parameters) -> None:
+        for parameter in parameters:
+            if parameter.name == "trail_length":
+                self.monitor.trail_length = int(parameter.value)
+                self.monitor.trails.clear()
+
+    # --- the behaviour node's parameters -----------------------------------------------------------------------
+    def _load_panel_if_needed(self) -> None:
+        if self.panel_loaded or not self.behavior_services["list"].service_is_ready():
+            return
+        future = self.behavior_services["list"].call_async(ListParameters.Request())
+        future.add_done_callback(self._on_listed)
+
+    def _on_listed(self, future) -> None:
+        result = future.result()
+        if result is None:
+            return
+        names = list(result.result.names)
+        describe = self.behavior_services["describe"].call_async(DescribeParameters.Request(names=names))
+        values = self.behavior_services["get"].call_async(GetParameters.Request(names=names))
+
+        def on_both(_):
+            if describe.done() and values.done() and describe.result() and values.result():
+                infos = [parameter_info(d, v) for d, v in zip(describe.result().descriptors, values.result().values)]
+                self.panel = ParameterPanel.of(self.behavior_name, [i for i in infos if i.name != "use_sim_time"])
+                self.panel_loaded = True
+                self.server.retain("parameters", self.panel.encode())
+                self.get_logger().info(f"parameter panel: {len(self.panel.parameters)} parameters of "
+                                       f"{self.behavior_name}")
+
+        describe.add_done_callback(on_both)
+        values.add_done_callback(on_both)
+
+    def _on_parameter_event(self, event: ParameterEvent) -> None:
+        if event.node != self.behavior_name or not self.panel_loaded:
+            return
+        if event.new_parameters or event.deleted_parameters:
+            self.panel_loaded = False  # its table changed (a new experiment): read it again
+            self._load_panel_if_needed()
+            return
+        for parameter in event.changed_parameters:
+            self.panel.set_value(parameter.name, parameter_python_value(parameter.value))
+        if event.changed_parameters:
+            self.server.retain("parameters", self.panel.encode())
+
+    # --- requests from the page (server thread -> executor) ----------------------------------------------------
+    def _on_page_message(self, client_id: int, text: str) -> None:
+        with self.requests_lock:
+            self.requests.append((client_id, text))
+        self.wake.trigger()
+
+    def _drain_requests(self) -> None:
+        while True:
+            with self.requests_lock:
+                if not self.requests:
+                    return
+                client_id, text = self.requests.popleft()
+            request_id = None
+            try:
+                request = parse_request(text)
+                request_id = request.request_id
+                self._handle(client_id, request)
+                self.requests_handled += 1
+            except RequestError as error:
+                self.requests_refused += 1
+                self.get_logger().warning(f"page client {client_id}: {error}")
+                self.server.send_to(client_id, reply(request_id, False, str(error)))
+
+    def _handle(self, client_id: int, request) -> None:
+        if request.op in CONTROL_OPS:
+            refusal = self.token.refusal(request.token)
+            if refusal:
+                raise RequestError(f"{request.op}: {refusal}")
+        if request.op == "get_parameters":
+            self.server.send_to(client_id, self.panel.encode())
+            return
+        if request.op == "set_parameter":
+            if not self.panel_loaded:
+                raise RequestError(f"the parameters of {self.behavior_name} are not known yet (is the behaviour "
+                                   f"node running?)")
+            value = self.panel.check(request.name, request.value)
+            kind = self.panel.parameters[request.name].type
+            service_request = SetParameters.Request(parameters=[parameter_message(request.name, kind, value)])
+            self._call("set", service_request, client_id, request.request_id,
+                       f"{request.name} = {value}", parameter=(request.name, value))
+            return
+        if request.op == "start":
+            self._call("start", StartExperiment.Request(operator_note=request.text), client_id, request.request_id,
+                       "start")
+        elif request.op in ("pause", "resume"):
+            self._call("pause", SetBool.Request(data=request.op == "pause"), client_id, request.request_id,
+                       request.op)
+        elif request.op == "stop":
+            self._call("stop", StopExperiment.Request(reason=request.text or "stopped from the web monitor"),
+                       client_id, request.request_id, "stop")
+
+    def _call(self, which: str, service_request, client_id: int, request_id, what: str, parameter=None) -> None:
+        client = self.behavior_services[which]
+        if not client.service_is_ready():
+            raise RequestError(f"{what}: the behaviour node does not answer on {client.srv_name} (is it running?)")
+        self.get_logger().info(f"page client {client_id}: {what}")
+        future = client.call_async(service_request)
+        self.pending.append((future, client_id, request_id, time.monotonic() + self.params.values[
+            "service_timeout_s"], what))
+        future.add_done_callback(lambda f: self._on_answer(f, client_id, request_id, what, parameter))
+
+    def _on_answer(self, future, client_id: int, request_id, what: str, parameter) -> None:
+        self.pending = [entry for entry in self.pending if entry[0] is not future]
+        if future.cancelled():
+            return
+        response = future.result()
+        if parameter is not None:
+            result = response.results[0]
+            ok = bool(result.successful)
+            message = (f"{self.behavior_name} took {what}" if ok else
+                       f"{self.behavior_name} refused {what}: {result.reason or 'no reason given'}")
+            if ok:
+                self.panel.set_value(*parameter)
+                self.server.retain("parameters", self.panel.encode())
+        else:
+            ok, message = bool(response.success), response.message
+        if not ok:
+            self.requests_refused += 1
+            self.get_logger().warning(f"page client {client_id}: {message}")
+        self.server.send_to(client_id, reply(request_id, ok, message))
+
+    def _expire_pending(self) -> None:
+        now = time.monotonic()
+        for future, client_id, request_id, deadline, what in list(self.pending):
+            if now > deadline:
+                self.pending.remove((future, client_id, request_id, deadline, what))
+                future.cancel()
+                self.requests_refused += 1
+                self.server.send_to(client_id, reply(request_id, False, f"{what}: {self.behavior_name} did not "
+                                                     f"answer within {self.params.values['service_timeout_s']:g} s"))
+
+    def close(self) -> None:
+        self.server.close()
+        stats = self.server.client_stats()
+        print(f"web_monitor: {self.frames_pushed} frames pushed, {self.requests_handled} requests handled, "
+              f"{self.requests_refused} refused" + "".join(f"; client {s.client_id}: {s.frames_sent} sent, "
+                                                           f"{s.frames_skipped} skipped" for s in stats), flush=True)
+
+
+main = main_for(WebMonitorNode)

@@ -1,0 +1,114 @@
+// The monitor page: one WebSocket to the web_monitor node; every frame replaces the last one (the page draws
+// the newest state, at most once per animation frame), parameters and replies update the panels.
+import { TopView } from "./top_view.js";
+import { ControlPanel, EventList, ParameterPanel, StatusPanel } from "./panels.js";
+
+// Figures a person (or a test) can read from the console: what arrived and what was drawn.
+const monitor = window.poulbotMonitor = {
+  connected: false, framesReceived: 0, framesDrawn: 0, firstFrameMs: null, lastFrameMs: null, lastFrame: null,
+  parameters: null, replies: [], view3d: "loading",
+};
+
+let socket = null;
+let nextRequestId = 1;
+const waiting = new Map();  // request_id -> callback(reply)
+
+function send(op, fields, onReply) {
+  if (!socket || socket.readyState !== WebSocket.OPEN) {
+    onReply({ ok: false, message: "not connected to the monitor" });
+    return;
+  }
+  const requestId = nextRequestId++;
+  waiting.set(requestId, onReply);
+  socket.send(JSON.stringify({ op, request_id: requestId, ...fields }));
+}
+
+const topView = new TopView(document.getElementById("top-view"));
+const status = new StatusPanel();
+const events = new EventList(document.getElementById("event-list"));
+const tokenInput = document.getElementById("token");
+const control = new ControlPanel(document.getElementById("control"), (op, onReply) =>
+  send(op, { token: tokenInput.value }, onReply));
+const parameters = new ParameterPanel(document.getElementById("parameter-table"), (name, value, onReply) =>
+  send("set_parameter", { name, value, token: tokenInput.value }, onReply));
+let view3d = null;
+
+// The 3D view is optional: without WebGL (or without three.js installed) the rest of the page still works.
+import("./arena_3d.js").then(({ ArenaView3D }) => {
+  try {
+    view3d = new ArenaView3D(document.getElementById("view-3d"));
+    monitor.view3d = "ready";
+    if (monitor.lastFrame) view3d.update(monitor.lastFrame);
+  } catch (error) {
+    monitor.view3d = `unavailable: ${error.message}`;
+    document.getElementById("view-3d-message").textContent = `3D view unavailable: ${error.message}`;
+    console.warn("3D view unavailable:", error);
+  }
+}).catch((error) => {
+  monitor.view3d = `unavailable: ${error.message}`;
+  document.getElementById("view-3d-message").textContent =
+    "3D view unavailable: three.js did not load (run make build, which installs it with npm ci)";
+  console.warn("three.js did not load:", error);
+});
+
+let drawPending = false;
+function draw() {
+  drawPending = false;
+  const frame = monitor.lastFrame;
+  if (!frame) return;
+  topView.draw(frame);
+  if (view3d) view3d.update(frame);
+  status.update(frame);
+  events.update(frame.events);
+  monitor.framesDrawn++;
+}
+
+function onFrame(frame) {
+  const now = performance.now();
+  monitor.framesReceived++;
+  monitor.firstFrameMs ??= now;
+  monitor.lastFrameMs = now;
+  monitor.lastFrame = frame;
+  document.getElementById("frame-info").textContent =
+    `frame ${frame.frame_number} · ${frame.chicks.length} chicks · t = ${frame.stamp_s ?? "–"} s`;
+  if (!drawPending) {
+    drawPending = true;
+    requestAnimationFrame(draw);
+  }
+}
+
+function setConnected(connected, text) {
+  monitor.connected = connected;
+  const badge = document.getElementById("connection");
+  badge.textContent = text;
+  badge.className = `state ${connected ? "ok" : "bad"}`;
+}
+
+function connect() {
+  const scheme = location.protocol === "https:" ? "wss" : "ws";
+  socket = new WebSocket(`${scheme}://${location.host}/ws`);
+  socket.onopen = () => setConnected(true, "live");
+  socket.onclose = () => {
+    setConnected(false, "disconnected: retrying…");
+    for (const onReply of waiting.values()) onReply({ ok: false, message: "connection lost" });
+    waiting.clear();
+    setTimeout(connect, 1000);
+  };
+  socket.onmessage = (event) => {
+    const message = JSON.parse(event.data);
+    if (message.type === "frame") {
+      onFrame(message);
+    } else if (message.type === "parameters") {
+      monitor.parameters = message;
+      document.getElementById("parameter-node").textContent = message.node;
+      parameters.update(message.parameters);
+    } else if (message.type === "reply") {
+      monitor.replies.push(message);
+      const onReply = waiting.get(message.request_id);
+      waiting.delete(message.request_id);
+      if (onReply) onReply(message);
+    }
+  };
+}
+
+connect();
