@@ -45,10 +45,10 @@ def run_group_stats(log: Path, node_name: str, *ros_args: str):
 @pytest.fixture(scope="module")
 def group_stats(tmp_path_factory):
     log = tmp_path_factory.mktemp("node") / "group_stats.log"
-    with run_group_stats(log, NODE.lstrip("/"), "-p", "robot_pose_timeout_s:=0.7") as popen, \
-            ros_node("node_ready") as ros:
-        # Started, not just spawned: a listing must not race the node's own start-up.
-        ros.spin_until(lambda: ros.node.count_publishers("/tracking/group"), 60, f"{NODE} ({log})")
+    with run_group_stats(log, NODE.lstrip("/"), "-p", "robot_pose_timeout_s:=0.7") as popen:
+        with ros_node("node_ready") as ros:
+            # Started, not just spawned: a listing must not race the node's own start-up.
+            ros.spin_until(lambda: ros.node.count_publishers("/tracking/group"), 60, f"{NODE} ({log})")
         yield popen, log
 
 
@@ -121,11 +121,14 @@ def test_unknown_node_is_named_with_what_to_run(group_stats):
 
 
 def test_param_list_get_and_describe(group_stats):
-    listing, typed, describe, missing = poulbot_together(
+    listing, typed, describe, missing, every_node = poulbot_together(
         ("param", "list", NODE, *SPIN), ("param", "list", NODE, "--param-type", *SPIN),
         ("param", "describe", NODE, "robot_pose_timeout_s", *SPIN),
-        ("param", "get", NODE, "robot_pose_timeout", *SPIN))
+        ("param", "get", NODE, "robot_pose_timeout", *SPIN), ("param", "list", *SPIN))
     names = listing.stdout.splitlines()
+    every = every_node.stdout.splitlines()
+    assert every_node.returncode == 0, every_node.stderr
+    assert every[every.index(f"{NODE}:") + 1:every.index(f"{NODE}:") + 1 + len(names)] == names, every_node.stdout
     assert "  robot_pose_timeout_s" in names and "  use_sim_time" in names and names == sorted(names)
     assert "  robot_pose_timeout_s (type: double)" in typed.stdout.splitlines()
     assert "  use_sim_time (type: boolean)" in typed.stdout.splitlines()

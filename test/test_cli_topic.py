@@ -96,10 +96,11 @@ def peers(tmp_path_factory):
          peer("--topic", "cli/camera", "--type", "image", "--rate", "10", "--best-effort",
               "--node-name", "camera_peer", log=logs / "camera.log"), \
          peer("--topic", "cli/twist", "--type", "twist", "--rate", "10", "--transient-local",
-              "--node-name", "twist_peer", log=logs / "twist.log"), ros_node("peers_ready") as ros:
-        # Started, not just spawned: the listings must not race the peers' own start-up.
-        ros.spin_until(lambda: all(ros.node.count_publishers(t) for t in ("/cli/counter", "/cli/camera",
-                                                                             "/cli/twist")), 60, "the three peers")
+              "--node-name", "twist_peer", log=logs / "twist.log"):
+        with ros_node("peers_ready") as ros:
+            # Started, not just spawned: the listings must not race the peers' own start-up.
+            ros.spin_until(lambda: all(ros.node.count_publishers(t) for t in ("/cli/counter", "/cli/camera",
+                                                                                 "/cli/twist")), 60, "the peers")
         yield logs
 
 

@@ -130,21 +130,25 @@ def cmd_param_list(args: argparse.Namespace) -> int:
     pattern = re.compile(args.filter) if args.filter else None
     with graph_session(args.spin_time) as graph:
         nodes = [args.node_name] if args.node_name else list(graph.settle(lambda: tuple(graph.node_names())))
+        unanswered = 0
         for node_name in nodes:
             try:
                 session = ParameterSession(graph, node_name)
-            except GraphError:
+                names = [n for n in session.names(args.param_prefixes) if not pattern or pattern.search(n)]
+                types = session.types(names) if args.param_type and names else []
+            except GraphError as error:
                 if args.node_name:
                     raise
-                continue  # a node without parameter services, in a listing of all nodes
-            names = [n for n in session.names(args.param_prefixes) if not pattern or pattern.search(n)]
-            types = session.types(names) if args.param_type and names else []
+                # In a listing of every node, one that does not answer is reported and the others still listed.
+                print(f"poulbot param list: {error}", file=sys.stderr)
+                unanswered += 1
+                continue
             if not args.node_name:
                 print(f"{session.fq}:")
             for index, name in enumerate(names):
                 suffix = f" (type: {PARAMETER_TYPE_NAMES.get(types[index], '?')})" if args.param_type else ""
                 print(f"  {name}{suffix}")
-    return 0
+    return 1 if unanswered else 0
 
 
 def cmd_param_get(args: argparse.Namespace) -> int:

@@ -172,7 +172,9 @@ def cmd_hz(args: argparse.Namespace) -> int:
                 continue
             next_report += 1.0
             statistics = rates.statistics()
-            if rates.received == reported or statistics is None:
+            if statistics is None:
+                continue  # nothing to report before the second message
+            if rates.received == reported:
                 print("no new messages", flush=True)
                 continue
             reported = rates.received

@@ -133,7 +133,9 @@ class Graph:
                 last, changed = current, time.monotonic()
 
     def has_peers(self) -> bool:
-        return any(fq != self.node.get_fully_qualified_name() for fq in self.node_names(include_hidden=True))
+        # Hidden nodes (other CLI commands, which start and stop all the time) do not count: a listing that
+        # settled on them alone would leave out the nodes being asked about.
+        return bool(self.node_names(include_hidden=False))
 
     # ------------------------------------------------------------------------------------------------- the graph
 
