@@ -126,6 +126,10 @@ def test_yaml_round_trip_of_a_project_message():
     again = message_from_yaml(group_state, value_to_yaml(message, flow_style=True))
     assert list(again.covariance_m2) == [1.0, 2.0, 3.5] and again.header.stamp.sec == 7
     assert value_to_yaml(get_field(message, "robot_group_distance_m.0")) == "0.25\n"
+    summary = yaml.safe_load(value_to_yaml(message, no_arrays=True, no_strings=True))  # echo --no-arr --no-str
+    assert summary["covariance_m2"] == "<sequence type: double, length: 3>"
+    assert summary["robot_ids"] == "<sequence type: string, length: 1>"
+    assert summary["header"]["frame_id"] == "<string length: <0>>"
 
 
 @pytest.mark.parametrize("values, problem", [

@@ -88,10 +88,11 @@ def message_to_dict(message, truncate_length: int | None = None, no_arrays: bool
     `ros2 topic echo` shows them; `no_arrays` / `no_strings` replace them by '<sequence type: T, length: N>' /
     '<string length: N>'."""
     options = (truncate_length, no_arrays, no_strings)
-    return {name: _plain(getattr(message, name), options) for name in field_names(message)}
+    declared = message.get_fields_and_field_types()
+    return {name: _plain(getattr(message, name), options, declared[name]) for name in declared}
 
 
-def _plain(value, options):
+def _plain(value, options, declared: str = ""):
     truncate_length, no_arrays, no_strings = options
     if is_message(value):
         return message_to_dict(value, *options)
@@ -109,14 +110,19 @@ def _plain(value, options):
         if not isinstance(items, list):  # a numpy scalar
             return items
         if no_arrays:
-            return f"<sequence type: {_element_type_name(items)}, length: {len(items)}>"
+            return f"<sequence type: {_element_type_name(declared, items)}, length: {len(items)}>"
         if truncate_length is not None and len(items) > truncate_length:
             return [_plain(v, options) for v in items[:truncate_length]] + ["..."]
         return [_plain(v, options) for v in items]
     return value
 
 
-def _element_type_name(items: list) -> str:
+def _element_type_name(declared: str, items: list) -> str:
+    """'uint8' for a field declared 'sequence<uint8>', 'double' for 'double[3]'."""
+    if declared.startswith("sequence<"):
+        return declared[len("sequence<"):].split(",")[0].rstrip(">")
+    if declared.endswith("]"):
+        return declared[:declared.index("[")]
     return type(items[0]).__name__ if items else "unknown"
 
 
