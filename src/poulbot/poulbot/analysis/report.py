@@ -126,7 +126,7 @@ def _load_labelled(paths, settings: FeatureSettings, skipped: list, progress) ->
         try:
             tables.append(recording_features(load_recording(path), settings, min_tracked_s=MIN_TRACKED_S))
         except RecordingError as error:
-            skipped.append((f"{path} (training)", str(error)))
+            skipped.append((f"{path} (training)", str(error).removeprefix(f"{path}: ")))
         progress(1)
     return FeatureTable.concatenate(tables)
 
@@ -162,7 +162,9 @@ def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaMod
             report.results.append(_analyse_one(trajectories, path, _unique_name(path, taken), report.folder,
                                                settings, kind))
         except RecordingError as error:
-            report.skipped.append((str(path), str(error)))
+            report.skipped.append((str(path), str(error).removeprefix(f"{path}: ")))
+        except Exception as error:  # noqa: BLE001 - one odd recording must not end the analysis of the others
+            report.skipped.append((str(path), f"cannot be analysed ({type(error).__name__}: {error})"))
         bar.update(1)
     bar.close()
     report.model = model

@@ -372,12 +372,15 @@ def _read_table(path: Path):
 
     try:
         if path.suffix == ".parquet":
-            return pq.read_table(path)
-        return pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
+            table = pq.read_table(path)
+        else:
+            table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
             column_types={"id": pa.string(), "agent": pa.string(), "class": pa.string(), "track_id": pa.string()},
             strings_can_be_null=False))
-    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError) as error:
+        _ = table.column_names  # decoded here: a binary file fails now, not later
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, UnicodeDecodeError) as error:
         raise RecordingError(f"{path}: not a readable table ({error})") from None
+    return table
 
 
 def load_csv(path: str | Path) -> Trajectories:
