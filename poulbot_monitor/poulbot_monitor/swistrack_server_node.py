@@ -4,9 +4,9 @@ thread so that no client can block this node's executor: poulbot.monitor.nmea_se
 
 One step ($STEP_START, $FRAMENUMBER, a $PARTICLE per chick and per robot, $STEP_STOP) per `tracking/chicks`
 message, with the robots of `vision/robots` of the same frame (the same stamp, waited for up to 50 ms; else the
-newest earlier one). `$START` and
-`$STOP` when a session starts and ends (experiment/events). New data in new sentences: `$ROBOT` (<robot>/state),
-`$BEHAVIOR` (behavior/status), `$GROUP` (tracking/group), `$EVENT` (experiment/events).
+newest earlier one). `$START` and `$STOP` when a session starts and ends (experiment/events). New data in new
+sentences: `$ROBOT` (<robot>/state), `$BEHAVIOR` (behavior/status), `$GROUP` (tracking/group), `$EVENT`
+(experiment/events).
 
 Control commands, from an authenticated client only ($AUTH,<token>, the token being the first line of
 `token_file`): `$RUN,false|true` calls the behaviour node's `behavior/pause` (std_srvs/SetBool, true = pause),

@@ -283,7 +283,8 @@ def test_malformed_input_and_control_without_the_token_are_refused_and_run_false
         # ... and the stream carries it as an $EVENT.
         deadline = time.monotonic() + 10.0
         seen = others
-        while not any(s.name == "EVENT" and s.fields[1] == "pause" for s in seen):
+        while not (any(s.name == "EVENT" and s.fields[1] == "pause" for s in seen)
+                   and any(s.name == "BEHAVIOR" and s.as_dict()["running"] == "false" for s in seen)):
             assert time.monotonic() < deadline, [s for s in seen if s.name == "EVENT"]
             seen += pending
             pending.clear()
@@ -294,6 +295,11 @@ def test_malformed_input_and_control_without_the_token_are_refused_and_run_false
                 pass
         sock.close()
     assert parser.counts.dropped == 0
+    # The behaviour node's status reaches the stream as $BEHAVIOR (paused now), its fields by name.
+    status = [s.as_dict() for s in seen if s.name == "BEHAVIOR"]
+    assert status[0]["robot_id"] == "poulbot1" and status[-1]["running"] == "false", status[-1:]
+    pause = next(s.as_dict() for s in seen if s.name == "EVENT" and s.fields[1] == "pause")
+    assert pause["robot_id"] == "poulbot1" and pause["description"] == "paused"
 
 
 def _wait_port(port: int, timeout_s: float = 30.0) -> bool:

@@ -5,8 +5,8 @@ Each client has a bounded queue (in sentences): when it is full the oldest block
 the client is told with `$DROPPED,<total>`; a client whose socket has not taken the pending bytes within
 `write_timeout_s` is disconnected. A block (one step) is queued and dropped whole, so a client never gets half a
 step. Client lines are parsed with the same checked parser as users' scripts; every refused line gets an
-`$ERROR,<code>,<command>,<message>` reply. Control commands ($RUN, $START, $STOP) go to `on_control` only from a client
-that sent `$AUTH,<token>` with the server's token; with no token the server refuses all control.
+`$ERROR,<code>,<command>,<message>` reply. Control commands ($RUN, $START, $STOP) go to `on_control` only from a
+client that sent `$AUTH,<token>` with the server's token; with no token the server refuses all control.
 """
 from __future__ import annotations
 
@@ -285,7 +285,8 @@ class NmeaServer:
         elif name in CONTROL_COMMANDS:
             self._control(client, name, fields)
         else:
-            self._reply(client, False, name, f"unknown command {name}: use SUBSCRIBE or AUTH or RUN or START or STOP", "unknown_command")
+            self._reply(client, False, name, f"unknown command {name}: use SUBSCRIBE or AUTH or RUN or START or STOP",
+                        "unknown_command")
 
     def _authenticate(self, client: _Client, fields: Sequence[str]) -> None:
         if self.token is None:
@@ -310,8 +311,8 @@ class NmeaServer:
                         "control_disabled")
             return
         if not client.stats.authenticated:
-            self._reply(client, False, name, f"{name} needs authentication: send the AUTH sentence with the token first",
-                        "unauthenticated")
+            self._reply(client, False, name,
+                        f"{name} needs authentication: send the AUTH sentence with the token first", "unauthenticated")
             return
         if name == "RUN" and (not fields or fields[0].strip().lower() not in ("true", "false")):
             self._reply(client, False, name, "RUN takes true (resume) or false (pause)", "bad_argument")
