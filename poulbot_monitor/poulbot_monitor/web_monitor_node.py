@@ -96,6 +96,7 @@ class WebMonitorNode(Node):
         self.requests_handled = self.requests_refused = 0
         self.pending: list[tuple[object, int, object, float, str]] = []
         self.last_push_s = -1e9
+        self.recent_pushes: collections.deque[float] = collections.deque()
         self.frames_pushed = 0
 
         self.behavior_services = {
@@ -142,7 +143,13 @@ class WebMonitorNode(Node):
     # --- arena data --------------------------------------------------------------------------------------------
     def _on_chicks(self, message: TrackedChickArray) -> None:
         self.monitor.update_chicks(message.frame_number, stamp_to_s(message.header.stamp), chick_views(message))
-        if time.monotonic() - self.last_push_s >= 1.0 / self.params.values["max_rate_hz"] * 0.9:
+        # At most max_rate_hz frames in any second, but a burst of frames (a loaded machine delivers them in
+        # pairs) is passed on, not thinned.
+        now = time.monotonic()
+        while self.recent_pushes and now - self.recent_pushes[0] > 1.0:
+            self.recent_pushes.popleft()
+        if len(self.recent_pushes) < self.params.values["max_rate_hz"]:
+            self.recent_pushes.append(now)
             self._push()
 
     def _on_group(self, message: GroupState) -> None:
@@ -231,7 +238,7 @@ class WebMonitorNode(Node):
                 request = parse_request(text)
                 request_id = request.request_id
                 self._handle(client_id, request)
-                self.requests_handled += 1
+                self.requests_handled += 1  # answered, or relayed to the behaviour node
             except RequestError as error:
                 self.requests_refused += 1
                 self.get_logger().warning(f"page client {client_id}: {error}")
@@ -307,7 +314,7 @@ class WebMonitorNode(Node):
 
     def close(self) -> None:
         self.server.close()
-        stats = self.server.client_stats()
+        stats = self.server.client_stats(include_closed=True)
         print(f"web_monitor: {self.frames_pushed} frames pushed, {self.requests_handled} requests handled, "
               f"{self.requests_refused} refused" + "".join(f"; client {s.client_id}: {s.frames_sent} sent, "
                                                            f"{s.frames_skipped} skipped" for s in stats), flush=True)

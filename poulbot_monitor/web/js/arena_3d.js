@@ -25,7 +25,8 @@ export class ArenaView3D {
   constructor(container) {
     const width = container.clientWidth || 560, height = container.clientHeight || 560;
     // Throws without WebGL: the page then says the 3D view is unavailable and goes on.
-    this.renderer = new THREE.WebGLRenderer({ antialias: true });
+    // No antialiasing: without a GPU (software WebGL) it costs more than the rest of the page.
+    this.renderer = new THREE.WebGLRenderer({ antialias: false });
     this.renderer.setSize(width, height);
     this.renderer.setPixelRatio(1);
     container.replaceChildren(this.renderer.domElement);
@@ -127,6 +128,22 @@ export class ArenaView3D {
     return chick;
   }
 
+  // One buffer per chick, grown when a longer trail comes, refilled in place at every frame.
+  _setTrail(line, trail) {
+    let position = line.geometry.getAttribute("position");
+    if (!position || position.count < trail.length) {
+      line.geometry.dispose();
+      line.geometry = new THREE.BufferGeometry();
+      position = new THREE.BufferAttribute(new Float32Array(3 * Math.max(trail.length, 32)), 3);
+      position.setUsage(THREE.DynamicDrawUsage);
+      line.geometry.setAttribute("position", position);
+    }
+    trail.forEach(([x, y], i) => position.setXYZ(i, x, y, 0.005));
+    position.needsUpdate = true;
+    line.geometry.setDrawRange(0, trail.length);
+    line.geometry.computeBoundingSphere();
+  }
+
   update(frame) {
     if (this.arenaSize !== frame.arena.size_m) this._buildArena(frame.arena);
     const seen = new Set();
@@ -137,9 +154,7 @@ export class ArenaView3D {
       chick.body.position.set(c.x_m, c.y_m, CHICK_RADIUS_M);
       chick.body.material.color.setHex(STATUS_COLOURS[c.status] ?? STATUS_COLOURS.confirmed);
       chick.name.position.set(c.x_m, c.y_m, CHICK_RADIUS_M + 0.09);
-      const points = c.trail.map(([x, y]) => new THREE.Vector3(x, y, 0.005));
-      chick.trail.geometry.dispose();
-      chick.trail.geometry = new THREE.BufferGeometry().setFromPoints(points);
+      this._setTrail(chick.trail, c.trail);
       [chick.body, chick.name, chick.trail].forEach((o) => { o.visible = true; });
       this.drawnChickIds.push(c.id);
     }

@@ -7,6 +7,7 @@ import { ControlPanel, EventList, ParameterPanel, StatusPanel } from "./panels.j
 const monitor = window.poulbotMonitor = {
   connected: false, framesReceived: 0, framesDrawn: 0, firstFrameMs: null, lastFrameMs: null, lastFrame: null,
   parameters: null, replies: [], view3d: "loading",
+  drawn: null,  // {frame_number, top: chick ids, view3d: chick ids, robots} of the last drawing
 };
 
 let socket = null;
@@ -56,11 +57,16 @@ function draw() {
   drawPending = false;
   const frame = monitor.lastFrame;
   if (!frame) return;
+  const started = performance.now();
   topView.draw(frame);
   if (view3d) view3d.update(frame);
   status.update(frame);
   events.update(frame.events);
   monitor.framesDrawn++;
+  monitor.drawMs = performance.now() - started;
+  monitor.drawMsMax = Math.max(monitor.drawMsMax ?? 0, monitor.drawMs);
+  monitor.drawn = { frame_number: frame.frame_number, top: topView.drawnChickIds,
+                    view3d: view3d ? view3d.drawnChickIds : null, robots: topView.drawnRobotIds };
 }
 
 function onFrame(frame) {

@@ -1,7 +1,10 @@
 """The web monitor's core without ROS: the frame the page draws, the parameter panel's checks, the control
 token, the page's requests, and the HTTP + WebSocket server with a real client."""
+import base64
 import json
 import math
+import os
+import socket
 import time
 import urllib.error
 import urllib.request
@@ -181,3 +184,57 @@ def test_a_taken_port_is_a_clear_error(tmp_path):
             MonitorServer(tmp_path, "127.0.0.1", first.port).start()
     finally:
         first.close()
+
+
+def _stuck_websocket(port: int) -> socket.socket:
+    """A WebSocket client that completes the handshake request and then never reads anything."""
+    stuck = socket.socket()
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stuck.connect(("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    stuck.sendall(f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode())
+    return stuck
+
+
+def test_a_browser_that_never_reads_skips_frames_and_does_not_hold_back_the_others(tmp_path):
+    """A stuck page costs one frame slot, not a queue: frames replace each other for it, the others get every
+    newest frame, and publishing never waits."""
+    from websockets.sync.client import connect
+
+    server = MonitorServer(_web_root(tmp_path), "127.0.0.1", 0)
+    server.start()
+    frame_bytes = 200_000  # big frames fill the stuck client's socket buffers quickly
+    stuck = _stuck_websocket(server.port)
+    try:
+        with connect(f"ws://127.0.0.1:{server.port}/ws", open_timeout=5, max_size=2**22) as reader:
+            deadline = time.monotonic() + 5.0
+            while len(server.client_stats()) < 2 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            stuck_id = min(s.client_id for s in server.client_stats())
+            received, publish_s = [], []
+            for index in range(200):
+                frame = json.dumps({"type": "frame", "sequence": index, "pad": "x" * frame_bytes})
+                started = time.perf_counter()
+                server.publish_frame(frame)
+                publish_s.append(time.perf_counter() - started)
+                # The reading page takes what is there, as a browser would between two frames.
+                try:
+                    while True:
+                        received.append(json.loads(reader.recv(timeout=0.002))["sequence"])
+                except TimeoutError:
+                    pass
+            while not received or received[-1] != 199:
+                received.append(json.loads(reader.recv(timeout=5))["sequence"])
+            stats = {s.client_id: s for s in server.client_stats()}
+        stuck_stats = stats[stuck_id]
+        reader_stats = next(s for i, s in stats.items() if i != stuck_id)
+        print(f"\n200 frames of {frame_bytes / 1e3:.0f} kB: reading client got {len(received)} "
+              f"({reader_stats.frames_skipped} skipped), stuck client sent {stuck_stats.frames_sent} and skipped "
+              f"{stuck_stats.frames_skipped}; publish_frame took at most {max(publish_s) * 1e3:.2f} ms")
+        assert received == sorted(received) and len(received) >= 150
+        assert stuck_stats.frames_skipped >= 150 and stuck_stats.frames_sent <= 50
+        assert max(publish_s) < 0.05
+    finally:
+        stuck.close()
+        server.close()

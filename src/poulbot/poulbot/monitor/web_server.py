@@ -80,6 +80,7 @@ class MonitorServer:
         self.http_refused = 0
         self._clients: dict[int, _Client] = {}
         self._retained: dict[str, str] = {}
+        self._closed: collections.deque[ClientStats] = collections.deque(maxlen=100)
         self._ids = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Future | None = None
@@ -168,6 +169,7 @@ class MonitorServer:
             pass
         finally:
             del self._clients[client_id]
+            self._closed.append(client.stats)
             sender.cancel()
 
     async def _send_loop(self, client: _Client) -> None:
@@ -230,5 +232,7 @@ class MonitorServer:
         client.queue.append(text)
         client.wake.set()
 
-    def client_stats(self) -> list[ClientStats]:
-        return [client.stats for client in list(self._clients.values())]
+    def client_stats(self, include_closed: bool = False) -> list[ClientStats]:
+        """The connected clients' figures (and the last 100 disconnected ones' with include_closed)."""
+        current = [client.stats for client in list(self._clients.values())]
+        return (list(self._closed) + current) if include_closed else current

@@ -1,0 +1,240 @@
+"""The web monitor in a real headless Chromium against a live simulated experiment, every node its own process
+over DDS: arena_sim (30 chicks) -> ground_truth_perception -> group_stats, the behaviour node (individual
+test), and web_monitor. The page loads with no console error and asks nothing from outside the monitor; it
+draws every chick id of the published frames and the robot, both moving; it keeps up with the camera rate; a
+parameter set through the panel is taken by the behaviour node, a refused one shows the node's reason; pause
+without the token is refused, with it the behaviour pauses. A screenshot is saved."""
+from __future__ import annotations
+
+import json
+import math
+import socket
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from headless_chromium import HeadlessChromium, chromium_available
+from test.helpers.ros_testing import process, ros_node
+
+pytestmark = [pytest.mark.graph,
+              pytest.mark.skipif(not chromium_available(), reason="/usr/bin/chromium is absent: install Debian's "
+                                 "chromium (apt-packages.txt; tools/bootstrap.sh installs it)")]
+
+TOKEN = "arena-control-7f3a"
+CHICKS = 30
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _wait_http(url: str, monitor, timeout_s: float, log) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if monitor.poll() is not None:
+            raise AssertionError(f"web_monitor exited with {monitor.returncode}: see {log}")
+        try:
+            with urllib.request.urlopen(url, timeout=2) as response:
+                if response.status == 200:
+                    return
+        except OSError:
+            time.sleep(0.2)
+    raise TimeoutError(f"the web monitor did not serve {url} within {timeout_s:g} s (log {log})")
+
+
+def _set_parameter(browser, name: str, value: str, token: str = TOKEN) -> str:
+    """Types the token and `value` into the panel's field for `name`, presses Set, returns the answer shown."""
+    row = f'document.querySelector(\'tr[data-parameter="{name}"]\')'
+    browser.evaluate(f"(() => {{ document.getElementById('token').value = {json.dumps(token)}; const row = {row};"
+                     f" row.querySelector('input').value = {json.dumps(value)};"
+                     f" row.querySelector('button').click(); }})()")
+    answer = f"{row}.querySelector('td.answer').textContent"
+    return browser.wait_for(f"(() => {{ const t = {answer}; return t && t !== '…' ? t : null; }})()", 15.0,
+                            f"the panel's answer for {name}")
+
+
+def _press(browser, op: str, token: str) -> str:
+    browser.evaluate(f"(() => {{ document.getElementById('token').value = {json.dumps(token)};"
+                     f" document.querySelector('button[data-op=\"{op}\"]').click(); }})()")
+    return browser.wait_for("(() => { const t = document.getElementById('control-reply').textContent;"
+                            " return t && !t.endsWith('…') ? t : null; })()", 15.0, f"the reply to {op}")
+
+
+def _rates(browser, ros, published: dict, window_s: float) -> tuple[float, float, float]:
+    """Frames per second received and drawn by the page, and published on tracking/chicks, over one window."""
+    # First take what queued up while this process was not spinning, so that the window counts only new frames.
+    drained = time.monotonic()
+    ros.spin_until(lambda: time.monotonic() - drained >= 1.0, 5.0, "the backlog")
+    before = browser.evaluate("[poulbotMonitor.framesReceived, poulbotMonitor.framesDrawn]")
+    published_before = len(published)
+    start = time.monotonic()
+    ros.spin_until(lambda: time.monotonic() - start >= window_s, window_s + 5.0, "the end of the rate window")
+    after = browser.evaluate("[poulbotMonitor.framesReceived, poulbotMonitor.framesDrawn]")
+    elapsed = time.monotonic() - start
+    return ((after[0] - before[0]) / elapsed, (len(published) - published_before) / elapsed,
+            (after[1] - before[1]) / elapsed)
+
+
+def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
+    from poulbot_msgs.msg import BehaviorStatus, TrackedChickArray
+    from rcl_interfaces.srv import GetParameters
+
+    from poulbot.tooling.qos import state_qos
+
+    token_file = tmp_path / "monitor.token"
+    token_file.write_text(TOKEN + "\n")
+    port = _free_port()
+    sim_time = ["-p", "use_sim_time:=true"]
+    commands = {
+        "sim": ["poulbot", "run", "poulbot_sim", "arena_sim", "--ros-args", "-p", f"chick_count:={CHICKS}",
+                "-p", "publish_rate_hz:=10.0", "-p", "seed:=3"],
+        "perception": ["poulbot", "run", "poulbot_sim", "ground_truth_perception", "--ros-args", *sim_time],
+        "group": ["poulbot", "run", "poulbot_tracking", "group_stats", "--ros-args", *sim_time],
+        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
+                     "experiment:=individual_test", "-p", "pose_timeout_s:=2.0", "-p", "tracking_timeout_s:=2.0"],
+        "monitor": ["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}",
+                    "-p", f"token_file:={token_file}"],
+    }
+    published: dict[int, dict[int, tuple[float, float]]] = {}
+    statuses: list[BehaviorStatus] = []
+
+    def on_chicks(message):
+        published[message.frame_number] = {c.id: (c.pose.pose.position.x, c.pose.pose.position.y)
+                                           for c in message.chicks}
+
+    base = f"http://127.0.0.1:{port}/"
+    with process(commands["sim"], tmp_path / "sim.log"), process(commands["perception"], tmp_path / "perception.log"), \
+            process(commands["group"], tmp_path / "group.log"), process(commands["behavior"], tmp_path / "behavior.log"), \
+            process(commands["monitor"], tmp_path / "monitor.log") as monitor, ros_node("web_monitor_observer") as ros:
+        ros.node.create_subscription(TrackedChickArray, "tracking/chicks", on_chicks, state_qos(depth=50))
+        ros.node.create_subscription(BehaviorStatus, "behavior/status", statuses.append, state_qos(depth=50))
+        get_parameters = ros.node.create_client(GetParameters, "behavior/get_parameters")
+
+        def behavior_value(name):
+            future = get_parameters.call_async(GetParameters.Request(names=[name]))
+            ros.spin_until(future.done, 10.0, f"the behaviour node's {name}")
+            return future.result().values[0].double_value
+
+        _wait_http(base, monitor, 30.0, tmp_path / "monitor.log")
+        browser = HeadlessChromium(tmp_path / "chromium-profile", tmp_path / "chromium.log")
+        try:
+            browser.navigate(base)
+            # Every chick of a published frame, and the robot, drawn in both views.
+            drawn = browser.wait_for(
+                "(() => { const d = window.poulbotMonitor && poulbotMonitor.drawn;"
+                f" return d && d.top.length === {CHICKS} && d.robots.includes('poulbot1')"
+                f" && (poulbotMonitor.view3d !== 'ready' || (d.view3d && d.view3d.length === {CHICKS}))"
+                " && poulbotMonitor.view3d !== 'loading' && poulbotMonitor.parameters ? d : null; })()",
+                40.0, f"{CHICKS} chicks and poulbot1 drawn, and the parameter panel")
+            assert browser.evaluate("poulbotMonitor.view3d") == "ready", "the 3D view did not start (WebGL)"
+            ros.spin_until(lambda: drawn["frame_number"] in published, 10.0, "the drawn frame, as published")
+            ids = sorted(published[drawn["frame_number"]])
+            assert sorted(drawn["top"]) == ids and sorted(drawn["view3d"]) == ids
+            listed = browser.evaluate("[...document.querySelectorAll('#chick-list span')].map(s => +s.textContent)")
+            assert len(listed) == CHICKS and set(listed) <= set().union(*(set(f) for f in published.values()))
+            frame = browser.evaluate("poulbotMonitor.lastFrame")
+            ros.spin_until(lambda: frame["frame_number"] in published, 10.0, "the page's last frame, as published")
+            for chick in frame["chicks"]:  # the values are the published tracks' (to 0.1 mm)
+                x, y = published[frame["frame_number"]][chick["id"]]
+                assert abs(chick["x_m"] - x) < 1e-4 and abs(chick["y_m"] - y) < 1e-4
+            robot = frame["robots"][0]
+            assert robot["link"] == "simulated" and robot["led_colors"], robot
+
+            # The page keeps up with the simulated camera (whose rate this loaded machine sets; the fixed 10 Hz
+            # case is the next test).
+            page_hz, published_hz, drawn_hz = _rates(browser, ros, published, 4.0)
+            print(f"\nweb monitor, simulated arena with {CHICKS} chicks: tracking/chicks at {published_hz:.1f} Hz, "
+                  f"page received {page_hz:.1f} frames/s, drew {drawn_hz:.1f}/s (ratio "
+                  f"{page_hz / max(published_hz, 1e-9):.2f})")
+            assert page_hz >= 0.85 * published_hz
+
+            # Chicks and robot move on the page.
+            later = browser.wait_for(
+                f"(() => {{ const f = poulbotMonitor.lastFrame; const r = f.robots[0];"
+                f" return Math.hypot(r.x_m - {robot['x_m']}, r.y_m - {robot['y_m']}) > 0.05 ? f : null; }})()",
+                30.0, "the robot moving on the page")
+            moved = [c for c in later["chicks"] for old in frame["chicks"]
+                     if c["id"] == old["id"] and math.dist((c["x_m"], c["y_m"]), (old["x_m"], old["y_m"])) > 0.01]
+            assert moved, "no chick moved on the page"
+            assert any(len(c["trail"]) > 5 for c in later["chicks"])
+
+            # The panel: a value the node takes, one it refuses by its own rule, one outside the range.
+            answer = _set_parameter(browser, "speed_mps", "0.12", token="")
+            assert "needs the control token" in answer, answer
+            answer = _set_parameter(browser, "speed_mps", "0.12")
+            assert "took speed_mps = 0.12" in answer, answer
+            assert behavior_value("speed_mps") == pytest.approx(0.12)
+            ros.spin_until(lambda: browser.evaluate(
+                "document.querySelector('tr[data-parameter=\"speed_mps\"] td:nth-child(2)').textContent") == "0.12",
+                10.0, "the panel showing the new value")
+            answer = _set_parameter(browser, "wait_distance_m", "3.0")  # in range, but above fetch_distance_m
+            assert "refused" in answer and "need group_near_m" in answer and "fetch_distance_m" in answer, answer
+            assert behavior_value("wait_distance_m") == pytest.approx(0.6)
+            answer = _set_parameter(browser, "speed_mps", "0.9")
+            assert "outside its range 0 .. 0.3" in answer, answer
+
+            # Control: refused without the right token, done with it.
+            assert "needs the control token" in _press(browser, "pause", "")
+            assert "wrong control token" in _press(browser, "stop", "not-the-token")
+            assert "needs the control token" in _press(browser, "start", "")
+            assert "needs the control token" in _press(browser, "resume", "")
+            ros.spin_until(lambda: statuses and statuses[-1].running, 10.0, "the behaviour still running")
+            assert _press(browser, "pause", TOKEN) == "paused"
+            ros.spin_until(lambda: statuses and not statuses[-1].running, 10.0, "the behaviour paused")
+            browser.wait_for("document.querySelector('[data-field=state]').textContent.includes('paused')", 10.0,
+                             "the page showing the pause")
+            browser.wait_for("[...document.querySelectorAll('#event-list .kind')].some(k => k.textContent === "
+                             "'pause')", 10.0, "the pause event in the latest events")
+            assert _press(browser, "resume", TOKEN) == "running"
+
+            shot = browser.screenshot(tmp_path / "web_monitor.png")
+            print(f"screenshot: {shot}")
+            errors, urls, failed = browser.console_errors(), browser.requested_urls(), browser.failed_requests()
+        finally:
+            browser.close()
+    assert not errors, errors
+    assert not failed, failed
+    assert urls and all(url.startswith(base) for url in urls), [u for u in urls if not u.startswith(base)]
+    assert any(url.endswith("/node_modules/three/build/three.module.js") for url in urls)
+
+
+def test_the_page_keeps_up_at_10_hz_with_30_chicks(tmp_path):
+    from poulbot_msgs.msg import TrackedChickArray
+
+    from poulbot.tooling.qos import state_qos
+
+    port = _free_port()
+    base = f"http://127.0.0.1:{port}/"
+    feed = [sys.executable, str(Path(__file__).with_name("web_feed_peer.py")), "--chicks", str(CHICKS), "--rate", "10"]
+    published: dict[int, int] = {}
+    with process(feed, tmp_path / "feed.log"), \
+            process(["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}"],
+                    tmp_path / "monitor.log") as monitor, ros_node("web_rate_observer") as ros:
+        ros.node.create_subscription(TrackedChickArray, "tracking/chicks",
+                                     lambda m: published.__setitem__(m.frame_number, len(m.chicks)),
+                                     state_qos(depth=50))
+        _wait_http(base, monitor, 30.0, tmp_path / "monitor.log")
+        browser = HeadlessChromium(tmp_path / "chromium-profile", tmp_path / "chromium.log")
+        try:
+            browser.navigate(base)
+            browser.wait_for(f"window.poulbotMonitor && poulbotMonitor.drawn && poulbotMonitor.drawn.top.length"
+                             f" === {CHICKS} && poulbotMonitor.view3d !== 'loading'", 40.0,
+                             f"{CHICKS} chicks drawn")
+            page_hz, published_hz, drawn_hz = _rates(browser, ros, published, 5.0)
+            view3d = browser.evaluate("poulbotMonitor.view3d")
+            draw_ms_max = browser.evaluate("poulbotMonitor.drawMsMax")
+            errors = browser.console_errors()
+        finally:
+            browser.close()
+    print(f"\nweb monitor, {CHICKS} chicks at 10 Hz: published {published_hz:.1f} Hz, page received {page_hz:.1f} "
+          f"frames/s and drew {drawn_hz:.1f}/s (top and 3D views; 3D {view3d}; longest drawing {draw_ms_max:.0f} ms); "
+          f"ratio received/published "
+          f"{page_hz / max(published_hz, 1e-9):.2f}")
+    assert not errors, errors
+    assert page_hz >= 8.0, f"the page received {page_hz:.1f} frames/s (published {published_hz:.1f} Hz)"
+    assert drawn_hz >= 8.0, f"the page drew {drawn_hz:.1f} frames/s"
