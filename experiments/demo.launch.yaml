@@ -33,11 +33,12 @@ nodes:
     executable: behavior
     parameters:
       - $(find-pkg-share poulbot_behavior)/config/behavior.yaml
-      # The leadership test with short trials, so that the demo shows several: corners 0.7 m in, faster
-      # robot, short rest.
+      # The leadership test with short trials (corners 1 m in, a faster robot, a short rest), so that the demo
+      # shows some; perception lags more in sim seconds when the simulation runs faster than real time on a busy
+      # machine, hence the longer staleness timeouts.
       - {use_sim_time: true, experiment: leadership_test, trials: 3, corner_inset_m: 1.0, speed_mps: 0.15,
-         fetch_speed_mps: 0.15, rest_s: 2.0, react_after_s: 3.0, wait_timeout_s: 3.0, pose_timeout_s: 1.0,
-         tracking_timeout_s: 1.0, trace_csv: $(run_dir)/behavior_trace.csv}
+         fetch_speed_mps: 0.15, rest_s: 2.0, react_after_s: 3.0, wait_timeout_s: 3.0, pose_timeout_s: 1.5,
+         tracking_timeout_s: 1.5, trace_csv: $(run_dir)/behavior_trace.csv}
   - name: group_logger
     package: poulbot_monitor
     executable: group_logger
