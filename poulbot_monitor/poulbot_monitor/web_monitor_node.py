@@ -136,8 +136,9 @@ class WebMonitorNode(Node):
         except OSError as error:
             raise ParameterError(f"cannot serve on {p['host']}:{p['port']}: {error.strerror or error} (choose "
                                  f"another port with -p port:=N)") from None
+        control = f"needs the token of {self.token.source}" if self.token.enabled else "disabled: view only"
         self.get_logger().info(f"web monitor on http://{p['host']}:{self.server.port}/ (page from {web_root}; "
-                               f"control {'needs the token of ' + self.token.source if self.token.enabled else 'disabled: view only'})")
+                               f"control {control})")
         self._load_panel_if_needed()
 
     # --- arena data --------------------------------------------------------------------------------------------

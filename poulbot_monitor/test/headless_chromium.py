@@ -85,7 +85,8 @@ class HeadlessChromium:
     def evaluate(self, expression: str):
         result = self.call("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
         if "exceptionDetails" in result:
-            raise BrowserError(f"{expression!r} threw: {result['exceptionDetails'].get('exception', {}).get('description')}")
+            exception = result["exceptionDetails"].get("exception", {})
+            raise BrowserError(f"{expression!r} threw: {exception.get('description')}")
         return result["result"].get("value")
 
     def wait_for(self, expression: str, timeout_s: float, what: str):

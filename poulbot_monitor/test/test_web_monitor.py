@@ -6,9 +6,11 @@ parameter set through the panel is taken by the behaviour node, a refused one sh
 without the token is refused, with it the behaviour pauses. A screenshot is saved."""
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
+import subprocess
 import sys
 import time
 import urllib.request
@@ -19,9 +21,9 @@ import pytest
 from headless_chromium import HeadlessChromium, chromium_available
 from test.helpers.ros_testing import process, ros_node
 
-pytestmark = [pytest.mark.graph,
-              pytest.mark.skipif(not chromium_available(), reason="/usr/bin/chromium is absent: install Debian's "
-                                 "chromium (apt-packages.txt; tools/bootstrap.sh installs it)")]
+pytestmark = pytest.mark.graph
+needs_chromium = pytest.mark.skipif(not chromium_available(), reason="/usr/bin/chromium is absent: install "
+                                    "Debian's chromium (apt-packages.txt; tools/bootstrap.sh installs it)")
 
 TOKEN = "arena-control-7f3a"
 CHICKS = 30
@@ -80,6 +82,7 @@ def _rates(browser, ros, published: dict, window_s: float) -> tuple[float, float
             (after[1] - before[1]) / elapsed)
 
 
+@needs_chromium
 def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
     from poulbot_msgs.msg import BehaviorStatus, TrackedChickArray
     from rcl_interfaces.srv import GetParameters
@@ -108,9 +111,10 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
                                            for c in message.chicks}
 
     base = f"http://127.0.0.1:{port}/"
-    with process(commands["sim"], tmp_path / "sim.log"), process(commands["perception"], tmp_path / "perception.log"), \
-            process(commands["group"], tmp_path / "group.log"), process(commands["behavior"], tmp_path / "behavior.log"), \
-            process(commands["monitor"], tmp_path / "monitor.log") as monitor, ros_node("web_monitor_observer") as ros:
+    with contextlib.ExitStack() as nodes, ros_node("web_monitor_observer") as ros:
+        started = {name: nodes.enter_context(process(command, tmp_path / f"{name}.log"))
+                   for name, command in commands.items()}
+        monitor = started["monitor"]
         ros.node.create_subscription(TrackedChickArray, "tracking/chicks", on_chicks, state_qos(depth=50))
         ros.node.create_subscription(BehaviorStatus, "behavior/status", statuses.append, state_qos(depth=50))
         get_parameters = ros.node.create_client(GetParameters, "behavior/get_parameters")
@@ -203,6 +207,7 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
     assert any(url.endswith("/node_modules/three/build/three.module.js") for url in urls)
 
 
+@needs_chromium
 def test_the_page_keeps_up_at_10_hz_with_30_chicks(tmp_path):
     from poulbot_msgs.msg import TrackedChickArray
 
@@ -238,3 +243,29 @@ def test_the_page_keeps_up_at_10_hz_with_30_chicks(tmp_path):
     assert not errors, errors
     assert page_hz >= 8.0, f"the page received {page_hz:.1f} frames/s (published {published_hz:.1f} Hz)"
     assert drawn_hz >= 8.0, f"the page drew {drawn_hz:.1f} frames/s"
+
+
+def test_a_view_only_monitor_refuses_control_and_bad_settings_stop_it_with_the_reason(tmp_path):
+    from websockets.sync.client import connect
+
+    port = _free_port()
+    command = ["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}"]
+    with process(command, tmp_path / "monitor.log") as monitor:
+        _wait_http(f"http://127.0.0.1:{port}/", monitor, 30.0, tmp_path / "monitor.log")
+        with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=5) as page:
+            page.send(json.dumps({"op": "pause", "request_id": 1, "token": "anything-at-all"}))
+            page.send("{not json")
+            replies = []
+            while len(replies) < 2:
+                message = json.loads(page.recv(timeout=10))
+                if message["type"] == "reply":
+                    replies.append(message)
+        # The other one: a second monitor on the same port.
+        taken = subprocess.run(command, capture_output=True, text=True, timeout=60)
+    assert replies[0]["request_id"] == 1 and not replies[0]["ok"] and "view only" in replies[0]["message"]
+    assert not replies[1]["ok"] and "not JSON" in replies[1]["message"]
+    assert taken.returncode == 2 and f"cannot serve on 127.0.0.1:{port}" in taken.stderr, taken.stderr
+    missing = subprocess.run([*command[:-1], "port:=0", "-p", f"token_file:={tmp_path / 'none'}"],
+                             capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 2 and "token file" in missing.stderr and "create it" in missing.stderr, \
+        missing.stderr

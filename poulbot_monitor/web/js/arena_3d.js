@@ -76,7 +76,8 @@ export class ArenaView3D {
       new THREE.MeshBasicMaterial({ color: 0x286ec8, transparent: true, opacity: 0.8, side: THREE.DoubleSide }));
     const disc = new THREE.Mesh(new THREE.CircleGeometry(1.0, 64),
       new THREE.MeshBasicMaterial({ color: 0x286ec8, transparent: true, opacity: 0.08, depthWrite: false }));
-    const centre = new THREE.Mesh(new THREE.ConeGeometry(0.03, 0.12, 12), new THREE.MeshLambertMaterial({ color: 0x286ec8 }));
+    const centre = new THREE.Mesh(new THREE.ConeGeometry(0.03, 0.12, 12),
+      new THREE.MeshLambertMaterial({ color: 0x286ec8 }));
     centre.rotation.x = -Math.PI / 2;  // pointing down at the centre
     [circle, disc, centre].forEach((m) => { m.visible = false; this.scene.add(m); });
     return { circle, disc, centre };
@@ -91,7 +92,8 @@ export class ArenaView3D {
     base.rotation.x = Math.PI / 2;  // the cylinder's axis along z
     base.position.z = ROBOT_HEIGHT_M / 2;
     body.add(base);
-    const arrow = new THREE.Mesh(new THREE.ConeGeometry(0.03, 0.08, 12), new THREE.MeshLambertMaterial({ color: 0xffffff }));
+    const arrow = new THREE.Mesh(new THREE.ConeGeometry(0.03, 0.08, 12),
+      new THREE.MeshLambertMaterial({ color: 0xffffff }));
     arrow.rotation.z = -Math.PI / 2;  // the cone's tip along +x: the robot's forward
     arrow.position.set(ROBOT_RADIUS_M + 0.04, 0, ROBOT_HEIGHT_M);
     body.add(arrow);

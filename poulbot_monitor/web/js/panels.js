@@ -45,7 +45,8 @@ export class StatusPanel {
     const g = frame.group;
     this.fields.group.textContent = g.centre_m ?
       `${g.count} chicks · centre ${fixed(g.centre_m[0], 2)}, ${fixed(g.centre_m[1], 2)} m · dispersion ` +
-      `${fixed(g.dispersion_m, 2, " m")} · robot–group ${fixed(b.robot_group_distance_m, 2, " m")}` : `${g.count} chicks`;
+      `${fixed(g.dispersion_m, 2, " m")} · robot–group ${fixed(b.robot_group_distance_m, 2, " m")}` :
+      `${g.count} chicks`;
     this.chickCount.textContent = `(${frame.chicks.length})`;
     this.chickList.replaceChildren(...frame.chicks.map((c) => {
       const span = document.createElement("span");

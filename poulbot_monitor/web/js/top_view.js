@@ -94,12 +94,16 @@ export class TopView {
       leds.forEach((colour, i) => {
         const a = heading + (2 * Math.PI * i) / leds.length;
         g.fillStyle = colour;
-        g.beginPath(); g.arc(x + 0.8 * r * Math.cos(a), y - 0.8 * r * Math.sin(a), Math.max(r * 0.12, 1.5), 0, 2 * Math.PI);
+        g.beginPath();
+        g.arc(x + 0.8 * r * Math.cos(a), y - 0.8 * r * Math.sin(a), Math.max(r * 0.12, 1.5), 0, 2 * Math.PI);
         g.fill();
       });
       g.strokeStyle = "#fff";
       g.lineWidth = 3;
-      g.beginPath(); g.moveTo(x, y); g.lineTo(x + 1.6 * r * Math.cos(heading), y - 1.6 * r * Math.sin(heading)); g.stroke();
+      g.beginPath();
+      g.moveTo(x, y);
+      g.lineTo(x + 1.6 * r * Math.cos(heading), y - 1.6 * r * Math.sin(heading));
+      g.stroke();
       g.globalAlpha = 1;
       g.fillStyle = "#111";
       g.font = "bold 12px sans-serif";

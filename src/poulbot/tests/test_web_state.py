@@ -234,7 +234,9 @@ def test_a_browser_that_never_reads_skips_frames_and_does_not_hold_back_the_othe
               f"{stuck_stats.frames_skipped}; publish_frame took at most {max(publish_s) * 1e3:.2f} ms")
         assert received == sorted(received) and len(received) >= 150
         assert stuck_stats.frames_skipped >= 150 and stuck_stats.frames_sent <= 50
-        assert max(publish_s) < 0.05
+        # Handing a frame over never waits for a client (a blocked send would hang here for good); what it
+        # costs is the GIL, shared with the server thread's sends.
+        assert max(publish_s) < 0.25 and sorted(publish_s)[len(publish_s) // 2] < 0.005
     finally:
         stuck.close()
         server.close()

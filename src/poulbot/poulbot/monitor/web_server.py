@@ -143,7 +143,8 @@ class MonitorServer:
                 hint = " (three.js is installed by the build: run `make build`, which runs npm ci in web/)"
             return connection.respond(HTTPStatus.NOT_FOUND, f"not found: {path}{hint}\n")
         body = file.read_bytes()
-        content_type = CONTENT_TYPES.get(file.suffix) or mimetypes.guess_type(file.name)[0] or "application/octet-stream"
+        content_type = (CONTENT_TYPES.get(file.suffix) or mimetypes.guess_type(file.name)[0]
+                        or "application/octet-stream")
         headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(body))),
                            ("Cache-Control", "no-cache"), ("Connection", "close"),
                            ("X-Content-Type-Options", "nosniff")])
