@@ -20,10 +20,10 @@ def test_on_a_simulated_closed_loop_recording_the_group_follows_the_robot_and_th
     figure = plot_diagonal(result, tmp_path / "fig8.png")
     summary = result.summary()
     print(f"\nFig. 8 saved to {figure}; correlation {result.correlation:.3f}, lag {result.lag_s:.1f} s "
-          f"(peak {result.peak_correlation:.3f}); dispersion mean {summary['dispersion_mean_m']:.2f} m; "
+          f"(velocities {result.lag_correlation:.3f}); dispersion mean {summary['dispersion_mean_m']:.2f} m; "
           f"episodes {summary['episodes']}")
     assert figure.stat().st_size > 20_000
-    assert result.correlation > 0.8 and result.peak_correlation >= result.correlation
+    assert result.correlation > 0.8 and result.lag_correlation > 0.5
     assert 0.0 <= result.lag_s <= 5.0
     waiting = [e for e in result.episodes if e.state == "waiting"]
     assert waiting and "resting" in summary["episodes"]
@@ -51,7 +51,7 @@ def test_the_lag_found_is_the_delay_of_the_group_and_the_dispersion_is_the_rms_d
     trajectories = Trajectories(t, ["1", "2", "3", "4"], chicks, ["poulbot1"], _diagonal_point(robot)[:, None, :])
     result = leadership(trajectories)
     assert result.lag_s == pytest.approx(delay, abs=0.11)
-    assert result.peak_correlation == pytest.approx(1.0, abs=1e-3) and result.correlation < result.peak_correlation
+    assert result.lag_correlation == pytest.approx(1.0, abs=0.005) and result.correlation < 0.99
     assert result.dispersion_m == pytest.approx(np.full(len(t), np.sqrt((0.01 + 0.01 + 0.09 + 0.09) / 4)))
     # The group ahead of the robot: a negative lag.
     _, values = cross_correlation(group, robot, 50)
@@ -75,3 +75,24 @@ def test_episodes_run_from_one_state_change_to_the_next_and_layers_are_not_state
     episodes = state_episodes(events, end_s=20.0)
     assert [(e.state, e.start_s, e.end_s) for e in episodes] == [("leading", 1.0, 5.0), ("waiting", 5.0, 9.0),
                                                                ("fetching", 9.0, 12.0)]
+
+
+def test_with_a_periodic_lead_the_delay_is_the_peak_nearest_zero_not_one_period_off():
+    t = np.arange(0.0, 100.0, 0.1)
+    period, delay = 7.0, 1.5
+    robot = np.cumsum(np.where((t % period) < 3.0, 0.015, 0.0))            # leads 3 s, waits 4 s, again
+    group = np.interp(t - delay, t, robot, left=0.0) * 0.9 + 0.01 * np.sin(t)
+    trajectories = Trajectories(t, ["1"], _diagonal_point(group)[:, None, :], ["poulbot1"],
+                                _diagonal_point(robot)[:, None, :])
+    result = leadership(trajectories)
+    assert result.lag_s == pytest.approx(delay, abs=0.3)
+
+
+def test_the_peak_nearest_zero_lag_wins_over_a_hair_higher_one_a_period_away():
+    from poulbot.analysis.leadership import nearest_peak
+
+    lags = np.arange(-100, 101)
+    values = 0.70 * np.exp(-((lags - 15) / 8.0) ** 2) + 0.72 * np.exp(-((lags + 70) / 8.0) ** 2)
+    assert lags[nearest_peak(values)] == 15
+    values[lags == -70] = 3.0                      # a far peak much higher than the near one: that is the delay
+    assert lags[nearest_peak(values)] == -70

@@ -1,10 +1,13 @@
 """The group test's leadership measures (paper, VI-B and Fig. 8): the robot's and the group centre's positions
 projected on the A->B diagonal over time, the behaviour's waiting / fetching / resting episodes from the recorded
-`behavior_change` events (the behaviour node's state machine: data `to` = the state entered), how closely and
-how late the group follows (normalised cross-correlation of the two diagonal positions), and the group's
+`behavior_change` events (the behaviour node's state machine: data `to` = the state entered), how closely the
+group follows (the correlation of the two diagonal positions) and how late (the lag at the peak of the normalised
+cross-correlation of their velocities nearest zero: two positions that both trend from A to B correlate at any
+lag, their moves and stops do not), and the group's
 dispersion (RMS distance to its centre, as `tracking/group`) and distance to the robot over time.
 
-Lag convention: a positive lag is the group behind the robot (the group's position at t + lag best matches the
+By default the measures cover the experiment session (session_start to session_end events) when the recording
+has one. Lag convention: a positive lag is the group behind the robot (the group's position at t + lag best matches the
 robot's at t).
 """
 from __future__ import annotations
@@ -75,6 +78,27 @@ def cross_correlation(robot: np.ndarray, group: np.ndarray, max_lag: int) -> tup
     return lags, values
 
 
+def _velocity(x: np.ndarray, period_s: float, smoothing_s: float) -> np.ndarray:
+    """Rate of change of a regularly sampled series, averaged over `smoothing_s` (the tracker's jitter out)."""
+    width = max(1, int(round(smoothing_s / period_s)))
+    return np.convolve(np.gradient(x, period_s), np.ones(width) / width, mode="same")
+
+
+def nearest_peak(values: np.ndarray, share: float = 0.8) -> int | None:
+    """Index of the local maximum nearest the middle (zero lag) among those at least `share` of the highest.
+    A robot that leads and waits in turn moves periodically, so the correlation peaks again one period away;
+    the delay is the nearest of those peaks, not whichever is a hair higher."""
+    finite = np.where(np.isfinite(values), values, -np.inf)
+    if not np.any(np.isfinite(values)):
+        return None
+    padded = np.concatenate([[-np.inf], finite, [-np.inf]])
+    peaks = np.flatnonzero((finite >= padded[:-2]) & (finite >= padded[2:]) & np.isfinite(finite))
+    top = finite[peaks].max()
+    strong = peaks[finite[peaks] >= (share * top if top > 0 else top)]
+    middle = (len(values) - 1) / 2
+    return int(strong[np.argmin(np.abs(strong - middle))])
+
+
 @dataclass
 class Leadership:
     time_s: np.ndarray                 # (T,) from the recording's start (as the episodes' times)
@@ -83,11 +107,11 @@ class Leadership:
     dispersion_m: np.ndarray           # (T,)
     robot_group_distance_m: np.ndarray  # (T,)
     episodes: list[Episode]
-    correlation: float                 # at zero lag
-    lag_s: float                       # of the peak of the cross-correlation
-    peak_correlation: float
+    correlation: float                 # of the two diagonal positions, same instants
+    lag_s: float                       # peak of the cross-correlation of the two diagonal velocities
+    lag_correlation: float             # the velocities' correlation at that lag
     lags_s: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
-    correlations: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    correlations: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))  # velocities, per lag
 
     def summary(self) -> dict:
         by_state: dict[str, dict] = {}
@@ -100,7 +124,7 @@ class Leadership:
         return {
             "duration_s": float(self.time_s[-1] - self.time_s[0]) if len(self.time_s) > 1 else 0.0,
             "correlation_zero_lag": self.correlation, "following_lag_s": self.lag_s,
-            "peak_correlation": self.peak_correlation,
+            "velocity_correlation_at_lag": self.lag_correlation,
             "dispersion_mean_m": float(dispersion.mean()) if len(dispersion) else float("nan"),
             "dispersion_max_m": float(dispersion.max()) if len(dispersion) else float("nan"),
             "robot_group_distance_mean_m": float(distance.mean()) if len(distance) else float("nan"),
@@ -113,9 +137,15 @@ class Leadership:
 
 
 def leadership(trajectories: Trajectories, arena: Arena | None = None, period_s: float = 0.1,
-               max_lag_s: float = 30.0, robot_index: int = 0) -> Leadership:
-    """The Fig. 8 series and the following measures of one group-test recording."""
+               max_lag_s: float = 30.0, robot_index: int = 0, session_only: bool = True,
+               smoothing_s: float = 2.0) -> Leadership:
+    """The Fig. 8 series and the following measures of one group-test recording; with `session_only`, over the
+    recorded experiment session alone (before it starts the chicks roam while the robot stands: that is no
+    leading), when the events give one."""
     arena = arena or Arena()
+    span = trajectories.session_span() if session_only else None
+    if span is not None:
+        trajectories = trajectories.between(*span)
     t = trajectories.time_s
     robot = trajectories.robot(robot_index)
     centre, dispersion, _count = group_centre_and_dispersion(trajectories.chick_xy)
@@ -130,11 +160,12 @@ def leadership(trajectories: Trajectories, arena: Arena | None = None, period_s:
         grid = np.arange(t[both][0], t[both][-1], period_s)
         r = np.interp(grid, t[both], robot_diag[both])
         g = np.interp(grid, t[both], group_diag[both])
-        lags, correlations = cross_correlation(r, g, min(int(round(max_lag_s / period_s)), max(len(grid) // 3, 0)))
-        lags_s = lags * period_s
         correlation = _pearson(r, g)
-        if np.any(np.isfinite(correlations)):
-            best = int(np.nanargmax(correlations))
+        lags, correlations = cross_correlation(_velocity(r, period_s, smoothing_s), _velocity(g, period_s, smoothing_s),
+                                               min(int(round(max_lag_s / period_s)), max(len(grid) // 3, 0)))
+        lags_s = lags * period_s
+        best = nearest_peak(correlations)
+        if best is not None:
             lag_s, peak = float(lags_s[best]), float(correlations[best])
     t0 = float(t[0]) if len(t) else 0.0
     episodes = [Episode(e.state, e.start_s - t0, e.end_s - t0)  # on the plot's time axis, from the start
@@ -170,7 +201,7 @@ def plot_diagonal(result: Leadership, path: str | Path, title: str = "", arena: 
     top.set_ylim(0, arena.size_m * np.sqrt(2))
     top.set_ylabel("position on A->B diagonal (m)")
     top.set_title(title or f"group test (Fig. 8): correlation {result.correlation:.2f}, group {result.lag_s:.1f} s "
-                           f"behind the robot (peak {result.peak_correlation:.2f})")
+                           f"behind the robot")
     top.legend(fontsize=8, loc="upper left", ncol=5)
     top.grid(alpha=0.3)
     bottom.plot(result.time_s, result.dispersion_m, color="#444444", lw=1.2, label="group dispersion (RMS)")

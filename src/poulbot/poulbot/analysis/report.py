@@ -295,7 +295,7 @@ def _html(report: Report) -> str:
                      f"<tr><th class='l'>correlation robot / group centre on the diagonal (zero lag)</th>"
                      f"<td>{_fmt(s['correlation_zero_lag'])}</td></tr>"
                      f"<tr><th class='l'>following lag (group behind robot, s)</th><td>{_fmt(s['following_lag_s'], 1)}"
-                     f"</td></tr><tr><th class='l'>peak cross-correlation</th><td>{_fmt(s['peak_correlation'])}</td></tr>"
+                     f"</td></tr><tr><th class='l'>velocity correlation at that lag</th><td>{_fmt(s['velocity_correlation_at_lag'])}</td></tr>"
                      f"<tr><th class='l'>group dispersion mean / max (m)</th><td>{_fmt(s['dispersion_mean_m'])} / "
                      f"{_fmt(s['dispersion_max_m'])}</td></tr><tr><th class='l'>mean robot-group distance (m)</th>"
                      f"<td>{_fmt(s['robot_group_distance_mean_m'])}</td></tr>")

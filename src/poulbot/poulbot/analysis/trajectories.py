@@ -88,6 +88,23 @@ class Trajectories:
             return np.full((len(self.time_s), 2), np.nan)
         return self.robot_xy[:, index]
 
+    def session_span(self) -> tuple[float, float] | None:
+        """(start, end) of the recorded experiment session: from the first session_start event to the first
+        session_end after it (or the end of the recording); None when no session was recorded."""
+        starts = [e.time_s for e in self.events if e.kind == "session_start"]
+        if not starts or not len(self.time_s):
+            return None
+        ends = [e.time_s for e in self.events if e.kind == "session_end" and e.time_s >= starts[0]]
+        return starts[0], (ends[0] if ends else float(self.time_s[-1]))
+
+    def between(self, start_s: float, end_s: float) -> "Trajectories":
+        """The frames and events from `start_s` to `end_s` (inclusive)."""
+        keep = (self.time_s >= start_s) & (self.time_s <= end_s)
+        return Trajectories(self.time_s[keep], list(self.chick_ids), self.chick_xy[keep], list(self.robot_ids),
+                            self.robot_xy[keep], self.robot_heading[keep],
+                            [e for e in self.events if start_s <= e.time_s <= end_s], dict(self.chick_classes),
+                            self.source, self.corrections_applied)
+
     def experiment_name(self) -> str:
         for event in self.events:
             if event.kind == "session_start" and event.data.get("experiment"):
