@@ -30,9 +30,15 @@ def poulbot_together(*commands: tuple[str, ...], timeout: float = 60) -> list[su
     running = [subprocess.Popen([POULBOT, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                for args in commands]
     results = []
-    for args, popen in zip(commands, running):
-        stdout, stderr = popen.communicate(timeout=timeout)
-        results.append(subprocess.CompletedProcess(args, popen.returncode, stdout, stderr))
+    try:
+        for args, popen in zip(commands, running):
+            stdout, stderr = popen.communicate(timeout=timeout)
+            results.append(subprocess.CompletedProcess(args, popen.returncode, stdout, stderr))
+    finally:
+        for popen in running:  # none outlives the test, even when one timed out
+            if popen.poll() is None:
+                popen.kill()
+                popen.communicate()
     return results
 
 

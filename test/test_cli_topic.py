@@ -33,9 +33,15 @@ def poulbot_together(*commands: tuple[str, ...], timeout: float = 60) -> list[su
     running = [subprocess.Popen([POULBOT, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                for args in commands]
     results = []
-    for args, popen in zip(commands, running):
-        stdout, stderr = popen.communicate(timeout=timeout)
-        results.append(subprocess.CompletedProcess(args, popen.returncode, stdout, stderr))
+    try:
+        for args, popen in zip(commands, running):
+            stdout, stderr = popen.communicate(timeout=timeout)
+            results.append(subprocess.CompletedProcess(args, popen.returncode, stdout, stderr))
+    finally:
+        for popen in running:  # none outlives the test, even when one timed out
+            if popen.poll() is None:
+                popen.kill()
+                popen.communicate()
     return results
 
 
@@ -161,8 +167,11 @@ def test_echo_streams_every_message_in_order_and_stops_on_ctrl_c(peers):
 
 
 def test_echo_of_a_wrong_field_or_topic_fails_clearly(peers):
-    field, missing = poulbot_together(("topic", "echo", "cli/counter", "--field", "dat", *SPIN),
-                                      ("topic", "echo", "/cli/nowhere", "--spin-time", "1.5"))
+    field, missing, silent = poulbot_together(
+        ("topic", "echo", "cli/counter", "--field", "dat", *SPIN),
+        ("topic", "echo", "/cli/nowhere", "--spin-time", "1.5"),
+        ("topic", "echo", "/cli/silent", "std_msgs/msg/String", "--timeout", "1", "--spin-time", "1"))
+    assert silent.returncode == 1 and "no message on '/cli/silent' within --timeout 1 s" in silent.stderr
     assert field.returncode == 1
     assert "'dat'" in field.stderr and "its fields: data" in field.stderr
     assert missing.returncode == 1

@@ -139,7 +139,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
         graph.node.create_subscription(message_class, topic, on_message, qos)
         deadline = time.monotonic() + args.timeout if args.timeout else None
         while not (args.once and received):
-            if deadline is not None and time.monotonic() > deadline:
+            if deadline is not None and not received and time.monotonic() > deadline:
                 print(f"poulbot topic echo: no message on '{topic}' within --timeout {args.timeout:g} s",
                       file=sys.stderr)
                 return 1
@@ -279,6 +279,8 @@ def add_verbs(verbs, run) -> None:
                           description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the "
                                       "first one with --once).\nThe QoS connects to every discovered publisher: "
                                       "best effort unless they are all reliable, transient local if they all are.\n"
+                                      "Without TYPE, the topic must be discovered within --spin-time; with TYPE, "
+                                      "it also waits for a publisher that starts later.\n"
                                       "Example: poulbot topic echo tracking/group --field centre.x")
     echo.add_argument("topic", help="topic name (relative names are resolved from '/')")
     echo.add_argument("message_type", nargs="?", default=None, metavar="TYPE",
@@ -294,7 +296,7 @@ def add_verbs(verbs, run) -> None:
     echo.add_argument("--no-arr", action="store_true", help="show arrays by their type and length only")
     echo.add_argument("--no-str", action="store_true", help="show strings by their length only")
     echo.add_argument("--timeout", type=float, default=None, metavar="S",
-                      help="exit with status 1 if no message arrived within S seconds (with --once)")
+                      help="exit with status 1 if no message arrives within S seconds")
     add_qos_arguments(echo, "subscription", "default: adapted to the publishers")
     add_spin_time_argument(echo)
     echo.set_defaults(handler=run(cmd_echo, "topic echo"))
