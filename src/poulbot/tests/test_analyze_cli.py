@@ -67,7 +67,9 @@ def test_a_folder_of_recordings_gives_a_report_and_the_bad_ones_are_named_and_sk
     for figure in ("fig7_dm_vm.png", "recordings/group/fig8_diagonal.png"):
         assert (report / figure).stat().st_size > 10_000
     table = pq.read_table(report / "recordings" / "group" / "trajectories.parquet")
-    frames = len((report / "recordings" / "group" / "leadership.csv").read_text().splitlines()) - 1
+    frames = len(set(table.column("time_s").to_pylist()))
+    series = len((report / "recordings" / "group" / "leadership.csv").read_text().splitlines()) - 1
+    assert frames - 2 <= series <= frames                           # the session: all but the frame after its end
     assert set(table.column("agent").to_pylist()) == {"chick", "robot"}
     assert frames > 300 and table.num_rows == frames * (6 + 1)      # six chicks and the robot in every frame
     assert "predicted_class" in (report / "features.csv").read_text().splitlines()[0]
