@@ -9,6 +9,7 @@ runs in a thread of its own; requests cross to the executor through a guard cond
 from __future__ import annotations
 
 import collections
+import json
 import threading
 import time
 from pathlib import Path
@@ -137,6 +138,8 @@ class WebMonitorNode(Node):
             raise ParameterError(f"cannot serve on {p['host']}:{p['port']}: {error.strerror or error} (choose "
                                  f"another port with -p port:=N)") from None
         control = f"needs the token of {self.token.source}" if self.token.enabled else "disabled: view only"
+        self.server.retain("hello", json.dumps({"type": "hello", "control_enabled": self.token.enabled,
+                                                "behavior_node": self.behavior_name}))
         self.get_logger().info(f"web monitor on http://{p['host']}:{self.server.port}/ (page from {web_root}; "
                                f"control {control})")
         self._load_panel_if_needed()

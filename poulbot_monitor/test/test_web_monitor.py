@@ -183,6 +183,7 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
             assert "outside its range 0 .. 0.3" in answer, answer
 
             # Control: refused without the right token, done with it.
+            assert "needs the control token" in browser.evaluate("document.getElementById('control-mode').textContent")
             assert "needs the control token" in _press(browser, "pause", "")
             assert "wrong control token" in _press(browser, "stop", "not-the-token")
             assert "needs the control token" in _press(browser, "start", "")

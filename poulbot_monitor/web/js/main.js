@@ -108,6 +108,9 @@ function connect() {
       monitor.parameters = message;
       document.getElementById("parameter-node").textContent = message.node;
       parameters.update(message.parameters);
+    } else if (message.type === "hello") {
+      monitor.controlEnabled = message.control_enabled;
+      control.showMode(message.control_enabled);
     } else if (message.type === "reply") {
       monitor.replies.push(message);
       const onReply = waiting.get(message.request_id);

@@ -88,12 +88,18 @@ export class EventList {
 export class ControlPanel {
   constructor(section, send) {
     this.reply = section.querySelector("#control-reply");
+    this.mode = section.querySelector("#control-mode");
     for (const button of section.querySelectorAll("button[data-op]")) {
       button.addEventListener("click", () => {
         this.show(`${button.dataset.op}…`, "");
         send(button.dataset.op, (reply) => this.show(reply.message, reply.ok ? "ok" : "refused"));
       });
     }
+  }
+
+  showMode(enabled) {
+    this.mode.textContent = enabled ? "Every change needs the control token." :
+      "View only: this monitor was started without a token file, so it refuses every change.";
   }
 
   show(text, state) {

@@ -142,6 +142,7 @@ def test_only_the_page_files_are_served(tmp_path):
 
 
 def test_the_server_serves_the_page_and_pushes_the_newest_frame_and_relays_requests(tmp_path):
+    from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 
     received = []
@@ -172,6 +173,9 @@ def test_the_server_serves_the_page_and_pushes_the_newest_frame_and_relays_reque
         while not received and time.monotonic() < deadline:
             time.sleep(0.01)
         assert received == ['{"op": "pause"}']
+        with pytest.raises(InvalidStatus) as other_site:
+            connect(f"ws://127.0.0.1:{server.port}/ws", origin="http://example.org", open_timeout=5)
+        assert other_site.value.response.status_code == 403 and server.websocket_refused == 1
     finally:
         server.close()
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from http import HTTPStatus
 from pathlib import Path
 from typing import Callable
+from urllib.parse import urlsplit
 
 WEBSOCKET_PATH = "/ws"
 # Only these parts of the web folder are served (the page, its modules, three.js from the npm install).
@@ -69,15 +70,14 @@ class MonitorServer:
     thread."""
 
     def __init__(self, web_root: Path, host: str = "127.0.0.1", port: int = 8080,
-                 on_message: Callable[[int, str], None] | None = None,
-                 on_connect: Callable[[int], None] | None = None):
+                 on_message: Callable[[int, str], None] | None = None):
         self.web_root = Path(web_root)
         self.host, self.port = host, port
         self.on_message = on_message or (lambda client_id, text: None)
-        self.on_connect = on_connect or (lambda client_id: None)
         self.frames_published = 0
         self.http_requests = 0
         self.http_refused = 0
+        self.websocket_refused = 0
         self._clients: dict[int, _Client] = {}
         self._retained: dict[str, str] = {}
         self._closed: collections.deque[ClientStats] = collections.deque(maxlen=100)
@@ -134,6 +134,13 @@ class MonitorServer:
         self.http_requests += 1
         path = request.path.split("?", 1)[0]
         if path == WEBSOCKET_PATH:
+            # A page from another site open in the operator's browser must not read the arena (or try tokens):
+            # browsers send the page's Origin, which must name this server.
+            origin = request.headers.get("Origin")
+            if origin is not None and urlsplit(origin).netloc != request.headers.get("Host"):
+                self.websocket_refused += 1
+                return connection.respond(HTTPStatus.FORBIDDEN, f"WebSocket refused: the page comes from {origin}, "
+                                                                f"not from this monitor\n")
             return None  # go on with the WebSocket handshake
         file = resolve_static(self.web_root, path)
         if file is None:
@@ -162,7 +169,6 @@ class MonitorServer:
         self._clients[client_id] = client
         sender = asyncio.create_task(self._send_loop(client))
         try:
-            self.on_connect(client_id)
             async for message in connection:
                 self.on_message(client_id, message if isinstance(message, str) else message.decode("utf-8",
                                                                                                     "replace"))
