@@ -90,3 +90,55 @@ def test_a_bad_table_is_refused_with_its_name(tmp_path, content, message):
 def test_a_folder_that_is_not_a_bag_is_refused(tmp_path):
     with pytest.raises(RecordingError, match="metadata.yaml"):
         load_recording(tmp_path)
+
+
+def _foreground_bag(path, start_s=1_765_550_000, frames=30):
+    """Two chicks as foreground points (no tracking/chicks), and a swap recorded at 1.5 s for 1.5 s on."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from poulbot.bag.typestore import BagTypestore
+
+    store = BagTypestore()
+    for name in ("poulbot_msgs/msg/Foreground", "poulbot_msgs/msg/ExperimentEvent"):
+        store.ensure(name)
+    T = store.store.types
+    rng = np.random.default_rng(1)
+
+    def header(t):
+        ns = int(round((start_s + t) * 1e9))
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                                        frame_id="arena"), ns
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        foreground = writer.add_connection("/vision/foreground", "poulbot_msgs/msg/Foreground", typestore=store.store)
+        events = writer.add_connection("/experiment/events", "poulbot_msgs/msg/ExperimentEvent", typestore=store.store)
+        for frame in range(frames):
+            t = 0.1 * frame
+            centres = [np.array([0.8 + 0.1 * t, 1.0]), np.array([1.6 - 0.1 * t, 1.6])]
+            points = np.vstack([c + 0.02 * rng.standard_normal((60, 2)) for c in centres])
+            blobs = [T["poulbot_msgs/msg/ForegroundBlob"](x_m=c[0], y_m=c[1], u_px=0.0, v_px=0.0, area_m2=0.005,
+                                                         pixel_count=240, covariance_m2=np.array([4e-4, 0.0, 4e-4]),
+                                                         orientation_rad=0.0, compactness=0.9) for c in centres]
+            h, ns = header(t)
+            message = T["poulbot_msgs/msg/Foreground"](
+                header=h, frame_number=frame, feature_height_m=0.04, bin_size_m=0.01,
+                x_m=points[:, 0].astype(np.float32), y_m=points[:, 1].astype(np.float32),
+                weight=np.full(len(points), 4.0, np.float32), foreground_pixel_count=480, blobs=blobs)
+            writer.write(foreground, ns, store.store.serialize_cdr(message, "poulbot_msgs/msg/Foreground"))
+        h, ns = header(1.5)
+        values = {"action": "swap", "from_s": f"{start_s + 1.5:.9f}", "track_id": "0", "other_track_id": "1"}
+        event = T["poulbot_msgs/msg/ExperimentEvent"](
+            header=h, type=8, source="/tracker", session_id="", experiment="", trial=0, robot_id="",
+            description="track correction: swap 0 <-> 1",
+            data=[T["diagnostic_msgs/msg/KeyValue"](key=k, value=v) for k, v in values.items()])
+        writer.write(events, ns + 2 * 10**9, store.store.serialize_cdr(event, "poulbot_msgs/msg/ExperimentEvent"))
+    return path
+
+
+def test_a_bag_with_only_the_foreground_is_re_tracked_with_its_recorded_corrections(tmp_path):
+    trajectories = load_recording(_foreground_bag(tmp_path / "bag"))
+    assert trajectories.chick_ids == ["0", "1"] and trajectories.corrections_applied == 1
+    t = trajectories.time_s - trajectories.time_s[0]
+    y = trajectories.chick_xy[:, 0, 1]                          # track 0: on chick a (y = 1) until the swap
+    assert np.all(np.abs(y[(t > 0.4) & (t < 1.45)] - 1.0) < 0.1)
+    assert np.all(np.abs(y[t >= 1.55] - 1.6) < 0.1)
