@@ -38,6 +38,16 @@ def test_trained_on_one_series_it_classifies_the_two_others_at_least_97_percent(
     assert (tmp_path / "fig7.png").stat().st_size > 10_000
 
 
+def test_whichever_series_it_is_trained_on_it_reaches_97_percent_on_the_two_others(series):
+    for index, seed in enumerate(SEEDS):
+        model = classify.train(series[index])
+        others = FeatureTable.concatenate([t for i, t in enumerate(series) if i != index])
+        scores = classify.score(others.true_class, classify.predict(model, others))
+        print(f"trained on series {seed}: {scores.accuracy:.1%} on the two others; confusion "
+              f"{scores.confusion.tolist()}")
+        assert scores.accuracy >= 0.97
+
+
 def test_the_saved_model_predicts_as_the_trained_one_and_a_foreign_file_is_refused(series, tmp_path):
     model = classify.train(series[1])
     loaded = classify.LdaModel.load(model.save(tmp_path / "lda.json"))
