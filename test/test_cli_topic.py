@@ -278,6 +278,17 @@ def test_pub_times_publishes_that_many_at_the_rate(tmp_path):
     assert "publishing #" not in log
 
 
+def test_a_type_other_than_the_topics_is_refused(peers):
+    echo, pub, unmatched = poulbot_together(
+        ("topic", "echo", "cli/counter", "geometry_msgs/msg/Twist", "--once", *SPIN),
+        ("topic", "pub", "--once", "cli/counter", "geometry_msgs/msg/Twist"),
+        ("topic", "pub", "--once", "cli/unheard", "std_msgs/msg/Empty", "--max-wait-time-secs", "1"))
+    for result in (echo, pub):
+        assert result.returncode == 1
+        assert "'/cli/counter' carries std_msgs/msg/String, not geometry_msgs/msg/Twist" in result.stderr
+    assert unmatched.returncode == 1 and "fewer than 1 matching subscription(s) on '/cli/unheard'" in unmatched.stderr
+
+
 def test_pub_refuses_bad_values_types_and_names_before_publishing():
     field, value, unknown, name = poulbot_together(
         ("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twist", "{linear: {w: 1}}"),

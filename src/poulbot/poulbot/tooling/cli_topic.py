@@ -71,6 +71,15 @@ def _durability(name: str):
     return DurabilityPolicy.TRANSIENT_LOCAL if name == "transient_local" else DurabilityPolicy.VOLATILE
 
 
+def _other_types(graph, topic: str, message_class) -> list[str]:
+    """The types other than message_class's that the graph shows on the topic (a likely mistake)."""
+    from poulbot.tooling.message_yaml import type_name_of
+
+    publishers, subscriptions = graph.topic_endpoints(topic)
+    known = sorted({e.topic_type for e in (*publishers, *subscriptions) if e.node_name != graph.node.get_name()})
+    return [] if not known or type_name_of(message_class) in known else known
+
+
 def _one_type(topic: str, types: list[str]) -> str:
     if len(types) > 1:
         raise GraphError(f"topic '{topic}' carries several types ({', '.join(types)}): give the type to use "
@@ -117,6 +126,10 @@ def cmd_echo(args: argparse.Namespace) -> int:
             message_class = get_message(args.message_type)
             # Publishers discovered within the spin time set the QoS; the subscription waits for later ones too.
             graph.wait_for(lambda: graph.node.count_publishers(topic) > 0)
+            other = _other_types(graph, topic, message_class)
+            if other:
+                raise GraphError(f"topic '{topic}' carries {', '.join(other)}, not {args.message_type}; leave the "
+                                 f"type out to use the topic's own")
         else:
             types = graph.wait_for_topic(topic, need_publisher=False)
             graph.wait_for(lambda: graph.node.count_publishers(topic) > 0)
@@ -150,14 +163,13 @@ def cmd_echo(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------------------- hz
 
 def cmd_hz(args: argparse.Namespace) -> int:
+    from poulbot.tooling.message_yaml import get_message
     from poulbot.tooling.topic_rate import RateWindow
 
     topic = topic_name(args.topic)
     rates = RateWindow(args.window)
     with graph_session(args.spin_time) as graph:
         types = graph.wait_for_topic(topic, need_publisher=True)
-        from poulbot.tooling.message_yaml import get_message
-
         message_class = get_message(_one_type(topic, types))
         qos = adapted_qos(graph.node.get_publishers_info_by_topic(topic), args)
         # The middleware's receive time, not the callback's (which waits for the executor), and raw bytes: the
@@ -227,15 +239,17 @@ def cmd_pub(args: argparse.Namespace) -> int:
         publisher = graph.node.create_publisher(message_class, topic, publisher_qos(args, times))
         if wait_matching > 0:
             print(f"Waiting for at least {wait_matching} matching subscription(s)...", flush=True)
-            matched = graph.wait_for(lambda: publisher.get_subscription_count() >= wait_matching,
+            # A subscriber of another type never matches: stop waiting when one shows up.
+            matched = graph.wait_for(lambda: publisher.get_subscription_count() >= wait_matching
+                                     or _other_types(graph, topic, message_class),
                                      timeout_s=args.max_wait_time_secs if args.max_wait_time_secs else 10 ** 9)
             if not matched:
-                raise GraphError(f"no {wait_matching} matching subscription(s) on '{topic}' within "
+                raise GraphError(f"fewer than {wait_matching} matching subscription(s) on '{topic}' after "
                                  f"{args.max_wait_time_secs:g} s (see `poulbot topic info {topic} -v`)")
-        known = graph.topics(include_hidden=True).get(topic)
-        if known and type_name_of(message_class) not in known:
-            raise GraphError(f"topic '{topic}' carries {', '.join(known)}, not {type_name_of(message_class)}: "
-                             f"its subscribers would never receive these messages")
+        other = _other_types(graph, topic, message_class)
+        if other:
+            raise GraphError(f"topic '{topic}' carries {', '.join(other)}, not {type_name_of(message_class)}: "
+                             f"these messages would reach none of its subscribers")
         print("publisher: beginning loop", flush=True)
         count = 0
         period = 1.0 / args.rate
