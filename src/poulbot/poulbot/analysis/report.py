@@ -57,6 +57,8 @@ class Report:
     scores: classify.Scores | None = None
     model: classify.LdaModel | None = None
     summary: dict = field(default_factory=dict)
+    chicks: FeatureTable | None = None          # the individual tests' chicks, and their predicted classes
+    predicted: np.ndarray | None = None
 
     @property
     def index(self) -> Path:
@@ -214,6 +216,7 @@ def _classification(report: Report, settings: FeatureSettings) -> None:
         _write_json(report.folder / "classification.json", {
             "scores": report.scores.as_dict() if report.scores else None,
             "model": json.loads((report.folder / "model.json").read_text())})
+    report.chicks, report.predicted = individual, predicted
     if len(individual):
         individual.write_csv(report.folder / "features.csv",
                              {"predicted_class": [CLASS_NAMES.get(int(c), "") for c in predicted]})
@@ -240,6 +243,28 @@ def _fmt(value, digits: int = 3) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "–"
     return f"{value:.{digits}f}" if isinstance(value, float) else html.escape(str(value))
+
+
+def _chick_table(report: Report, limit: int = 300) -> str:
+    table, predicted = report.chicks, report.predicted
+    if table is None or not len(table):
+        return ""
+    v = table.values
+    rows = ["<table><tr><th>recording</th><th>chick</th><th>d_m (m)</th><th>v_m (m/s)</th><th>&delta;_m (rad)</th>"
+            "<th>active (s)</th><th>near walls (s)</th><th>wall distance (m)</th><th>known class</th>"
+            "<th>predicted</th></tr>"]
+    for i in range(min(len(table), limit)):
+        known, guess = CLASS_NAMES.get(int(table.true_class[i]), ""), CLASS_NAMES.get(int(predicted[i]), "")
+        flag = " class='bad'" if known and guess and known != guess else ""
+        rows.append(f"<tr{flag}><td class='l'>{html.escape(table.recording[i])}</td><td>{html.escape(table.chick_id[i])}"
+                    f"</td><td>{_fmt(v['d_m'][i])}</td><td>{_fmt(v['v_m'][i])}</td><td>{_fmt(v['delta_m_rad'][i], 2)}"
+                    f"</td><td>{_fmt(v['time_active_s'][i], 1)}</td><td>{_fmt(v['time_near_walls_s'][i], 1)}</td>"
+                    f"<td>{_fmt(v['mean_wall_distance_m'][i])}</td><td class='l'>{known}</td>"
+                    f"<td class='l'>{guess}</td></tr>")
+    rows.append("</table>")
+    if len(table) > limit:
+        rows.append(f"<p>... {len(table) - limit} more chicks in <a href='features.csv'>features.csv</a>.</p>")
+    return "\n".join(rows)
 
 
 def _html(report: Report) -> str:
@@ -286,6 +311,7 @@ def _html(report: Report) -> str:
                              + "</tr>")
             parts.append("</table>")
         parts.append("<img src='fig7_dm_vm.png' alt='d_m against v_m'>")
+        parts.append(_chick_table(report))
     for r in report.results:
         if r.leadership is None:
             continue
