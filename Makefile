@@ -6,7 +6,7 @@ SHELL := /bin/bash
 PACKAGES := poulbot_msgs poulbot_vision poulbot_tracking poulbot_behavior poulbot_monitor poulbot_sim
 VENV_STAMP := .venv/.poulbot-installed
 BUILD_STAMP := install/.poulbot-built
-PACKAGE_FILES := $(shell find $(PACKAGES) -type f -not -path '*/__pycache__/*' -not -path '*/test/*' -not -name '*.pyc' 2>/dev/null)
+PACKAGE_FILES := $(shell find $(PACKAGES) -type f -not -path '*/__pycache__/*' -not -path '*/node_modules/*' -not -path '*/test/*' -not -name '*.pyc' 2>/dev/null)
 VENV_INPUTS := requirements.txt requirements-ros.txt constraints.txt src/poulbot/pyproject.toml tools/bootstrap.sh
 
 .PHONY: help setup build demo test bench clean distclean system-packages

@@ -49,9 +49,14 @@ pick_python() {
   return 1
 }
 
-if [ "${1:-}" = "--system-only" ]; then install_apt_packages; exit 0; fi
+# npm: Debian ships it apart from nodejs, NodeSource's nodejs includes it (and conflicts with Debian's npm),
+# so it is asked for only when there is no npm command.
+npm_apt=()
+command -v npm >/dev/null 2>&1 || npm_apt=(npm)
 
-extra_apt=()
+if [ "${1:-}" = "--system-only" ]; then install_apt_packages "${npm_apt[@]}"; exit 0; fi
+
+extra_apt=("${npm_apt[@]}")
 if [ -n "${POULBOT_PYTHON:-}" ]; then
   # Asked for by name: that one or a clear refusal, never a silent fallback.
   if ! "$POULBOT_PYTHON" -c 'import sys; sys.exit(0 if (3, 10) <= sys.version_info[:2] <= (3, 12) else 1)' 2>/dev/null; then
