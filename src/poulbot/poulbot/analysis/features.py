@@ -144,7 +144,8 @@ def chick_features(time_s, chick_xy, robot_xy, settings: FeatureSettings | None 
         "delta_m_rad": delta_m,
         "time_near_walls_s": time_near,
         "near_walls_fraction": _safe_ratio(time_near, tracked_s),
-        "mean_wall_distance_m": _safe_ratio(np.where(tracked, wall, 0.0).sum(axis=0), tracked.sum(axis=0).astype(float)),
+        "mean_wall_distance_m": _safe_ratio(np.where(tracked, wall, 0.0).sum(axis=0),
+                                            tracked.sum(axis=0).astype(float)),
     }
 
 

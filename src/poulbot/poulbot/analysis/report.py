@@ -160,7 +160,7 @@ def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaMod
     for path in recordings:
         bar.set_postfix_str(path.name[-30:])
         try:
-            trajectories = load_recording(path, retrack=retrack)
+            trajectories = load_recording(path, retrack=retrack, progress=show_progress)
             report.results.append(_analyse_one(trajectories, path, _unique_name(path, taken), report.folder,
                                                settings, kind))
         except RecordingError as error:
@@ -256,7 +256,8 @@ def _chick_table(report: Report, limit: int = 300) -> str:
     for i in range(min(len(table), limit)):
         known, guess = CLASS_NAMES.get(int(table.true_class[i]), ""), CLASS_NAMES.get(int(predicted[i]), "")
         flag = " class='bad'" if known and guess and known != guess else ""
-        rows.append(f"<tr{flag}><td class='l'>{html.escape(table.recording[i])}</td><td>{html.escape(table.chick_id[i])}"
+        rows.append(f"<tr{flag}><td class='l'>{html.escape(table.recording[i])}</td>"
+                    f"<td>{html.escape(table.chick_id[i])}"
                     f"</td><td>{_fmt(v['d_m'][i])}</td><td>{_fmt(v['v_m'][i])}</td><td>{_fmt(v['delta_m_rad'][i], 2)}"
                     f"</td><td>{_fmt(v['time_active_s'][i], 1)}</td><td>{_fmt(v['time_near_walls_s'][i], 1)}</td>"
                     f"<td>{_fmt(v['mean_wall_distance_m'][i])}</td><td class='l'>{known}</td>"
@@ -298,7 +299,8 @@ def _html(report: Report) -> str:
                      f"{report.summary['settings']['near_wall_m']} m): <a href='features.csv'>features.csv</a>.</p>")
         if report.model is not None:
             parts.append(f"<p>Fisher's linear discriminant on (d_m, v_m, &delta;_m), trained on "
-                         f"{e(', '.join(report.model.trained_on[:5]))}{' ...' if len(report.model.trained_on) > 5 else ''}"
+                         f"{e(', '.join(report.model.trained_on[:5]))}"
+                         f"{' ...' if len(report.model.trained_on) > 5 else ''}"
                          f" (training accuracy {report.model.training_accuracy:.1%}); "
                          "<a href='model.json'>model.json</a>.</p>")
         if report.scores is not None:
@@ -321,7 +323,8 @@ def _html(report: Report) -> str:
                      f"<tr><th class='l'>correlation robot / group centre on the diagonal (zero lag)</th>"
                      f"<td>{_fmt(s['correlation_zero_lag'])}</td></tr>"
                      f"<tr><th class='l'>following lag (group behind robot, s)</th><td>{_fmt(s['following_lag_s'], 1)}"
-                     f"</td></tr><tr><th class='l'>velocity correlation at that lag</th><td>{_fmt(s['velocity_correlation_at_lag'])}</td></tr>"
+                     f"</td></tr><tr><th class='l'>velocity correlation at that lag</th>"
+                     f"<td>{_fmt(s['velocity_correlation_at_lag'])}</td></tr>"
                      f"<tr><th class='l'>group dispersion mean / max (m)</th><td>{_fmt(s['dispersion_mean_m'])} / "
                      f"{_fmt(s['dispersion_max_m'])}</td></tr><tr><th class='l'>mean robot-group distance (m)</th>"
                      f"<td>{_fmt(s['robot_group_distance_mean_m'])}</td></tr>")

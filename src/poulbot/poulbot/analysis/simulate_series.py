@@ -205,7 +205,8 @@ def write_bag(trajectories: Trajectories, folder: str | Path, stamp_offset_s: fl
                 known = bool(np.isfinite(x) and np.isfinite(y))
                 robots.append(T["poulbot_msgs/msg/RobotDetection"](
                     robot_id=rid, status=0 if known else 2,
-                    pose=pose(x if known else 0.0, y if known else 0.0, float(np.nan_to_num(trajectories.robot_heading[k, j]))),
+                    pose=pose(x if known else 0.0, y if known else 0.0,
+                              float(np.nan_to_num(trajectories.robot_heading[k, j]))),
                     fit_residual_m=0.0, markers_seen=3 if known else 0, marker_visible=np.array([known] * 3),
                     marker_positions=[point(x=0.0, y=0.0, z=0.0)] * 3, u_px=0.0, v_px=0.0))
             write("vision/robots", ns, T["poulbot_msgs/msg/RobotDetectionArray"](header=h, frame_number=k,

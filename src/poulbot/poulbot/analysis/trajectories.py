@@ -210,7 +210,8 @@ def from_frames(times, frame_ids, frame_xy, robot_samples=None, events=(), chick
         valid = (latest >= 0) & (times - sample_t[np.clip(latest, 0, None)] <= ROBOT_MAX_AGE_S)
         robot_xy[valid, j] = poses[latest[valid], :2]
         robot_heading[valid, j] = poses[latest[valid], 2]
-    return Trajectories(times, ids, chick_xy, robot_ids, robot_xy, robot_heading, sorted(events, key=lambda e: e.time_s),
+    return Trajectories(times, ids, chick_xy, robot_ids, robot_xy, robot_heading,
+                        sorted(events, key=lambda e: e.time_s),
                         dict(chick_classes or {}), source, corrections_applied)
 
 
@@ -258,13 +259,14 @@ def apply_correction_events(times: np.ndarray, frame_ids: list[np.ndarray], fram
 
 
 # ---------------------------------------------------------------------- readers
-def load_recording(path: str | Path, retrack: bool = False) -> Trajectories:
-    """A bag folder, a CSV (this module's export or `poulbot track`'s) or a Parquet export."""
+def load_recording(path: str | Path, retrack: bool = False, progress: bool = False) -> Trajectories:
+    """A bag folder, a CSV (this module's export or `poulbot track`'s) or a Parquet export; `progress`: a
+    progress bar over a bag's messages (long recordings)."""
     path = Path(path)
     if not path.exists():
         raise RecordingError(f"{path}: no such file or folder")
     if path.is_dir():
-        return load_bag(path, retrack=retrack)
+        return load_bag(path, retrack=retrack, progress=progress)
     if path.suffix == ".csv":
         return load_csv(path)
     if path.suffix == ".parquet":
@@ -284,8 +286,9 @@ def _matching(connections, suffix: str):
     return [c for c in connections if c.topic == "/" + suffix or c.topic.endswith("/" + suffix)]
 
 
-def load_bag(path: str | Path, retrack: bool = False) -> Trajectories:
+def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) -> Trajectories:
     from rosbags.highlevel import AnyReader
+    from tqdm import tqdm
 
     from poulbot.bag.player import check_bag_dir
     from poulbot.bag.writer import BagError
@@ -312,7 +315,11 @@ def load_bag(path: str | Path, retrack: bool = False) -> Trajectories:
             if not use_tracks:
                 wanted["chicks"] = []
             topic_of = {c.id: name for name, cs in wanted.items() for c in cs}
-            for connection, _, raw in reader.messages(connections=[c for cs in wanted.values() for c in cs]):
+            chosen = [c for cs in wanted.values() for c in cs]
+            bar = tqdm(total=sum(c.msgcount for c in chosen), unit="msg", leave=False, disable=not progress,
+                       desc=path.name[-24:])
+            for connection, _, raw in reader.messages(connections=chosen):
+                bar.update(1)
                 message = reader.deserialize(raw, connection.msgtype)
                 what = topic_of[connection.id]
                 if what == "chicks":
@@ -335,6 +342,7 @@ def load_bag(path: str | Path, retrack: bool = False) -> Trajectories:
                     truth_t.append(_stamp(message.header))
                     truth_xy.append(np.array([(a.x_m, a.y_m) for a in chick_agents], dtype=float).reshape(-1, 2))
                     truth_class.append(np.array([a.behavioral_class for a in chick_agents], dtype=int))
+            bar.close()
     except RecordingError:
         raise
     except Exception as error:  # rosbags' and mcap's many errors for a damaged file all mean the same here
@@ -423,7 +431,8 @@ def _from_table(path: Path, table, events_path: Path) -> Trajectories:
         headings = columns.get("heading_rad", [np.nan] * len(rows))
     else:
         raise RecordingError(f"{path}: columns {', '.join(table.column_names)}: expected this analysis' export "
-                             f"({', '.join(LONG_COLUMNS)}) or `poulbot track`'s (time_s, frame, track_id, x_m, y_m, ...)")
+                             f"({', '.join(LONG_COLUMNS)}) or `poulbot track`'s "
+                             f"(time_s, frame, track_id, x_m, y_m, ...)")
     try:
         t = np.asarray(columns["time_s"], dtype=float)
         xy = np.column_stack([np.asarray(columns["x_m"], dtype=float), np.asarray(columns["y_m"], dtype=float)])
