@@ -3,7 +3,7 @@
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 
-PACKAGES := poulbot_msgs poulbot_vision poulbot_tracking poulbot_behavior poulbot_monitor poulbot_sim
+PACKAGES := poulbot_msgs poulbot_vision poulbot_tracking poulbot_behavior poulbot_monitor poulbot_sim poulbot_audio
 VENV_STAMP := .venv/.poulbot-installed
 BUILD_STAMP := install/.poulbot-built
 PACKAGE_FILES := $(shell find $(PACKAGES) -type f -not -path '*/__pycache__/*' -not -path '*/node_modules/*' -not -path '*/test/*' -not -name '*.pyc' 2>/dev/null)
