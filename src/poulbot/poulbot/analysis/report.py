@@ -145,7 +145,8 @@ def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaMod
     settings = settings or FeatureSettings()
     report = Report(Path(folder))
     report.folder.mkdir(parents=True, exist_ok=True)
-    recordings = find_recordings(inputs)
+    own = report.folder.resolve()
+    recordings = [r for r in find_recordings(inputs) if r.resolve() != own]  # a report written among its inputs
     training = find_recordings(train_inputs) if train_inputs else []
     bar = tqdm(total=len(recordings) + len(training), unit="recording", disable=not show_progress,
                desc="poulbot analyze")
