@@ -289,7 +289,8 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(listing)
     listing.set_defaults(handler=run(cmd_list, "topic list"))
 
-    echo = sub.add_parser("echo", help="print the messages of a topic", formatter_class=argparse.RawDescriptionHelpFormatter,
+    raw = argparse.RawDescriptionHelpFormatter
+    echo = sub.add_parser("echo", help="print the messages of a topic", formatter_class=raw,
                           description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the "
                                       "first one with --once).\nThe QoS connects to every discovered publisher: "
                                       "best effort unless they are all reliable, transient local if they all are.\n"
@@ -333,7 +334,7 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(info)
     info.set_defaults(handler=run(cmd_info, "topic info"))
 
-    pub = sub.add_parser("pub", help="publish messages on a topic", formatter_class=argparse.RawDescriptionHelpFormatter,
+    pub = sub.add_parser("pub", help="publish messages on a topic", formatter_class=raw,
                          description="Publish a message given in YAML, at --rate Hz until Ctrl-C, or --once, or "
                                      "--times N.\nA Header given as 'auto' and a Time given as 'now' are stamped "
                                      "with the current time.\nExample: poulbot topic pub poulbot1/cmd_vel "

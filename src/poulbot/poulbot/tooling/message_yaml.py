@@ -268,8 +268,8 @@ def set_message_fields(message, values: dict, now=None, path: str = "") -> None:
             if isinstance(error, MessageYamlError):
                 raise
             declared = message.get_fields_and_field_types()[name]
-            raise MessageYamlError(f"field '{where}' ({declared}) cannot take {value!r}: {error or 'wrong type or size'}"
-                                   ) from None
+            reason = error or "wrong type or size"
+            raise MessageYamlError(f"field '{where}' ({declared}) cannot take {value!r}: {reason}") from None
 
 
 def _nested_message(slot, value, now, where: str):
