@@ -279,8 +279,9 @@ def test_pub_times_publishes_that_many_at_the_rate(tmp_path):
 
 
 def test_a_type_other_than_the_topics_is_refused(peers):
-    echo, pub, unmatched = poulbot_together(
-        ("topic", "echo", "cli/counter", "geometry_msgs/msg/Twist", "--once", *SPIN),
+    # One after the other: a Twist subscriber (echo) and a Twist publisher (pub) at the same time would match.
+    echo = poulbot("topic", "echo", "cli/counter", "geometry_msgs/msg/Twist", "--once", *SPIN)
+    pub, unmatched = poulbot_together(
         ("topic", "pub", "--once", "cli/counter", "geometry_msgs/msg/Twist"),
         ("topic", "pub", "--once", "cli/unheard", "std_msgs/msg/Empty", "--max-wait-time-secs", "1"))
     for result in (echo, pub):
