@@ -1,7 +1,7 @@
 """The leadership experiment in closed loop, every link a separate process (simulator -> detector -> tracker ->
 behaviour -> simulator), with 8 imprinted chicks: the robot completes 3 trials back and forth on the A-B
 diagonal and the group's centre follows it. The correlation of the two diagonal positions and the lag are
-printed, and the paper's Fig. 8 is written (diagonal.svg in the test's folder)."""
+printed, and the paper's Fig. 8 is written (diagonal.png in the test's folder)."""
 from __future__ import annotations
 
 import numpy as np
@@ -15,10 +15,13 @@ pytestmark = pytest.mark.graph
 TRIALS = 3
 
 
+# A trial back towards A starts among the chicks that followed the robot to B: pressed against its bumper they
+# make it creep (the safety layer's chick-in-front rule), so a leg takes 15 s to a few minutes of sim time.
+@pytest.mark.timeout(600)
 def test_eight_imprinted_chicks_follow_the_robot_over_three_trials(tmp_path):
     from poulbot_msgs.msg import ExperimentEvent, GroundTruthAgentArray
 
-    from poulbot.behavior.leadership import diagonal_svg, following
+    from poulbot.analysis.leadership import leadership_from_series, plot_diagonal
     from poulbot.sim.camera_model import CameraConfig
     from poulbot.tooling.qos import event_qos, state_qos
     from poulbot.vision.camera_info_yaml import write_calibration
@@ -62,22 +65,22 @@ def test_eight_imprinted_chicks_follow_the_robot_over_three_trials(tmp_path):
         def trials_done():
             return sum(1 for e in events if e.type == ExperimentEvent.TYPE_TRIAL_END)
 
-        ros.spin_until(lambda: trials_done() >= TRIALS, 240.0,
+        ros.spin_until(lambda: trials_done() >= TRIALS, 480.0,
                        f"{TRIALS} trials done (logs in {tmp_path})")
 
-    result = following(times, robot_xy, group_xy)
-    (tmp_path / "diagonal.svg").write_text(diagonal_svg(times, robot_xy, group_xy))
+    result = leadership_from_series(times, robot_xy, group_xy)
+    plot_diagonal(result, tmp_path / "diagonal.png", title=f"{TRIALS} leadership trials in closed loop")
     ends = [e.description for e in events if e.type == ExperimentEvent.TYPE_TRIAL_END]
     changes = sum(1 for e in events if e.type == ExperimentEvent.TYPE_BEHAVIOR_CHANGE)
     print(f"{TRIALS} trials in {times[-1] - times[0]:.0f} sim s: {ends}; {changes} behaviour changes; robot-group "
-          f"diagonal correlation {result.correlation:.3f}, best {result.lagged_correlation:.3f} at a lag of "
-          f"{result.lag_s:.1f} s; Fig. 8 in {tmp_path / 'diagonal.svg'}")
+          f"diagonal correlation {result.correlation:.3f}; the group follows {result.lag_s:.1f} s behind (velocity "
+          f"correlation {result.lag_correlation:.3f}); Fig. 8 in {tmp_path / 'diagonal.png'}")
     assert all("done" in end for end in ends[:TRIALS]), ends
     # The robot went back and forth: its diagonal position spans most of the 1.7 m between the corners.
     from poulbot.arena import Arena
 
     diagonal = Arena().diagonal_projection(np.array(robot_xy))
     assert diagonal.max() - diagonal.min() > 1.3
-    # The group follows: strongly correlated, a little behind.
-    assert result.lagged_correlation > 0.8
+    # The group follows: its diagonal position goes with the robot's, a little behind.
+    assert result.correlation > 0.8 and result.lag_correlation > 0.5
     assert 0.0 <= result.lag_s < 10.0

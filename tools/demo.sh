@@ -48,17 +48,17 @@ lines = ["", "behaviour (leadership test):",
          "  last events:"] + [f"    {e}" for e in events[-8:]]
 # Leadership (paper, Fig. 8): robot and group centre on the A-B diagonal, their correlation and the group's lag.
 import numpy as np
-from poulbot.behavior.leadership import diagonal_svg, following
+from poulbot.analysis.leadership import leadership_from_series, plot_diagonal
 trace = list(csv.DictReader(open(run / "behavior_trace.csv")))
 if trace:
     times = np.array([float(r["time_s"]) for r in trace])
     robot = np.array([(float(r["robot_x_m"]), float(r["robot_y_m"])) for r in trace])
     group = np.array([(float(r["group_x_m"]), float(r["group_y_m"])) for r in trace])
-    result = following(times, robot, group)
-    (run / "diagonal.svg").write_text(diagonal_svg(times, robot, group))
-    lines += [f"  robot and group centre on the A-B diagonal ({result.duration_s:.0f} s): correlation "
-              f"{result.correlation:.2f}; best at a lag of {result.lag_s:.1f} s ({result.lagged_correlation:.2f}); "
-              f"plot: diagonal.svg"]
+    result = leadership_from_series(times, robot, group)
+    plot_diagonal(result, run / "diagonal.png", title="make demo: leadership test")
+    lines += [f"  robot and group centre on the A-B diagonal ({times[-1] - times[0]:.0f} s): correlation "
+              f"{result.correlation:.2f}; the group follows {result.lag_s:.1f} s behind (velocity correlation "
+              f"{result.lag_correlation:.2f} at that lag); plot: diagonal.png"]
 with open(run / "summary.txt", "a") as summary:
     summary.write("\n".join(lines) + "\n")
 print("\n".join(lines))

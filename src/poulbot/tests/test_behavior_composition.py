@@ -261,18 +261,17 @@ def test_the_robot_creeps_near_a_chick_ahead():
     assert not near.status.safety_stop
 
 
-def test_the_following_measure_finds_the_group_lag_behind_the_robot():
-    from poulbot.behavior.leadership import diagonal_svg, following
+def test_the_following_measure_finds_the_group_lag_behind_the_robot(tmp_path):
+    from poulbot.analysis.leadership import leadership_from_series, plot_diagonal
 
     times = np.arange(0.0, 120.0, 0.1)
     along = 1.5 + 1.2 * np.sin(2 * np.pi * times / 60.0)  # back and forth on the diagonal
     robot = np.column_stack([along, along])
     delayed = 1.5 + 1.2 * np.sin(2 * np.pi * (times - 4.0) / 60.0)
     group = np.column_stack([delayed, delayed])
-    result = following(times, robot, group)
-    assert result.lag_s == pytest.approx(4.0, abs=0.15) and result.lagged_correlation > 0.999
-    assert result.correlation < result.lagged_correlation
-    unrelated = following(times, robot, np.random.default_rng(1).uniform(0, 3, (len(times), 2)))
+    result = leadership_from_series(times, robot, group)
+    assert result.lag_s == pytest.approx(4.0, abs=0.15) and result.lag_correlation > 0.99
+    assert result.correlation < 0.999
+    unrelated = leadership_from_series(times, robot, np.random.default_rng(1).uniform(0, 3, (len(times), 2)))
     assert abs(unrelated.correlation) < 0.2
-    svg = diagonal_svg(times, robot, group)
-    assert svg.startswith("<svg") and svg.count("<polyline") == 2
+    assert plot_diagonal(result, tmp_path / "diagonal.png").stat().st_size > 1000

@@ -142,13 +142,23 @@ def leadership(trajectories: Trajectories, arena: Arena | None = None, period_s:
     """The Fig. 8 series and the following measures of one group-test recording; with `session_only`, over the
     recorded experiment session alone (before it starts the chicks roam while the robot stands: that is no
     leading), when the events give one."""
-    arena = arena or Arena()
     span = trajectories.session_span() if session_only else None
     if span is not None:
         trajectories = trajectories.between(*span)
-    t = trajectories.time_s
-    robot = trajectories.robot(robot_index)
     centre, dispersion, _count = group_centre_and_dispersion(trajectories.chick_xy)
+    return leadership_from_series(trajectories.time_s, trajectories.robot(robot_index), centre, dispersion,
+                                  trajectories.events, arena, period_s, max_lag_s, smoothing_s)
+
+
+def leadership_from_series(times_s, robot_xy, group_xy, dispersion_m=None, events=(), arena: Arena | None = None,
+                           period_s: float = 0.1, max_lag_s: float = 30.0, smoothing_s: float = 2.0) -> Leadership:
+    """The same measures from plain series: times (T,), robot and group-centre positions (T, 2), the group's
+    dispersion (T,) if known, and the recorded events (for the episodes)."""
+    arena = arena or Arena()
+    t = np.asarray(times_s, dtype=float)
+    robot = np.asarray(robot_xy, dtype=float).reshape(-1, 2)
+    centre = np.asarray(group_xy, dtype=float).reshape(-1, 2)
+    dispersion = np.full(len(t), np.nan) if dispersion_m is None else np.asarray(dispersion_m, dtype=float)
     robot_diag = np.where(np.all(np.isfinite(robot), axis=1), arena.diagonal_projection(np.nan_to_num(robot)), np.nan)
     group_diag = np.where(np.all(np.isfinite(centre), axis=1), arena.diagonal_projection(np.nan_to_num(centre)),
                           np.nan)
@@ -169,7 +179,7 @@ def leadership(trajectories: Trajectories, arena: Arena | None = None, period_s:
             lag_s, peak = float(lags_s[best]), float(correlations[best])
     t0 = float(t[0]) if len(t) else 0.0
     episodes = [Episode(e.state, e.start_s - t0, e.end_s - t0)  # on the plot's time axis, from the start
-                for e in state_episodes(trajectories.events, float(t[-1]) if len(t) else 0.0)]
+                for e in state_episodes(list(events), float(t[-1]) if len(t) else 0.0)]
     return Leadership(t - t0, robot_diag, group_diag, dispersion, distance, episodes, correlation, lag_s, peak,
                       lags_s, correlations)
 
