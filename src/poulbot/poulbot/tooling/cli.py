@@ -236,8 +236,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    sys.exit(args.handler(args))
+    try:
+        args = build_parser().parse_args(argv)
+        sys.exit(args.handler(args))
+    except KeyboardInterrupt:  # Ctrl-C before a verb installs its own handling (e.g. while importing)
+        sys.exit(130)
 
 
 if __name__ == "__main__":
