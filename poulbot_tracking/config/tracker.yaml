@@ -12,4 +12,7 @@
     birth_distance_m: 0.06
     split_margin: 0.6
     reacquire_distance_m: 0.2
+    resolve_crossings: false
+    contact_distance_m: 0.04
+    separate_distance_m: 0.06
     seed: 0

@@ -38,20 +38,32 @@ PARAMETERS = [
               range=(0.1, 10.0)),
     ParamSpec("reacquire_distance_m", 0.2, "a new chick this close to an unseen track's last position is that "
               "track's chick", range=(0.0, 1.0)),
+    ParamSpec("resolve_crossings", False, "after two tracks touch and part, give identities back by their motion "
+              "before the contact (for animals that glide past each other)"),
+    ParamSpec("contact_distance_m", 0.04, "two tracks this close are in contact", range=(0.0, 0.5)),
+    ParamSpec("separate_distance_m", 0.06, "two tracks in contact are apart again beyond this", range=(0.0, 1.0)),
     ParamSpec("seed", 0, "seed of the particle filters", range=(0, 2**31 - 1), read_only=True),
 ]
+
+
+def check_rules(values) -> str | None:
+    if values["separate_distance_m"] <= values["contact_distance_m"]:
+        return (f"separate_distance_m ({values['separate_distance_m']}) must exceed contact_distance_m "
+                f"({values['contact_distance_m']}): tracks part only beyond their contact")
+    return None
 
 
 class TrackerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("tracker", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
+        self.params = ParameterTable(PARAMETERS, validate=check_rules)
         p = self.params.declare(self)
         self.tracker = ChickTracker(
             TrackerConfig(chick_sigma_m=p["chick_sigma_m"], confirm_frames=p["confirm_frames"],
                           coast_timeout_s=p["coast_timeout_s"], hidden_timeout_s=p["hidden_timeout_s"],
                           birth_distance_m=p["birth_distance_m"], split_margin=p["split_margin"],
-                          reacquire_distance_m=p["reacquire_distance_m"]),
+                          reacquire_distance_m=p["reacquire_distance_m"], resolve_crossings=p["resolve_crossings"],
+                          contact_distance_m=p["contact_distance_m"], separate_distance_m=p["separate_distance_m"]),
             mixture=VBGMM(chick_sigma_m=p["chick_sigma_m"]),
             filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"],
                                        beta_mps=p["beta_mps"], gamma_per_m=p["gamma_per_m"], seed=p["seed"]))
@@ -70,6 +82,8 @@ class TrackerNode(Node):
         config.coast_timeout_s, config.hidden_timeout_s = p["coast_timeout_s"], p["hidden_timeout_s"]
         config.birth_distance_m, config.split_margin = p["birth_distance_m"], p["split_margin"]
         config.reacquire_distance_m = p["reacquire_distance_m"]
+        config.resolve_crossings = p["resolve_crossings"]
+        config.contact_distance_m, config.separate_distance_m = p["contact_distance_m"], p["separate_distance_m"]
         if self.tracker.mixture.chick_sigma_m != p["chick_sigma_m"]:  # its prior's constants follow the size
             self.tracker.mixture = VBGMM(chick_sigma_m=p["chick_sigma_m"])
         filters.alpha_per_s, filters.beta_mps, filters.gamma_per_m = p["alpha_per_s"], p["beta_mps"], p["gamma_per_m"]

@@ -149,3 +149,26 @@ def test_our_tracker_follows_the_real_zebrafish_better_than_nearest_neighbour_li
     linked = score(sequence, trackers["blobs + nearest-neighbour linking"](sequence))
     assert ours.mota > 0.9 and ours.idf1 > 0.85
     assert ours.id_switches < linked.id_switches
+
+
+@pytest.mark.parametrize("resolve", [True, False])
+def test_identities_handed_over_in_a_contact_are_given_back_by_the_motion(resolve):
+    """Two chicks cross head on; while they touch, their identities are handed over (as the mixture may do with
+    two look-alike animals in one blob, forced here). With `resolve_crossings` the motion before the contact
+    gives them back when they part; without, they stay exchanged."""
+    rng = np.random.default_rng(0)
+    tracker = ChickTracker(TrackerConfig(resolve_crossings=resolve, contact_distance_m=0.04,
+                                         separate_distance_m=0.07, crossing_margin=0.85))
+    handed_over = False
+    for k in range(60):
+        t = 0.04 * k
+        a, b = np.array([0.8 + 0.25 * t, 1.0 + 0.01 * t]), np.array([1.4 - 0.25 * t, 1.0])
+        points, weights = chick_points([a, b], rng)
+        together = np.linalg.norm(a - b) < 0.08
+        tracker.update(t, points, weights, blobs_for([[a, b]] if together else [[a], [b]]))
+        if not handed_over and np.linalg.norm(tracker.tracks[0].position - tracker.tracks[1].position) < 0.03:
+            tracker._swap_identities(0, 1)
+            handed_over = True
+    assert handed_over
+    first_on_a = np.linalg.norm(tracker.tracks[0].position - a) < 0.03
+    assert first_on_a == resolve and tracker.crossings_resolved == int(resolve)

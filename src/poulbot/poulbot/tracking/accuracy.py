@@ -18,8 +18,12 @@ TrackerRun = Callable[[Sequence], list[FrameTracks]]
 # Chicks: the defaults, which are the tracker node's (the paper's alpha and beta).
 CHICK_SETTINGS = dict(config={}, mixture_options={}, filter_options={}, link_gate_m=0.1, memory_frames=5)
 # Fish dart and turn within a few frames (25 Hz): a short velocity memory (alpha) and a large kick (beta);
-# their bodies are long and thin (a weak shape prior, nu0) and their size varies (no split below 1.9 fish).
-FISH_SETTINGS = dict(config=dict(chick_sigma_m=0.015, birth_distance_m=0.08, split_margin=0.9),
+# their bodies are long and thin (a weak shape prior, nu0) and their size varies (no split below 1.9 fish);
+# they glide past each other, so a contact is resolved by the motion before it (contact within 15 px, about
+# half a body length, parted beyond 21 px).
+FISH_SETTINGS = dict(config=dict(chick_sigma_m=0.015, birth_distance_m=0.08, split_margin=0.9,
+                                 resolve_crossings=True, contact_distance_m=0.075, separate_distance_m=0.105,
+                                 crossing_margin=0.85),
                      mixture_options=dict(nu0=10.0),
                      filter_options=dict(alpha_per_s=3.0, beta_mps=1.0, gamma_per_m=300.0),
                      link_gate_m=0.075, memory_frames=5, min_blob_pixels=30)

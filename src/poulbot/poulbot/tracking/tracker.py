@@ -40,6 +40,11 @@ class TrackerConfig:
     hidden_margin_m: float = 0.08  # a prediction within robot radius + this of a robot may be hidden by it
     max_jump_m: float = 0.15  # a correction farther than this from the prediction is not taken as this chick
     reacquire_distance_m: float = 0.2  # a new chick this close to an unseen track's last position is that chick
+    resolve_crossings: bool = False  # exchange identities after a contact when the motion says so (see below)
+    contact_distance_m: float = 0.04  # two tracks this close are in contact
+    separate_distance_m: float = 0.06  # ... and apart again beyond this
+    crossing_margin: float = 0.5  # the crossed assignment must fit the motion this much better
+    max_contact_s: float = 1.0  # a longer contact is forgotten (the velocities before it no longer tell)
     confidence_time_s: float = 2.0  # confidence decays with this time constant while coasting
 
 
@@ -84,6 +89,9 @@ class ChickTracker:
         self.typical_weight: float | None = None  # a lone chick's foreground weight, learnt as it goes
         self.corrections: list[Correction] = []
         self.refused_corrections: list[tuple[Correction, str]] = []
+        self._previous_state: dict[int, tuple] = {}
+        self._contacts: dict[tuple[int, int], tuple] = {}
+        self.crossings_resolved = 0
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def active(self) -> list[Track]:
@@ -212,6 +220,8 @@ class ChickTracker:
             self.tracks[track.track_id] = track
             self.filters.add(track.track_id, mean)
             self.next_id += 1
+        if cfg.resolve_crossings:
+            self._resolve_crossings(self.active(), time_s)
         return [t for t in self.tracks.values()]
 
     def _reacquire(self, births, active, observed, corrected, component_weight, component_cov) -> list:
@@ -251,6 +261,53 @@ class ChickTracker:
         self.corrections.append(correction)
         self._apply_due_corrections()
 
+    def _swap_identities(self, id_a: int, id_b: int) -> None:
+        """The identities follow the animals: the two tracks exchange everything but their ids."""
+        track, other = self.tracks[id_a], self.tracks[id_b]
+        if id_a in self.filters and id_b in self.filters:
+            self.filters.swap(id_a, id_b)
+        for name in ("status", "born_s", "last_seen_s", "frames_seen", "position", "velocity", "covariance",
+                     "weight", "area_m2", "confidence", "hidden"):
+            a, b = getattr(track, name), getattr(other, name)
+            setattr(track, name, b)
+            setattr(other, name, a)
+
+    def _resolve_crossings(self, active: list[Track], time_s: float) -> None:
+        """Two animals that touch make one blob, and the mixture may hand their identities over as they part.
+        When two tracks come within `contact_distance_m`, their positions and velocities of the frame before
+        are kept; when they are `separate_distance_m` apart again, each is extrapolated from those at constant
+        velocity, and if the crossed assignment fits that motion better (by `crossing_margin`), the
+        identities are exchanged. Only pairs; a contact lasting over `max_contact_s` is forgotten."""
+        cfg = self.config
+        confirmed = [t for t in active if t.status in (CONFIRMED, COASTING)]
+        positions = {t.track_id: t.position.copy() for t in confirmed}
+        before = self._previous_state
+        self._previous_state = {t.track_id: (t.position.copy(), t.velocity.copy(), time_s) for t in confirmed}
+        for pair in list(self._contacts):
+            a, b = pair
+            if a not in positions or b not in positions or time_s - self._contacts[pair][2] > cfg.max_contact_s:
+                del self._contacts[pair]
+                continue
+            if np.linalg.norm(positions[a] - positions[b]) < cfg.separate_distance_m:
+                continue
+            (pa, va), (pb, vb), t0 = self._contacts.pop(pair)
+            expect_a, expect_b = pa + va * (time_s - t0), pb + vb * (time_s - t0)
+            keep = np.linalg.norm(positions[a] - expect_a) + np.linalg.norm(positions[b] - expect_b)
+            crossed = np.linalg.norm(positions[a] - expect_b) + np.linalg.norm(positions[b] - expect_a)
+            if crossed < cfg.crossing_margin * keep:
+                self._swap_identities(a, b)
+                self.crossings_resolved += 1
+        in_contact = {i for pair in self._contacts for i in pair}
+        ids = sorted(positions)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                if a in in_contact or b in in_contact or a not in before or b not in before:
+                    continue
+                if np.linalg.norm(positions[a] - positions[b]) < cfg.contact_distance_m:
+                    (pa, va, t0), (pb, vb, _) = before[a], before[b]
+                    self._contacts[(a, b)] = ((pa, va), (pb, vb), t0)
+                    in_contact |= {a, b}
+
     def _apply_due_corrections(self) -> None:
         now = self.time_s if self.time_s is not None else -np.inf
         due = [c for c in self.corrections if c.from_s <= now]
@@ -267,16 +324,7 @@ class ChickTracker:
                     self.filters.set_position(c.track_id, np.asarray(c.position, dtype=float))
                 track.position = np.asarray(c.position, dtype=float)
             elif c.action == "swap":
-                other = self.tracks[c.other_track_id]
-                ids = set(int(i) for i in self.filters.ids)
-                if c.track_id in ids and c.other_track_id in ids:
-                    self.filters.swap(c.track_id, c.other_track_id)
-                # The identities follow the chicks: exchange everything but the ids.
-                for name in ("status", "born_s", "last_seen_s", "frames_seen", "position", "velocity", "covariance",
-                             "weight", "area_m2", "confidence", "hidden"):
-                    a, b = getattr(track, name), getattr(other, name)
-                    setattr(track, name, b)
-                    setattr(other, name, a)
+                self._swap_identities(c.track_id, c.other_track_id)
             else:
                 track.status = LOST
                 if c.track_id in set(int(i) for i in self.filters.ids):
