@@ -1,0 +1,91 @@
+"""SRP-PHAT localisation on the arena floor: median error against the number of microphones and the in-band
+signal-to-noise ratio, in free field and in the reverberant arena (pyroomacoustics' image sources), the
+uncertainty's calibration, and pyroomacoustics' SRP-PHAT as a peer on the same calls."""
+import numpy as np
+import pytest
+
+from poulbot.audio.localisation import SrpPhatLocaliser, pyroomacoustics_srp_phat
+from poulbot.audio.simulation import (DISTRESS, PLEASURE, ArrayRenderer, microphone_ring,
+                                      room_impulse_responses, synthesise_call)
+
+FS = 48000
+BAND_FRACTION = (5000.0 - 2500.0) / (FS / 2)
+
+
+def _calls(mics, count, noise_rms, seed, impulse_responses=None):
+    """(samples, true position, in-band SNR dB at the array) of `count` single calls at random spots; the chick's
+    head height varies around the localiser's 5 cm plane."""
+    rng = np.random.default_rng(seed)
+    for k in range(count):
+        position = np.array([rng.uniform(0.1, 2.9), rng.uniform(0.1, 2.9), rng.uniform(0.03, 0.07)])
+        wave = synthesise_call(DISTRESS if k % 2 else PLEASURE, FS, rng)
+        clean = ArrayRenderer(mics, FS, noise_rms=0.0, impulse_responses=impulse_responses)
+        clean.add(wave, position, 0.01)
+        x = clean.render(0, int(0.01 * FS) + len(wave) + 1200)
+        active = np.sum(x ** 2, axis=1) > 0
+        snr = 10 * np.log10(np.mean(x[active] ** 2) / (noise_rms ** 2 * BAND_FRACTION))
+        yield x + noise_rms * rng.standard_normal(x.shape).astype(np.float32), position, snr
+
+
+def _median_error(count_mics, noise_rms, calls=16, seed=0, rooms=False):
+    mics = microphone_ring(count_mics)
+    localiser = SrpPhatLocaliser(mics, FS)
+    rir = room_impulse_responses(mics, FS) if rooms else None
+    errors, snrs, mahalanobis = [], [], []
+    for x, truth, snr in _calls(mics, calls, noise_rms, seed, rir):
+        result = localiser.locate(x)
+        error = result.position_m[:2] - truth[:2] if result.localised else np.full(2, np.inf)
+        errors.append(np.linalg.norm(error))
+        snrs.append(snr)
+        if result.localised:
+            mahalanobis.append(error @ np.linalg.solve(result.covariance_m2, error))
+    return float(np.median(errors)), float(np.median(snrs)), np.array(mahalanobis)
+
+
+def test_median_error_against_microphones_and_snr_free_field():
+    print("\nfree field: mics, noise rms, median in-band SNR dB, median error cm")
+    table = {}
+    for mics in (4, 6, 8):
+        for noise in (0.003, 0.03, 0.1, 0.3):
+            error, snr, _ = _median_error(mics, noise)
+            table[mics, noise] = error
+            print(f"  {mics}  {noise:5.3f}  {snr:6.1f}  {error * 100:7.2f}")
+    assert table[8, 0.003] <= 0.10 and table[8, 0.1] <= 0.10
+    assert table[8, 0.3] >= table[8, 0.003]          # noise costs accuracy
+    assert table[4, 0.3] >= table[8, 0.3]            # and more microphones buy it back
+
+
+def test_median_error_in_the_reverberant_arena_with_8_microphones():
+    error, snr, mahalanobis = _median_error(8, 0.01, calls=12, seed=1, rooms=True)
+    print(f"\nreverberant arena, 8 mics: SNR {snr:.1f} dB, median error {error * 100:.2f} cm, "
+          f"{np.mean(mahalanobis < 5.99) * 100:.0f} % inside the 95 % ellipse")
+    assert error <= 0.10
+    # the uncertainty is not wildly over-confident: most errors fall within the 95 % ellipse
+    assert np.mean(mahalanobis < 5.99) >= 0.7
+
+
+def test_pyroomacoustics_peer_agrees_on_a_local_grid():
+    mics = microphone_ring(8)
+    localiser = SrpPhatLocaliser(mics, FS)
+    ours, peer = [], []
+    for x, truth, _ in _calls(mics, 4, 0.01, seed=2):
+        axis = np.arange(-0.2, 0.2001, 0.01) + 0.0043      # the truth falls between grid points
+        gx, gy = np.meshgrid(truth[0] + axis, truth[1] - axis, indexing="ij")
+        grid = np.clip(np.column_stack([gx.ravel(), gy.ravel()]), 0.0, 3.0)
+        peer.append(np.linalg.norm(pyroomacoustics_srp_phat(x, mics, FS, grid) - truth[:2]))
+        ours.append(np.linalg.norm(localiser.locate(x).position_m[:2] - truth[:2]))
+    print(f"\nmedian error: ours {np.median(ours) * 100:.2f} cm, pyroomacoustics (1 cm local grid) "
+          f"{np.median(peer) * 100:.2f} cm")
+    assert np.median(peer) <= 0.03 and np.median(ours) <= 0.03
+
+
+def test_wrong_channel_count_is_refused_with_the_reason():
+    localiser = SrpPhatLocaliser(microphone_ring(8), FS)
+    with pytest.raises(ValueError, match=r"expected \(n, 8\)"):
+        localiser.locate(np.zeros((4096, 6), np.float32))
+
+
+def test_silence_is_not_localised():
+    localiser = SrpPhatLocaliser(microphone_ring(8), FS)
+    result = localiser.locate(np.random.default_rng(0).standard_normal((4096, 8)) * 1e-3)
+    assert not result.localised
