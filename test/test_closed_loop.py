@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from test.helpers.ros_testing import process, ros_node
+from test.helpers.closed_loop import closed_loop
+from test.helpers.ros_testing import ros_node
 
 pytestmark = pytest.mark.graph
 
@@ -16,34 +17,20 @@ pytestmark = pytest.mark.graph
 def test_the_robot_leads_a_leadership_trial_in_closed_loop(tmp_path):
     from poulbot_msgs.msg import BehaviorStatus, ExperimentEvent, GroundTruthAgentArray, RobotState
 
-    from poulbot.sim.camera_model import CameraConfig
     from poulbot.tooling.qos import event_qos, state_qos
-    from poulbot.vision.camera_info_yaml import write_calibration
 
-    calibration = write_calibration(tmp_path / "calibration.yaml", CameraConfig().geometry())
-    sim_time = ["-p", "use_sim_time:=true"]
-    commands = {
-        "sim": "poulbot run poulbot_sim mujoco_sim --ros-args -p scenario:=group_test -p real_time_factor:=2.0".split(),
-        "detector": ["poulbot", "run", "poulbot_vision", "detector", "--ros-args", "-p",
-                     f"calibration_file:={calibration}", *sim_time],
-        "tracker": ["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", *sim_time],
-        # One short trial of the leadership test: the goal corner 1.4 m in from B's walls (1.8 m from the start),
-        # at the speed cap; perception may lag a little more in sim seconds when the simulation runs faster than
-        # real time on a loaded machine.
-        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
-                     "experiment:=leadership_test", "-p", "trials:=1", "-p", "corner_inset_m:=1.4", "-p",
-                     "speed_mps:=0.2", "-p", "react_after_s:=3.0", "-p", "pose_timeout_s:=1.0", "-p",
-                     "tracking_timeout_s:=1.0"],
-    }
+    # One short trial of the leadership test: the goal corner 1.4 m in from B's walls (1.8 m from the start), at
+    # the speed cap; perception may lag a little more in sim seconds when the simulation runs faster than real
+    # time on a loaded machine.
+    behavior = {"trials": 1, "corner_inset_m": 1.4, "speed_mps": 0.2, "react_after_s": 3.0, "pose_timeout_s": 1.0,
+                "tracking_timeout_s": 1.0}
     events, statuses, states, robot_path = [], [], [], []
 
     def on_truth(message):
         robot = next(a for a in message.agents if a.kind == a.KIND_ROBOT)
         robot_path.append((robot.x_m, robot.y_m))
 
-    with process(commands["sim"], tmp_path / "sim.log"), process(commands["detector"], tmp_path / "detector.log"), \
-            process(commands["tracker"], tmp_path / "tracker.log"), \
-            process(commands["behavior"], tmp_path / "behavior.log"), ros_node("closed_loop_observer") as ros:
+    with closed_loop(tmp_path, "group_test", behavior), ros_node("closed_loop_observer") as ros:
         ros.node.create_subscription(ExperimentEvent, "experiment/events", events.append, event_qos())
         ros.node.create_subscription(BehaviorStatus, "behavior/status", statuses.append, state_qos(depth=50))
         ros.node.create_subscription(RobotState, "poulbot1/state", states.append, state_qos(depth=50))

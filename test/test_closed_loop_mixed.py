@@ -4,9 +4,9 @@ robot waits for it and goes back to fetch it. Simulator -> detector -> tracker -
 from __future__ import annotations
 
 import pytest
-import yaml
 
-from test.helpers.ros_testing import process, ros_node
+from test.helpers.closed_loop import closed_loop, write_scenario
+from test.helpers.ros_testing import ros_node
 
 pytestmark = pytest.mark.graph
 
@@ -14,34 +14,13 @@ pytestmark = pytest.mark.graph
 def test_with_mixed_chicks_the_robot_waits_and_fetches_in_closed_loop(tmp_path):
     from poulbot_msgs.msg import ExperimentEvent
 
-    from poulbot.sim.camera_model import CameraConfig
     from poulbot.tooling.qos import event_qos
-    from poulbot.vision.camera_info_yaml import write_calibration
 
-    calibration = write_calibration(tmp_path / "calibration.yaml", CameraConfig().geometry())
-    scenario = tmp_path / "mixed_group.yaml"
-    scenario.write_text(yaml.safe_dump({"scenario": {
-        "name": "mixed_group", "seed": 3,
-        "camera": {"width_px": 1032, "height_px": 778, "rate_hz": 10, "height_m": 2.6, "fovy_deg": 64},
-        "robots": [{"id": "poulbot1", "x_m": 0.3, "y_m": 0.3, "heading_rad": 0.785}],
-        "chicks": {"classes": ["imprinted", "non_imprinted"] * 4, "release": {"x_m": 0.45, "y_m": 0.45,
-                                                                            "radius_m": 0.2}}}}))
-    sim_time = ["-p", "use_sim_time:=true"]
-    commands = {
-        "sim": ["poulbot", "run", "poulbot_sim", "mujoco_sim", "--ros-args", "-p", f"scenario:={scenario}", "-p",
-                "real_time_factor:=2.0"],
-        "detector": ["poulbot", "run", "poulbot_vision", "detector", "--ros-args", "-p",
-                     f"calibration_file:={calibration}", *sim_time],
-        "tracker": ["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", *sim_time],
-        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
-                     "experiment:=leadership_test", "-p", "speed_mps:=0.2", "-p", "fetch_speed_mps:=0.2", "-p",
-                     "react_after_s:=2.0", "-p", "wait_timeout_s:=2.0", "-p", "wait_distance_m:=0.5", "-p",
-                     "fetch_distance_m:=0.8", "-p", "pose_timeout_s:=1.0", "-p", "tracking_timeout_s:=1.0"],
-    }
+    scenario = write_scenario(tmp_path, "mixed_group", 3, ["imprinted", "non_imprinted"] * 4)
+    behavior = {"speed_mps": 0.2, "fetch_speed_mps": 0.2, "react_after_s": 2.0, "wait_timeout_s": 2.0,
+                "wait_distance_m": 0.5, "fetch_distance_m": 0.8, "pose_timeout_s": 1.0, "tracking_timeout_s": 1.0}
     events = []
-    with process(commands["sim"], tmp_path / "sim.log"), process(commands["detector"], tmp_path / "detector.log"), \
-            process(commands["tracker"], tmp_path / "tracker.log"), \
-            process(commands["behavior"], tmp_path / "behavior.log"), ros_node("mixed_loop_observer") as ros:
+    with closed_loop(tmp_path, scenario, behavior), ros_node("mixed_loop_observer") as ros:
         ros.node.create_subscription(ExperimentEvent, "experiment/events", events.append, event_qos())
 
         def entered(state):

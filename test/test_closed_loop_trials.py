@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import yaml
 
-from test.helpers.ros_testing import process, ros_node
+from test.helpers.closed_loop import closed_loop, write_scenario
+from test.helpers.ros_testing import ros_node
 
 pytestmark = pytest.mark.graph
 
@@ -22,31 +22,14 @@ def test_eight_imprinted_chicks_follow_the_robot_over_three_trials(tmp_path):
     from poulbot_msgs.msg import ExperimentEvent, GroundTruthAgentArray
 
     from poulbot.analysis.leadership import leadership_from_series, plot_diagonal
-    from poulbot.sim.camera_model import CameraConfig
     from poulbot.tooling.qos import event_qos, state_qos
-    from poulbot.vision.camera_info_yaml import write_calibration
 
-    calibration = write_calibration(tmp_path / "calibration.yaml", CameraConfig().geometry())
-    scenario = tmp_path / "imprinted_group.yaml"
-    scenario.write_text(yaml.safe_dump({"scenario": {
-        "name": "imprinted_group", "seed": 5,
-        "camera": {"width_px": 1032, "height_px": 778, "rate_hz": 10, "height_m": 2.6, "fovy_deg": 64},
-        "robots": [{"id": "poulbot1", "x_m": 0.75, "y_m": 0.75, "heading_rad": 0.785}],
-        "chicks": {"classes": ["imprinted"] * 8, "release": {"x_m": 0.6, "y_m": 0.6, "radius_m": 0.2}}}}))
-    sim_time = ["-p", "use_sim_time:=true"]
+    scenario = write_scenario(tmp_path, "imprinted_group", 5, ["imprinted"] * 8, robot_xy=(0.75, 0.75),
+                              release_xy=(0.6, 0.6))
     # Three legs between corners 0.9 m in from the walls (1.7 m apart on the diagonal), short rests, at twice
     # real time; perception may lag a little more in sim seconds on a loaded machine, hence the timeouts.
-    commands = {
-        "sim": ["poulbot", "run", "poulbot_sim", "mujoco_sim", "--ros-args", "-p", f"scenario:={scenario}", "-p",
-                "real_time_factor:=2.0"],
-        "detector": ["poulbot", "run", "poulbot_vision", "detector", "--ros-args", "-p",
-                     f"calibration_file:={calibration}", *sim_time],
-        "tracker": ["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", *sim_time],
-        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
-                     "experiment:=leadership_test", "-p", f"trials:={TRIALS}", "-p", "corner_inset_m:=0.9", "-p",
-                     "speed_mps:=0.12", "-p", "rest_s:=2.0", "-p", "pose_timeout_s:=1.0", "-p",
-                     "tracking_timeout_s:=1.0"],
-    }
+    behavior = {"trials": TRIALS, "corner_inset_m": 0.9, "speed_mps": 0.12, "rest_s": 2.0, "pose_timeout_s": 1.0,
+                "tracking_timeout_s": 1.0}
     events, times, robot_xy, group_xy = [], [], [], []
 
     def on_truth(message):
@@ -56,9 +39,7 @@ def test_eight_imprinted_chicks_follow_the_robot_over_three_trials(tmp_path):
         robot_xy.append((robot.x_m, robot.y_m))
         group_xy.append(chicks.mean(axis=0))
 
-    with process(commands["sim"], tmp_path / "sim.log"), process(commands["detector"], tmp_path / "detector.log"), \
-            process(commands["tracker"], tmp_path / "tracker.log"), \
-            process(commands["behavior"], tmp_path / "behavior.log"), ros_node("trials_observer") as ros:
+    with closed_loop(tmp_path, scenario, behavior), ros_node("trials_observer") as ros:
         ros.node.create_subscription(ExperimentEvent, "experiment/events", events.append, event_qos())
         ros.node.create_subscription(GroundTruthAgentArray, "sim/ground_truth", on_truth, state_qos(depth=50))
 
