@@ -43,7 +43,7 @@ class SrpPhatLocaliser:
     def __init__(self, microphone_positions_m: np.ndarray, sample_rate_hz: int = 48000,
                  band_hz: tuple[float, float] = (2500.0, 5000.0), arena: Arena | None = None,
                  source_height_m: float = 0.05, grid_step_m: float = 0.02, fine_step_m: float = 0.0025,
-                 speed_of_sound_mps: float = SPEED_OF_SOUND_MPS, interpolation: int = 4,
+                 speed_of_sound_mps: float = SPEED_OF_SOUND_MPS, interpolation: int = 2,
                  max_samples: int = 8192, min_coherence: float = 0.05):
         self.mics = np.asarray(microphone_positions_m, float).reshape(-1, 3)
         if len(self.mics) < 3:
