@@ -7,6 +7,8 @@ was attributed to within `calling_window_s`. Frames with a wrong channel count, 
 order are dropped and counted; lost frames and clipping are reported (poulbot.audio.frames)."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from poulbot_msgs.msg import AudioFrame, ChickCall, TrackedChickArray
 from rclpy.node import Node
@@ -70,6 +72,7 @@ class CallDetectorNode(Node):
         self.recent_callers: dict[int, int] = {}     # track id -> stamp (ns) of its latest call
         self.calls_published = 0
         self.frames_refused = 0
+        self._warned: dict[str, float] = {}
         qos = state_qos(depth=100) if self.params.values["reliable"] else sensor_qos(depth=50)
         self.calls_pub = self.create_publisher(ChickCall, "audio/calls", state_qos())
         self.tracks_pub = self.create_publisher(TrackedChickArray, "audio/tracked_chicks", state_qos())
@@ -101,13 +104,14 @@ class CallDetectorNode(Node):
             self._refuse(f"corrupt audio frame dropped: {error}")
             return
         if block.microphone_positions_m is None:
-            self._refuse("audio frame without microphone positions dropped: the capture must give them")
+            self._refuse("audio frame without microphone positions dropped: the capture must give them",
+                         kind="geometry")
             return
         if self.pipeline is None:
             self._build(block)
         elif block.channel_count != self.checker.channel_count:
             self._refuse(f"frame of {block.channel_count} channels dropped: the array has "
-                         f"{self.checker.channel_count}")
+                         f"{self.checker.channel_count}", kind="channels")
             return
         elif (block.sample_rate_hz != self.geometry[0]
               or not np.allclose(block.microphone_positions_m, self.geometry[1])):
@@ -115,16 +119,28 @@ class CallDetectorNode(Node):
             self._build(block)
         report = self.checker.check(block)
         if not report.ok:
-            self._refuse(f"audio frame dropped: {report.problem}")
+            self._refuse(f"audio frame dropped: {report.problem}", kind="refused")
             return
-        if report.problem:
-            self.get_logger().warning(report.problem, throttle_duration_sec=5.0)
+        if report.dropped_samples:
+            lost = report.dropped_samples
+            self._warn("gap", f"{lost} samples ({lost / block.sample_rate_hz * 1e3:.1f} ms) lost before this block "
+                              f"({self.checker.health.dropped_samples} in all)")
+        if report.clipped_channels:
+            self._warn("clipping", f"clipped on channel(s) {', '.join(map(str, report.clipped_channels))}: lower "
+                                   f"the input gain ({self.checker.health.clipped_blocks} clipped frames in all)")
         for call in self.pipeline.push(block.first_sample_index, block.samples, block.stamp_ns):
             self._publish(call)
 
-    def _refuse(self, problem: str) -> None:
+    def _refuse(self, problem: str, kind: str = "corrupt") -> None:
         self.frames_refused += 1
-        self.get_logger().warning(f"{problem} ({self.frames_refused} dropped so far)", throttle_duration_sec=5.0)
+        self._warn(kind, f"{problem} ({self.frames_refused} dropped so far)")
+
+    def _warn(self, kind: str, text: str) -> None:
+        """Each kind of problem is logged when first seen, then at most every 5 s (not hidden by another)."""
+        now = time.monotonic()
+        if now - self._warned.get(kind, -1e9) >= 5.0:
+            self._warned[kind] = now
+            self.get_logger().warning(text)
 
     def _publish(self, call) -> None:
         if call.localisation.localised:

@@ -55,9 +55,10 @@ def track_estimates(message: TrackedChickArray | None, at_ns: int) -> list[Track
         covariance = np.array([[c[0], c[1]], [c[6], c[7]]], float)
         if not np.all(np.isfinite(covariance)) or np.linalg.det(covariance) <= 0:
             covariance = np.eye(2) * 0.02 ** 2      # a track without a usable covariance: a chick's size
-        tracks.append(TrackEstimate(int(chick.id), np.array([chick.pose.pose.position.x, chick.pose.pose.position.y]),
-                                    covariance, np.array([chick.velocity.twist.linear.x, chick.velocity.twist.linear.y]),
-                                    age_s + chick.time_since_seen_s))
+        position = chick.pose.pose.position
+        velocity = chick.velocity.twist.linear
+        tracks.append(TrackEstimate(int(chick.id), np.array([position.x, position.y]), covariance,
+                                    np.array([velocity.x, velocity.y]), age_s + chick.time_since_seen_s))
     return tracks
 
 

@@ -125,3 +125,43 @@ def test_a_file_with_the_wrong_channel_count_stops_with_the_reason(tmp_path):
     with process(_run("audio_capture", f"input_file:={six}"), log) as node:
         assert node.wait(timeout=30) == 2
     assert "has 6 channels where the array has 8" in log.read_text()
+
+
+def test_the_detector_drops_and_reports_bad_frames_and_still_hears_the_good_ones(tmp_path):
+    from poulbot_msgs.msg import AudioFrame
+
+    from poulbot.audio.frames import AudioBlock
+    from poulbot.audio.simulation import DISTRESS, ArrayRenderer, synthesise_call
+    from poulbot_audio.conversions import audio_frame_message
+
+    renderer = ArrayRenderer(MICS, FS, noise_rms=0.003, seed=5)
+    renderer.add(synthesise_call(DISTRESS, FS, np.random.default_rng(5)), (CHICKS[0, 0], CHICKS[0, 1], 0.05), 1.0)
+    samples = renderer.render(0, 2 * FS)
+    samples[int(1.1 * FS):int(1.1 * FS) + 50] = 1.0                     # a clipped stretch in the call
+    calls = []
+    log = tmp_path / "detector.log"
+    with process(_run("call_detector", "reliable:=true"), log), ros_node("bad_frames") as ros:
+        ros.node.create_subscription(ChickCall, "audio/calls", calls.append, state_qos(depth=50))
+        frames = ros.node.create_publisher(AudioFrame, "audio/frames", state_qos(depth=100))
+        ros.spin_until(lambda: frames.get_subscription_count() > 0, 20.0, "the detector")
+        for k, first in enumerate(range(0, len(samples), 2400)):
+            if k == 12:                                                    # lost: a gap of one frame
+                continue
+            message = audio_frame_message(AudioBlock(samples[first:first + 2400], FS, first, first * 10**9 // FS,
+                                                     MICS))
+            frames.publish(message)
+            if k == 5:                                                     # a corrupt frame: sizes disagree
+                message.samples_per_channel = 1000
+                frames.publish(message)
+            if k == 6:                                                     # six channels of an eight-mic array
+                frames.publish(audio_frame_message(AudioBlock(samples[first:first + 2400, :6], FS, first + 2400,
+                                                              0, MICS[:6])))
+            ros.executor.spin_once(timeout_sec=0.01)
+        ros.spin_until(lambda: calls, 20.0, "the call")
+        ros.spin_until(lambda: "clipped on channel" in log.read_text(), 10.0, "the clipping report")
+    text = log.read_text()
+    assert "corrupt audio frame dropped: 19200 samples for channel_count 8 x samples_per_channel 1000" in text
+    assert "frame of 6 channels dropped: the array has 8" in text
+    assert "2400 samples (50.0 ms) lost before this block" in text
+    assert len(calls) == 1 and calls[0].call_type == ChickCall.TYPE_DISTRESS
+    assert np.hypot(calls[0].position.x - CHICKS[0, 0], calls[0].position.y - CHICKS[0, 1]) < 0.1

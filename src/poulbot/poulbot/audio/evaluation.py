@@ -1,7 +1,8 @@
 """Scoring detections against the simulation's truth. Calls that overlap in time (within `merge_gap_s`, which
 covers the arrival-time spread across the array) are heard as one sound and form one truth event; a detection
-matches a truth event it overlaps, once: the second piece of a split call counts as a false detection. Precision = matched detections / detections, recall = matched truth events /
-truth events; the call type is scored on events made of a single call."""
+matches a truth event it overlaps, once: the second piece of a split call counts as a false detection.
+Precision = matched detections / detections, recall = matched truth events / truth events; the call type is
+scored on events made of a single call."""
 from __future__ import annotations
 
 from dataclasses import dataclass
