@@ -34,29 +34,33 @@ def _median_error(count_mics, noise_rms, calls=16, seed=0, rooms=False):
     errors, snrs, mahalanobis = [], [], []
     for x, truth, snr in _calls(mics, calls, noise_rms, seed, rir):
         result = localiser.locate(x)
-        error = result.position_m[:2] - truth[:2] if result.localised else np.full(2, np.inf)
-        errors.append(np.linalg.norm(error))
         snrs.append(snr)
-        if result.localised:
+        if result.localised:     # too incoherent a call is reported as not localised (NaN), not guessed
+            error = result.position_m[:2] - truth[:2]
+            errors.append(np.linalg.norm(error))
             mahalanobis.append(error @ np.linalg.solve(result.covariance_m2, error))
-    return float(np.median(errors)), float(np.median(snrs)), np.array(mahalanobis)
+    median = float(np.median(errors)) if errors else np.inf
+    return median, len(errors) / calls, float(np.median(snrs)), np.array(mahalanobis)
 
 
 def test_median_error_against_microphones_and_snr_free_field():
-    print("\nfree field: mics, noise rms, median in-band SNR dB, median error cm")
+    print("\nfree field: mics, noise rms, median in-band SNR dB, median error cm of the localised, % localised")
     table = {}
     for mics in (4, 6, 8):
         for noise in (0.003, 0.03, 0.1, 0.3):
-            error, snr, _ = _median_error(mics, noise)
-            table[mics, noise] = error
-            print(f"  {mics}  {noise:5.3f}  {snr:6.1f}  {error * 100:7.2f}")
-    assert table[8, 0.003] <= 0.10 and table[8, 0.1] <= 0.10
-    assert table[8, 0.3] >= table[8, 0.003]          # noise costs accuracy
-    assert table[4, 0.3] >= table[8, 0.3]            # and more microphones buy it back
+            error, localised, snr, _ = _median_error(mics, noise)
+            table[mics, noise] = error, localised
+            print(f"  {mics}  {noise:5.3f}  {snr:6.1f}  {error * 100:7.2f}  {localised * 100:4.0f}")
+    assert table[8, 0.003] == (pytest.approx(table[8, 0.003][0]), 1.0)
+    assert table[8, 0.003][0] <= 0.10 and table[8, 0.1][0] <= 0.10 and table[8, 0.1][1] >= 0.9
+    # noise costs accuracy or calls (not localised), and more microphones buy it back
+    assert table[8, 0.1][0] >= table[8, 0.003][0] and table[8, 0.3][1] < 1.0
+    assert table[4, 0.3][0] > table[8, 0.3][0]
 
 
 def test_median_error_in_the_reverberant_arena_with_8_microphones():
-    error, snr, mahalanobis = _median_error(8, 0.01, calls=12, seed=1, rooms=True)
+    error, localised, snr, mahalanobis = _median_error(8, 0.01, calls=12, seed=1, rooms=True)
+    assert localised == 1.0
     print(f"\nreverberant arena, 8 mics: SNR {snr:.1f} dB, median error {error * 100:.2f} cm, "
           f"{np.mean(mahalanobis < 5.99) * 100:.0f} % inside the 95 % ellipse")
     assert error <= 0.10
@@ -89,3 +93,18 @@ def test_silence_is_not_localised():
     localiser = SrpPhatLocaliser(microphone_ring(8), FS)
     result = localiser.locate(np.random.default_rng(0).standard_normal((4096, 8)) * 1e-3)
     assert not result.localised
+
+
+def test_median_error_with_calibration_errors_in_the_reverberant_arena():
+    """What a real arena adds: microphones placed to within 1 cm, the air at 30 C (~349 m/s) where the localiser
+    assumes 343 m/s, reflections from the walls and the floor, heads at 3-7 cm."""
+    rng = np.random.default_rng(3)
+    true_mics = microphone_ring(8)
+    localiser = SrpPhatLocaliser(true_mics + rng.normal(0.0, 0.01, true_mics.shape), FS)
+    rir = room_impulse_responses(true_mics, FS, temperature_c=30.0)
+    errors = [np.inf if not (r := localiser.locate(x)).localised else np.linalg.norm(r.position_m[:2] - p[:2])
+              for x, p, _ in _calls(true_mics, 12, 0.01, seed=3, impulse_responses=rir)]
+    print(f"\nmics placed to 1 cm, c off by 2 %, reverberant: median error {np.median(errors) * 100:.2f} cm, "
+          f"90th percentile {np.percentile(errors, 90) * 100:.2f} cm, {np.isfinite(errors).mean() * 100:.0f} % "
+          f"localised")
+    assert np.median(errors) <= 0.10

@@ -32,7 +32,7 @@ UNKNOWN = 0
 class DetectorConfig:
     band_hz: tuple[float, float] = (2500.0, 5000.0)
     frame: int = 1024                  # samples per spectrum (21 ms at 48 kHz)
-    hop: int = 256                     # samples between spectra (5.3 ms)
+    hop: int = 512                     # samples between spectra (10.7 ms)
     on_db: float = 12.0                # start: band level this far above the noise floor ...
     off_db: float = 6.0                # ... continue while above this
     tonality_db: float = 6.0           # band peak over band mean needed to start

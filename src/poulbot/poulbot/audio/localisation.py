@@ -6,8 +6,9 @@ SRP-PHAT (steered response power with the phase transform; DiBiase, Silverman & 
 PHAT-weighted generalised cross-correlation at the pair's time difference of arrival from that point. Computed
 here in the frequency domain once per pair (the band's cross-spectra, whitened, then one inverse FFT zero-padded
 `interpolation` times for sub-sample lags), then looked up for every grid point through a precomputed table of
-lags: the grid costs a gather, not an FFT per point. A coarse grid over the whole floor (2 cm), then a fine one
-(2.5 mm) around its peak.
+lags: the grid costs a gather, not an FFT per point. A coarse grid over the whole floor (2 cm) on the GCCs'
+envelopes (robust to small errors in the array's geometry: see `locate`), then the GCCs themselves on a 1 cm
+grid within `search_radius_m` of its peak and a 2.5 mm one around the best.
 
 Uncertainty: at the peak, each pair's measured delay (its GCC peak nearest to the predicted one, sub-sample by a
 parabola) is compared with the predicted delay; the spread of these residuals (robust: median absolute
@@ -22,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft
 
 from poulbot.arena import Arena
 from poulbot.audio.simulation import SPEED_OF_SOUND_MPS
@@ -44,7 +46,7 @@ class SrpPhatLocaliser:
                  band_hz: tuple[float, float] = (2500.0, 5000.0), arena: Arena | None = None,
                  source_height_m: float = 0.05, grid_step_m: float = 0.02, fine_step_m: float = 0.0025,
                  speed_of_sound_mps: float = SPEED_OF_SOUND_MPS, interpolation: int = 2,
-                 max_samples: int = 8192, min_coherence: float = 0.05):
+                 max_samples: int = 8192, min_coherence: float = 0.05, search_radius_m: float = 0.07):
         self.mics = np.asarray(microphone_positions_m, float).reshape(-1, 3)
         if len(self.mics) < 3:
             raise ValueError("localisation on the floor needs at least 3 microphones")
@@ -53,6 +55,7 @@ class SrpPhatLocaliser:
         self.z = float(source_height_m)
         self.step, self.fine_step = float(grid_step_m), float(fine_step_m)
         self.interp, self.max_samples, self.min_coherence = int(interpolation), int(max_samples), min_coherence
+        self.search_radius_m = float(search_radius_m)
         m = len(self.mics)
         self.pairs = np.array([(i, j) for i in range(m) for j in range(i + 1, m)])
         axis = np.arange(0.0, self.arena.size_m + 1e-9, self.step)
@@ -75,8 +78,10 @@ class SrpPhatLocaliser:
         return table          # (P, G) indices into the flattened (P, length) correlations
 
     # -- the estimate
-    def correlations(self, samples: np.ndarray) -> tuple[np.ndarray, int]:
-        """PHAT-weighted GCC of every pair, (P, n_fft * interpolation), lag 0 first, and n_fft."""
+    def correlations(self, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """PHAT-weighted GCC of every pair and its envelope, each (P, n_fft * interpolation) with lag 0 first,
+        and n_fft. The envelope is the magnitude of the analytic GCC (the inverse FFT of the positive
+        frequencies only); the GCC is its real part."""
         x = np.asarray(samples, np.float64)
         if x.ndim != 2 or x.shape[1] != len(self.mics):
             raise ValueError(f"expected (n, {len(self.mics)}) samples, got {x.shape}")
@@ -90,35 +95,44 @@ class SrpPhatLocaliser:
         band = (freqs >= self.band[0]) & (freqs <= self.band[1])
         cross = spectra[band][:, self.pairs[:, 0]] * np.conj(spectra[band][:, self.pairs[:, 1]])   # (B, P)
         cross /= np.maximum(np.abs(cross), 1e-20)
-        full = np.zeros((len(self.pairs), n_fft * self.interp // 2 + 1), complex)
-        full[:, np.flatnonzero(band)] = cross.T
-        gcc = np.fft.irfft(full, n_fft * self.interp, axis=1)
-        # a perfectly coherent pair peaks at 2 B / N: normalise so that 1 = every pair fully coherent
-        return gcc / (2.0 * band.sum() / (n_fft * self.interp)), n_fft
+        length = n_fft * self.interp
+        full = np.zeros((len(self.pairs), length), np.complex64)    # single precision: twice as fast, enough
+        full[:, np.flatnonzero(band)] = cross.T * (length / band.sum())   # 1 = a fully coherent pair's peak
+        analytic = scipy.fft.ifft(full, axis=1, overwrite_x=True, workers=1)
+        return np.ascontiguousarray(analytic.real), np.abs(analytic), n_fft
 
     def locate(self, samples: np.ndarray) -> Localisation:
-        gcc, _ = self.correlations(samples)
+        gcc, envelope, _ = self.correlations(samples)
         length = gcc.shape[1]
-        flat = gcc.ravel()
-        response = flat[self._lag_table(length)].sum(axis=0)                              # (G,)
+        # Coarse: the envelopes, whose peaks are as wide as 1 / bandwidth (~14 cm of path), so that small errors
+        # in the microphones' positions or the speed of sound do not send the grid's best point to a side lobe
+        # of the GCC's carrier (lobes ~ one wavelength, 7-14 cm, apart).
+        response = envelope.ravel()[self._lag_table(length)].sum(axis=0)                 # (G,)
         best = self.grid[int(np.argmax(response))]
-        half = self.step * 1.5
-        offsets = np.arange(-half, half + 1e-12, self.fine_step)
-        fx, fy = np.meshgrid(best[0] + offsets, best[1] + offsets, indexing="ij")
-        fine = self.arena.clip(np.column_stack([fx.ravel(), fy.ravel()]))
-        lags = self.delays_s(fine) * self.fs * self.interp                                 # (G', P) fractional
-        low = np.floor(lags).astype(np.int64)
-        frac = lags - low
-        base = (np.arange(len(self.pairs)) * length)[None, :]
-        values = (1 - frac) * flat[low % length + base] + frac * flat[(low + 1) % length + base]
-        fine_response = values.sum(axis=1)
-        k = int(np.argmax(fine_response))
-        position = fine[k]
-        coherence = float(fine_response[k] / len(self.pairs))
+        # Then the GCC itself (sharp peaks): on a 1 cm grid over the envelope peak's width around the coarse
+        # point (at low SNR the envelopes' peak wanders by several cm), then on the fine grid around the best.
+        flat = gcc.ravel()
+        position, _ = self._search(flat, length, best, self.search_radius_m, 0.01)
+        position, fine_response = self._search(flat, length, position, 0.015, self.fine_step)
+        coherence = float(fine_response / len(self.pairs))
         if coherence < self.min_coherence:
             return Localisation(np.full(3, np.nan), np.full((2, 2), np.nan), coherence, float("nan"))
         covariance, sigma = self._covariance(gcc, position)
         return Localisation(np.array([position[0], position[1], self.z]), covariance, coherence, sigma)
+
+    def _search(self, flat_gcc: np.ndarray, length: int, centre, radius_m: float, step_m: float):
+        """Best point of the square grid of `step_m` within `radius_m` of `centre`, by the GCCs linearly
+        interpolated at each pair's fractional lag; and its response."""
+        offsets = np.arange(-radius_m, radius_m + 1e-12, step_m)
+        fx, fy = np.meshgrid(centre[0] + offsets, centre[1] + offsets, indexing="ij")
+        points = self.arena.clip(np.column_stack([fx.ravel(), fy.ravel()]))
+        lags = self.delays_s(points) * self.fs * self.interp                               # (G', P) fractional
+        low = np.floor(lags).astype(np.int64)
+        frac = lags - low
+        base = (np.arange(len(self.pairs)) * length)[None, :]
+        response = ((1 - frac) * flat_gcc[low % length + base] + frac * flat_gcc[(low + 1) % length + base]).sum(1)
+        k = int(np.argmax(response))
+        return points[k], float(response[k])
 
     def _covariance(self, gcc: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, float]:
         length = gcc.shape[1]

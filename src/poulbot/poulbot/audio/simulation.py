@@ -235,11 +235,13 @@ class ArrayRenderer:
 
 
 def room_impulse_responses(microphone_positions_m: np.ndarray, sample_rate_hz: int = 48000,
-                           arena: Arena | None = None, wall_absorption: float = 0.35, max_order: int = 3):
+                           arena: Arena | None = None, wall_absorption: float = 0.35, max_order: int = 3,
+                           temperature_c: float | None = None):
     """A callable position -> (M, L) impulse responses of the arena by pyroomacoustics' image-source model:
     a shoebox 3 x 3 x wall height, wooden walls and a painted floor reflecting (energy absorption
     `wall_absorption`, an estimate), the open top absorbing everything. Scaled so that the direct path keeps
-    the 1/r law of the free-field renderer (1 at 1 m)."""
+    the 1/r law of the free-field renderer (1 at 1 m). `temperature_c` sets the speed of sound (None: 343 m/s;
+    a brooding arena at 30 C: 349 m/s)."""
     import pyroomacoustics as pra
 
     arena = arena or Arena()
@@ -250,7 +252,8 @@ def room_impulse_responses(microphone_positions_m: np.ndarray, sample_rate_hz: i
 
     def responses(position_m) -> np.ndarray:
         room = pra.ShoeBox([arena.size_m, arena.size_m, arena.wall_height_m], fs=sample_rate_hz,
-                           materials=materials, max_order=max_order, air_absorption=False)
+                           materials=materials, max_order=max_order, air_absorption=False,
+                           temperature=temperature_c, humidity=None if temperature_c is None else 50.0)
         room.add_source(np.asarray(position_m, float))
         room.add_microphone_array(mics.T)
         room.compute_rir()
