@@ -154,9 +154,10 @@ class CallDetectorNode(Node):
         if attribution.likely_track_id != message.NO_TRACK:
             self.recent_callers[attribution.likely_track_id] = call.start_ns
         p = call.localisation.position_m
+        caller = ("no track" if attribution.likely_track_id == message.NO_TRACK
+                  else f"track {attribution.likely_track_id}")
         self.get_logger().info(f"{CALL_TYPE_NAMES.get(call.event.call_type, '?')} call at ({p[0]:.2f}, {p[1]:.2f}) m"
-                               f" -> track {attribution.likely_track_id if attribution.track_ids else 'none'}"
-                               f" ({attribution.likely_probability:.2f})", throttle_duration_sec=1.0)
+                               f" -> {caller} ({attribution.likely_probability:.2f})", throttle_duration_sec=1.0)
 
     def _on_tracks(self, message: TrackedChickArray) -> None:
         self.tracks = message
