@@ -5,6 +5,7 @@
     band_high_hz: 5000.0
     on_db: 12.0
     off_db: 6.0
+    drop_db: 20.0
     tonality_db: 6.0
     min_duration_s: 0.025
     source_height_m: 0.05

@@ -31,6 +31,8 @@ PARAMETERS = [
     ParamSpec("on_db", 12.0, "a call starts this far above the band's noise floor", range=(1.0, 60.0),
               read_only=True),
     ParamSpec("off_db", 6.0, "... and lasts while above this", range=(0.0, 60.0), read_only=True),
+    ParamSpec("drop_db", 20.0, "... and while within this of the call's loudest frame (cuts reverberant tails)",
+              range=(1.0, 200.0), read_only=True),
     ParamSpec("tonality_db", 6.0, "band peak over band mean needed to start a call", range=(0.0, 40.0),
               read_only=True),
     ParamSpec("min_duration_s", 0.025, "shorter sounds are not calls", range=(0.001, 1.0), read_only=True),
@@ -86,7 +88,8 @@ class CallDetectorNode(Node):
     def _build(self, block) -> None:
         p = self.params.values
         config = DetectorConfig(band_hz=(p["band_low_hz"], p["band_high_hz"]), on_db=p["on_db"], off_db=p["off_db"],
-                                tonality_db=p["tonality_db"], min_duration_s=p["min_duration_s"])
+                                drop_db=p["drop_db"], tonality_db=p["tonality_db"],
+                                min_duration_s=p["min_duration_s"])
         localiser = SrpPhatLocaliser(block.microphone_positions_m, block.sample_rate_hz,
                                      band_hz=config.band_hz, source_height_m=p["source_height_m"],
                                      grid_step_m=p["grid_step_m"], speed_of_sound_mps=p["speed_of_sound_mps"])

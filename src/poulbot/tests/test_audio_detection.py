@@ -1,11 +1,12 @@
 """Call detection on simulated arena audio: precision and recall against the simulation's truth, call types,
 and the band limits (the robot's low maternal call and broadband clicks are not chick calls)."""
 import numpy as np
+import pytest
 
 from poulbot.audio.detection import DetectorConfig, classify, detect_calls
 from poulbot.audio.evaluation import score_detections
 from poulbot.audio.simulation import (DISTRESS, PLEASURE, ArrayRenderer, CallPolicy, microphone_ring,
-                                      simulate_recording, synthesise_call)
+                                      room_impulse_responses, simulate_recording, synthesise_call)
 
 FS = 48000
 MICS = microphone_ring(8)
@@ -18,11 +19,14 @@ def _scene(_t):
     return CHICKS, ROBOT, None
 
 
-def test_precision_recall_and_types_at_the_simulated_noise_level():
-    samples, calls = simulate_recording(_scene, 30.0, MICS, CallPolicy(seed=3), FS, noise_rms=0.003, seed=4)
+@pytest.mark.parametrize("arena", ["free field", "reverberant"])
+def test_precision_recall_and_types_at_the_simulated_noise_level(arena):
+    rir = room_impulse_responses(MICS, FS, temperature_c=30.0) if arena == "reverberant" else None
+    samples, calls = simulate_recording(_scene, 30.0, MICS, CallPolicy(seed=3), FS, noise_rms=0.003, seed=4,
+                                        impulse_responses=rir)
     assert {c.call_type for c in calls} == {DISTRESS, PLEASURE}
     score = score_detections(detect_calls(samples, FS), calls, FS)
-    print(f"\n{score.truth_events} call events, {score.detections} detections: precision {score.precision:.3f}, "
+    print(f"\n{arena}: {score.truth_events} call events, {score.detections} detections: precision {score.precision:.3f}, "
           f"recall {score.recall:.3f}, type {score.type_accuracy:.3f} over {score.typed_events}, onset error "
           f"median {np.median(np.abs(score.onset_errors_s)) * 1e3:.1f} ms")
     assert score.truth_events > 50
@@ -69,8 +73,6 @@ def test_the_type_rule():
 
 
 def test_band_and_thresholds_are_checked():
-    import pytest
-
     from poulbot.audio.detection import CallDetector
 
     with pytest.raises(ValueError, match="band_hz"):

@@ -5,8 +5,9 @@ Detection: a short-time spectrum (Hann window, `frame` samples, `hop` apart) of 
 (2.5-5 kHz by default, where chick peeps lie) averaged over the channels, in dB re. a full-scale sine. A noise
 floor follows the band level between calls (fast down, slow up). A call starts when the level is `on_db` above
 the floor and the spectrum is tonal (the band's peak bin `tonality_db` above the band's mean: a peep is a
-whistle, a click or a rustle is not), and lasts while the level stays `off_db` above it (hysteresis), bridging
-gaps shorter than `max_gap_s`; shorter than `min_duration_s` is not a call.
+whistle, a click or a rustle is not), and lasts while the level stays `off_db` above it (hysteresis) and within
+`drop_db` of the call's loudest frame (so that the walls' reverberation does not join calls repeated fast),
+bridging gaps shorter than `max_gap_s`; shorter than `min_duration_s` is not a call.
 
 Call type (the rule): the pitch contour (the peak frequency of each frame within 12 dB of the call's loudest)
 is fitted with a line. A falling contour (slope <= -`slope_hz_per_s`) is a distress call, a rising one (>=
@@ -35,6 +36,7 @@ class DetectorConfig:
     hop: int = 512                     # samples between spectra (10.7 ms)
     on_db: float = 12.0                # start: band level this far above the noise floor ...
     off_db: float = 6.0                # ... continue while above this
+    drop_db: float = 20.0              # ... and while no more than this below the call's loudest frame
     tonality_db: float = 6.0           # band peak over band mean needed to start
     min_level_dbfs: float = -90.0      # never trigger below this (digital silence)
     min_duration_s: float = 0.025
@@ -104,6 +106,7 @@ class CallDetector:
         self.gaps = 0
         self._open: list | None = None     # [(frame's first sample, level, peak Hz)...] of the current call
         self._gap_frames = 0
+        self._open_peak = -np.inf
         self._recent_starts: list[float] = []
 
     # -- streaming
@@ -170,20 +173,25 @@ class CallDetector:
             self.floor_db = level
         on = level >= max(self.floor_db + c.on_db, c.min_level_dbfs) and tonal >= c.tonality_db
         above = level >= max(self.floor_db + c.off_db, c.min_level_dbfs)
+        floor_only = above
+        if self._open is not None:   # a reverberant tail is not the call: the end is relative to its peak too
+            above = above and level >= self._open_peak - c.drop_db
         events = []
         if self._open is None:
             if on:
                 self._open, self._gap_frames = [(frame_start, level, peak_hz)], 0
+                self._open_peak = level
         else:
             if above:
                 self._open.append((frame_start, level, peak_hz))
+                self._open_peak = max(self._open_peak, level)
                 self._gap_frames = 0
             else:
                 self._gap_frames += 1
             too_long = frame_start - self._open[0][0] >= c.max_duration_s * self.fs
             if self._gap_frames * c.hop > c.max_gap_s * self.fs or too_long:
                 events = self._close_open()
-        if self._open is None and not above:
+        if self._open is None and not floor_only:
             # the floor follows the band level between calls: fast down, slow up
             dt = c.hop / self.fs
             tau = c.noise_rise_time_s if level > self.floor_db else c.noise_rise_time_s / 10

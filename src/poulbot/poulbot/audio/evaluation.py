@@ -1,8 +1,8 @@
 """Scoring detections against the simulation's truth. Calls that overlap in time (within `merge_gap_s`, which
-covers the arrival-time spread across the array) are heard as one sound and form one truth event; a detection
-matches a truth event it overlaps, once: the second piece of a split call counts as a false detection.
-Precision = matched detections / detections, recall = matched truth events / truth events; the call type is
-scored on events made of a single call."""
+covers the arrival-time spread across the array) may be heard as one sound: together they form one truth event.
+A detection is true if it overlaps a call not yet matched (so overlapping calls told apart are all true, and
+the second piece of a split call is false). Precision = true detections / detections; recall = truth events
+with a matched call / truth events; the call type is scored on events made of a single call."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -52,22 +52,25 @@ def score_detections(detections: list[CallEvent], calls: list[EmittedCall], samp
                      merge_gap_s: float = 0.015, first_arrival_s: float = 0.0) -> DetectionScore:
     """`first_arrival_s`: a typical propagation delay to the nearest microphone, added to truth times."""
     events = truth_events(calls, merge_gap_s)
-    starts = np.array([e[0] for e in events]) + first_arrival_s
-    ends = np.array([e[1] for e in events]) + first_arrival_s + 0.015
+    members = [(k, call) for k, event in enumerate(events) for call in event[2]]
+    starts = np.array([c.start_s for _, c in members]) + first_arrival_s
+    ends = starts + np.array([c.duration_s for _, c in members]) + 0.015
+    used = np.zeros(len(members), bool)
     matched_events = np.zeros(len(events), bool)
-    matched_detections = 0
-    typed = correct = 0
+    matched_detections = typed = correct = 0
     onset_errors = []
     for d in detections:
         t0, t1 = d.start_index / sample_rate_hz, d.end_index / sample_rate_hz
-        overlap = np.flatnonzero((starts < t1) & (ends > t0))
-        if len(overlap) == 0:
+        free = np.flatnonzero((starts < t1) & (ends > t0) & ~used)
+        if len(free) == 0:      # nothing (left) there: a false detection, or a second piece of one call
             continue
-        k = overlap[np.argmin(np.abs(starts[overlap] - t0))]
-        if not matched_events[k]:   # a second detection of the same event (a split call) is a false one
-            matched_detections += 1
+        m = free[np.argmin(np.abs(starts[free] - t0))]
+        used[m] = True
+        matched_detections += 1
+        k = members[m][0]
+        if not matched_events[k]:
             matched_events[k] = True
-            onset_errors.append(t0 - starts[k])
+            onset_errors.append(t0 - starts[m])
             if len(events[k][2]) == 1:
                 typed += 1
                 correct += int(d.call_type == events[k][2][0].call_type)
