@@ -9,5 +9,6 @@
     company_distance_m: 0.25
     distress_rate_hz: 4.0
     pleasure_rate_hz: 0.4
+    robot_ids: [poulbot1]
     reliable: false
     seed: 0

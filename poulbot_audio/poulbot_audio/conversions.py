@@ -91,10 +91,10 @@ def with_calling(message: TrackedChickArray, calling_ids: set[int]) -> TrackedCh
 
 
 def scene_from_ground_truth(message) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(chick positions (N, 2), sleeping (N,), robot positions (R, 2), robot calling (R,), chick names)."""
+    """(chick positions (N, 2), sleeping (N,), robot positions (R, 2), robot calling (R,), robot names)."""
     chicks = [a for a in message.agents if a.kind == GroundTruthAgent.KIND_CHICK]
     robots = [a for a in message.agents if a.kind == GroundTruthAgent.KIND_ROBOT]
     return (np.array([[a.x_m, a.y_m] for a in chicks]).reshape(-1, 2),
             np.array([a.activity == "sleeping" for a in chicks], bool),
             np.array([[a.x_m, a.y_m] for a in robots]).reshape(-1, 2),
-            np.array([a.calling for a in robots], bool), [a.name for a in chicks])
+            np.array([a.calling for a in robots], bool), [a.name for a in robots])

@@ -1,15 +1,15 @@
 """sim_audio: what the microphone array would hear in the simulated arena, from `sim/ground_truth`.
 
 Chicks call by their state (poulbot.audio.simulation.CallPolicy: isolated -> distress, near the robot or a mate
--> pleasure, asleep -> silent); a robot whose speaker plays gives low maternal clucks (below the chick-call
-band). The sound is rendered at the microphones (free field, or pyroomacoustics' image sources of the arena
+-> pleasure, asleep -> silent); a robot whose speaker plays (its `<robot>/call` commands, or `calling` in the
+ground truth) gives low maternal clucks (below the chick-call band). The sound is rendered at the microphones (free field, or pyroomacoustics' image sources of the arena
 with `reverberation`) and published on `audio/frames` like the capture node's, in sim time, up to the latest
 ground truth. The calls made are published on `sim/calls` (ChickCall, likely_track_id = the chick's number,
 probability 1) as the truth to score against."""
 from __future__ import annotations
 
 import numpy as np
-from poulbot_msgs.msg import AudioFrame, ChickCall, GroundTruthAgentArray
+from poulbot_msgs.msg import AudioFrame, ChickCall, GroundTruthAgentArray, SoundCall
 from rclpy.node import Node
 
 from poulbot.audio.frames import AudioBlock
@@ -37,6 +37,7 @@ PARAMETERS = [
               read_only=True),
     ParamSpec("pleasure_rate_hz", 0.4, "pleasure calls per second of a chick in company", range=(0.0, 10.0),
               read_only=True),
+    ParamSpec("robot_ids", ["poulbot1"], "robots whose <robot>/call commands play on their speaker", read_only=True),
     ParamSpec("reliable", False, "publish frames reliably (tests, offline runs)", read_only=True),
     ParamSpec("seed", 0, "random seed of the calls and the noise", range=(0, 2**31 - 1), read_only=True),
 ]
@@ -72,7 +73,23 @@ class SimAudioNode(Node):
         qos = state_qos(depth=50) if p["reliable"] else sensor_qos(depth=20)
         self.frames_pub = self.create_publisher(AudioFrame, "audio/frames", qos)
         self.calls_pub = self.create_publisher(ChickCall, "sim/calls", state_qos(depth=100))
-        self.create_subscription(GroundTruthAgentArray, "sim/ground_truth", self._on_truth, state_qos())
+        self.create_subscription(GroundTruthAgentArray, "sim/ground_truth", self._on_truth, state_qos(depth=100))
+        self.speaker_until_s: dict[str, float] = {}     # robot -> sim time its speaker stops
+        self.speaker_hz: dict[str, float] = {}
+        for robot_id in p["robot_ids"]:
+            self.create_subscription(SoundCall, f"{robot_id}/call", lambda m, r=robot_id: self._on_call(r, m),
+                                     state_qos())
+
+    def _on_call(self, robot_id: str, message: SoundCall) -> None:
+        if message.action == SoundCall.ACTION_STOP:
+            self.speaker_until_s[robot_id] = -1.0
+            return
+        if message.repetitions == 0 or message.repetition_rate_hz <= 0:
+            length = np.inf
+        else:
+            length = message.repetitions / message.repetition_rate_hz
+        self.speaker_until_s[robot_id] = self.last_s + length
+        self.speaker_hz[robot_id] = message.frequency_hz if message.frequency_hz > 0 else _CLUCK_HZ
 
     def _on_truth(self, message: GroundTruthAgentArray) -> None:
         now_ns = stamp_to_ns(message.header.stamp)
@@ -83,15 +100,17 @@ class SimAudioNode(Node):
         if dt < 0:
             self.get_logger().warning("ground truth went back in time: ignored", throttle_duration_sec=5.0)
             return
-        chicks, sleeping, robots, robot_calling, _names = scene_from_ground_truth(message)
+        chicks, sleeping, robots, robot_calling, robot_names = scene_from_ground_truth(message)
+        robot_calling = robot_calling | np.array([self.speaker_until_s.get(n, -1.0) > self.last_s
+                                                  for n in robot_names], bool)
         for call in self.policy.step(self.last_s, dt, chicks, robots, sleeping):
             wave = synthesise_call(call.call_type, self.fs, self.rng)
             self.renderer.add(wave, call.position_m, call.start_s)
             self._publish_truth(call, len(wave) / self.fs)
-        for position in robots[robot_calling]:
+        for position, name in zip(robots[robot_calling], np.array(robot_names)[robot_calling]):
             while self.next_cluck_s < now_s:
                 t = np.arange(int(_CLUCK_S * self.fs)) / self.fs
-                cluck = 0.3 * np.sin(2 * np.pi * _CLUCK_HZ * t) * np.hanning(len(t))
+                cluck = 0.3 * np.sin(2 * np.pi * self.speaker_hz.get(name, _CLUCK_HZ) * t) * np.hanning(len(t))
                 self.renderer.add(cluck, (position[0], position[1], 0.15), max(self.next_cluck_s, self.last_s))
                 self.next_cluck_s = max(self.next_cluck_s, self.last_s) + 1.0 / _CLUCKS_PER_S
         self.last_s = now_s

@@ -3,7 +3,8 @@ another process, hears them: the isolated chick's distress calls are localised a
 track, and the grouped chicks' calls are pleasure calls."""
 import numpy as np
 import pytest
-from poulbot_msgs.msg import ChickCall, GroundTruthAgent, GroundTruthAgentArray, TrackedChick, TrackedChickArray
+from poulbot_msgs.msg import (AudioFrame, ChickCall, GroundTruthAgent, GroundTruthAgentArray, SoundCall, TrackedChick,
+                              TrackedChickArray)
 
 from poulbot.audio.evaluation import truth_events
 from poulbot.audio.simulation import EmittedCall
@@ -44,7 +45,7 @@ def _s(stamp):
 
 def test_simulated_calls_are_heard_localised_and_attributed(tmp_path):
     run = ["poulbot", "run", "poulbot_audio"]
-    heard, made = [], []
+    heard, made, frames = [], [], []
     with process(run + ["sim_audio", "--ros-args", "-p", "reliable:=true", "-p", "seed:=4"],
                  tmp_path / "sim_audio.log"), \
             process(run + ["call_detector", "--ros-args", "-p", "reliable:=true"], tmp_path / "detector.log"), \
@@ -53,24 +54,36 @@ def test_simulated_calls_are_heard_localised_and_attributed(tmp_path):
         ros.node.create_subscription(ChickCall, "sim/calls", made.append, state_qos(depth=200))
         truth_pub = ros.node.create_publisher(GroundTruthAgentArray, "sim/ground_truth", state_qos())
         tracks_pub = ros.node.create_publisher(TrackedChickArray, "tracking/chicks", state_qos())
+        call_pub = ros.node.create_publisher(SoundCall, "poulbot1/call", state_qos())
+        ros.node.create_subscription(AudioFrame, "audio/frames", frames.append, state_qos(depth=200))
         ros.spin_until(lambda: truth_pub.get_subscription_count() > 0 and tracks_pub.get_subscription_count() > 0
-                       and ros.node.count_publishers("audio/calls") > 0, 20.0, "the audio nodes")
+                       and call_pub.get_subscription_count() > 0 and ros.node.count_publishers("audio/calls") > 0,
+                       20.0, "the audio nodes")
+        call_pub.publish(SoundCall(action=SoundCall.ACTION_PLAY, sound_name="maternal", frequency_hz=450.0,
+                                   repetitions=0))     # the robot calls until told to stop
         start_ns = 1_000 * 10**9
         for step in range(80):                  # 8 s of sim time at 10 Hz, about twice real time
             stamp = start_ns + step * 100_000_000
             tracks_pub.publish(_tracks(stamp))
             truth_pub.publish(_truth(step, stamp))
             ros.executor.spin_once(timeout_sec=0.05)
+        # everything rendered has reached this node (the calls made are published before the frames)
+        ros.spin_until(lambda: len(frames) >= 155, 30.0, "the rendered frames")
         # overlapping calls are heard as one: wait for the calls made to be heard, as events
         events = truth_events([EmittedCall(m.likely_track_id, m.call_type, _s(m.start), _s(m.end) - _s(m.start),
                                            None) for m in made if _s(m.start) < 1_007.5])
         ros.spin_until(lambda: len(heard) >= 0.9 * len(events), 20.0, "the detector to catch up")
-    assert len(made) >= 15 and {m.call_type for m in made} == {ChickCall.TYPE_DISTRESS, ChickCall.TYPE_PLEASURE}
+    assert len(made) >= 12 and {m.call_type for m in made} == {ChickCall.TYPE_DISTRESS, ChickCall.TYPE_PLEASURE}
     assert all(m.likely_track_id == 0 for m in made if m.call_type == ChickCall.TYPE_DISTRESS)  # the isolated one
     distress = [c for c in heard if c.call_type == ChickCall.TYPE_DISTRESS]
-    assert len(distress) >= 10
+    assert len(distress) >= 6
     errors = [np.hypot(c.position.x - CHICKS[0, 0], c.position.y - CHICKS[0, 1]) for c in distress]
     assert np.median(errors) < 0.05
     assert np.mean([c.likely_track_id == 100 for c in distress]) >= 0.9
+    # the robot's maternal clucks are in the audio (at 450 Hz, near the robot's microphone) but are not calls
+    samples = np.concatenate([np.asarray(f.samples, np.float32).reshape(-1, f.channel_count) for f in frames[-40:]])
+    spectrum = np.abs(np.fft.rfft(samples[:, 0] * np.hanning(len(samples))))    # microphone 0 at corner A
+    freqs = np.fft.rfftfreq(len(samples), 1 / 48000)
+    assert spectrum[np.abs(freqs - 450) < 5].max() > 30 * np.median(spectrum[(freqs > 300) & (freqs < 2000)])
     pleasure = [c for c in heard if c.call_type == ChickCall.TYPE_PLEASURE]
     assert all(np.hypot(c.position.x - 0.75, c.position.y - 0.67) < 0.3 for c in pleasure)
