@@ -22,5 +22,5 @@ if [ "$(cat "$web/node_modules/.poulbot-lock.sha256" 2>/dev/null)" != "$lock_has
   echo "$lock_hash" >"$web/node_modules/.poulbot-lock.sha256"
 fi
 colcon --log-base log build --symlink-install --metas colcon.meta \
-  --base-paths poulbot_msgs poulbot_vision poulbot_tracking poulbot_behavior poulbot_monitor poulbot_sim \
+  --base-paths poulbot_msgs poulbot_vision poulbot_tracking poulbot_behavior poulbot_monitor poulbot_sim poulbot_audio \
   --event-handlers console_cohesion- summary+ "$@"
