@@ -18,8 +18,8 @@ from pathlib import Path
 
 import yaml
 from geometry_msgs.msg import Twist
-from poulbot_msgs.msg import (BehaviorStatus, ExperimentEvent, GroupState, LedPattern, Proximity, RobotDetectionArray,
-                              RobotState, SoundCall, TrackedChickArray)
+from poulbot_msgs.msg import (BehaviorStatus, ChickCall, ExperimentEvent, GroupState, LedPattern, Proximity,
+                              RobotDetectionArray, RobotState, SoundCall, TrackedChickArray)
 from poulbot_msgs.srv import SetBehavior, StartExperiment, StopExperiment
 from rclpy.node import Node
 from std_srvs.srv import SetBool
@@ -32,8 +32,9 @@ from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
-from poulbot_behavior.conversions import (call_message, chick_positions, event_message, group_measures,
-                                          led_message, proximity_arrays, robot_pose, stamp_s, status_message, twist)
+from poulbot_behavior.conversions import (call_message, chick_positions, distress_call_position, event_message,
+                                          group_measures, led_message, proximity_arrays, robot_pose, stamp_s,
+                                          status_message, twist)
 
 EXPERIMENT = ParamSpec("experiment", "individual_test", "experiment YAML: a path, or the name of one in "
                        "poulbot_behavior's config/experiments/ (its values are this node's defaults)", read_only=True)
@@ -169,7 +170,7 @@ class BehaviorNode(Node):
         self.paused = False
         self.observation = Observation()
         self.pose_stamp = None
-        self.pose_time_s = self.tracking_time_s = self.proximity_time_s = -math.inf
+        self.pose_time_s = self.tracking_time_s = self.proximity_time_s = self.distress_time_s = -math.inf
         self.last_tick_s = None
         self.last_leds = self.last_call = None
         self.signal_subscribers = (0, 0)
@@ -190,6 +191,8 @@ class BehaviorNode(Node):
         self.create_subscription(TrackedChickArray, "tracking/chicks", self._on_chicks, state_qos())
         self.create_subscription(Proximity, f"{self.robot_id}/proximity", self._on_proximity, state_qos())
         self.create_subscription(RobotState, f"{self.robot_id}/state", self._on_state, state_qos())
+        # Localised chick calls (poulbot_audio), for the distress_reaction primitive.
+        self.create_subscription(ChickCall, "audio/calls", self._on_call, state_qos())
         self.create_service(SetBool, "behavior/emergency_stop", self._on_emergency_stop)
         self.create_service(SetBool, "behavior/pause", self._on_pause)
         self.create_service(SetBehavior, "behavior/set_behavior", self._on_set_behavior)
@@ -233,6 +236,12 @@ class BehaviorNode(Node):
     def _on_proximity(self, message: Proximity) -> None:
         self.observation.ir_ranges_m, self.observation.ir_bearings_rad = proximity_arrays(message)
         self.proximity_time_s = self._stamp_or_now(message.header)
+
+    def _on_call(self, message: ChickCall) -> None:
+        position = distress_call_position(message)
+        if position is not None:
+            self.observation.distress_call_m = position
+            self.distress_time_s = self._stamp_or_now(message.header)
 
     def _on_state(self, message: RobotState) -> None:
         self.observation.link_lost = message.link == RobotState.LINK_LOST
@@ -329,6 +338,7 @@ class BehaviorNode(Node):
         o.pose_age_s = now_s - self.pose_time_s
         o.tracking_age_s = now_s - self.tracking_time_s
         o.proximity_age_s = now_s - self.proximity_time_s
+        o.distress_call_age_s = now_s - self.distress_time_s
         self._drain(self.runner.step(o, dt_s, self.emergency_stop, self.paused))
 
     def _drain(self, decision) -> None:

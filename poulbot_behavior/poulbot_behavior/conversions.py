@@ -162,3 +162,13 @@ def led_ring_values(message: LedPattern) -> list[list[float]]:
     rgb = np.clip(np.array([(c.r, c.g, c.b) for c in message.colors], dtype=float), 0.0, 1.0) * intensity
     per_ring = LedPattern.LEDS_PER_RING
     return [rgb[ring * per_ring:(ring + 1) * per_ring].ravel().tolist() for ring in range(LedPattern.RING_COUNT)]
+
+
+def distress_call_position(message) -> np.ndarray | None:
+    """(x, y) of a localised distress call (poulbot_msgs/ChickCall), else None (another type, or not localised)."""
+    from poulbot_msgs.msg import ChickCall
+
+    position = np.array([message.position.x, message.position.y], dtype=float)
+    if message.call_type != ChickCall.TYPE_DISTRESS or not np.all(np.isfinite(position)):
+        return None
+    return position

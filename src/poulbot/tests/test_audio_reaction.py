@@ -1,26 +1,21 @@
 """The distress-call reaction: turn to face the caller, or go to it and stop short; stale or absent calls end it.
 Driven in closed loop through the differential-drive model the simulator uses."""
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from poulbot.audio.reaction import DistressReaction, DistressReactionParams
 from poulbot.audio.simulation import DISTRESS, PLEASURE, CallPolicy
+from poulbot.behavior.experiment import Experiment
+from poulbot.behavior.primitives import DistressReaction, DistressReactionParams
+from poulbot.behavior.runner import ExperimentRunner
 from poulbot.behavior.types import Observation
-
-
-@dataclass
-class HearingObservation(Observation):
-    distress_call_m: np.ndarray = None
-    distress_call_age_s: float = math.inf
 
 
 def _drive(primitive, pose, caller, seconds=40.0, dt=0.1):
     pose = np.array(pose, float)
     for k in range(int(seconds / dt)):
-        obs = HearingObservation(time_s=k * dt, pose=pose.copy(), pose_age_s=0.0,
+        obs = Observation(time_s=k * dt, pose=pose.copy(), pose_age_s=0.0,
                                  distress_call_m=np.array(caller), distress_call_age_s=1.0)
         command = primitive.step(obs, dt)
         if primitive.done:
@@ -47,7 +42,7 @@ def test_turn_faces_the_caller_without_moving():
 
 def test_no_fresh_call_stops_and_is_done():
     reaction = DistressReaction()
-    stale = HearingObservation(time_s=10.0, pose=np.array([1.0, 1.0, 0.0]), distress_call_m=np.array([2.0, 2.0]),
+    stale = Observation(time_s=10.0, pose=np.array([1.0, 1.0, 0.0]), distress_call_m=np.array([2.0, 2.0]),
                                distress_call_age_s=30.0)
     command = reaction.step(stale, 0.1)
     assert reaction.done and command.linear_mps == 0.0
@@ -77,3 +72,28 @@ def test_call_policy_states_and_rates():
     # isolated: ~4 calls/s within bouts that fill 2/3 of the time; in company: ~0.4 calls/s
     assert 1.8 < per_chick[0] < 3.6 and 0.2 < per_chick[1] < 0.7
     assert {c.call_type for c in calls if c.chick_index == 0} == {DISTRESS}
+
+
+def test_an_experiment_answers_a_distress_call_from_its_yaml():
+    """The primitive is part of the experiment vocabulary: a state machine that rests until a distress call
+    is heard, then goes to the caller."""
+    document = {
+        "experiment": {"name": "answer_distress", "trials": 1},
+        "primitives": {"still": {"primitive": "stop"},
+                       "answer": {"primitive": "distress_reaction", "mode": "go", "approach_distance_m": 0.25}},
+        "initial": "listening",
+        "states": {"listening": {"do": ["still"], "transitions": [{"when": "elapsed_s > 1", "to": "answering"}]},
+                   "answering": {"do": ["answer"]}},
+    }
+    experiment = Experiment.from_dict(document, "answer_distress.yaml")
+    runner = ExperimentRunner(experiment, dict(experiment.parameters))
+    runner.start()
+    pose, caller = np.array([1.0, 1.0, 0.0]), np.array([1.0, 2.0])
+    commands = []
+    for k in range(60):
+        observation = Observation(time_s=0.1 * k, pose=pose.copy(), pose_age_s=0.0, tracking_age_s=0.0,
+                                  proximity_age_s=0.0, distress_call_m=caller, distress_call_age_s=0.5)
+        commands.append(runner.step(observation, 0.1))
+    assert all(c.linear_mps == 0.0 and c.angular_radps == 0.0 for c in commands[:5])  # listening
+    assert [c.status.active_primitive for c in commands[-1:]] == ["distress_reaction"]
+    assert all(c.angular_radps > 0.1 for c in commands[15:])  # turning left, towards the caller (+y)

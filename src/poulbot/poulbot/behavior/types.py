@@ -31,6 +31,8 @@ class Observation:
     ir_bearings_rad: np.ndarray = field(default_factory=_default_bearings)
     proximity_age_s: float = math.inf
     link_lost: bool = False                     # the robot (bridge) reports its link down
+    distress_call_m: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # latest distress call
+    distress_call_age_s: float = math.inf
 
     @property
     def group_known(self) -> bool:
