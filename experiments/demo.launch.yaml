@@ -27,7 +27,7 @@ nodes:
     executable: tracker
     parameters:
       - $(find-pkg-share poulbot_tracking)/config/tracker.yaml
-      - {use_sim_time: true}
+      - {use_sim_time: true, calibration_file: $(env POULBOT_CALIBRATION)}
   - name: behavior
     package: poulbot_behavior
     executable: behavior

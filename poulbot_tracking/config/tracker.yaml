@@ -15,4 +15,5 @@
     resolve_crossings: false
     contact_distance_m: 0.04
     separate_distance_m: 0.06
+    calibration_file: ''
     seed: 0

@@ -13,11 +13,12 @@ from rclpy.node import Node
 
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
 from poulbot.tracking.group_stats import group_statistics
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig
 from poulbot.tracking.vbgmm import VBGMM
+from poulbot.vision.camera_info_yaml import CalibrationFileError, read_calibration
 from poulbot_tracking.conversions import (foreground_arrays, group_state_message, robot_positions,
                                           tracked_chicks_message)
 
@@ -42,6 +43,9 @@ PARAMETERS = [
               "before the contact (for animals that glide past each other)"),
     ParamSpec("contact_distance_m", 0.04, "two tracks this close are in contact", range=(0.0, 0.5)),
     ParamSpec("separate_distance_m", 0.06, "two tracks in contact are apart again beyond this", range=(0.0, 1.0)),
+    ParamSpec("calibration_file", "", "camera calibration (camera_info YAML with arena_to_camera): where the "
+              "camera is, so that a chick a robot hides is looked for in the robot's shadow; empty = not used",
+              read_only=True),
     ParamSpec("seed", 0, "seed of the particle filters", range=(0, 2**31 - 1), read_only=True),
 ]
 
@@ -58,8 +62,18 @@ class TrackerNode(Node):
         super().__init__("tracker", **node_kwargs)
         self.params = ParameterTable(PARAMETERS, validate=check_rules)
         p = self.params.declare(self)
+        camera_position = None
+        if p["calibration_file"]:
+            try:
+                geometry, _ = read_calibration(p["calibration_file"])
+            except CalibrationFileError as error:
+                raise ParameterError(str(error)) from None
+            if geometry is None:
+                raise ParameterError(f"{p['calibration_file']}: no arena_to_camera pose: calibrate the camera over "
+                                     f"the floor first (`poulbot calibrate`)")
+            camera_position = tuple(float(v) for v in geometry.centre_m)
         self.tracker = ChickTracker(
-            TrackerConfig(chick_sigma_m=p["chick_sigma_m"], confirm_frames=p["confirm_frames"],
+            TrackerConfig(camera_position_m=camera_position, chick_sigma_m=p["chick_sigma_m"], confirm_frames=p["confirm_frames"],
                           coast_timeout_s=p["coast_timeout_s"], hidden_timeout_s=p["hidden_timeout_s"],
                           birth_distance_m=p["birth_distance_m"], split_margin=p["split_margin"],
                           reacquire_distance_m=p["reacquire_distance_m"], resolve_crossings=p["resolve_crossings"],

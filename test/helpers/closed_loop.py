@@ -39,7 +39,8 @@ def closed_loop(folder: Path, scenario: str | Path, behavior_parameters: dict, r
                 f"real_time_factor:={real_time_factor}"],
         "detector": ["poulbot", "run", "poulbot_vision", "detector", "--ros-args", "-p",
                      f"calibration_file:={calibration}", *sim_time],
-        "tracker": ["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", *sim_time],
+        "tracker": ["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", "-p",
+                    f"calibration_file:={calibration}", *sim_time],
         "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time,
                      *[arg for name, value in parameters.items() for arg in ("-p", f"{name}:={value}")]],
     }

@@ -172,3 +172,31 @@ def test_identities_handed_over_in_a_contact_are_given_back_by_the_motion(resolv
     assert handed_over
     first_on_a = np.linalg.norm(tracker.tracks[0].position - a) < 0.03
     assert first_on_a == resolve and tracker.crossings_resolved == int(resolve)
+
+
+@pytest.mark.parametrize("camera", [(1.5, 1.5, 2.6), None])
+def test_a_chick_hidden_by_the_robot_is_looked_for_in_the_robots_shadow(camera):
+    """A chick walks behind the robot (on the side away from the camera) and vanishes from the foreground for
+    two seconds. Knowing where the camera is, the tracker holds its track where the robot hides the floor from
+    the camera (the robot's top projected from the camera to a chick's height, less the robot's body); without
+    it, the track coasts on in the chick's last direction, out into the open floor where the chick would show."""
+    rng = np.random.default_rng(4)
+    robot = np.array([[0.6, 0.6]])
+    away = (robot[0] - 1.5) / np.linalg.norm(robot[0] - 1.5)
+    hidden_at = robot[0] + 0.14 * away  # against the bumper, in the robot's shadow
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera))
+    for k in range(30):  # it walks there at 10 cm/s, from 0.3 m away
+        chick = hidden_at + np.array([-away[1], away[0]]) * max(0.0, 0.3 - 0.01 * k)
+        points, weights = chick_points([chick], rng)
+        tracker.update(0.1 * k, points, weights, blobs_for([[chick]]), robot)
+    for k in range(30, 50):  # hidden: no foreground at all
+        tracks = tracker.update(0.1 * k, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), robot)
+    assert tracks[0].status == 2  # coasting, identity kept
+    scale = (2.6 - 0.04) / (2.6 - 0.166)
+    shadow_centre = np.array([1.5, 1.5]) + scale * (robot[0] - 1.5)
+    # (1 cm of slack: the mean of particles held on the region's curved edges lies a little inside the curve)
+    in_shadow = (np.linalg.norm(tracks[0].position - shadow_centre) <= scale * 0.085 + 0.01
+                 and np.linalg.norm(tracks[0].position - robot[0]) >= 0.085 + 0.03 - 0.01)
+    assert in_shadow == (camera is not None), tracks[0].position
+    if camera is not None:
+        assert np.linalg.norm(tracks[0].position - hidden_at) < 0.1

@@ -15,8 +15,10 @@ TrackerRun = Callable[[Sequence], list[FrameTracks]]
 
 # The settings of each kind of sequence, for `standard_trackers` (ours and the mixture peer share the tracker,
 # priors and filters; the two linkers share the gate and memory).
-# Chicks: the defaults, which are the tracker node's (the paper's alpha and beta).
-CHICK_SETTINGS = dict(config={}, mixture_options={}, filter_options={}, link_gate_m=0.1, memory_frames=5)
+# Chicks: the tracker node's defaults (the paper's alpha and beta), with the simulated camera's position (the
+# node reads it from its calibration file), so that a chick the robot hides is looked for in its shadow.
+CHICK_SETTINGS = dict(config=dict(camera_position_m=(1.5, 1.5, 2.6)), mixture_options={}, filter_options={},
+                      link_gate_m=0.1, memory_frames=5)
 # Fish dart and turn within a few frames (25 Hz): a short velocity memory (alpha) and a large kick (beta);
 # their bodies are long and thin (a weak shape prior, nu0) and their size varies (no split below 1.9 fish);
 # they glide past each other, so a contact is resolved by the motion before it (contact within 15 px, about

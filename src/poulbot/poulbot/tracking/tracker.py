@@ -40,6 +40,11 @@ class TrackerConfig:
     hidden_margin_m: float = 0.08  # a prediction within robot radius + this of a robot may be hidden by it
     max_jump_m: float = 0.15  # a correction farther than this from the prediction is not taken as this chick
     reacquire_distance_m: float = 0.2  # a new chick this close to an unseen track's last position is that chick
+    # Where the camera is (x, y, z in the arena frame), so that a chick hidden by a robot is looked for in the
+    # robot's shadow (None: not used); the heights of a chick's back and of the robot's top.
+    camera_position_m: tuple[float, float, float] | None = None
+    chick_height_m: float = 0.04
+    robot_height_m: float = 0.166
     resolve_crossings: bool = False  # exchange identities after a contact when the motion says so (see below)
     contact_distance_m: float = 0.04  # two tracks this close are in contact
     separate_distance_m: float = 0.06  # ... and apart again beyond this
@@ -115,6 +120,32 @@ class ChickTracker:
         distance = np.linalg.norm(blobs[:, None, :2] - predicted[None, :, :], axis=2)
         return blobs[~np.any(distance < radius[:, None], axis=1), :2].copy()
 
+    def _into_robot_shadows(self, rows: np.ndarray, robots: np.ndarray) -> None:
+        """Negative information: an unseen chick beside a robot is where the robot hides the floor from the
+        camera. That is the robot's top disc projected from the camera onto the chicks' height (a disc a
+        little bigger than the robot, pushed away from the camera), less the robot's own body, which the chick
+        cannot be in. The filters' particles that fall outside it are moved to its nearest point."""
+        if len(rows) == 0:
+            return
+        cfg = self.config
+        camera = np.asarray(cfg.camera_position_m, dtype=float)
+        scale = (camera[2] - cfg.chick_height_m) / (camera[2] - cfg.robot_height_m)
+        cloud = self.filters.particles[rows, :, :2]  # (h, P, 2)
+        nearest = np.linalg.norm(cloud.mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
+        robot = robots[nearest][:, None, :]  # (h, 1, 2)
+        shadow = camera[:2] + scale * (robot - camera[:2])
+        shadow_radius = scale * cfg.robot_radius_m
+        body = cfg.robot_radius_m + 1.5 * cfg.chick_sigma_m  # a chick's centre keeps this far from the robot's
+        for _ in range(2):  # out of the body, then into the shadow (twice: each step may undo the other a little)
+            offset = cloud - robot
+            distance = np.linalg.norm(offset, axis=2, keepdims=True)
+            cloud = np.where(distance < body, robot + offset * (body / np.maximum(distance, 1e-9)), cloud)
+            offset = cloud - shadow
+            distance = np.linalg.norm(offset, axis=2, keepdims=True)
+            cloud = np.where(distance > shadow_radius, shadow + offset * (shadow_radius / np.maximum(distance, 1e-9)),
+                             cloud)
+        self.filters.particles[rows, :, :2] = cloud
+
     def _split_seeds(self) -> np.ndarray:
         """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
         touch but do not pile up (seen from above), so a component's weight counts its chicks; each whole
@@ -175,6 +206,8 @@ class ChickTracker:
         births = self._reacquire(births, active, observed, corrected, component_weight, component_cov)
         if observed.any():
             self.filters.update(corrected, observed)
+        if cfg.camera_position_m is not None and len(robots):
+            self._into_robot_shadows(np.flatnonzero(~observed & self._near_robot(predicted, robots)), robots)
         estimate, velocity, covariance = self.filters.estimate()
         hidden = self._near_robot(estimate.reshape(-1, 2), robots)
         lone = []
