@@ -18,7 +18,7 @@ from poulbot.tracking.group_stats import group_statistics
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig
 from poulbot.tracking.vbgmm import VBGMM
-from poulbot.vision.camera_info_yaml import CalibrationFileError, read_calibration
+from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
 from poulbot_tracking.conversions import (foreground_arrays, group_state_message, robot_positions,
                                           tracked_chicks_message)
 
@@ -65,13 +65,9 @@ class TrackerNode(Node):
         camera_position = None
         if p["calibration_file"]:
             try:
-                geometry, _ = read_calibration(p["calibration_file"])
+                camera_position = tuple(float(v) for v in read_arena_geometry(p["calibration_file"]).centre_m)
             except CalibrationFileError as error:
                 raise ParameterError(str(error)) from None
-            if geometry is None:
-                raise ParameterError(f"{p['calibration_file']}: no arena_to_camera pose: calibrate the camera over "
-                                     f"the floor first (`poulbot calibrate`)")
-            camera_position = tuple(float(v) for v in geometry.centre_m)
         self.tracker = ChickTracker(
             TrackerConfig(camera_position_m=camera_position, chick_sigma_m=p["chick_sigma_m"], confirm_frames=p["confirm_frames"],
                           coast_timeout_s=p["coast_timeout_s"], hidden_timeout_s=p["hidden_timeout_s"],

@@ -19,7 +19,7 @@ from poulbot.sim.scenario import MARKER_COLOUR_SETS
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
-from poulbot.vision.camera_info_yaml import CalibrationFileError, read_calibration
+from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
 from poulbot.vision.foreground import ForegroundDetector
 from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel
 from poulbot_vision.conversions import (camera_info_problem, foreground_message, image_message, image_to_bgr,
@@ -72,12 +72,9 @@ class DetectorNode(Node):
             raise ParameterError("parameter 'calibration_file' is required: a camera_info YAML with the "
                                  "arena_to_camera pose (write one with `poulbot calibrate`)")
         try:
-            geometry, _ = read_calibration(p["calibration_file"])
+            geometry = read_arena_geometry(p["calibration_file"])
         except CalibrationFileError as error:
             raise ParameterError(str(error)) from None
-        if geometry is None:
-            raise ParameterError(f"{p['calibration_file']}: no arena_to_camera pose: calibrate the camera over the "
-                                 f"floor first (`poulbot calibrate`)")
         self.geometry = geometry
         colours = np.asarray(p["marker_colours"], dtype=float)
         self.robots = RobotMarkerDetector(geometry, [

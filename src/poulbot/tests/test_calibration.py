@@ -291,3 +291,15 @@ def test_layout_and_poses_follow_the_arena_camera():
     image = np.zeros((778, 1032, 3), np.uint8)
     found_px, found = detect_targets(image, pixels[:3])
     assert not found.any() and np.isnan(found_px).all()
+
+
+def test_a_calibration_without_the_arena_pose_is_refused_where_the_pose_is_needed(tmp_path):
+    from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry, write_calibration
+
+    path = write_calibration(tmp_path / "calibration.yaml", CameraConfig().geometry())
+    assert np.allclose(read_arena_geometry(path).centre_m, [1.5, 1.5, 2.6], atol=1e-6)
+    document = yaml.safe_load(path.read_text())
+    del document["arena_to_camera"]
+    path.write_text(yaml.safe_dump(document))
+    with pytest.raises(CalibrationFileError, match="no arena_to_camera pose: calibrate the camera"):
+        read_arena_geometry(path)

@@ -67,6 +67,16 @@ def read_calibration(path: str | Path) -> tuple[CameraGeometry | None, dict]:
         raise CalibrationFileError(f"{path}: arena_to_camera: {error}") from None
 
 
+def read_arena_geometry(path: str | Path) -> CameraGeometry:
+    """The camera geometry of a calibration that places the camera over the arena; a file without that pose
+    is refused, saying how to make one."""
+    geometry, _ = read_calibration(path)
+    if geometry is None:
+        raise CalibrationFileError(f"{path}: no arena_to_camera pose: calibrate the camera over the floor first "
+                                   f"(`poulbot calibrate`)")
+    return geometry
+
+
 def write_calibration(path: str | Path, geometry: CameraGeometry, camera_name: str = "overhead",
                       error_mm: dict | None = None) -> Path:
     k = geometry.camera_matrix
