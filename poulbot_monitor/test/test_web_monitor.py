@@ -136,7 +136,15 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
                 " && poulbotMonitor.view3d !== 'loading' && poulbotMonitor.parameters ? d : null; })()",
                 40.0, f"{CHICKS} chicks and poulbot1 drawn, and the parameter panel")
             assert browser.evaluate("poulbotMonitor.view3d") == "ready", "the 3D view did not start (WebGL)"
-            ros.spin_until(lambda: drawn["frame_number"] in published, 10.0, "the drawn frame, as published")
+            # The page may draw its first frames before this observer has matched the publisher: compare a frame
+            # drawn once the observer receives them.
+            ros.spin_until(lambda: published, 10.0, "tracking/chicks at the observer")
+
+            def drawn_and_seen():
+                frame = browser.evaluate("poulbotMonitor.drawn")
+                return frame if frame and frame["frame_number"] in published else None
+
+            drawn = ros.spin_until(drawn_and_seen, 10.0, "a drawn frame, as published")
             ids = sorted(published[drawn["frame_number"]])
             assert sorted(drawn["top"]) == ids and sorted(drawn["view3d"]) == ids
             listed = browser.evaluate("[...document.querySelectorAll('#chick-list span')].map(s => +s.textContent)")
