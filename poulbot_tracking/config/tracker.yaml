@@ -5,7 +5,7 @@
     particles: 200
     alpha_per_s: 0.05
     beta_mps: 0.2
-    gamma_per_m: 100.0
+    gamma_per_m: 300.0
     confirm_frames: 3
     coast_timeout_s: 3.0
     hidden_timeout_s: 30.0

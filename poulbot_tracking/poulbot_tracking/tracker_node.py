@@ -27,7 +27,7 @@ PARAMETERS = [
     ParamSpec("particles", 200, "particles per chick", range=(10, 5000), read_only=True),
     ParamSpec("alpha_per_s", 0.05, "particle filter: velocity decay rate alpha", range=(0.0, 10.0)),
     ParamSpec("beta_mps", 0.2, "particle filter: velocity noise beta (stationary speed spread)", range=(0.0, 2.0)),
-    ParamSpec("gamma_per_m", 100.0, "particle filter: weight sharpness gamma, w = exp(-gamma |x - x_hat|)",
+    ParamSpec("gamma_per_m", 300.0, "particle filter: weight sharpness gamma, w = exp(-gamma |x - x_hat|)",
               range=(1.0, 10000.0)),
     ParamSpec("confirm_frames", 3, "frames before a new track is confirmed", range=(1, 100)),
     ParamSpec("coast_timeout_s", 3.0, "an unseen chick away from the robots is lost after this", range=(0.1, 600.0)),

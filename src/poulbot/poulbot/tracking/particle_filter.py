@@ -78,7 +78,7 @@ class ParticleFilterBank:
     corrections in row order, `estimate()` again. Manual corrections: `set_position`, `swap`, `remove`."""
 
     def __init__(self, n_particles: int = 200, alpha_per_s: float = 0.05, beta_mps: float = 0.2,
-                 gamma_per_m: float = 100.0, initial_position_sigma_m: float = 0.01,
+                 gamma_per_m: float = 300.0, initial_position_sigma_m: float = 0.01,
                  initial_speed_sigma_mps: float = 0.05, seed: int | None = 0):
         if int(n_particles) < 1:
             raise ValueError(f"n_particles must be at least 1, got {n_particles}")
