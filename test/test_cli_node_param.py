@@ -6,40 +6,18 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
 
+from test.helpers.poulbot_command import POULBOT, SPIN, poulbot, poulbot_together
 from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
 
-POULBOT = str(Path(sys.executable).parent / "poulbot")
-SPIN = ["--spin-time", "30"]
 NODE = "/cli_stats"
-
-
-def poulbot(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([POULBOT, *args], capture_output=True, text=True, timeout=timeout)
-
-
-def poulbot_together(*commands: tuple[str, ...], timeout: float = 60) -> list[subprocess.CompletedProcess]:
-    running = [subprocess.Popen([POULBOT, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-               for args in commands]
-    results = []
-    try:
-        for args, popen in zip(commands, running):
-            stdout, stderr = popen.communicate(timeout=timeout)
-            results.append(subprocess.CompletedProcess(args, popen.returncode, stdout, stderr))
-    finally:
-        for popen in running:  # none outlives the test, even when one timed out
-            if popen.poll() is None:
-                popen.kill()
-                popen.communicate()
-    return results
 
 
 def run_group_stats(log: Path, node_name: str, *ros_args: str):
