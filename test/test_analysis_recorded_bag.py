@@ -4,6 +4,7 @@ recording loads into trajectories (chicks, robot, the behaviour's events), and t
 group following the robot along the A->B diagonal, with the Fig. 8 plot saved."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from test.helpers.ros_testing import process, ros_node
@@ -54,5 +55,8 @@ def test_a_bag_recorded_from_the_graph_gives_the_leadership_report(tmp_path):
           f"Fig. 8 in {figure}")
     assert figure.stat().st_size > 20_000
     assert result.episodes and result.episodes[0].state == "leading"
-    assert result.robot_diagonal_m[-1] - result.robot_diagonal_m[0] > 0.5   # led towards B
+    # The first chick frames may come before the robot's first pose (NaN there), so compare seen positions.
+    seen = result.robot_diagonal_m[np.isfinite(result.robot_diagonal_m)]
+    assert len(seen) > 0.9 * len(result.robot_diagonal_m)
+    assert seen[-1] - seen[0] > 0.5   # led towards B
     assert result.correlation > 0.5 and -2.0 <= result.lag_s <= 10.0
