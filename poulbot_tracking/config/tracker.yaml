@@ -12,6 +12,9 @@
     birth_distance_m: 0.06
     split_margin: 0.6
     reacquire_distance_m: 0.2
+    impute_masked: true
+    impute_fraction: 0.7
+    min_real_fraction: 0.1
     resolve_crossings: false
     contact_distance_m: 0.04
     separate_distance_m: 0.06

@@ -39,6 +39,13 @@ PARAMETERS = [
               range=(0.1, 10.0)),
     ParamSpec("reacquire_distance_m", 0.2, "a new chick this close to an unseen track's last position is that "
               "track's chick", range=(0.0, 1.0)),
+    ParamSpec("impute_masked", True, "a chick partly under a robot's mask: add the masked part of its predicted "
+              "body to the frame, so that its visible sliver stays its own and its centre is not pulled off the robot "
+              "(needs calibration_file)"),
+    ParamSpec("impute_fraction", 0.7, "the imputed part's weight, as a fraction of a whole chick's",
+              range=(0.0, 1.0)),
+    ParamSpec("min_real_fraction", 0.1, "a component holding less real foreground than this fraction of a chick "
+              "is not a sighting", range=(0.0, 1.0)),
     ParamSpec("resolve_crossings", False, "after two tracks touch and part, give identities back by their motion "
               "before the contact (for animals that glide past each other)"),
     ParamSpec("contact_distance_m", 0.04, "two tracks this close are in contact", range=(0.0, 0.5)),
@@ -73,6 +80,8 @@ class TrackerNode(Node):
                           coast_timeout_s=p["coast_timeout_s"], hidden_timeout_s=p["hidden_timeout_s"],
                           birth_distance_m=p["birth_distance_m"], split_margin=p["split_margin"],
                           reacquire_distance_m=p["reacquire_distance_m"], resolve_crossings=p["resolve_crossings"],
+                          impute_masked=p["impute_masked"], impute_fraction=p["impute_fraction"],
+                          min_real_fraction=p["min_real_fraction"],
                           contact_distance_m=p["contact_distance_m"], separate_distance_m=p["separate_distance_m"]),
             mixture=VBGMM(chick_sigma_m=p["chick_sigma_m"]),
             filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"],
@@ -93,6 +102,8 @@ class TrackerNode(Node):
         config.birth_distance_m, config.split_margin = p["birth_distance_m"], p["split_margin"]
         config.reacquire_distance_m = p["reacquire_distance_m"]
         config.resolve_crossings = p["resolve_crossings"]
+        config.impute_masked, config.impute_fraction = p["impute_masked"], p["impute_fraction"]
+        config.min_real_fraction = p["min_real_fraction"]
         config.contact_distance_m, config.separate_distance_m = p["contact_distance_m"], p["separate_distance_m"]
         if self.tracker.mixture.chick_sigma_m != p["chick_sigma_m"]:  # its prior's constants follow the size
             self.tracker.mixture = VBGMM(chick_sigma_m=p["chick_sigma_m"])

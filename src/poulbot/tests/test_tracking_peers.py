@@ -200,3 +200,46 @@ def test_a_chick_hidden_by_the_robot_is_looked_for_in_the_robots_shadow(camera):
     assert in_shadow == (camera is not None), tracks[0].position
     if camera is not None:
         assert np.linalg.norm(tracks[0].position - hidden_at) < 0.1
+
+
+@pytest.mark.parametrize("impute", [True, False])
+def test_a_chick_half_under_the_robots_mask_keeps_its_own_track_beside_a_mate(impute):
+    """Two chicks walk up to the robot, converging, and stay side by side pressed against its far side (away from the camera),
+    where its mask covers half of the nearer one. With the mask's part of each predicted chick imputed, the
+    sliver's track stays on the chick (its median error under 1.5 cm, as its mate's); without, the mixture
+    measures the centre of the sliver, about 2 cm off the robot."""
+    from poulbot.tracking.occlusion import RobotOcclusion
+
+    rng = np.random.default_rng(7)
+    camera = (1.5, 1.5, 2.6)
+    robot = np.array([[0.6, 0.6]])
+    away = (robot[0] - 1.5) / np.linalg.norm(robot[0] - 1.5)
+    side = np.array([-away[1], away[0]])
+    final = [robot[0] + 0.15 * away, robot[0] + 0.19 * away + 0.045 * side]  # at the bumper, its mate 6 cm off
+    occlusion = RobotOcclusion(camera)
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, impute_masked=impute))
+    first_ids, errors = None, []
+    for k in range(60):
+        approach = max(0.0, 1.0 - k / 20)  # about 10 cm/s, then still from k = 20
+        chicks = [c + approach * (0.2 * away + sign * 0.1 * side) for c, sign in zip(final, (-1, 1))]
+        points, weights = chick_points(chicks, rng)
+        shown = ~occlusion.hidden(points, robot)
+        blobs = blobs_for([chicks] if approach < 0.5 else [[c] for c in chicks])
+        tracks = [t for t in tracker.update(0.1 * k, points[shown], weights[shown], blobs, robot)
+                  if t.status == CONFIRMED or t.status == 2]
+        if k == 5:  # both chicks apart and in full view
+            first_ids = [min(tracks, key=lambda t: np.linalg.norm(t.position - c)).track_id for c in chicks]
+            assert len(set(first_ids)) == 2
+        if k >= 30:
+            by_id = {t.track_id: t for t in tracks}
+            errors.append([np.linalg.norm(by_id[i].position - c) if i in by_id and by_id[i].status == CONFIRMED
+                           else np.inf for i, c in zip(first_ids, chicks)])
+    masked = occlusion.hidden(final[0] + SIGMA * rng.standard_normal((2000, 2)), robot).mean()
+    assert 0.4 < masked < 0.7  # about half of the nearer chick is under the mask
+    errors = np.array(errors)  # inf where the chick's first track is not confirmed
+    median, held = np.median(errors, axis=0), np.mean(errors < 0.025, axis=0)
+    assert median[1] < 0.015 and held[1] == 1.0, (median, held)  # the mate, in full view
+    if impute:
+        assert median[0] < 0.015 and held[0] >= 0.8, (median, held)
+    else:
+        assert median[0] > 0.018, (median, held)

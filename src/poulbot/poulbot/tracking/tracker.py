@@ -21,10 +21,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from poulbot.tracking.occlusion import RobotOcclusion
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.vbgmm import VBGMM
 
 TENTATIVE, CONFIRMED, COASTING, LOST = 0, 1, 2, 3  # poulbot_msgs/TrackedChick STATUS_*
+
+# The grid on which a masked chick's hidden part is imputed, for a 2 cm prior sigma (scaled with it), and each
+# node's share of the chick: the Gaussian's density times the node's cell (the shares sum to ~1).
+_IMPUTE_GRID = np.stack(np.meshgrid(np.arange(-3, 4) * 0.02, np.arange(-3, 4) * 0.02), axis=-1).reshape(-1, 2)
+_IMPUTE_DENSITY = np.exp(-0.5 * np.sum(_IMPUTE_GRID ** 2, axis=1) / 0.02 ** 2) / (2 * np.pi * 0.02 ** 2) * 0.02 ** 2
 
 
 @dataclass
@@ -45,6 +51,14 @@ class TrackerConfig:
     camera_position_m: tuple[float, float, float] | None = None
     chick_height_m: float = 0.04
     robot_height_m: float = 0.166
+    # A chick pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked part
+    # of each chick predicted there is added to the frame as pseudo-foreground, worth `impute_fraction` of a
+    # whole chick's weight spread over its prior Gaussian, so that the mixture neither hands the visible sliver to
+    # a neighbour (nor merges the two) nor pulls its centre off the robot. A component with less than
+    # `min_real_fraction` of a chick's weight in real foreground is not a sighting (a chick wholly hidden).
+    impute_masked: bool = True
+    impute_fraction: float = 0.7
+    min_real_fraction: float = 0.1
     resolve_crossings: bool = False  # exchange identities after a contact when the motion says so (see below)
     contact_distance_m: float = 0.04  # two tracks this close are in contact
     separate_distance_m: float = 0.06  # ... and apart again beyond this
@@ -97,6 +111,10 @@ class ChickTracker:
         self._previous_state: dict[int, tuple] = {}
         self._contacts: dict[tuple[int, int], tuple] = {}
         self.crossings_resolved = 0
+        self._occlusion = None
+        if self.config.camera_position_m is not None:
+            self._occlusion = RobotOcclusion(tuple(self.config.camera_position_m), self.config.robot_radius_m + 0.001,
+                                             self.config.robot_height_m, self.config.chick_height_m)
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def active(self) -> list[Track]:
@@ -128,13 +146,11 @@ class ChickTracker:
         if len(rows) == 0:
             return
         cfg = self.config
-        camera = np.asarray(cfg.camera_position_m, dtype=float)
-        scale = (camera[2] - cfg.chick_height_m) / (camera[2] - cfg.robot_height_m)
         cloud = self.filters.particles[rows, :, :2]  # (h, P, 2)
         nearest = np.linalg.norm(cloud.mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
         robot = robots[nearest][:, None, :]  # (h, 1, 2)
-        shadow = camera[:2] + scale * (robot - camera[:2])
-        shadow_radius = scale * cfg.robot_radius_m
+        _, _, shadow, shadow_radius = self._occlusion.discs(robots[nearest])  # the top rings
+        shadow, shadow_radius = shadow[:, None, :], shadow_radius[:, None, None]
         body = cfg.robot_radius_m + 1.5 * cfg.chick_sigma_m  # a chick's centre keeps this far from the robot's
         for _ in range(2):  # out of the body, then into the shadow (twice: each step may undo the other a little)
             offset = cloud - robot
@@ -145,6 +161,21 @@ class ChickTracker:
             cloud = np.where(distance > shadow_radius, shadow + offset * (shadow_radius / np.maximum(distance, 1e-9)),
                              cloud)
         self.filters.particles[rows, :, :2] = cloud
+
+    def _masked_parts(self, predicted: np.ndarray, robots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pseudo-foreground (points (N, 2), weights (N,)) for the parts of the chicks predicted beside a robot
+        that its mask hides: a 7 x 7 grid at 2 cm (+-3 prior sigmas) around each prediction, the hidden nodes
+        weighted by the chick's prior Gaussian."""
+        cfg = self.config
+        sigma = cfg.chick_sigma_m
+        reach = cfg.robot_radius_m * 1.3 + 3.0 * sigma  # beyond this no part of a chick can be under the mask
+        near = np.linalg.norm(predicted[:, None, :] - robots[None, :, :], axis=2).min(axis=1) < reach
+        if not near.any():
+            return np.zeros((0, 2)), np.zeros(0)
+        points = predicted[near][:, None, :] + _IMPUTE_GRID[None] * (sigma / 0.02)
+        hidden = self._occlusion.hidden(points, robots)
+        weights = cfg.impute_fraction * self.typical_weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
+        return points[hidden], weights[hidden]
 
     def _split_seeds(self) -> np.ndarray:
         """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
@@ -187,13 +218,23 @@ class ChickTracker:
         component_weight = np.zeros(len(active))
         component_cov = np.zeros((len(active), 2, 2))
         births = []
+        real_points, real_weights = points, weights
+        if cfg.impute_masked and self._occlusion is not None and len(robots) and len(active) and self.typical_weight:
+            extra_points, extra_weights = self._masked_parts(predicted, robots)
+            points, weights = np.vstack([points, extra_points]), np.concatenate([weights, extra_weights])
         if len(points) and len(seeds):
             self.mixture.fit(points, weights, seeds)
             split = self._split_seeds()
             if len(split):  # fit again with the extra seeds (only in frames where a component holds several)
                 self.mixture.fit(points, weights, np.vstack([seeds, split]))
+            real_nk = self.mixture.nk_
+            if len(points) != len(real_points) and len(self.mixture.kept_):
+                real_nk = (self.mixture.predict_proba(real_points) * real_weights[:, None]).sum(axis=0) \
+                    if len(real_points) else np.zeros(len(self.mixture.kept_))
             for j, seed in enumerate(self.mixture.kept_):
                 mean, nk = self.mixture.means_[j], float(self.mixture.nk_[j])
+                if real_nk[j] < cfg.min_real_fraction * (self.typical_weight or 0.0):
+                    continue
                 if seed < len(active):
                     if np.linalg.norm(mean - predicted[seed]) <= cfg.max_jump_m:
                         observed[seed] = True
@@ -206,7 +247,7 @@ class ChickTracker:
         births = self._reacquire(births, active, observed, corrected, component_weight, component_cov)
         if observed.any():
             self.filters.update(corrected, observed)
-        if cfg.camera_position_m is not None and len(robots):
+        if self._occlusion is not None and len(robots):
             self._into_robot_shadows(np.flatnonzero(~observed & self._near_robot(predicted, robots)), robots)
         estimate, velocity, covariance = self.filters.estimate()
         hidden = self._near_robot(estimate.reshape(-1, 2), robots)
