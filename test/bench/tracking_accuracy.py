@@ -9,7 +9,11 @@ BayesianGaussianMixture seeded like ours inside the same tracker, and trackpy's 
 Goals: (a) with 10 chicks MOTA >= 0.97, IDF1 >= 0.95, at most 1 switch per chick per 10 minutes; (b) IDF1 >=
 0.85 and fewer switches than every peer.
 
-    python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--no-sklearn]
+(a) runs once per simulator seed (--seeds) and scores the runs together, as one long run: one seed's minute
+differs a lot from another's (10 chicks, one minute each: MOTA 0.95-0.997, 0-11 switches).
+
+    python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--seeds 1 2 3 4 5]
+                                           [--no-sklearn] [--no-zebrafish]
 """
 from __future__ import annotations
 
@@ -30,13 +34,15 @@ def trackers(settings: dict, with_sklearn: bool):
     return chosen
 
 
-def run_table(sequence, settings: dict, with_sklearn: bool, chicks: int | None) -> dict:
-    from poulbot.tracking.accuracy import format_table, score
+def run_table(sequences, settings: dict, with_sklearn: bool, chicks: int | None) -> tuple[dict, object]:
+    """Every tracker on each of `sequences` (independent runs), scored over all of them together."""
+    from poulbot.tracking.accuracy import format_table, pooled, score
 
     results, seconds = {}, {}
+    sequences = sequences if isinstance(sequences, list) else [sequences]
     for name, run in trackers(settings, with_sklearn).items():
         started = time.process_time()
-        tracks = run(sequence)
+        sequence, tracks = pooled([(s, run(s)) for s in sequences])
         seconds[name] = time.process_time() - started
         results[name] = (score(sequence, tracks), score(sequence, tracks, visible=True))
     print(format_table(f"{sequence.name}: {len(sequence.observations)} frames, {sequence.duration_s:.0f} s", results,
@@ -47,7 +53,7 @@ def run_table(sequence, settings: dict, with_sklearn: bool, chicks: int | None) 
           f"never guesses where a hidden chick is scores MOTA <= {1 - hidden / max(objects, 1):.3f}); "
           "tracker CPU s: " + ", ".join(f"{name.split(' ')[0]} {s:.1f}" for name, s in seconds.items()))
     sys.stdout.flush()
-    return results
+    return results, sequence
 
 
 def main() -> None:
@@ -60,6 +66,8 @@ def main() -> None:
     parser.add_argument("--smoke", action="store_true", help="a short run (CI): 5 chicks for 8 s, 40 fish frames")
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per scenario")
     parser.add_argument("--chicks", type=int, nargs="+", default=[1, 5, 10, 20])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5],
+                        help="simulator seeds: one run each, scored together (the runs differ a lot)")
     parser.add_argument("--no-sklearn", action="store_true", help="leave out the (slow) scikit-learn peer")
     parser.add_argument("--no-zebrafish", action="store_true")
     args = parser.parse_args()
@@ -68,8 +76,9 @@ def main() -> None:
     goals = []
     with threadpool_limits(1):
         for chicks in counts:
-            sequence = simulated_sequence(chicks, duration)
-            results = run_table(sequence, CHICK_SETTINGS, with_sklearn, chicks)
+            seeds = args.seeds[:1] if args.smoke else args.seeds
+            results, sequence = run_table([simulated_sequence(chicks, duration, seed=seed) for seed in seeds],
+                                          CHICK_SETTINGS, with_sklearn, chicks)
             if chicks == 10:
                 ours = results["ours (VB-GMM + particle filters)"][0]
                 rate = switches_per_chick_per_10_min(ours, chicks, sequence.duration_s)
@@ -81,7 +90,7 @@ def main() -> None:
                 print(f"zebrafish: no frames at {ZEBRAFISH_FOLDER}; skipped")
             else:
                 sequence = zebrafish_sequence(frames=40 if args.smoke else None)
-                results = run_table(sequence, FISH_SETTINGS, with_sklearn, None)
+                results, _ = run_table(sequence, FISH_SETTINGS, with_sklearn, None)
                 ours = results.pop("ours (VB-GMM + particle filters)")[0]
                 fewest = min(r[0].id_switches for r in results.values())
                 met = ours.idf1 >= 0.85 and ours.id_switches < fewest

@@ -113,6 +113,10 @@ def test_the_seeded_scikit_learn_mixture_finds_the_same_chicks_as_ours():
     assert len(theirs.means_) == len(ours.means_) == 3
     assert np.allclose(theirs.means_, ours.means_, atol=0.005)
     assert np.allclose(theirs.nk_, ours.nk_, rtol=0.05)
+    # Their responsibilities for the kept components, as ours (the tracker weighs real foreground with them)
+    probe = np.vstack([centres, [[1.05, 1.0]]])
+    assert np.allclose(theirs.predict_proba(probe).sum(axis=1), 1.0)
+    assert np.allclose(theirs.predict_proba(probe)[:3], ours.predict_proba(probe)[:3], atol=0.02)
 
 
 def test_tracks_in_an_ignore_region_that_match_no_truth_are_dropped():
@@ -243,3 +247,26 @@ def test_a_chick_half_under_the_robots_mask_keeps_its_own_track_beside_a_mate(im
         assert median[0] < 0.015 and held[0] >= 0.8, (median, held)
     else:
         assert median[0] > 0.018, (median, held)
+
+
+def test_pooled_runs_score_as_one_run_with_no_identity_across_runs():
+    """Two runs whose truth and track ids are the same numbers: pooled, a track of run 1 never counts as the
+    same identity as run 2's, so a tracker perfect in each run is perfect over both, and one identity switch
+    in one run is one switch in the pool; the pooled clock runs on a frame apart."""
+    from poulbot.tracking.accuracy import pooled
+
+    def run(swap_at):
+        positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+        observations = [Observation(0.1 * k, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), np.zeros((0, 2)))
+                        for k in range(10)]
+        truth = [TruthFrame(np.array([0, 1]), positions, np.ones(2, bool)) for _ in range(10)]
+        tracks = [(np.array([5, 6]) if k < swap_at else np.array([6, 5]), positions) for k in range(10)]
+        return Sequence("two chicks", observations, truth, 0.05), tracks
+
+    sequence, tracks = pooled([run(99), run(99)])
+    assert len(sequence.truth) == 20 and sequence.duration_s == pytest.approx(1.9)
+    perfect = score(sequence, tracks)
+    assert perfect.mota == 1.0 and perfect.idf1 == 1.0 and perfect.id_switches == 0
+    one_swap = score(*pooled([run(99), run(5)]))
+    assert one_swap.id_switches == 2  # both chicks change track once, in the second run only
+    assert one_swap.id_switches == score(*run(5)).id_switches

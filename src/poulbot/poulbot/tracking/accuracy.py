@@ -2,6 +2,7 @@
 every tracker sees the same detector output, frame by frame, and reports ids and positions per frame."""
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 import numpy as np
@@ -120,6 +121,35 @@ def score(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) 
         ids, positions = without_ignored(truth, np.asarray(ids), np.asarray(positions).reshape(-1, 2), sequence.gate_m)
         evaluation.add(truth.ids, truth.positions, ids, positions)
     return evaluation.score()
+
+
+def pooled(runs: list[tuple[Sequence, list[FrameTracks]]]) -> tuple[Sequence, list[FrameTracks]]:
+    """Several independent runs (sequence, tracks) as one sequence and its tracks, to score them together: the
+    frames one after the other, each run's truth and track ids moved into a range of their own, so that no
+    identity links two runs (MOTA, IDF1 and switches over all of them, as over one long run); the runs' clocks
+    are shifted to follow each other a frame apart, so the duration is the runs' total."""
+    if not runs:
+        raise ValueError("no runs to pool")
+    observations, truth, tracks = [], [], []
+    span = 1 + max(max([int(f.ids.max()) for f in s.truth if len(f.ids)] + [int(np.max(i)) for i, _ in t if len(i)]
+                       + [0]) for s, t in runs)
+    time_offset = 0.0
+    for run, (sequence, run_tracks) in enumerate(runs):
+        if len(run_tracks) != len(sequence.truth):
+            raise ValueError(f"run {run}: {len(run_tracks)} frames of tracks for {len(sequence.truth)} of truth")
+        start = sequence.observations[0].time_s if sequence.observations else 0.0
+        for frame in sequence.observations:
+            observations.append(dataclasses.replace(frame, time_s=frame.time_s - start + time_offset))
+        truth += [dataclasses.replace(frame, ids=frame.ids + run * span) for frame in sequence.truth]
+        tracks += [(np.asarray(ids, dtype=int) + run * span, positions) for ids, positions in run_tracks]
+        times = [frame.time_s for frame in sequence.observations]
+        step = float(np.median(np.diff(times))) if len(times) > 1 else 0.0  # the next run starts a frame later
+        time_offset = observations[-1].time_s + step if observations else time_offset
+    gates = {s.gate_m for s, _ in runs}
+    if len(gates) != 1:
+        raise ValueError(f"runs scored with different gates {sorted(gates)} cannot be pooled")
+    name = f"{runs[0][0].name}, {len(runs)} runs" if len(runs) > 1 else runs[0][0].name
+    return Sequence(name, observations, truth, gates.pop()), tracks
 
 
 def compare(sequence: Sequence, trackers: dict[str, TrackerRun]) -> dict[str, tuple[TrackingScore, TrackingScore]]:

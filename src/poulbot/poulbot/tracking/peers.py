@@ -77,7 +77,7 @@ def _seeded_bayesian_mixture(seeds: np.ndarray, sigma_m: float, **options):
 
 class SklearnMixture:
     """The VBGMM interface (`fit(points, weights, init_means)`, then `means_`, `covariances_`, `nk_`,
-    `kept_`) over scikit-learn's BayesianGaussianMixture, with the same priors as a given VBGMM."""
+    `kept_`, `predict_proba`) over scikit-learn's BayesianGaussianMixture, with the same priors as a given VBGMM."""
 
     def __init__(self, like, prune_nk: float = 1.0, max_iter: int = 100):
         self.chick_sigma_m = like.chick_sigma_m
@@ -95,6 +95,7 @@ class SklearnMixture:
         init_means = np.asarray(init_means, dtype=float).reshape(-1, 2)
         repeats = np.maximum(np.round(np.asarray(weights, dtype=float)).astype(int), 1)
         data = np.repeat(points, repeats, axis=0)
+        self._peer = None
         if len(init_means) == 0 or len(data) < 2:
             self.means_, self.covariances_ = np.zeros((0, 2)), np.zeros((0, 2, 2))
             self.nk_, self.kept_ = np.zeros(0), np.zeros(0, dtype=int)
@@ -111,7 +112,16 @@ class SklearnMixture:
         keep = np.nonzero(nk > self.prune_nk)[0]
         self.means_, self.covariances_, self.nk_ = peer.means_[keep], peer.covariances_[keep], nk[keep]
         self.kept_ = keep
+        self._peer = peer
         return self
+
+    def predict_proba(self, points) -> np.ndarray:
+        """(M, K') responsibilities of the kept components for `points` (M, 2)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if self._peer is None or len(self.kept_) == 0:
+            return np.zeros((len(points), 0))
+        proba = self._peer.predict_proba(points)[:, self.kept_]
+        return proba / np.maximum(proba.sum(axis=1, keepdims=True), 1e-300)
 
 
 def trackpy_tracks(observations: list[Observation], search_range_m: float = 0.1, memory_frames: int = 5,
