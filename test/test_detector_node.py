@@ -128,7 +128,11 @@ def test_bad_frames_are_logged_counted_and_survived(tmp_path, calibration):
     for reason in reasons:
         assert re.search(rf"dropped a frame \({reason}\)", text), f"no log line for {reason}:\n{text}"
         assert int(values[f"dropped: {reason}"]) >= 1
-    assert "yuv999" in text and "640x480, calibrated for 1032x778" in text
+    # The first frame of each kind is logged with what is wrong with it (best effort: for "bad image", either
+    # the unknown encoding or the data too short for the size may arrive first).
+    assert re.search(r"\(bad image\): (image encoding 'yuv999' is not one of|image 1032x778 bgr8: step .* 1000)",
+                     text), text
+    assert "640x480, calibrated for 1032x778" in text
     assert int(values["processed"]) >= 1
 
 

@@ -145,7 +145,12 @@ def test_the_stream_is_swistracks_classic_form_with_the_published_values(tmp_pat
     with_robot = " STEP_START FRAMENUMBER" + " PARTICLE" * 6 + " ROBOTID STEP_STOP"
     without_robot = " STEP_START FRAMENUMBER" + " PARTICLE" * 5 + " STEP_STOP"
     assert {(" " + n.strip()) for n in steps_names} <= {with_robot, without_robot}, steps_names[:3]
-    assert sum((" " + n.strip()) == with_robot for n in steps_names) >= 0.9 * len(steps_names)
+    # Before the server's first vision/robots message (its subscription may match late on a loaded machine) the
+    # steps carry no robot; from it on, they do.
+    has_robot = [(" " + n.strip()) == with_robot for n in steps_names]
+    assert any(has_robot), steps_names[:3]
+    since_first = has_robot[has_robot.index(True):]
+    assert len(since_first) >= 5 and sum(since_first) >= 0.9 * len(since_first), has_robot
 
     # The pattern of SwisTrack's example clients: split on commas, id, x, y, orientation at fixed positions.
     frame = None
