@@ -177,6 +177,26 @@ class ChickTracker:
         weights = cfg.impute_fraction * self.typical_weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
         return points[hidden], weights[hidden]
 
+    def _owners(self, predicted: np.ndarray, real_nk: np.ndarray) -> np.ndarray:
+        """For each kept component, the row of the track it corrects (-1: none). Each track takes at most one
+        component and each component at most one track, the pairs chosen to minimise the total distance from
+        the predictions (Hungarian method), within `max_jump_m`. Not simply the track whose prediction seeded
+        the component: a component grown from a split seed can end on a chick whose own track's component
+        slid off it, and is then that track's sighting, not a newcomer's."""
+        cfg = self.config
+        owner = np.full(len(self.mixture.kept_), -1)
+        if len(predicted) == 0 or len(owner) == 0:
+            return owner
+        from scipy.optimize import linear_sum_assignment
+
+        real = real_nk >= cfg.min_real_fraction * (self.typical_weight or 0.0)
+        distance = np.linalg.norm(predicted[:, None, :] - self.mixture.means_[None, :, :], axis=2)
+        allowed = (distance <= cfg.max_jump_m) & real[None, :]
+        rows, cols = linear_sum_assignment(np.where(allowed, distance, 1e6))
+        chosen = allowed[rows, cols]
+        owner[cols[chosen]] = rows[chosen]
+        return owner
+
     def _split_seeds(self) -> np.ndarray:
         """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
         touch but do not pile up (seen from above), so a component's weight counts its chicks; each whole
@@ -231,19 +251,25 @@ class ChickTracker:
             if len(points) != len(real_points) and len(self.mixture.kept_):
                 real_nk = (self.mixture.predict_proba(real_points) * real_weights[:, None]).sum(axis=0) \
                     if len(real_points) else np.zeros(len(self.mixture.kept_))
+            owner = self._owners(predicted, real_nk)
             for j, seed in enumerate(self.mixture.kept_):
                 mean, nk = self.mixture.means_[j], float(self.mixture.nk_[j])
                 if real_nk[j] < cfg.min_real_fraction * (self.typical_weight or 0.0):
                     continue
-                if seed < len(active):
-                    if np.linalg.norm(mean - predicted[seed]) <= cfg.max_jump_m:
-                        observed[seed] = True
-                        corrected[seed] = mean
-                        component_weight[seed] = nk
-                        component_cov[seed] = self.mixture.covariances_[j]
-                elif self.typical_weight is None or nk >= cfg.birth_min_fraction * self.typical_weight:
+                row = owner[j]
+                if row >= 0:
+                    observed[row] = True
+                    corrected[row] = mean
+                    component_weight[row] = nk
+                    component_cov[row] = self.mixture.covariances_[j]
+                elif seed >= len(active) and (self.typical_weight is None
+                                              or nk >= cfg.birth_min_fraction * self.typical_weight):
                     births.append((mean, nk, self.mixture.covariances_[j]))
 
+        # A sighting beyond birth distance of the prediction is outside the filter's cloud, where reweighting
+        # would keep only its edge: the filter restarts there (as for a chick reacquired below).
+        for row in np.flatnonzero(observed & (np.linalg.norm(corrected - predicted, axis=1) > cfg.birth_distance_m)):
+            self.filters.set_position(active[row].track_id, corrected[row])
         births = self._reacquire(births, active, observed, corrected, component_weight, component_cov)
         if observed.any():
             self.filters.update(corrected, observed)
