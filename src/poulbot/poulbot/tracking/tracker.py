@@ -197,14 +197,25 @@ class ChickTracker:
         owner[cols[chosen]] = rows[chosen]
         return owner
 
-    def _split_seeds(self) -> np.ndarray:
+    def _masked_fraction(self, centres: np.ndarray, robots: np.ndarray) -> np.ndarray:
+        """(K,) the fraction of a chick (its prior Gaussian) at each of `centres` (K, 2) that a robot's mask hides."""
+        if self._occlusion is None or len(robots) == 0 or len(centres) == 0:
+            return np.zeros(len(centres))
+        nodes = centres[:, None, :] + _IMPUTE_GRID[None] * (self.config.chick_sigma_m / 0.02)
+        return self._occlusion.hidden(nodes, robots) @ _IMPUTE_DENSITY
+
+    def _split_seeds(self, robots: np.ndarray) -> np.ndarray:
         """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
         touch but do not pile up (seen from above), so a component's weight counts its chicks; each whole
         chick's weight beyond the first (less `split_margin`) is one more seed, along the component's long
-        axis, so a dense group splits again."""
+        axis, so a dense group splits again. Beside a robot a chick weighs less, by the part of it the robot
+        masks that is not imputed."""
         typical = self.typical_weight
         if typical is None or len(self.mixture.nk_) == 0:
             return np.zeros((0, 2))
+        cfg = self.config
+        unseen = 1.0 - (cfg.impute_fraction if cfg.impute_masked else 0.0)
+        typical = typical * (1.0 - unseen * self._masked_fraction(self.mixture.means_, robots))
         extra = np.floor(self.mixture.nk_ / typical - self.config.split_margin).astype(int)
         seeds = []
         for j in np.flatnonzero(extra > 0):  # one iteration per heavy component (a few at most)
@@ -244,7 +255,7 @@ class ChickTracker:
             points, weights = np.vstack([points, extra_points]), np.concatenate([weights, extra_weights])
         if len(points) and len(seeds):
             self.mixture.fit(points, weights, seeds)
-            split = self._split_seeds()
+            split = self._split_seeds(robots)
             if len(split):  # fit again with the extra seeds (only in frames where a component holds several)
                 self.mixture.fit(points, weights, np.vstack([seeds, split]))
             real_nk = self.mixture.nk_
