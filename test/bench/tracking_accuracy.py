@@ -10,9 +10,9 @@ Goals: (a) with 10 chicks MOTA >= 0.97, IDF1 >= 0.95, at most 1 switch per chick
 0.85 and fewer switches than every peer.
 
 (a) runs once per simulator seed (--seeds) and scores the runs together, as one long run: one seed's minute
-differs a lot from another's (10 chicks, one minute each: MOTA 0.95-0.997, 0-11 switches).
+differs a lot from another's (10 chicks, one minute each: MOTA 0.95-0.997, 0-6 switches).
 
-    python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--seeds 1 2 3 4 5]
+    python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--seeds 21 22 23 24 25]
                                            [--no-sklearn] [--no-zebrafish]
 """
 from __future__ import annotations
@@ -66,7 +66,8 @@ def main() -> None:
     parser.add_argument("--smoke", action="store_true", help="a short run (CI): 5 chicks for 8 s, 40 fish frames")
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per scenario")
     parser.add_argument("--chicks", type=int, nargs="+", default=[1, 5, 10, 20])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5],
+    # Seeds 1-20 were used to develop the tracker; the default runs are other ones.
+    parser.add_argument("--seeds", type=int, nargs="+", default=[21, 22, 23, 24, 25],
                         help="simulator seeds: one run each, scored together (the runs differ a lot)")
     parser.add_argument("--no-sklearn", action="store_true", help="leave out the (slow) scikit-learn peer")
     parser.add_argument("--no-zebrafish", action="store_true")

@@ -270,3 +270,37 @@ def test_pooled_runs_score_as_one_run_with_no_identity_across_runs():
     one_swap = score(*pooled([run(99), run(5)]))
     assert one_swap.id_switches == 2  # both chicks change track once, in the second run only
     assert one_swap.id_switches == score(*run(5)).id_switches
+
+
+def test_two_chicks_half_under_the_robots_mask_side_by_side_keep_their_tracks():
+    """Two chicks walk up to the robot's far side and stay there side by side, both about half under its mask:
+    together they show about one chick's weight. They keep two tracks, each on its chick, with no exchange."""
+    from poulbot.tracking.occlusion import RobotOcclusion
+
+    rng = np.random.default_rng(11)
+    camera = (1.5, 1.5, 2.6)
+    robot = np.array([[0.6, 0.6]])
+    away = (robot[0] - 1.5) / np.linalg.norm(robot[0] - 1.5)
+    side = np.array([-away[1], away[0]])
+    final = [robot[0] + 0.15 * away + 0.028 * side, robot[0] + 0.15 * away - 0.028 * side]  # 5.6 cm apart
+    occlusion = RobotOcclusion(camera)
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera))
+    first_ids, errors = None, []
+    for k in range(60):
+        approach = max(0.0, 1.0 - k / 20)
+        chicks = [c + approach * (0.2 * away + sign * 0.1 * side) for c, sign in zip(final, (1, -1))]
+        points, weights = chick_points(chicks, rng)
+        shown = ~occlusion.hidden(points, robot)
+        blobs = blobs_for([chicks] if approach < 0.5 else [[c] for c in chicks])
+        tracks = {t.track_id: t for t in tracker.update(0.1 * k, points[shown], weights[shown], blobs, robot)
+                  if t.status in (CONFIRMED, 2)}
+        if k == 5:
+            first_ids = [min(tracks.values(), key=lambda t: np.linalg.norm(t.position - c)).track_id for c in chicks]
+            assert len(set(first_ids)) == 2
+        if k >= 30:
+            errors.append([np.linalg.norm(tracks[i].position - c) if i in tracks else np.inf
+                           for i, c in zip(first_ids, chicks)])
+    masked = occlusion.hidden(final[0] + SIGMA * rng.standard_normal((2000, 2)), robot).mean()
+    assert 0.4 < masked < 0.7
+    errors = np.array(errors)
+    assert np.all(np.median(errors, axis=0) < 0.015) and np.all(np.mean(errors < 0.025, axis=0) >= 0.8), errors

@@ -1,13 +1,16 @@
 """The chick tracker: one particle filter per chick predicts where it will be; the predictions seed a
 variational Bayesian Gaussian mixture over the frame's foreground points; the mixture corrects the positions
-and prunes the components that no data supports; the corrections reweight the filters (DESIGN.md, after the
-paper's section V).
+and prunes the components that no data supports; the components go to the tracks by a Hungarian assignment on
+their distance from the predictions; the corrections reweight the filters, or restart a filter whose sighting
+is outside its cloud (DESIGN.md, after the paper's section V).
 
 Around that loop, the life of a track:
 - birth: foreground far from every prediction (a chick enters the view, or the first frame) seeds a new
   component; a component that survives starts a tentative track, confirmed after `confirm_frames` frames;
 - a component holding more than one chick's weight gets extra seeds and the frame is fitted again, so a
   dense group can split again;
+- a chick pressed against a robot is partly under the detector's robot mask: the masked part of its predicted
+  body is imputed (added as pseudo-foreground), and a component there splits at the weight chicks show there;
 - a chick hidden by the robot (its prediction near a robot, its component pruned) coasts on its filter's
   prediction and keeps its identity for `hidden_timeout_s`; elsewhere an unseen chick coasts for
   `coast_timeout_s`, then is lost (kept in the record, no longer predicted);
