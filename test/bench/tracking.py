@@ -1,5 +1,6 @@
 """Tracking cost per frame (particle filters + VB-GMM + track management) for 1, 5, 10, 20 and 50 chicks, on
-foreground from simulated frames through the real detector (prepared beforehand, not timed), one thread.
+foreground from simulated frames through the real detector (prepared beforehand, not timed), one thread; the
+tracker knows where the camera is, as the node does from its calibration.
 Side by side, scikit-learn's BayesianGaussianMixture fitted to the same frame's points (replicated by their
 integer weights: it takes no sample weights) with the same priors and as many components as our seeds.
 Goals: at most 5 ms per frame for 10 chicks, at least 20x faster than scikit-learn, about linear growth.
@@ -44,7 +45,7 @@ def foreground_frames(chicks: int, count: int):
         poses = np.array([r.pose for r in robots.detect(image) if r.status == STATUS_OK]).reshape(-1, 3)
         frames.append(observation(arena.time_s, foreground.detect(image, poses), poses[:, :2]))
     arena.close()
-    return frames
+    return frames, tuple(float(v) for v in geometry.centre_m)
 
 
 def main() -> None:
@@ -52,7 +53,7 @@ def main() -> None:
     from sklearn.mixture import BayesianGaussianMixture
     from threadpoolctl import threadpool_limits
 
-    from poulbot.tracking.tracker import ChickTracker
+    from poulbot.tracking.tracker import ChickTracker, TrackerConfig
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--smoke", action="store_true", help="a short run (CI)")
@@ -62,8 +63,9 @@ def main() -> None:
     print(f"tracking per frame, one thread, median over the last {count - 5} of {count} frames")
     with threadpool_limits(1):
         for chicks in ((10,) if args.smoke else (1, 5, 10, 20, 50)):
-            frames = foreground_frames(chicks, count)
-            tracker = ChickTracker()
+            frames, camera_position = foreground_frames(chicks, count)
+            # As the node runs with its calibration: the robot's shadow and mask are taken into account.
+            tracker = ChickTracker(TrackerConfig(camera_position_m=camera_position))
             ours, theirs = [], []
             for index, frame in enumerate(frames):
                 time_s, points, weights, blobs, robots = (frame.time_s, frame.points, frame.weights, frame.blobs,
