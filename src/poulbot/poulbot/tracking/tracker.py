@@ -170,12 +170,11 @@ class ChickTracker:
         that its mask hides: a 7 x 7 grid at 2 cm (+-3 prior sigmas) around each prediction, the hidden nodes
         weighted by the chick's prior Gaussian."""
         cfg = self.config
-        sigma = cfg.chick_sigma_m
-        reach = cfg.robot_radius_m * 1.3 + 3.0 * sigma  # beyond this no part of a chick can be under the mask
+        reach = cfg.robot_radius_m * 1.3 + 3.0 * cfg.chick_sigma_m  # beyond this no part of a chick can be under the mask
         near = np.linalg.norm(predicted[:, None, :] - robots[None, :, :], axis=2).min(axis=1) < reach
         if not near.any():
             return np.zeros((0, 2)), np.zeros(0)
-        points = predicted[near][:, None, :] + _IMPUTE_GRID[None] * (sigma / 0.02)
+        points = self._chick_nodes(predicted[near])
         hidden = self._occlusion.hidden(points, robots)
         weights = cfg.impute_fraction * self.typical_weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
         return points[hidden], weights[hidden]
@@ -204,8 +203,11 @@ class ChickTracker:
         """(K,) the fraction of a chick (its prior Gaussian) at each of `centres` (K, 2) that a robot's mask hides."""
         if self._occlusion is None or len(robots) == 0 or len(centres) == 0:
             return np.zeros(len(centres))
-        nodes = centres[:, None, :] + _IMPUTE_GRID[None] * (self.config.chick_sigma_m / 0.02)
-        return self._occlusion.hidden(nodes, robots) @ _IMPUTE_DENSITY
+        return self._occlusion.hidden(self._chick_nodes(centres), robots) @ _IMPUTE_DENSITY
+
+    def _chick_nodes(self, centres: np.ndarray) -> np.ndarray:
+        """(K, 49, 2) the imputation grid around each of `centres` (K, 2), scaled to the prior's sigma."""
+        return centres[:, None, :] + _IMPUTE_GRID[None] * (self.config.chick_sigma_m / 0.02)
 
     def _split_seeds(self, robots: np.ndarray) -> np.ndarray:
         """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
