@@ -71,7 +71,8 @@ def test_tracks_arrive_with_stable_identities(tmp_path):
         for agent in chicks:
             nearest = min(confirmed, key=lambda c: math.hypot(c.pose.pose.position.x - agent.x_m,
                                                               c.pose.pose.position.y - agent.y_m))
-            errors.append(math.hypot(nearest.pose.pose.position.x - agent.x_m, nearest.pose.pose.position.y - agent.y_m))
+            position = nearest.pose.pose.position
+            errors.append(math.hypot(position.x - agent.x_m, position.y - agent.y_m))
             if agent.id in owner and owner[agent.id] != nearest.id:
                 changes += 1
             owner[agent.id] = nearest.id

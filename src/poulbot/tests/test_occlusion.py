@@ -21,7 +21,8 @@ def test_the_hidden_region_is_where_the_detector_sees_no_foreground(robot_xy):
     image = np.zeros((geometry.height_px, geometry.width_px, 3), np.uint8)
     image[:] = (150, 235, 250)  # BGR of a chick's back: bright, pale, yellowish
     result = detector.detect(image, np.array([[*robot_xy, 0.3]]))
-    seen = set(zip(np.floor(np.asarray(result.x_m) / 0.01).astype(int), np.floor(np.asarray(result.y_m) / 0.01).astype(int)))
+    seen = set(zip(np.floor(np.asarray(result.x_m) / 0.01).astype(int),
+                   np.floor(np.asarray(result.y_m) / 0.01).astype(int)))
     first = np.floor((np.asarray(robot_xy) - 0.2) / 0.01).astype(int)
     bins = [(first[0] + i, first[1] + j) for i in range(40) for j in range(40)]
     centres = (np.array(bins) + 0.5) * 0.01  # the detector's bin centres, 40 cm around the robot

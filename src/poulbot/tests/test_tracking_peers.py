@@ -208,10 +208,10 @@ def test_a_chick_hidden_by_the_robot_is_looked_for_in_the_robots_shadow(camera):
 
 @pytest.mark.parametrize("impute", [True, False])
 def test_a_chick_half_under_the_robots_mask_keeps_its_own_track_beside_a_mate(impute):
-    """Two chicks walk up to the robot, converging, and stay side by side pressed against its far side (away from the camera),
-    where its mask covers half of the nearer one. With the mask's part of each predicted chick imputed, the
-    sliver's track stays on the chick (its median error under 1.5 cm, as its mate's); without, the mixture
-    measures the centre of the sliver, about 2 cm off the robot."""
+    """Two chicks walk up to the robot, converging, and stay side by side pressed against its far side (away
+    from the camera), where its mask covers half of the nearer one. With the mask's part of each predicted
+    chick imputed, the sliver's track stays on the chick (its median error under 1.5 cm, as its mate's);
+    without, the mixture measures the centre of the sliver, about 2 cm off the robot."""
     from poulbot.tracking.occlusion import RobotOcclusion
 
     rng = np.random.default_rng(7)

@@ -170,7 +170,8 @@ class ChickTracker:
         that its mask hides: a 7 x 7 grid at 2 cm (+-3 prior sigmas) around each prediction, the hidden nodes
         weighted by the chick's prior Gaussian."""
         cfg = self.config
-        reach = cfg.robot_radius_m * 1.3 + 3.0 * cfg.chick_sigma_m  # beyond this no part of a chick can be under the mask
+        # Beyond this no part of a chick can be under the mask.
+        reach = cfg.robot_radius_m * 1.3 + 3.0 * cfg.chick_sigma_m
         near = np.linalg.norm(predicted[:, None, :] - robots[None, :, :], axis=2).min(axis=1) < reach
         if not near.any():
             return np.zeros((0, 2)), np.zeros(0)
