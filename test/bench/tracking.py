@@ -15,6 +15,7 @@ import os
 import statistics
 import sys
 import time
+import warnings
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -50,6 +51,7 @@ def foreground_frames(chicks: int, count: int):
 
 def main() -> None:
     import numpy as np
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import BayesianGaussianMixture
     from threadpoolctl import threadpool_limits
 
@@ -85,7 +87,9 @@ def main() -> None:
                     degrees_of_freedom_prior=mixture.nu0, covariance_prior=mixture.covariance_prior,
                     max_iter=200, random_state=0)
                 started = time.perf_counter()
-                peer.fit(replicated)
+                with warnings.catch_warnings():  # it stops at max_iter on the big frames; the time is what counts
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    peer.fit(replicated)
                 theirs.append((time.perf_counter() - started) * 1e3)
             mine, peer_ms = statistics.median(ours), statistics.median(theirs)
             goal = f"   goals <= 5 ms and >= 20x: {'met' if mine <= 5 and peer_ms / mine >= 20 else 'NOT met'}" \
