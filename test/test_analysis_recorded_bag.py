@@ -1,8 +1,11 @@
 """The analysis on a bag recorded from the running graph: the kinematic arena, ideal perception, the group
-statistics and the behaviour node running the leadership test, separate processes over DDS, recorded by `poulbot bag record`. The
+statistics and the behaviour node running the leadership test, separate processes over DDS, recorded by
+`poulbot bag record`. The
 recording loads into trajectories (chicks, robot, the behaviour's events), and the leadership measures show the
 group following the robot along the A->B diagonal, with the Fig. 8 plot saved."""
 from __future__ import annotations
+
+import re
 
 import numpy as np
 import pytest
@@ -43,6 +46,15 @@ def test_a_bag_recorded_from_the_graph_gives_the_leadership_report(tmp_path):
         with process(commands["behavior"], tmp_path / "behavior.log"):
             ros.spin_until(lambda: any(e.type == ExperimentEvent.TYPE_SESSION_END for e in events), 60.0,
                            f"the leadership trial ending (logs in {tmp_path})")
+        # The recorder takes the last events a little after us (more so on a loaded machine): stop it once its
+        # status line counts them all.
+        seen = len(events)
+
+        def recorded_events() -> int:
+            counts = re.findall(r"/experiment/events (\d+) msgs", (tmp_path / "record.log").read_text())
+            return int(counts[-1]) if counts else 0
+
+        ros.spin_until(lambda: recorded_events() >= seen, 20.0, f"the recorder counting the {seen} events")
     recording = load_recording(tmp_path / "group_bag")
     assert recording.robot_ids == ["poulbot1"] and len(recording.chick_ids) == 8
     assert set(recording.chick_classes.values()) <= {1, 2, 3} and len(recording.chick_classes) == 8
