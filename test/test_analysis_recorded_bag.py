@@ -1,8 +1,7 @@
 """The analysis on a bag recorded from the running graph: the kinematic arena, ideal perception, the group
 statistics and the behaviour node running the leadership test, separate processes over DDS, recorded by
-`poulbot bag record`. The
-recording loads into trajectories (chicks, robot, the behaviour's events), and the leadership measures show the
-group following the robot along the A->B diagonal, with the Fig. 8 plot saved."""
+`poulbot bag record`. The recording loads into trajectories (chicks, robot, the behaviour's events), and the
+leadership measures show the group following the robot along the A->B diagonal, with the Fig. 8 plot saved."""
 from __future__ import annotations
 
 import re
