@@ -116,6 +116,7 @@ class ChickTracker:
         self.crossings_resolved = 0
         self._occlusion = None
         if self.config.camera_position_m is not None:
+            # The detector masks 1 mm beyond the robot's radius.
             self._occlusion = RobotOcclusion(tuple(self.config.camera_position_m), self.config.robot_radius_m + 0.001,
                                              self.config.robot_height_m, self.config.chick_height_m)
 
@@ -180,8 +181,9 @@ class ChickTracker:
         weights = cfg.impute_fraction * self.typical_weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
         return points[hidden], weights[hidden]
 
-    def _owners(self, predicted: np.ndarray, real_nk: np.ndarray) -> np.ndarray:
-        """For each kept component, the row of the track it corrects (-1: none). Each track takes at most one
+    def _owners(self, predicted: np.ndarray, real: np.ndarray) -> np.ndarray:
+        """For each kept component (`real`: which of them are sightings), the row of the track it corrects
+        (-1: none). Each track takes at most one
         component and each component at most one track, the pairs chosen to minimise the total distance from
         the predictions (Hungarian method), within `max_jump_m`. Not simply the track whose prediction seeded
         the component: a component grown from a split seed can end on a chick whose own track's component
@@ -192,7 +194,6 @@ class ChickTracker:
             return owner
         from scipy.optimize import linear_sum_assignment
 
-        real = real_nk >= cfg.min_real_fraction * (self.typical_weight or 0.0)
         distance = np.linalg.norm(predicted[:, None, :] - self.mixture.means_[None, :, :], axis=2)
         allowed = (distance <= cfg.max_jump_m) & real[None, :]
         rows, cols = linear_sum_assignment(np.where(allowed, distance, 1e6))
@@ -268,10 +269,11 @@ class ChickTracker:
             if len(points) != len(real_points) and len(self.mixture.kept_):
                 real_nk = (self.mixture.predict_proba(real_points) * real_weights[:, None]).sum(axis=0) \
                     if len(real_points) else np.zeros(len(self.mixture.kept_))
-            owner = self._owners(predicted, real_nk)
+            real = real_nk >= cfg.min_real_fraction * (self.typical_weight or 0.0)
+            owner = self._owners(predicted, real)
             for j, seed in enumerate(self.mixture.kept_):
                 mean, nk = self.mixture.means_[j], float(self.mixture.nk_[j])
-                if real_nk[j] < cfg.min_real_fraction * (self.typical_weight or 0.0):
+                if not real[j]:
                     continue
                 row = owner[j]
                 if row >= 0:
