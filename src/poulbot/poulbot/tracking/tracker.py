@@ -183,11 +183,11 @@ class ChickTracker:
 
     def _owners(self, predicted: np.ndarray, real: np.ndarray) -> np.ndarray:
         """For each kept component (`real`: which of them are sightings), the row of the track it corrects
-        (-1: none). Each track takes at most one
-        component and each component at most one track, the pairs chosen to minimise the total distance from
-        the predictions (Hungarian method), within `max_jump_m`. Not simply the track whose prediction seeded
-        the component: a component grown from a split seed can end on a chick whose own track's component
-        slid off it, and is then that track's sighting, not a newcomer's."""
+        (-1: none). Each track takes at most one component and each component at most one track, the pairs
+        chosen to minimise the total distance from the predictions (Hungarian method), within `max_jump_m`.
+        Not simply the track whose prediction seeded the component: a component grown from a split seed can
+        end on a chick whose own track's component slid off it, and is then that track's sighting, not a
+        newcomer's."""
         cfg = self.config
         owner = np.full(len(self.mixture.kept_), -1)
         if len(predicted) == 0 or len(owner) == 0:
