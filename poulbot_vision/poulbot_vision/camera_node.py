@@ -32,7 +32,9 @@ from poulbot.vision.camera_source import RATE_MODES, Pacer, ReconnectingSource, 
 from poulbot.vision.video_recorder import CODECS, RecorderError, VideoRecorder, free_path
 from poulbot_vision.conversions import camera_info_message, event_message, image_message, stamp_from_ns
 
-DISCOVERY_SETTLE_S = 0.25
+# A subscriber the publisher has matched may not have matched it yet (its first frames would be lost): on a
+# loaded machine 0.25 s was not always enough (a recorder missed the first 4 of 12 frames).
+DISCOVERY_SETTLE_S = 1.0
 PARAMETERS = [
     ParamSpec("source", "0", "where frames come from: a device index ('0'), a device path, a URL, a GStreamer "
               "pipeline (a string with ' ! '), a video file, or a folder of images; a prefix device:, url:, gst:, "
