@@ -15,6 +15,10 @@
     impute_masked: true
     impute_fraction: 0.7
     min_real_fraction: 0.1
+    impute_rounds: 3
+    hidden_follow_robot: true
+    hidden_speed_sigma_mps: 0.02
+    robot_velocity_time_s: 0.3
     resolve_crossings: false
     contact_distance_m: 0.04
     separate_distance_m: 0.06

@@ -46,6 +46,14 @@ PARAMETERS = [
               range=(0.0, 1.0)),
     ParamSpec("min_real_fraction", 0.1, "a component holding less real foreground than this fraction of a chick "
               "is not a sighting", range=(0.0, 1.0)),
+    ParamSpec("impute_rounds", 3, "rounds of imputation: the first centred on the predictions, each further one "
+              "on the components just fitted (where a chick's sliver and its hidden part agree)", range=(1, 10)),
+    ParamSpec("hidden_follow_robot", True, "a chick unseen beside a robot moves with the robot (imprinted chicks "
+              "pressed against it follow it in its shadow)"),
+    ParamSpec("hidden_speed_sigma_mps", 0.02, "the own speed spread of a chick that moves with a robot",
+              range=(0.0, 1.0)),
+    ParamSpec("robot_velocity_time_s", 0.3, "the robots' velocities are smoothed over this time",
+              range=(0.01, 10.0)),
     ParamSpec("resolve_crossings", False, "after two tracks touch and part, give identities back by their motion "
               "before the contact (for animals that glide past each other)"),
     ParamSpec("contact_distance_m", 0.04, "two tracks this close are in contact", range=(0.0, 0.5)),
@@ -55,6 +63,13 @@ PARAMETERS = [
               read_only=True),
     ParamSpec("seed", 0, "seed of the particle filters", range=(0, 2**31 - 1), read_only=True),
 ]
+
+
+# The parameters that are TrackerConfig fields of the same name (set at start, and again when retuned).
+CONFIG_PARAMETERS = ("chick_sigma_m", "confirm_frames", "coast_timeout_s", "hidden_timeout_s", "birth_distance_m",
+                     "split_margin", "reacquire_distance_m", "impute_masked", "impute_fraction", "min_real_fraction",
+                     "impute_rounds", "hidden_follow_robot", "hidden_speed_sigma_mps", "robot_velocity_time_s",
+                     "resolve_crossings", "contact_distance_m", "separate_distance_m")
 
 
 def check_rules(values) -> str | None:
@@ -76,13 +91,7 @@ class TrackerNode(Node):
             except CalibrationFileError as error:
                 raise ParameterError(str(error)) from None
         self.tracker = ChickTracker(
-            TrackerConfig(camera_position_m=camera_position, chick_sigma_m=p["chick_sigma_m"], confirm_frames=p["confirm_frames"],
-                          coast_timeout_s=p["coast_timeout_s"], hidden_timeout_s=p["hidden_timeout_s"],
-                          birth_distance_m=p["birth_distance_m"], split_margin=p["split_margin"],
-                          reacquire_distance_m=p["reacquire_distance_m"], resolve_crossings=p["resolve_crossings"],
-                          impute_masked=p["impute_masked"], impute_fraction=p["impute_fraction"],
-                          min_real_fraction=p["min_real_fraction"],
-                          contact_distance_m=p["contact_distance_m"], separate_distance_m=p["separate_distance_m"]),
+            TrackerConfig(camera_position_m=camera_position, **{name: p[name] for name in CONFIG_PARAMETERS}),
             mixture=VBGMM(chick_sigma_m=p["chick_sigma_m"]),
             filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"],
                                        beta_mps=p["beta_mps"], gamma_per_m=p["gamma_per_m"], seed=p["seed"]))
@@ -97,14 +106,8 @@ class TrackerNode(Node):
 
     def _retune(self, _parameters) -> None:
         p, config, filters = self.params.values, self.tracker.config, self.tracker.filters
-        config.chick_sigma_m, config.confirm_frames = p["chick_sigma_m"], p["confirm_frames"]
-        config.coast_timeout_s, config.hidden_timeout_s = p["coast_timeout_s"], p["hidden_timeout_s"]
-        config.birth_distance_m, config.split_margin = p["birth_distance_m"], p["split_margin"]
-        config.reacquire_distance_m = p["reacquire_distance_m"]
-        config.resolve_crossings = p["resolve_crossings"]
-        config.impute_masked, config.impute_fraction = p["impute_masked"], p["impute_fraction"]
-        config.min_real_fraction = p["min_real_fraction"]
-        config.contact_distance_m, config.separate_distance_m = p["contact_distance_m"], p["separate_distance_m"]
+        for name in CONFIG_PARAMETERS:
+            setattr(config, name, p[name])
         if self.tracker.mixture.chick_sigma_m != p["chick_sigma_m"]:  # its prior's constants follow the size
             self.tracker.mixture = VBGMM(chick_sigma_m=p["chick_sigma_m"])
         filters.alpha_per_s, filters.beta_mps, filters.gamma_per_m = p["alpha_per_s"], p["beta_mps"], p["gamma_per_m"]

@@ -183,12 +183,13 @@ def test_a_chick_hidden_by_the_robot_is_looked_for_in_the_robots_shadow(camera):
     """A chick walks behind the robot (on the side away from the camera) and vanishes from the foreground for
     two seconds. Knowing where the camera is, the tracker holds its track where the robot hides the floor from
     the camera (the robot's top projected from the camera to a chick's height, less the robot's body); without
-    it, the track coasts on in the chick's last direction, out into the open floor where the chick would show."""
+    it, the track coasts on in the chick's last direction, out into the open floor where the chick would show.
+    (The robot stands still, so moving hidden chicks with it would hold the track too: that is off here.)"""
     rng = np.random.default_rng(4)
     robot = np.array([[0.6, 0.6]])
     away = (robot[0] - 1.5) / np.linalg.norm(robot[0] - 1.5)
     hidden_at = robot[0] + 0.14 * away  # against the bumper, in the robot's shadow
-    tracker = ChickTracker(TrackerConfig(camera_position_m=camera))
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_robot=False))
     for k in range(30):  # it walks there at 10 cm/s, from 0.3 m away
         chick = hidden_at + np.array([-away[1], away[0]]) * max(0.0, 0.3 - 0.01 * k)
         points, weights = chick_points([chick], rng)
@@ -304,3 +305,62 @@ def test_two_chicks_half_under_the_robots_mask_side_by_side_keep_their_tracks():
     assert 0.4 < masked < 0.7
     errors = np.array(errors)
     assert np.all(np.median(errors, axis=0) < 0.015) and np.all(np.mean(errors < 0.025, axis=0) >= 0.8), errors
+
+
+@pytest.mark.parametrize("follow", [True, False])
+def test_a_hidden_chick_moves_with_the_robot_it_follows(follow):
+    """A chick pressed against the robot's far side (away from the camera) vanishes entirely into its shadow
+    and follows it for 5 s at 8 cm/s. Moving hidden chicks with the robot, the track stays within 1.5 cm of
+    it; without, its cloud falls back to the shadow's trailing edge, over 3 cm behind."""
+    rng = np.random.default_rng(3)
+    camera = (1.5, 1.5, 2.6)
+    away = (np.array([0.8, 0.45]) - 1.5) / np.linalg.norm(np.array([0.8, 0.45]) - 1.5)
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_robot=follow))
+    errors = []
+    for k in range(70):
+        robot = np.array([[0.5 + 0.008 * k, 0.45]])
+        chick = robot[0] + 0.13 * away
+        points, weights = chick_points([chick], rng)
+        if k < 20:  # in view (as when it came round the robot)
+            tracks = tracker.update(0.1 * k, points, weights, blobs_for([[chick]]), robot)
+        else:  # wholly hidden: no foreground at all
+            tracks = tracker.update(0.1 * k, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), robot)
+            assert len(tracks) == 1 and tracks[0].status == 2  # coasting, its identity kept
+            errors.append(np.linalg.norm(tracks[0].position - chick))
+    if follow:
+        assert max(errors) < 0.015, max(errors)
+    else:
+        assert errors[-1] > 0.03, errors[-1]
+
+
+@pytest.mark.parametrize("rounds", [3, 1])
+def test_a_chick_sliding_along_the_robot_nearly_all_under_its_mask_is_followed_by_its_sliver(rounds):
+    """A chick walks up to the robot's far side, where its mask hides about 90% of it, and slides along the
+    bumper at 3 cm/s. Re-centring the imputed part on the fitted component (EM rounds), the track follows the
+    sliver: median error under 3.5 cm over five runs; imputing around the prediction only, the imputed part
+    holds the track back, over 4 cm."""
+    from poulbot.tracking.occlusion import RobotOcclusion
+
+    camera = (1.5, 1.5, 2.6)
+    occlusion = RobotOcclusion(camera)
+    robot = np.array([[0.6, 0.6]])
+    away = (robot[0] - 1.5) / np.linalg.norm(robot[0] - 1.5)
+    side = np.array([-away[1], away[0]])
+    errors, shown_fraction = [], []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        tracker = ChickTracker(TrackerConfig(camera_position_m=camera, impute_rounds=rounds,
+                                             hidden_follow_robot=False))
+        for k in range(60):
+            chick = robot[0] + 0.12 * away + (0.03 + 0.25 * max(0.0, 1.0 - k / 20) - 0.003 * max(0, k - 25)) * side
+            points, weights = chick_points([chick], rng)
+            shown = ~occlusion.hidden(points, robot)
+            tracks = tracker.update(0.1 * k, points[shown], weights[shown], blobs_for([[chick]]), robot)
+            if k >= 30:
+                errors.append(np.linalg.norm(tracks[0].position - chick))
+                shown_fraction.append(shown.mean())
+    assert 0.05 < np.mean(shown_fraction) < 0.2
+    if rounds > 1:
+        assert np.median(errors) < 0.035, np.median(errors)
+    else:
+        assert np.median(errors) > 0.04, np.median(errors)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 # The hull of two discs is the union of the discs along the segment between their centres, radii interpolated
-# linearly; a grid of positions along it is enough (the two discs nearly coincide: about 1 cm apart for a
-# robot 1.5 m from the camera's axis).
+# linearly; a grid of positions along it is enough (the discs overlap: for a 16.6 cm robot 1.5 m from the axis
+# of a camera 2.6 m up, their centres are about 10 cm apart, for radii of 8.5 and 9 cm).
 _ALONG = np.linspace(0.0, 1.0, 9)
 
 

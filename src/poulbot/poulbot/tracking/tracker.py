@@ -11,9 +11,10 @@ Around that loop, the life of a track:
   dense group can split again;
 - a chick pressed against a robot is partly under the detector's robot mask: the masked part of its predicted
   body is imputed (added as pseudo-foreground), and a component there splits at the weight chicks show there;
-- a chick hidden by the robot (its prediction near a robot, its component pruned) coasts on its filter's
-  prediction and keeps its identity for `hidden_timeout_s`; elsewhere an unseen chick coasts for
-  `coast_timeout_s`, then is lost (kept in the record, no longer predicted);
+- a chick hidden by the robot (its prediction near a robot, its component pruned) keeps its identity for
+  `hidden_timeout_s`; its filter moves with the robot (chicks pressed against it follow it) and is held in
+  the robot's shadow; elsewhere an unseen chick coasts for `coast_timeout_s`, then is lost (kept in the
+  record, no longer predicted);
 - a confidence per track: how much of a chick's usual foreground its component holds, decaying while it
   coasts.
 Manual corrections (move a track, swap two identities, delete one) apply from a given time on.
@@ -46,7 +47,7 @@ class TrackerConfig:
     coast_timeout_s: float = 3.0
     hidden_timeout_s: float = 30.0  # while the prediction is under or beside a robot
     robot_radius_m: float = 0.085
-    hidden_margin_m: float = 0.08  # a prediction within robot radius + this of a robot may be hidden by it
+    hidden_margin_m: float = 0.08  # a prediction this close to a robot's body (or its shadow) may be hidden by it
     max_jump_m: float = 0.15  # a correction farther than this from the prediction is not taken as this chick
     reacquire_distance_m: float = 0.2  # a new chick this close to an unseen track's last position is that chick
     # Where the camera is (x, y, z in the arena frame), so that a chick hidden by a robot is looked for in the
@@ -54,6 +55,13 @@ class TrackerConfig:
     camera_position_m: tuple[float, float, float] | None = None
     chick_height_m: float = 0.04
     robot_height_m: float = 0.166
+    # A chick unseen beside a robot follows it: imprinted chicks press close to the robot and stay in its shadow
+    # as it moves (on the simulator, over 3-10 s hidden, the robot's displacement since the chick vanished
+    # predicts the chick's within a median 3.6 cm; the chick's own last velocity, 29 cm). Its particles take the
+    # robot's velocity, with `hidden_speed_sigma_mps` of their own.
+    hidden_follow_robot: bool = True
+    hidden_speed_sigma_mps: float = 0.02
+    robot_velocity_time_s: float = 0.3  # the robots' velocities are smoothed over about this time
     # A chick pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked part
     # of each chick predicted there is added to the frame as pseudo-foreground, worth `impute_fraction` of a
     # whole chick's weight spread over its prior Gaussian, so that the mixture neither hands the visible sliver to
@@ -62,6 +70,9 @@ class TrackerConfig:
     impute_masked: bool = True
     impute_fraction: float = 0.7
     min_real_fraction: float = 0.1
+    # Rounds of imputation: the first centres the masked part on the predictions, each further one on the
+    # components just fitted, and fits again (see `update`).
+    impute_rounds: int = 3
     resolve_crossings: bool = False  # exchange identities after a contact when the motion says so (see below)
     contact_distance_m: float = 0.04  # two tracks this close are in contact
     separate_distance_m: float = 0.06  # ... and apart again beyond this
@@ -114,6 +125,8 @@ class ChickTracker:
         self._previous_state: dict[int, tuple] = {}
         self._contacts: dict[tuple[int, int], tuple] = {}
         self.crossings_resolved = 0
+        self._robots: np.ndarray = np.zeros((0, 2))  # the robots' positions and smoothed velocities last frame
+        self._robot_velocities: np.ndarray = np.zeros((0, 2))
         self._occlusion = None
         if self.config.camera_position_m is not None:
             # The detector masks 1 mm beyond the robot's radius.
@@ -126,10 +139,17 @@ class ChickTracker:
         return [self.tracks[int(i)] for i in self.filters.ids]
 
     def _near_robot(self, positions: np.ndarray, robots: np.ndarray) -> np.ndarray:
+        """(K,) which `positions` are within `hidden_margin_m` of a robot's body or, the camera's position
+        known, of its shadow (which reaches ~10 cm past the body on the side away from the camera)."""
         if len(robots) == 0 or len(positions) == 0:
             return np.zeros(len(positions), dtype=bool)
         distance = np.linalg.norm(positions[:, None, :] - robots[None, :, :], axis=2)
-        return np.any(distance < self.config.robot_radius_m + self.config.hidden_margin_m, axis=1)
+        near = np.any(distance < self.config.robot_radius_m + self.config.hidden_margin_m, axis=1)
+        if self._occlusion is not None:
+            _, _, top, top_radius = self._occlusion.discs(robots)
+            to_top = np.linalg.norm(positions[:, None, :] - top[None, :, :], axis=2) - top_radius[None, :]
+            near |= np.any(to_top < self.config.hidden_margin_m, axis=1)
+        return near
 
     def _birth_seeds(self, predicted: np.ndarray, blobs: np.ndarray) -> np.ndarray:
         """(B, 2) extra initial means: the centre of each blob with no prediction in it (a chick comes into
@@ -165,6 +185,29 @@ class ChickTracker:
             cloud = np.where(distance > shadow_radius, shadow + offset * (shadow_radius / np.maximum(distance, 1e-9)),
                              cloud)
         self.filters.particles[rows, :, :2] = cloud
+
+    def _track_robots(self, robots: np.ndarray, dt_s: float) -> np.ndarray:
+        """(M, 2) each robot's velocity, smoothed over `robot_velocity_time_s`: its displacement from the nearest
+        robot of the previous frame (within a robot's radius; else 0, a robot just found)."""
+        velocities = np.zeros((len(robots), 2))
+        if len(robots) and len(self._robots) and dt_s > 0:
+            distance = np.linalg.norm(robots[:, None, :] - self._robots[None, :, :], axis=2)
+            nearest = distance.argmin(axis=1)
+            same = distance[np.arange(len(robots)), nearest] < self.config.robot_radius_m
+            keep = float(np.exp(-dt_s / max(self.config.robot_velocity_time_s, 1e-9)))
+            measured = (robots - self._robots[nearest]) / dt_s
+            velocities[same] = keep * self._robot_velocities[nearest[same]] + (1.0 - keep) * measured[same]
+        self._robots, self._robot_velocities = robots.copy(), velocities
+        return velocities
+
+    def _follow_robots(self, rows: np.ndarray, robots: np.ndarray, velocities: np.ndarray) -> None:
+        """The particles of the unseen chicks `rows` beside a robot take the nearest robot's velocity, each with
+        a little of its own (`hidden_speed_sigma_mps`), for the next prediction."""
+        cloud = self.filters.particles[rows]
+        nearest = np.linalg.norm(cloud[:, :, :2].mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
+        own = self.config.hidden_speed_sigma_mps * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)
+        cloud[:, :, 2:] = velocities[nearest][:, None, :] + own
+        self.filters.particles[rows] = cloud
 
     def _masked_parts(self, predicted: np.ndarray, robots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pseudo-foreground (points (N, 2), weights (N,)) for the parts of the chicks predicted beside a robot
@@ -265,13 +308,27 @@ class ChickTracker:
             split = self._split_seeds(robots)
             if len(split):  # fit again with the extra seeds (only in frames where a component holds several)
                 self.mixture.fit(points, weights, np.vstack([seeds, split]))
+            origin = np.asarray(self.mixture.kept_)
+            if len(points) != len(real_points):
+                # The imputation was centred on the predictions; re-centre it on the components' means and fit
+                # again, so that a sighting is where the visible part and the hidden part of one chick agree
+                # (the EM fixed point for a chick partly under the mask), not pulled back to the prediction.
+                for _ in range(cfg.impute_rounds - 1):
+                    if not len(origin):
+                        break
+                    extra_points, extra_weights = self._masked_parts(self.mixture.means_, robots)
+                    points = np.vstack([real_points, extra_points])
+                    weights = np.concatenate([real_weights, extra_weights])
+                    centres = self.mixture.means_.copy()
+                    self.mixture.fit(points, weights, centres)
+                    origin = origin[np.asarray(self.mixture.kept_)]
             real_nk = self.mixture.nk_
             if len(points) != len(real_points) and len(self.mixture.kept_):
                 real_nk = (self.mixture.predict_proba(real_points) * real_weights[:, None]).sum(axis=0) \
                     if len(real_points) else np.zeros(len(self.mixture.kept_))
             real = real_nk >= cfg.min_real_fraction * (self.typical_weight or 0.0)
             owner = self._owners(predicted, real)
-            for j, seed in enumerate(self.mixture.kept_):
+            for j, seed in enumerate(origin):
                 mean, nk = self.mixture.means_[j], float(self.mixture.nk_[j])
                 if not real[j]:
                     continue
@@ -292,8 +349,13 @@ class ChickTracker:
         births = self._reacquire(births, active, observed, corrected, component_weight, component_cov)
         if observed.any():
             self.filters.update(corrected, observed)
-        if self._occlusion is not None and len(robots):
-            self._into_robot_shadows(np.flatnonzero(~observed & self._near_robot(predicted, robots)), robots)
+        robot_velocities = self._track_robots(robots, dt_s)
+        if len(robots):
+            beside = np.flatnonzero(~observed & self._near_robot(predicted, robots))
+            if cfg.hidden_follow_robot and len(beside):
+                self._follow_robots(beside, robots, robot_velocities)
+            if self._occlusion is not None:
+                self._into_robot_shadows(beside, robots)
         estimate, velocity, covariance = self.filters.estimate()
         hidden = self._near_robot(estimate.reshape(-1, 2), robots)
         lone = []

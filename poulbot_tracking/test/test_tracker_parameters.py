@@ -1,0 +1,28 @@
+"""The tracker node's parameter table, its YAML file and the core's TrackerConfig agree: every parameter the
+node hands to the tracker is a config field with the same default, and the YAML file sets exactly the table's
+parameters to their defaults (so a newcomer's params file starts from what the tracker was measured with)."""
+import dataclasses
+from pathlib import Path
+
+import yaml
+
+from poulbot.tracking.tracker import TrackerConfig
+from poulbot_tracking.tracker_node import CONFIG_PARAMETERS, PARAMETERS
+
+CONFIG_FILE = Path(__file__).resolve().parents[1] / "config" / "tracker.yaml"
+
+
+def test_node_parameters_map_onto_tracker_config_fields_with_the_same_defaults():
+    specs = {spec.name: spec for spec in PARAMETERS}
+    fields = {f.name: f.default for f in dataclasses.fields(TrackerConfig)}
+    for name in CONFIG_PARAMETERS:
+        assert name in specs, f"{name} is handed to the tracker but not declared"
+        assert name in fields, f"{name} is not a TrackerConfig field"
+        assert specs[name].default == fields[name], (name, specs[name].default, fields[name])
+
+
+def test_the_yaml_file_sets_every_parameter_to_its_default():
+    values = yaml.safe_load(CONFIG_FILE.read_text())["/**"]["ros__parameters"]
+    assert set(values) == {spec.name for spec in PARAMETERS}
+    for spec in PARAMETERS:
+        assert values[spec.name] == spec.default, (spec.name, values[spec.name], spec.default)
