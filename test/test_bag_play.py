@@ -98,7 +98,7 @@ def test_loop_plays_again_until_ctrl_c(recording, tmp_path):
             wait_for(lambda: len(heard(output)["/tracking/group"]) >= 2 * sent["/tracking/group"] + 5, 30,
                      "two passes and more")
             player.send_signal(signal.SIGINT)
-            assert player.wait(timeout=30) == 0  # exit after Ctrl-C, slow on a loaded machine
+            assert player.wait(timeout=10) == 0
     sequences = [seq for seq, _r in heard(output)["/tracking/group"]]
     count = sent["/tracking/group"]
     assert sequences[:2 * count] == list(range(count)) * 2

@@ -46,7 +46,7 @@ class Streaming:
 
     def interrupt(self) -> tuple[int, str]:
         os.killpg(self.popen.pid, signal.SIGINT)
-        code = self.popen.wait(timeout=30)  # exit after Ctrl-C; slow on a loaded machine
+        code = self.popen.wait(timeout=10)
         return code, self.stop_and_stderr()
 
     def stop_and_stderr(self) -> str:
@@ -230,7 +230,7 @@ def test_pub_feeds_a_project_node_whose_output_echo_prints(tmp_path):
         assert group["count"] == 2 and group["centre"] == {"x": 1.5, "y": 2.0, "z": 0.0}
         assert group["header"]["stamp"]["sec"] > 1_700_000_000  # 'auto' stamped it with the current time
         os.killpg(pub.pid, signal.SIGINT)
-        assert pub.wait(timeout=30) == 0
+        assert pub.wait(timeout=10) == 0
     log = (tmp_path / "pub.log").read_text()
     assert "publisher: beginning loop" in log and "Traceback" not in log
 

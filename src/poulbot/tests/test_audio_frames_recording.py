@@ -126,7 +126,7 @@ def test_ctrl_c_leaves_a_complete_flac(tmp_path):
     try:
         assert proc.stdout.readline().strip() == b"writing"
         os.killpg(proc.pid, signal.SIGINT)
-        proc.wait(timeout=30)  # its exit after Ctrl-C can take over 10 s on a loaded machine
+        proc.wait(timeout=10)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
