@@ -21,3 +21,11 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "config" / "fastdds.xml")
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# A test run started as a background job of a non-interactive shell (`cmd &`) inherits SIGINT ignored, and so
+# would every process the tests start: their Ctrl-C tests would then wait forever. Give them the default Ctrl-C
+# (a handler in this process becomes the default disposition in the children, across exec).
+import signal  # noqa: E402
+
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
