@@ -74,7 +74,9 @@ def check_prefix(bag_messages: dict[str, list[tuple[int, int]]], killed_ns: int,
         assert len(due) >= 20, topic
         missing = [stamp for stamp in due if stamp not in on_disk]
         assert not missing, f"{topic}: {len(missing)} messages older than the flush interval were lost"
-        assert len(sequences) < len(witnessed[topic]) + 1
+        # No more than was published. The witness is another subscriber: when the recorder is killed, a message
+        # or two that reached the recorder may not yet have reached it.
+        assert len(sequences) <= len(witnessed[topic]) + 2, f"{topic}: more messages than were published"
 
 
 def test_sigkill_leaves_every_complete_mcap_chunk_readable(tmp_path):
