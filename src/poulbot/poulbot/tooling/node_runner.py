@@ -3,13 +3,20 @@ SIGTERM. A node that cannot start (a bad parameter, a missing file) says why and
 fails while running exits with code 1, so that `poulbot launch` can report it."""
 from __future__ import annotations
 
+import faulthandler
+import signal
 import sys
 import traceback
 from typing import Callable, Sequence
 
+from poulbot.tooling.exit_watchdog import arm_exit_watchdog
+
 EXIT_OK = 0
 EXIT_RUNTIME_ERROR = 1
 EXIT_CONFIGURATION_ERROR = 2
+# How long the middleware's teardown may take once the nodes are closed (`poulbot launch` sends SIGTERM 2.4 s
+# after SIGINT by default).
+TEARDOWN_LIMIT_S = 1.5
 
 
 def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | None = None) -> int:
@@ -19,6 +26,9 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
 
     from poulbot.tooling.ros_params import ParameterError
 
+    # SIGUSR1 prints every thread's stack: `poulbot launch` asks for it before it kills a process that ignored
+    # SIGINT and SIGTERM, so that the log says where the process was stuck.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=list(args) if args is not None else sys.argv)
     nodes = []
     code = EXIT_OK
@@ -28,11 +38,12 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
                 nodes.append(factory())
         except (ParameterError, FileNotFoundError, ValueError) as error:
             print(f"[FATAL] cannot start: {error}", file=sys.stderr, flush=True)
-            return EXIT_CONFIGURATION_ERROR
-        executor = SingleThreadedExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        executor.spin()
+            code = EXIT_CONFIGURATION_ERROR
+        else:
+            executor = SingleThreadedExecutor()
+            for node in nodes:
+                executor.add_node(node)
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: BLE001 - reported, then the process fails visibly
@@ -47,6 +58,14 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
             try:
                 if callable(close):
                     close()
+            except Exception:  # noqa: BLE001 - shutting down anyway
+                traceback.print_exc()
+        # Everything is saved; what is left is the middleware's teardown, which now and then blocks for good.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        arm_exit_watchdog(TEARDOWN_LIMIT_S, code)
+        for node in reversed(nodes):
+            try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - shutting down anyway
                 traceback.print_exc()

@@ -103,6 +103,14 @@ class Supervisor:
         except ProcessLookupError:
             pass
 
+    def _signal_leader(self, process: ManagedProcess, signum: int) -> None:
+        if process.popen is None:
+            return
+        try:
+            os.kill(process.popen.pid, signum)
+        except ProcessLookupError:
+            pass
+
     def _stop_all(self) -> None:
         running = [p for p in self.processes if p.popen is not None and p.popen.poll() is None]
         deadline_int = time.monotonic() + self.launch.stop_timeout_s * 0.6
@@ -119,7 +127,12 @@ class Supervisor:
             try:
                 process.popen.wait(timeout=max(0.0, deadline_term - time.monotonic()))
             except subprocess.TimeoutExpired:
-                self.say(f"{process.name}: still running after SIGTERM, sending SIGKILL")
+                self.say(f"{process.name}: still running after SIGTERM, sending SIGKILL (its stacks follow)")
+                self._signal_leader(process, signal.SIGUSR1)
+                try:
+                    process.popen.wait(timeout=0.3)
+                except subprocess.TimeoutExpired:
+                    pass
                 self._signal_group(process, signal.SIGKILL)
                 process.popen.wait()
         # Whatever the leaders left in their groups (a child that outlived its parent) goes too.
