@@ -6,6 +6,7 @@ from __future__ import annotations
 import faulthandler
 import signal
 import sys
+import time
 import traceback
 from typing import Callable, Sequence
 
@@ -17,6 +18,17 @@ EXIT_CONFIGURATION_ERROR = 2
 # How long the middleware's teardown may take once the nodes are closed (`poulbot launch` sends SIGTERM 2.4 s
 # after SIGINT by default).
 TEARDOWN_LIMIT_S = 1.5
+# How long an exception may precede the context's shutdown and still be taken for a stop signal's.
+STOP_SETTLE_S = 0.5
+
+
+def _context_shuts_down(rclpy, within_s: float) -> bool:
+    deadline = time.monotonic() + within_s
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | None = None) -> int:
@@ -48,8 +60,10 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
         pass
     except Exception:  # noqa: BLE001 - reported, then the process fails visibly
         # A signal shuts the context down while the executor may be between two waits: rclpy then raises
-        # RCLError ("context is not valid") rather than ExternalShutdownException. That is a requested stop.
-        if rclpy.ok():
+        # RCLError ("context is not valid") rather than ExternalShutdownException. Or the signal's
+        # KeyboardInterrupt lands inside pybind11's conversion of a message just taken, which reports it as a
+        # RuntimeError, a moment before rclpy's signal thread shuts the context down. Both are requested stops.
+        if not _context_shuts_down(rclpy, STOP_SETTLE_S):
             traceback.print_exc()
             code = EXIT_RUNTIME_ERROR
     finally:
