@@ -19,6 +19,7 @@
     hidden_follow_robot: true
     hidden_speed_sigma_mps: 0.02
     robot_velocity_time_s: 0.3
+    hidden_spacing_m: 0.06
     resolve_crossings: false
     contact_distance_m: 0.04
     separate_distance_m: 0.06

@@ -54,6 +54,8 @@ PARAMETERS = [
               range=(0.0, 1.0)),
     ParamSpec("robot_velocity_time_s", 0.3, "the robots' velocities are smoothed over this time",
               range=(0.01, 10.0)),
+    ParamSpec("hidden_spacing_m", 0.06, "an unseen chick beside a robot keeps this far from every other track "
+              "(a chick's width: two chicks cannot overlap); 0 = not applied", range=(0.0, 0.3)),
     ParamSpec("resolve_crossings", False, "after two tracks touch and part, give identities back by their motion "
               "before the contact (for animals that glide past each other)"),
     ParamSpec("contact_distance_m", 0.04, "two tracks this close are in contact", range=(0.0, 0.5)),
@@ -69,7 +71,7 @@ PARAMETERS = [
 CONFIG_PARAMETERS = ("chick_sigma_m", "confirm_frames", "coast_timeout_s", "hidden_timeout_s", "birth_distance_m",
                      "split_margin", "reacquire_distance_m", "impute_masked", "impute_fraction", "min_real_fraction",
                      "impute_rounds", "hidden_follow_robot", "hidden_speed_sigma_mps", "robot_velocity_time_s",
-                     "resolve_crossings", "contact_distance_m", "separate_distance_m")
+                     "hidden_spacing_m", "resolve_crossings", "contact_distance_m", "separate_distance_m")
 
 
 def check_rules(values) -> str | None:

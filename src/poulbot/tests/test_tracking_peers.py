@@ -364,3 +364,38 @@ def test_a_chick_sliding_along_the_robot_nearly_all_under_its_mask_is_followed_b
         assert np.median(errors) < 0.035, np.median(errors)
     else:
         assert np.median(errors) > 0.04, np.median(errors)
+
+
+@pytest.mark.parametrize("spacing", [0.06, 0.0])
+def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spacing):
+    """Two chicks cannot overlap. Two chicks pressed side by side against the robot's far side are tracked, then
+    both vanish into its shadow; their tracks are put 1 cm apart (as when hidden tracks slide onto one
+    another). With `hidden_spacing_m`, one frame later they are a chick's width apart, each moved half way;
+    without, they stay on top of one another. A third chick in view beside them keeps its track."""
+    rng = np.random.default_rng(5)
+    camera = (1.5, 1.5, 2.6)
+    robot = np.array([[0.6, 0.45]])
+    away = (robot[0] - 1.5) / np.linalg.norm(robot[0] - 1.5)
+    side = np.array([-away[1], away[0]])
+    hidden = [robot[0] + 0.13 * away + 0.035 * s * side for s in (-1, 1)]
+    seen = robot[0] + 0.21 * away + 0.08 * side  # outside the shadow
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_robot=False,
+                                         hidden_spacing_m=spacing))
+    for k in range(10):
+        points, weights = chick_points([*hidden, seen], rng)
+        tracks = tracker.update(0.1 * k, points, weights, blobs_for([[c] for c in (*hidden, seen)]), robot)
+    by_chick = [min(tracks, key=lambda t, c=c: np.linalg.norm(t.position - c)).track_id for c in (*hidden, seen)]
+    assert len(set(by_chick)) == 3
+    middle = robot[0] + 0.13 * away
+    tracker.filters.set_position(by_chick[0], middle - 0.005 * side)
+    tracker.filters.set_position(by_chick[1], middle + 0.005 * side)
+    points, weights = chick_points([seen], rng)
+    tracks = {t.track_id: t for t in tracker.update(1.0, points, weights, blobs_for([[seen]]), robot)}
+    a, b = tracks[by_chick[0]].position, tracks[by_chick[1]].position
+    if spacing:
+        assert np.linalg.norm(a - b) > 0.055
+        assert np.linalg.norm((a + b) / 2 - middle) < 0.01  # each moved half of the way
+        assert (a - b) @ side < 0  # and each kept its side
+    else:
+        assert np.linalg.norm(a - b) < 0.03
+    assert np.linalg.norm(tracks[by_chick[2]].position - seen) < 0.02

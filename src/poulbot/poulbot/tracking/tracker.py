@@ -73,6 +73,10 @@ class TrackerConfig:
     # Rounds of imputation: the first centres the masked part on the predictions, each further one on the
     # components just fitted, and fits again (see `update`).
     impute_rounds: int = 3
+    # Two chicks cannot overlap: an unseen chick beside a robot keeps this far from every other track (a
+    # chick's width; 0: not applied). Without it, hidden tracks pile onto one another or onto a visible mate,
+    # and come out of the shadow swapped.
+    hidden_spacing_m: float = 0.06
     resolve_crossings: bool = False  # exchange identities after a contact when the motion says so (see below)
     contact_distance_m: float = 0.04  # two tracks this close are in contact
     separate_distance_m: float = 0.06  # ... and apart again beyond this
@@ -185,6 +189,21 @@ class ChickTracker:
             cloud = np.where(distance > shadow_radius, shadow + offset * (shadow_radius / np.maximum(distance, 1e-9)),
                              cloud)
         self.filters.particles[rows, :, :2] = cloud
+
+    def _keep_apart(self, rows: np.ndarray, observed: np.ndarray) -> None:
+        """The clouds of the unseen chicks `rows` move out of overlap with every other track: each by the
+        missing part of `hidden_spacing_m`, along the line between the two clouds' means. Two unseen tracks
+        share the move; a seen one stays where its sighting put it."""
+        gap = self.config.hidden_spacing_m
+        means = self.filters.particles[:, :, :2].mean(axis=1)  # (T, 2)
+        offset = means[rows][:, None, :] - means[None, :, :]  # (h, T, 2)
+        distance = np.linalg.norm(offset, axis=2)
+        distance[np.arange(len(rows)), rows] = np.inf
+        overlap = np.clip(gap - distance, 0.0, None)
+        share = np.where(observed[None, :], 1.0, 0.5)
+        direction = offset / np.maximum(distance, 1e-9)[:, :, None]
+        shift = (direction * (overlap * share)[:, :, None]).sum(axis=1)
+        self.filters.particles[rows, :, :2] += shift[:, None, :]
 
     def _track_robots(self, robots: np.ndarray, dt_s: float) -> np.ndarray:
         """(M, 2) each robot's velocity, smoothed over `robot_velocity_time_s`: its displacement from the nearest
@@ -356,6 +375,8 @@ class ChickTracker:
                 self._follow_robots(beside, robots, robot_velocities)
             if self._occlusion is not None:
                 self._into_robot_shadows(beside, robots)
+            if cfg.hidden_spacing_m > 0 and len(beside):
+                self._keep_apart(beside, observed)
         estimate, velocity, covariance = self.filters.estimate()
         hidden = self._near_robot(estimate.reshape(-1, 2), robots)
         lone = []
