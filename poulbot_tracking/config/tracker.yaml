@@ -17,7 +17,7 @@
     min_real_fraction: 0.1
     impute_rounds: 3
     hidden_follow_robot: true
-    hidden_speed_sigma_mps: 0.02
+    hidden_speed_sigma_mps: 0.01
     robot_velocity_time_s: 0.3
     hidden_spacing_m: 0.06
     resolve_crossings: false

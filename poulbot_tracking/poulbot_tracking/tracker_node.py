@@ -50,7 +50,7 @@ PARAMETERS = [
               "on the components just fitted (where a chick's sliver and its hidden part agree)", range=(1, 10)),
     ParamSpec("hidden_follow_robot", True, "a chick unseen beside a robot moves with the robot (imprinted chicks "
               "pressed against it follow it in its shadow)"),
-    ParamSpec("hidden_speed_sigma_mps", 0.02, "the own speed spread of a chick that moves with a robot",
+    ParamSpec("hidden_speed_sigma_mps", 0.01, "the own speed spread of a chick that moves with a robot",
               range=(0.0, 1.0)),
     ParamSpec("robot_velocity_time_s", 0.3, "the robots' velocities are smoothed over this time",
               range=(0.01, 10.0)),

@@ -60,7 +60,7 @@ class TrackerConfig:
     # predicts the chick's within a median 3.6 cm; the chick's own last velocity, 29 cm). Its particles take the
     # robot's velocity, with `hidden_speed_sigma_mps` of their own.
     hidden_follow_robot: bool = True
-    hidden_speed_sigma_mps: float = 0.02
+    hidden_speed_sigma_mps: float = 0.01
     robot_velocity_time_s: float = 0.3  # the robots' velocities are smoothed over about this time
     # A chick pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked part
     # of each chick predicted there is added to the frame as pseudo-foreground, worth `impute_fraction` of a
