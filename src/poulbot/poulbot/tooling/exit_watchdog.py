@@ -14,7 +14,6 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import faulthandler
-import time
 
 _CLOCK_MONOTONIC = 1
 _SIGEV_THREAD = 2
@@ -62,5 +61,5 @@ def arm_exit_watchdog(limit_s: float, exit_code: int) -> bool:
             return False
     except (OSError, AttributeError):
         return False
-    _armed.append((libc, timer, time.monotonic() + limit_s))
+    _armed.append((libc, timer))
     return True

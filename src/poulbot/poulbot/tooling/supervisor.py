@@ -95,19 +95,11 @@ class Supervisor:
         if self._stop_reason is None:
             self._stop_reason = reason
 
-    def _signal_group(self, process: ManagedProcess, signum: int) -> None:
+    def _signal_group(self, process: ManagedProcess, signum: int, leader_only: bool = False) -> None:
         if process.popen is None:
             return
         try:
-            os.killpg(process.popen.pid, signum)
-        except ProcessLookupError:
-            pass
-
-    def _signal_leader(self, process: ManagedProcess, signum: int) -> None:
-        if process.popen is None:
-            return
-        try:
-            os.kill(process.popen.pid, signum)
+            (os.kill if leader_only else os.killpg)(process.popen.pid, signum)
         except ProcessLookupError:
             pass
 
@@ -128,7 +120,7 @@ class Supervisor:
                 process.popen.wait(timeout=max(0.0, deadline_term - time.monotonic()))
             except subprocess.TimeoutExpired:
                 self.say(f"{process.name}: still running after SIGTERM, sending SIGKILL (its stacks follow)")
-                self._signal_leader(process, signal.SIGUSR1)
+                self._signal_group(process, signal.SIGUSR1, leader_only=True)
                 try:
                     process.popen.wait(timeout=0.3)
                 except subprocess.TimeoutExpired:
