@@ -36,7 +36,7 @@ def trackers(settings: dict, with_sklearn: bool):
 
 def run_table(sequences, settings: dict, with_sklearn: bool, chicks: int | None) -> tuple[dict, object]:
     """Every tracker on each of `sequences` (independent runs), scored over all of them together."""
-    from poulbot.tracking.accuracy import format_table, pooled, score
+    from poulbot.tracking.accuracy import format_table, pooled, score, switch_contexts
 
     results, seconds = {}, {}
     sequences = sequences if isinstance(sequences, list) else [sequences]
@@ -45,6 +45,8 @@ def run_table(sequences, settings: dict, with_sklearn: bool, chicks: int | None)
         sequence, tracks = pooled([(s, run(s)) for s in sequences])
         seconds[name] = time.process_time() - started
         results[name] = (score(sequence, tracks), score(sequence, tracks, visible=True))
+        if name.startswith("ours"):
+            contexts = switch_contexts(sequence, tracks)
     print(format_table(f"{sequence.name}: {len(sequence.observations)} frames, {sequence.duration_s:.0f} s", results,
                        chicks, sequence.duration_s))
     hidden = sum(int((~frame.visible).sum()) for frame in sequence.truth)
@@ -52,6 +54,7 @@ def run_table(sequences, settings: dict, with_sklearn: bool, chicks: int | None)
     print(f"  truth: {objects} objects over the frames, {hidden} of them hidden behind the robot (a tracker that "
           f"never guesses where a hidden chick is scores MOTA <= {1 - hidden / max(objects, 1):.3f}); "
           "tracker CPU s: " + ", ".join(f"{name.split(' ')[0]} {s:.1f}" for name, s in seconds.items()))
+    print("  where our identity switches happen: " + ", ".join(f"{n} {where}" for where, n in contexts.items()))
     sys.stdout.flush()
     return results, sequence
 

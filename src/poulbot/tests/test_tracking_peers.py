@@ -399,3 +399,28 @@ def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spa
     else:
         assert np.linalg.norm(a - b) < 0.03
     assert np.linalg.norm(tracks[by_chick[2]].position - seen) < 0.02
+
+
+def test_switches_are_told_apart_by_where_they_happen():
+    """One switch each while hidden by the robot, just out of hiding, beside the robot and far from all, and
+    two between touching mates: each is counted in its own context, all of them in the score's total."""
+    from poulbot.tracking.accuracy import switch_contexts
+
+    robot = np.array([[1.0, 1.0]])
+    positions = np.array([[1.13, 1.0], [2.0, 2.0], [2.06, 2.0], [0.5, 2.5], [1.0, 1.2]])
+    observations, truth, tracks = [], [], []
+    for k in range(30):
+        observations.append(Observation(0.1 * k, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), robot))
+        truth.append(TruthFrame(np.arange(5), positions, np.array([not 5 <= k <= 14, True, True, True, True])))
+        ids = [10 if k < 10 else (11 if k < 20 else 12),  # hidden at 10, out of hiding for 0.6 s at 20
+               20 if k < 8 else 21, 21 if k < 8 else 20,  # two mates 6 cm apart exchange tracks at 8
+               30 if k < 12 else 31,  # alone, at 12
+               40 if k < 25 else 41]  # 20 cm from the robot, at 25
+        tracks.append((np.array(ids), positions))
+    sequence = Sequence("contexts", observations, truth, 0.05)
+    counts = switch_contexts(sequence, tracks)
+    assert counts == {"hidden by a robot": 1, "out of hiding": 1, "beside a robot": 1, "beside a mate": 2,
+                      "elsewhere": 1}
+    assert sum(counts.values()) == score(sequence, tracks).id_switches
+    later = switch_contexts(sequence, tracks, recent_s=0.5)  # 0.6 s out of hiding is then beside the robot
+    assert later["out of hiding"] == 0 and later["beside a robot"] == 2

@@ -112,6 +112,10 @@ def score(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) 
     """MOTA, IDF1 and switches over the sequence; `visible`: scored on the objects in view only (see
     `visible_only`, within three gates of a hidden object), identities still counted across the frames where
     objects were hidden."""
+    return _evaluation(sequence, tracks, visible).score()
+
+
+def _evaluation(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) -> TrackingEvaluation:
     if len(tracks) != len(sequence.truth):
         raise ValueError(f"{len(tracks)} frames of tracks for {len(sequence.truth)} frames of truth")
     evaluation = TrackingEvaluation(gate_m=sequence.gate_m)
@@ -120,7 +124,47 @@ def score(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) 
             truth = visible_only(truth, 3.0 * sequence.gate_m)
         ids, positions = without_ignored(truth, np.asarray(ids), np.asarray(positions).reshape(-1, 2), sequence.gate_m)
         evaluation.add(truth.ids, truth.positions, ids, positions)
-    return evaluation.score()
+    return evaluation
+
+
+SWITCH_CONTEXTS = ("hidden by a robot", "out of hiding", "beside a robot", "beside a mate", "elsewhere")
+
+
+def switch_contexts(sequence: Sequence, tracks: list[FrameTracks], recent_s: float = 3.0, robot_m: float = 0.25,
+                    mate_m: float = 0.08) -> dict[str, int]:
+    """Where the identity switches happen (as `score` counts them), the first that applies to the animal that
+    changes track: hidden by a robot at that frame; out of hiding for less than `recent_s`; within `robot_m`
+    of a robot's centre; within `mate_m` of another animal; elsewhere. It says which part of a tracker to
+    work on."""
+    events = _evaluation(sequence, tracks).accumulator.mot_events
+    counts = dict.fromkeys(SWITCH_CONTEXTS, 0)
+    times = np.array([frame.time_s for frame in sequence.observations])
+    last_hidden: dict[int, float] = {}
+    switches = events[events.Type == "SWITCH"]
+    by_frame: dict[int, list[int]] = {}
+    for (frame, _), row in switches.iterrows():
+        by_frame.setdefault(int(frame), []).append(int(row.OId))
+    for frame, truth in enumerate(sequence.truth):
+        for object_id in truth.ids[~truth.visible]:
+            last_hidden[int(object_id)] = times[frame]
+        for object_id in by_frame.get(frame, []):
+            k = int(np.flatnonzero(truth.ids == object_id)[0])
+            robots = sequence.observations[frame].robots
+            to_robot = np.linalg.norm(robots - truth.positions[k], axis=1).min() if len(robots) else np.inf
+            mates = np.delete(truth.positions, k, axis=0)
+            to_mate = np.linalg.norm(mates - truth.positions[k], axis=1).min() if len(mates) else np.inf
+            if not truth.visible[k]:
+                context = "hidden by a robot"
+            elif times[frame] - last_hidden.get(object_id, -np.inf) < recent_s:
+                context = "out of hiding"
+            elif to_robot < robot_m:
+                context = "beside a robot"
+            elif to_mate < mate_m:
+                context = "beside a mate"
+            else:
+                context = "elsewhere"
+            counts[context] += 1
+    return counts
 
 
 def pooled(runs: list[tuple[Sequence, list[FrameTracks]]]) -> tuple[Sequence, list[FrameTracks]]:
