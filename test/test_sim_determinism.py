@@ -10,6 +10,10 @@ from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
 FRAMES = 25
+# Each run is recorded up to this sim time, not just for FRAMES frames: the subscriber may match a run late
+# (discovery on a loaded machine takes seconds of sim time at 3x), and two runs recorded for their first 25
+# frames seen then need not overlap at all.
+UNTIL_NS = 12 * 10**9
 
 
 def record(tmp_path, run: str, seed: int) -> tuple[dict, dict]:
@@ -35,7 +39,8 @@ def record(tmp_path, run: str, seed: int) -> tuple[dict, dict]:
             lambda m: truths.setdefault(stamp(m), [(a.name, a.x_m, a.y_m, a.heading_rad) for a in m.agents]),
             state_qos(depth=100))
         with process(command, tmp_path / f"sim_{run}.log"):
-            ros.spin_until(lambda: len(truths) >= FRAMES and len(frames) >= FRAMES, 60.0, f"{FRAMES} frames ({run})")
+            ros.spin_until(lambda: len(truths) >= FRAMES and len(frames) >= FRAMES and min(max(truths), max(frames))
+                           >= UNTIL_NS, 90.0, f"{FRAMES} frames and {UNTIL_NS / 1e9:.0f} s of sim time ({run})")
     return frames, truths
 
 
