@@ -36,6 +36,10 @@ try:
     rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
+# Out without rclpy's teardown, which can hang with messages in flight (as node_runner's exit watchdog records).
+sys.stdout.flush()
+import os
+os._exit(0)
 '''
 
 
@@ -125,7 +129,13 @@ def main() -> None:
     finally:
         rclpy.try_shutdown()
         echo.terminate()
-        echo.wait(timeout=10)
+        try:
+            echo.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            # The figures above are already measured: a stuck echo is killed rather than failing the bench.
+            print("  (the echo process did not exit on SIGTERM within 10 s: killed)", file=sys.stderr)
+            echo.kill()
+            echo.wait(timeout=10)
 
 
 if __name__ == "__main__":
