@@ -52,6 +52,10 @@ PARAMETERS = [
               "pressed against it follow it in its shadow)"),
     ParamSpec("hidden_speed_sigma_mps", 0.01, "the own speed spread of a chick that moves with a robot",
               range=(0.0, 1.0)),
+    ParamSpec("hidden_relative_window_s", 1.0, "a seen chick's motion relative to its robot is measured over this "
+              "last time", range=(0.1, 10.0)),
+    ParamSpec("hidden_relative_time_s", 2.5, "a chick unseen beside a robot keeps its motion relative to the robot, "
+              "fading with this time constant; 0 = moves with the robot alone", range=(0.0, 60.0)),
     ParamSpec("robot_velocity_time_s", 0.3, "the robots' velocities are smoothed over this time",
               range=(0.01, 10.0)),
     ParamSpec("hidden_spacing_m", 0.06, "an unseen chick beside a robot keeps this far from every other track "
@@ -70,7 +74,8 @@ PARAMETERS = [
 # The parameters that are TrackerConfig fields of the same name (set at start, and again when retuned).
 CONFIG_PARAMETERS = ("chick_sigma_m", "confirm_frames", "coast_timeout_s", "hidden_timeout_s", "birth_distance_m",
                      "split_margin", "reacquire_distance_m", "impute_masked", "impute_fraction", "min_real_fraction",
-                     "impute_rounds", "hidden_follow_robot", "hidden_speed_sigma_mps", "robot_velocity_time_s",
+                     "impute_rounds", "hidden_follow_robot", "hidden_speed_sigma_mps", "hidden_relative_window_s",
+                     "hidden_relative_time_s", "robot_velocity_time_s",
                      "hidden_spacing_m", "resolve_crossings", "contact_distance_m", "separate_distance_m")
 
 

@@ -424,3 +424,32 @@ def test_switches_are_told_apart_by_where_they_happen():
     assert sum(counts.values()) == score(sequence, tracks).id_switches
     later = switch_contexts(sequence, tracks, recent_s=0.5)  # 0.6 s out of hiding is then beside the robot
     assert later["out of hiding"] == 0 and later["beside a robot"] == 2
+
+
+@pytest.mark.parametrize("relative_time_s", [2.5, 0.0])
+def test_a_hidden_chick_keeps_its_motion_along_the_robot_for_a_while(relative_time_s):
+    """A chick follows the robot (8 cm/s) pressed against its far side and slides along the bumper at 3 cm/s
+    relative to it; then it vanishes into the robot's shadow and slides on for 1.5 s. Its hidden particles
+    take the robot's velocity plus its own relative velocity of the last second in view, fading over
+    `hidden_relative_time_s`: the track ends within 2.5 cm of the chick; with the robot's velocity alone, it is
+    left where the chick vanished, over 3.5 cm behind."""
+    rng = np.random.default_rng(8)
+    camera = (1.5, 1.5, 2.6)
+    away = (np.array([0.5, 0.45]) - 1.5) / np.linalg.norm(np.array([0.5, 0.45]) - 1.5)
+    side = np.array([-away[1], away[0]])
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_relative_time_s=relative_time_s))
+    for k in range(36):
+        t = 0.1 * k
+        robot = np.array([[0.5 + 0.08 * t, 0.45]])
+        chick = robot[0] + 0.13 * away + (-0.09 + 0.03 * t) * side
+        if k < 21:  # in view (as when it came round the robot)
+            points, weights = chick_points([chick], rng)
+            tracks = tracker.update(t, points, weights, blobs_for([[chick]]), robot)
+        else:  # wholly hidden: no foreground at all
+            tracks = tracker.update(t, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), robot)
+            assert len(tracks) == 1 and tracks[0].status == 2  # coasting, its identity kept
+    error = np.linalg.norm(tracks[0].position - chick)
+    if relative_time_s:
+        assert error < 0.025, error
+    else:
+        assert error > 0.035, error

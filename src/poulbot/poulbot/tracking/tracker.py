@@ -21,6 +21,7 @@ Manual corrections (move a track, swap two identities, delete one) apply from a 
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,9 +59,14 @@ class TrackerConfig:
     # A chick unseen beside a robot follows it: imprinted chicks press close to the robot and stay in its shadow
     # as it moves (on the simulator, over 3-10 s hidden, the robot's displacement since the chick vanished
     # predicts the chick's within a median 3.6 cm; the chick's own last velocity, 29 cm). Its particles take the
-    # robot's velocity, with `hidden_speed_sigma_mps` of their own.
+    # robot's velocity, with `hidden_speed_sigma_mps` of their own, plus the chick's motion relative to the robot
+    # over the last `hidden_relative_window_s` it was seen, fading with time constant `hidden_relative_time_s`
+    # (0: not used): chicks lag or close in on the robot for a while after it hides them (at 1-2 s hidden, the
+    # robot's displacement alone misses by a median 2.1 cm, with the relative motion fading over 1 s, 1.3 cm).
     hidden_follow_robot: bool = True
     hidden_speed_sigma_mps: float = 0.01
+    hidden_relative_window_s: float = 1.0
+    hidden_relative_time_s: float = 2.5
     robot_velocity_time_s: float = 0.3  # the robots' velocities are smoothed over about this time
     # A chick pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked part
     # of each chick predicted there is added to the frame as pseudo-foreground, worth `impute_fraction` of a
@@ -131,6 +137,8 @@ class ChickTracker:
         self.crossings_resolved = 0
         self._robots: np.ndarray = np.zeros((0, 2))  # the robots' positions and smoothed velocities last frame
         self._robot_velocities: np.ndarray = np.zeros((0, 2))
+        # Per track, (time, position relative to the nearest robot) while seen, over `hidden_relative_window_s`.
+        self._relative: dict[int, deque] = {}
         self._occlusion = None
         if self.config.camera_position_m is not None:
             # The detector masks 1 mm beyond the robot's radius.
@@ -220,13 +228,45 @@ class ChickTracker:
         return velocities
 
     def _follow_robots(self, rows: np.ndarray, robots: np.ndarray, velocities: np.ndarray) -> None:
-        """The particles of the unseen chicks `rows` beside a robot take the nearest robot's velocity, each with
-        a little of its own (`hidden_speed_sigma_mps`), for the next prediction."""
+        """The particles of the unseen chicks `rows` beside a robot take the nearest robot's velocity, plus the
+        chick's fading velocity relative to the robot (`_relative_velocity`), each with a little of its own
+        (`hidden_speed_sigma_mps`), for the next prediction."""
         cloud = self.filters.particles[rows]
         nearest = np.linalg.norm(cloud[:, :, :2].mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
         own = self.config.hidden_speed_sigma_mps * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)
-        cloud[:, :, 2:] = velocities[nearest][:, None, :] + own
+        cloud[:, :, 2:] = (velocities[nearest] + self._relative_velocity(rows))[:, None, :] + own
         self.filters.particles[rows] = cloud
+
+    def _relative_velocity(self, rows: np.ndarray) -> np.ndarray:
+        """(h, 2) the unseen chicks' (`rows`) velocities relative to their robot over the window they were last
+        seen in, times exp(-unseen time / `hidden_relative_time_s`); 0 without half a window's history."""
+        cfg = self.config
+        relative = np.zeros((len(rows), 2))
+        if cfg.hidden_relative_time_s <= 0:
+            return relative
+        for i, track_id in enumerate(self.filters.ids[rows]):  # one per hidden chick (a few at most)
+            history = self._relative.get(int(track_id))
+            if not history or history[-1][0] - history[0][0] < 0.5 * cfg.hidden_relative_window_s:
+                continue
+            (first_s, first), (last_s, last) = history[0], history[-1]
+            fade = np.exp(-(self.time_s - last_s) / cfg.hidden_relative_time_s)
+            relative[i] = (last - first) / (last_s - first_s) * fade
+        return relative
+
+    def _remember_relative(self, active: list[Track], observed: np.ndarray, corrected: np.ndarray,
+                           robots: np.ndarray) -> None:
+        """Each seen track's position relative to its nearest robot, kept over `hidden_relative_window_s`; no
+        robot, no history."""
+        window = self.config.hidden_relative_window_s
+        for row in np.flatnonzero(observed):
+            history = self._relative.setdefault(active[row].track_id, deque())
+            if not len(robots):
+                history.clear()
+                continue
+            robot = robots[np.linalg.norm(robots - corrected[row], axis=1).argmin()]
+            history.append((self.time_s, corrected[row] - robot))
+            while self.time_s - history[0][0] > window:
+                history.popleft()
 
     def _masked_parts(self, predicted: np.ndarray, robots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pseudo-foreground (points (N, 2), weights (N,)) for the parts of the chicks predicted beside a robot
@@ -369,6 +409,7 @@ class ChickTracker:
         if observed.any():
             self.filters.update(corrected, observed)
         robot_velocities = self._track_robots(robots, dt_s)
+        self._remember_relative(active, observed, corrected, robots)
         if len(robots):
             beside = np.flatnonzero(~observed & self._near_robot(predicted, robots))
             if cfg.hidden_follow_robot and len(beside):
@@ -413,6 +454,7 @@ class ChickTracker:
             median = float(np.median(lone))
             self.typical_weight = median if self.typical_weight is None else 0.9 * self.typical_weight + 0.1 * median
         for track_id in gone:
+            self._relative.pop(track_id, None)
             if self.tracks[track_id].status == TENTATIVE:
                 del self.tracks[track_id]
         self.filters.remove([t for t in gone])
@@ -468,6 +510,10 @@ class ChickTracker:
         track, other = self.tracks[id_a], self.tracks[id_b]
         if id_a in self.filters and id_b in self.filters:
             self.filters.swap(id_a, id_b)
+        history_a, history_b = self._relative.pop(id_a, None), self._relative.pop(id_b, None)
+        for track_id, history in ((id_a, history_b), (id_b, history_a)):
+            if history is not None:
+                self._relative[track_id] = history
         for name in ("status", "born_s", "last_seen_s", "frames_seen", "position", "velocity", "covariance",
                      "weight", "area_m2", "confidence", "hidden"):
             a, b = getattr(track, name), getattr(other, name)
@@ -524,6 +570,7 @@ class ChickTracker:
             if c.action == "move":
                 if c.track_id in set(int(i) for i in self.filters.ids):
                     self.filters.set_position(c.track_id, np.asarray(c.position, dtype=float))
+                self._relative.pop(c.track_id, None)  # a jump, not the chick's motion
                 track.position = np.asarray(c.position, dtype=float)
             elif c.action == "swap":
                 self._swap_identities(c.track_id, c.other_track_id)
@@ -531,3 +578,4 @@ class ChickTracker:
                 track.status = LOST
                 if c.track_id in set(int(i) for i in self.filters.ids):
                     self.filters.remove([c.track_id])
+                self._relative.pop(c.track_id, None)
