@@ -19,7 +19,7 @@
     hidden_follow_robot: true
     hidden_speed_sigma_mps: 0.01
     hidden_relative_window_s: 1.0
-    hidden_relative_time_s: 2.5
+    hidden_relative_time_s: 0.0
     robot_velocity_time_s: 0.3
     hidden_spacing_m: 0.06
     resolve_crossings: false

@@ -54,7 +54,7 @@ PARAMETERS = [
               range=(0.0, 1.0)),
     ParamSpec("hidden_relative_window_s", 1.0, "a seen chick's motion relative to its robot is measured over this "
               "last time", range=(0.1, 10.0)),
-    ParamSpec("hidden_relative_time_s", 2.5, "a chick unseen beside a robot keeps its motion relative to the robot, "
+    ParamSpec("hidden_relative_time_s", 0.0, "a chick unseen beside a robot keeps its motion relative to the robot, "
               "fading with this time constant; 0 = moves with the robot alone", range=(0.0, 60.0)),
     ParamSpec("robot_velocity_time_s", 0.3, "the robots' velocities are smoothed over this time",
               range=(0.01, 10.0)),

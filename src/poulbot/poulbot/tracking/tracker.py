@@ -63,10 +63,12 @@ class TrackerConfig:
     # over the last `hidden_relative_window_s` it was seen, fading with time constant `hidden_relative_time_s`
     # (0: not used): chicks lag or close in on the robot for a while after it hides them (at 1-2 s hidden, the
     # robot's displacement alone misses by a median 2.1 cm, with the relative motion fading over 1 s, 1.3 cm).
+    # Off by default: with 10 chicks, 2.5 s gave 247 switches against 264 over 40 development minutes x 6 filter
+    # seeds, but 150 against 140 over 40 held-out minutes x 3 (5 s: 181 against 128 on development minutes).
     hidden_follow_robot: bool = True
     hidden_speed_sigma_mps: float = 0.01
     hidden_relative_window_s: float = 1.0
-    hidden_relative_time_s: float = 2.5
+    hidden_relative_time_s: float = 0.0
     robot_velocity_time_s: float = 0.3  # the robots' velocities are smoothed over about this time
     # A chick pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked part
     # of each chick predicted there is added to the frame as pseudo-foreground, worth `impute_fraction` of a
