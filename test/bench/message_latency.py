@@ -79,6 +79,21 @@ def measure(node, executor, name: str, message, cls, count: int) -> list[float]:
         executor.spin_once(timeout_sec=0.05)
         if time.monotonic() > deadline:
             raise TimeoutError(f"echo peer not matched on /bench/{name}")
+    # Matched from our side is not yet matched from the echo's: until its publisher sees our subscription, what
+    # it sends back is lost. Send until one comes back (a clean-clone CI run lost message 0 on a loaded machine).
+    while True:
+        arrived.clear()
+        publisher.publish(message)
+        limit = time.monotonic() + 1.0
+        while not arrived and time.monotonic() < limit:
+            executor.spin_once(timeout_sec=0.01)
+        if arrived:
+            break
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no echo on /bench/{name}/back within 30 s of matching")
+    drained = time.monotonic() + 0.3  # a late echo of an earlier probe must not be taken for a measured message's
+    while time.monotonic() < drained:
+        executor.spin_once(timeout_sec=0.01)
     latencies = []
     for index in range(count + 3):  # the first three warm the path up and are not counted
         arrived.clear()
