@@ -258,7 +258,11 @@ class ChickTracker:
     def _remember_relative(self, active: list[Track], observed: np.ndarray, corrected: np.ndarray,
                            robots: np.ndarray) -> None:
         """Each seen track's position relative to its nearest robot, kept over `hidden_relative_window_s`; no
-        robot, no history."""
+        robot, no history. Not kept while the option is off (`hidden_relative_time_s` 0): switched on live, a
+        track has its history a window later."""
+        if self.config.hidden_relative_time_s <= 0:
+            self._relative.clear()
+            return
         window = self.config.hidden_relative_window_s
         for row in np.flatnonzero(observed):
             history = self._relative.setdefault(active[row].track_id, deque())
