@@ -241,9 +241,11 @@ def test_pub_times_publishes_that_many_at_the_rate(tmp_path):
     from poulbot.tooling.qos import state_qos
 
     with ros_node("times_listener") as ros:
+        # The publisher's send times, not our receive times: on a loaded machine our callbacks can run bunched
+        # (a clean-clone CI run took five messages within 0.11 s).
         received = []
-        ros.node.create_subscription(String, "cli/times", lambda m: received.append(time.monotonic()),
-                                     state_qos(100))
+        ros.node.create_subscription(String, "cli/times",
+                                     lambda _m, info: received.append(info["source_timestamp"] * 1e-9), state_qos(100))
         with process([POULBOT, "topic", "pub", "-t", "5", "-r", "10", "-p", "0", "cli/times", "std_msgs/String",
                       "{data: x}"], tmp_path / "pub.log") as pub:
             ros.spin_until(lambda: pub.poll() is not None, 60, "pub --times 5 to finish")
@@ -252,7 +254,7 @@ def test_pub_times_publishes_that_many_at_the_rate(tmp_path):
     log = (tmp_path / "pub.log").read_text()
     assert pub.returncode == 0 and len(received) == 5, log
     span = received[-1] - received[0]
-    assert 0.3 <= span <= 1.5, span  # four periods of 0.1 s, give or take a loaded machine
+    assert 0.3 <= span <= 1.5, span  # four periods of 0.1 s, give or take a loaded publisher
     assert "publishing #" not in log
 
 
