@@ -391,6 +391,24 @@ def test_fitting_is_translation_equivariant():
     assert b.lower_bound_ == pytest.approx(a.lower_bound_, rel=1e-9)
 
 
+def test_one_model_refitted_on_problems_of_other_sizes_gives_the_fresh_results():
+    # The E step's work arrays are kept between fits and reshaped: a small fit after a large one, and a large one
+    # after a small one, must give what a new model gives.
+    rng = np.random.default_rng(5)
+    problems = []
+    for count in (12, 3, 20, 1):
+        centres = rng.uniform(0.2, 1.5, (count, 2))
+        points, weights = chicks(centres, rng.uniform(0, np.pi, count))
+        problems.append((points, weights, centres + rng.normal(0, 0.01, centres.shape)))
+    reused = VBGMM()
+    for points, weights, seeds in problems + problems[::-1]:
+        reused.fit(points, weights, seeds)
+        fresh = VBGMM().fit(points, weights, seeds)
+        assert_array_equal(reused.kept_, fresh.kept_)
+        assert_allclose(reused.means_, fresh.means_, rtol=0, atol=1e-12)
+        assert reused.lower_bound_ == fresh.lower_bound_
+
+
 def test_predict_proba():
     centres = np.array([[1.0, 1.0], [1.2, 1.0]])
     points, weights = chicks(centres)

@@ -88,7 +88,12 @@ weights, non-finite points or means, and wrong shapes raise ValueError; `predict
 
 Speed (2-core shared machine; mostly numpy's per-call overhead): ~45 µs per iteration plus 3-8 ns per point and
 component, and ~55 µs per merge test. 10 chicks in ~400 bins: 0.4 ms a fit when the predictions are good and the
-chicks apart (5 iterations), 1.5-2 ms when they touch (16-25 iterations); 50 chicks in 2000 bins: ~12 ms.
+chicks apart (5 iterations), 1.5-2 ms when they touch (16-25 iterations); 50 chicks in 2000 bins: ~12 ms. Two
+things keep the per-element cost low for large groups: exp is evaluated only for the (point, component) pairs
+within e^35 of the point's best (~10% of them for 50 chicks; exp costs ~10 ns an element here, ~30 ns where it
+underflows), and the (K, N) work arrays are reused between iterations and fits (a fresh 0.8 MB array costs
+~0.4 ms of page faults on this machine). Together they made the tracker 1.8x faster for 50 chicks (40.7 ->
+22.3 ms a frame), with results equal to within 1e-15 m.
 """
 from __future__ import annotations
 
@@ -103,6 +108,7 @@ _LN_PI = math.log(math.pi)
 _LN_2 = math.log(2.0)
 _MERGE_RADIUS_SIGMAS = 3.0  # merges are tried between components whose means are closer than this many chick sigmas
 _MERGE_TEST_EVERY = 4  # iterations between merge tests before convergence (one is always made at convergence)
+_RHO_RANGE = 35.0  # responsibilities below e^-35 of a point's largest are 0 (see _e_step_stats)
 
 
 def _ln_wishart_norm(ln_det_w, nu):
@@ -183,7 +189,7 @@ class VBGMM:
         n_iter = 0
         next_merge_test = 0
         for n_iter in range(1, self.max_iter + 1):
-            stats, log_rho, log_norm, e_qz = self._e_step_stats(feats, w, self._coef)
+            stats, log_rho, log_s, e_qz = self._e_step_stats(feats, w, self._coef)
             self._set_stats(stats)
             bound = self._bound(e_qz)
             self.lower_bounds_.append(bound)
@@ -197,7 +203,7 @@ class VBGMM:
             if self.merge and len(self._kept) > 1 and change < self.merge_tol * total \
                     and (settled or n_iter >= next_merge_test):
                 next_merge_test = n_iter + _MERGE_TEST_EVERY
-                if self._try_merge(w, log_rho, log_norm):
+                if self._try_merge(w, log_rho, log_s):
                     previous = -np.inf
                     continue
             if settled:
@@ -218,7 +224,7 @@ class VBGMM:
         if len(self.kept_) == 0:
             return np.zeros((len(x), 0))
         log_rho = self._coef.T @ _features(x - self._origin)
-        e = np.exp(log_rho - log_rho.max(axis=0))
+        e = _exp_in_range(log_rho - log_rho.max(axis=0))
         return (e / e.sum(axis=0)).T
 
     # --- Input ------------------------------------------------------------------------------------------------
@@ -246,30 +252,40 @@ class VBGMM:
         return x, w * self.weight_scale, m
 
     # --- Steps (per-component arrays are (., K): one row per quantity) ----------------------------------------
-    @staticmethod
-    def _e_step_stats(feats, w, coef):
+    def _work(self, k: int, n: int):
+        """Two (k, n) float arrays and a (k, n) bool array, reused from fit to fit (grown when too small): on this
+        machine a fresh 0.8 MB array (50 chicks) costs ~0.4 ms in page faults, more than the arithmetic on it."""
+        size = k * n
+        if getattr(self, "_buffers", None) is None or self._buffers[1].size < size:
+            self._buffers = (np.empty((2, size)), np.empty(size, dtype=bool))
+        floats, flags = self._buffers
+        return floats[0, :size].reshape(k, n), floats[1, :size].reshape(k, n), flags[:size].reshape(k, n)
+
+    def _e_step_stats(self, feats, w, coef):
         """E step (PRML (10.46), (10.49)) and the weighted statistics of its responsibilities.
 
         ln rho_nk is quadratic in x_n, so ln rho = coef^T feats with feats = [x^2, xy, y^2, x, y, 1] (6, N); the
         statistics sum_n w_n r_nk feats_n (6, K) are the second moments, N_k xbar_k and N_k. Arrays are (K, N) so
-        that the reductions over components run along contiguous rows. Also returns ln rho (K, N),
-        ln sum_k rho (N,) and E[ln q(Z)] = sum_n w_n sum_k r_nk ln r_nk."""
-        log_rho = coef.T @ feats
-        # ln rho <= ~10 (E ln|Lambda| / 2 ~ ln(1 / chick_sigma^2)), so exp cannot overflow; it underflows only for
-        # points ~40 chick sigmas from every component, and then the maximum is subtracted first.
-        e = np.exp(log_rho)
+        that the reductions over components run along contiguous rows. Also returns ln rho - max_k ln rho (K, N) (a
+        view of a work array: valid until the next E step), ln of its exp's sum over k (N,), so that ln r is their
+        difference, and E[ln q(Z)] = sum_n w_n sum_k r_nk ln r_nk."""
+        log_r, e, inside = self._work(coef.shape[1], feats.shape[1])
+        np.matmul(coef.T, feats, out=log_r)
+        # Each point's terms below e^-_RHO_RANGE of its largest (relative 6e-16, under the double's epsilon) are
+        # taken as 0 without calling exp: most pairs are of points far from a component, and exp, which has no SIMD
+        # path for doubles on this CPU, costs ~10 ns an element (~30 ns where it underflows). Subtracting the
+        # largest also keeps the per-point sum >= 1, so no point can underflow to a zero sum.
+        top = np.maximum.reduce(log_r, axis=0)
+        np.subtract(log_r, top, out=log_r)
+        np.greater(log_r, -_RHO_RANGE, out=inside)
+        e.fill(0.0)
+        np.exp(log_r, out=e, where=inside)
         s = np.add.reduce(e, axis=0)
-        if s.min() > 1e-250 and s.max() < 1e250:
-            log_norm = np.log(s)
-        else:
-            top = np.maximum.reduce(log_rho, axis=0)
-            e = np.exp(log_rho - top)
-            s = np.add.reduce(e, axis=0)
-            log_norm = top + np.log(s)
+        log_s = np.log(s)
         e *= w / s  # w_n r_nk
         stats = feats @ e.T
-        e_qz = float(np.vdot(stats, coef) - w @ log_norm)
-        return stats, log_rho, log_norm, e_qz
+        e_qz = float(np.vdot(stats, coef) - w @ (top + log_s))
+        return stats, log_r, log_s, e_qz
 
     def _set_prior_means(self, m0):
         """m0 (2, K), and the prior's part of W^-1 in (10.62) below: W0^-1 + beta0 m0 m0^T as rows (a, b, c)."""
@@ -330,7 +346,7 @@ class VBGMM:
         self._g = self._component_bound(nk, beta, nu, self._ln_det_wi)
         return float(self._dirichlet_bound(len(nk), self._alpha_sum, self._ln_g_alpha.sum()) + self._g.sum() - e_qz)
 
-    def _try_merge(self, w, log_rho, log_norm) -> bool:
+    def _try_merge(self, w, log_rho, log_s) -> bool:
         """Merge the pair of components whose merger raises the lower bound most, if any does (see module doc)."""
         nk, m = self._post[0], self._post[3]
         k = len(nk)
@@ -355,9 +371,8 @@ class VBGMM:
             return False
         i, j, big, gain = i[hopeful], j[hopeful], big[hopeful], gain[hopeful]
         # Entropy of q(z) lost: sum_n w_n [s ln s - r_i ln r_i - r_j ln r_j], s = r_i + r_j.
-        lri = log_rho[i] - log_norm
-        lrj = log_rho[j] - log_norm
-        ri, rj = np.exp(lri), np.exp(lrj)
+        lri, lrj = log_rho[i] - log_s, log_rho[j] - log_s
+        ri, rj = _exp_in_range(lri), _exp_in_range(lrj)
         s = ri + rj
         gain -= (s * np.log(np.maximum(s, 1e-300)) - ri * lri - rj * lrj) @ w
         best = int(np.argmax(gain))
@@ -426,6 +441,13 @@ def _pairs(k: int):
     if k not in _PAIRS:
         _PAIRS[k] = np.triu_indices(k, 1)
     return _PAIRS[k]
+
+
+def _exp_in_range(log_values: np.ndarray) -> np.ndarray:
+    """exp of values <= 0, with 0 for those below -_RHO_RANGE (not evaluated)."""
+    e = np.zeros_like(log_values)
+    np.exp(log_values, out=e, where=log_values > -_RHO_RANGE)
+    return e
 
 
 def _features(x: np.ndarray) -> np.ndarray:
