@@ -17,6 +17,7 @@
     min_real_fraction: 0.1
     impute_rounds: 3
     hidden_follow_robot: true
+    hidden_follow_fraction: 0.8
     hidden_speed_sigma_mps: 0.01
     hidden_relative_window_s: 1.0
     hidden_relative_time_s: 0.0

@@ -50,6 +50,9 @@ PARAMETERS = [
               "on the components just fitted (where a chick's sliver and its hidden part agree)", range=(1, 10)),
     ParamSpec("hidden_follow_robot", True, "a chick unseen beside a robot moves with the robot (imprinted chicks "
               "pressed against it follow it in its shadow)"),
+    ParamSpec("hidden_follow_fraction", 0.8, "the fraction of the robot's velocity a chick unseen beside it keeps "
+              "(chicks trail a moving robot; the robot's body pushes them round its bumper as it draws ahead)",
+              range=(0.0, 1.5)),
     ParamSpec("hidden_speed_sigma_mps", 0.01, "the own speed spread of a chick that moves with a robot",
               range=(0.0, 1.0)),
     ParamSpec("hidden_relative_window_s", 1.0, "a seen chick's motion relative to its robot is measured over this "
@@ -74,7 +77,7 @@ PARAMETERS = [
 # The parameters that are TrackerConfig fields of the same name (set at start, and again when retuned).
 CONFIG_PARAMETERS = ("chick_sigma_m", "confirm_frames", "coast_timeout_s", "hidden_timeout_s", "birth_distance_m",
                      "split_margin", "reacquire_distance_m", "impute_masked", "impute_fraction", "min_real_fraction",
-                     "impute_rounds", "hidden_follow_robot", "hidden_speed_sigma_mps", "hidden_relative_window_s",
+                     "impute_rounds", "hidden_follow_robot", "hidden_follow_fraction", "hidden_speed_sigma_mps", "hidden_relative_window_s",
                      "hidden_relative_time_s", "robot_velocity_time_s",
                      "hidden_spacing_m", "resolve_crossings", "contact_distance_m", "separate_distance_m")
 

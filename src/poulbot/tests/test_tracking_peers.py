@@ -310,12 +310,14 @@ def test_two_chicks_half_under_the_robots_mask_side_by_side_keep_their_tracks():
 @pytest.mark.parametrize("follow", [True, False])
 def test_a_hidden_chick_moves_with_the_robot_it_follows(follow):
     """A chick pressed against the robot's far side (away from the camera) vanishes entirely into its shadow
-    and follows it for 5 s at 8 cm/s. Moving hidden chicks with the robot, the track stays within 1.5 cm of
-    it; without, its cloud falls back to the shadow's trailing edge, over 3 cm behind."""
+    and follows it for 5 s at 8 cm/s, keeping its pace (so the tracker is told so: `hidden_follow_fraction` 1;
+    a trailing chick, the default's case, is test_a_hidden_chick_trails_the_robot_along_its_bumper's). Moving hidden chicks with the robot, the track stays
+    within 1.5 cm of it; without, its cloud falls back to the shadow's trailing edge, over 3 cm behind."""
     rng = np.random.default_rng(3)
     camera = (1.5, 1.5, 2.6)
     away = (np.array([0.8, 0.45]) - 1.5) / np.linalg.norm(np.array([0.8, 0.45]) - 1.5)
-    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_robot=follow))
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_robot=follow,
+                                         hidden_follow_fraction=1.0))
     errors = []
     for k in range(70):
         robot = np.array([[0.5 + 0.008 * k, 0.45]])
@@ -437,7 +439,9 @@ def test_a_hidden_chick_keeps_its_motion_along_the_robot_for_a_while(relative_ti
     camera = (1.5, 1.5, 2.6)
     away = (np.array([0.5, 0.45]) - 1.5) / np.linalg.norm(np.array([0.5, 0.45]) - 1.5)
     side = np.array([-away[1], away[0]])
-    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_relative_time_s=relative_time_s))
+    # The chick keeps the robot's pace: the robot's whole velocity, plus the relative motion when the option is on.
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_relative_time_s=relative_time_s,
+                                         hidden_follow_fraction=1.0))
     for k in range(36):
         t = 0.1 * k
         robot = np.array([[0.5 + 0.08 * t, 0.45]])
@@ -453,3 +457,35 @@ def test_a_hidden_chick_keeps_its_motion_along_the_robot_for_a_while(relative_ti
         assert error < 0.025, error
     else:
         assert error > 0.035, error
+
+
+@pytest.mark.parametrize("follow_fraction", [0.85, 1.0])
+def test_a_hidden_chick_trails_the_robot_along_its_bumper(follow_fraction):
+    """A chick follows the robot (10 cm/s) pressed against the side away from the camera, keeping 85% of the
+    robot's speed, so that it slides back along the bumper at 1.5 cm/s; in the robot's shadow for its last 2.5 s.
+    Hidden particles that keep `hidden_follow_fraction` = 0.85 of the robot's velocity are pushed round the
+    bumper by the robot's body as it draws ahead, as the chick is: the track ends within 1.5 cm of it. Taking the
+    robot's whole velocity, the track stays where the chick vanished relative to the robot, over 2.5 cm ahead."""
+    rng = np.random.default_rng(3)
+    camera = (1.5, 1.5, 2.6)
+    away = (np.array([0.6, 0.5]) - 1.5) / np.linalg.norm(np.array([0.6, 0.5]) - 1.5)
+    ahead = np.array([-away[1], away[0]])
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_fraction=follow_fraction))
+    start = np.array([0.6, 0.5])
+    for k in range(46):
+        t = 0.1 * k
+        robot = start + 0.10 * t * ahead
+        lag = 0.015 * t  # the chick's position along the robot's path, behind it
+        along = 0.02 - lag
+        chick = robot + np.sqrt(max(0.13 ** 2 - along ** 2, 0.0)) * away + along * ahead  # on the bumper
+        if k < 21:
+            points, weights = chick_points([chick], rng)
+            tracks = tracker.update(t, points, weights, blobs_for([[chick]]), robot[None])
+        else:
+            tracks = tracker.update(t, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), robot[None])
+            assert len(tracks) == 1 and tracks[0].status == 2 and tracks[0].hidden
+    error = np.linalg.norm(tracks[0].position - chick)
+    if follow_fraction < 1:
+        assert error < 0.015, error  # 0.3-0.5 cm over eight rng seeds
+    else:
+        assert error > 0.025, error  # 3.2-3.9 cm
