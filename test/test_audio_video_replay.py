@@ -67,16 +67,27 @@ def test_recorded_audio_and_video_replay_into_the_same_calls(tmp_path):
                 pytest.fail(f"the recorder did not stop on SIGINT (log {tmp_path / 'record.log'})")
         assert recorder.returncode == 0, (tmp_path / "record.log").read_text()[-2000:]
 
+        # The time each message covers by its own stamps (the simulator's clock, which the audio follows), not by
+        # when the recorder got it: on a loaded machine the audio node falls behind and catches up at the end.
         with AnyReader([bag]) as reader:
             spans = {}
-            for connection, stamp, _raw in reader.messages():
-                first, last, n = spans.get(connection.topic, (stamp, stamp, 0))
-                spans[connection.topic] = (min(first, stamp), max(last, stamp), n + 1)
+            wanted = [c for c in reader.connections if c.topic in ("/camera/image_raw", "/audio/frames")]
+            for connection, _received, raw in reader.messages(connections=wanted):
+                message = reader.deserialize(raw, connection.msgtype)
+                start = end = _stamp_ns(message.header.stamp)
+                if connection.topic == "/audio/frames":
+                    end = start + round(message.samples_per_channel * 1e9 / message.sample_rate_hz)
+                first, last, n = spans.get(connection.topic, (start, end, 0))
+                spans[connection.topic] = (min(first, start), max(last, end), n + 1)
         video, audio = spans["/camera/image_raw"], spans["/audio/frames"]
         video_rate_hz = (video[2] - 1) / ((video[1] - video[0]) / 1e9)
         assert video[2] > 30 and audio[2] > 0 and video_rate_hz > 8.0  # the 10 Hz camera, every frame
         overlap = min(video[1], audio[1]) - max(video[0], audio[0])
-        assert overlap > 0.8 * (video[1] - video[0])  # recorded together, in step
+        # On one clock, in step: both end with the simulator, and the shorter span lies within the other. Each
+        # starts when its publisher and the recorder (or the audio node and the simulator) have discovered each
+        # other, which on a loaded machine can take the first second or two.
+        assert abs(video[1] - audio[1]) < 0.2e9, (video, audio)
+        assert overlap > 0.9 * min(video[1] - video[0], audio[1] - audio[0]), (video, audio)
 
         heard_live = list(heard)
         heard.clear()
@@ -94,4 +105,4 @@ def test_recorded_audio_and_video_replay_into_the_same_calls(tmp_path):
         assert a.call_type == b.call_type
         assert abs(a.position.x - b.position.x) < 0.005 and abs(a.position.y - b.position.y) < 0.005
     print(f"{len(heard_live)} calls heard live and again from the bag; camera {video[2]} frames, audio "
-          f"{audio[2]} frames over the same {overlap / 1e9:.1f} s")
+          f"{audio[2]} frames over the same {overlap / 1e9:.1f} s (camera from {video[0]}, audio from {audio[0]} ns)")
