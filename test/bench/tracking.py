@@ -5,7 +5,7 @@ Side by side, scikit-learn's BayesianGaussianMixture fitted to the same frame's 
 integer weights: it takes no sample weights) with the same priors and as many components as our seeds.
 Goals: at most 5 ms per frame for 10 chicks, at least 20x faster than scikit-learn, about linear growth.
 
-    python test/bench/tracking.py [--smoke] [--frames N]
+    python test/bench/tracking.py [--smoke] [--frames N] [--chicks N ...]
 """
 from __future__ import annotations
 
@@ -60,11 +60,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--smoke", action="store_true", help="a short run (CI)")
     parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--chicks", type=int, nargs="+", default=[1, 5, 10, 20, 50],
+                        help="group sizes (the smoke run: 10)")
     args = parser.parse_args()
     count = 12 if args.smoke else args.frames
     print(f"tracking per frame, one thread, median over the last {count - 5} of {count} frames")
     with threadpool_limits(1):
-        for chicks in ((10,) if args.smoke else (1, 5, 10, 20, 50)):
+        for chicks in ((10,) if args.smoke else args.chicks):
             frames, camera_position = foreground_frames(chicks, count)
             # As the node runs with its calibration: the robot's shadow and mask are taken into account.
             tracker = ChickTracker(TrackerConfig(camera_position_m=camera_position))
