@@ -238,9 +238,9 @@ class ChickTracker:
         return velocities
 
     def _follow_robots(self, rows: np.ndarray, robots: np.ndarray, velocities: np.ndarray) -> None:
-        """The particles of the unseen chicks `rows` beside a robot take the nearest robot's velocity, plus the
-        chick's fading velocity relative to the robot (`_relative_velocity`), each with a little of its own
-        (`hidden_speed_sigma_mps`), for the next prediction."""
+        """The particles of the unseen chicks `rows` beside a robot take `hidden_follow_fraction` of the nearest
+        robot's velocity, plus the chick's fading velocity relative to the robot (`_relative_velocity`), each
+        with a little of its own (`hidden_speed_sigma_mps`), for the next prediction."""
         cloud = self.filters.particles[rows]
         nearest = np.linalg.norm(cloud[:, :, :2].mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
         own = self.config.hidden_speed_sigma_mps * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)

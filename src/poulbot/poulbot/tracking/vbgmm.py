@@ -277,9 +277,7 @@ class VBGMM:
         # largest also keeps the per-point sum >= 1, so no point can underflow to a zero sum.
         top = np.maximum.reduce(log_r, axis=0)
         np.subtract(log_r, top, out=log_r)
-        np.greater(log_r, -_RHO_RANGE, out=inside)
-        e.fill(0.0)
-        np.exp(log_r, out=e, where=inside)
+        _exp_in_range(log_r, out=e, inside=inside)
         s = np.add.reduce(e, axis=0)
         log_s = np.log(s)
         e *= w / s  # w_n r_nk
@@ -443,10 +441,14 @@ def _pairs(k: int):
     return _PAIRS[k]
 
 
-def _exp_in_range(log_values: np.ndarray) -> np.ndarray:
-    """exp of values <= 0, with 0 for those below -_RHO_RANGE (not evaluated)."""
-    e = np.zeros_like(log_values)
-    np.exp(log_values, out=e, where=log_values > -_RHO_RANGE)
+def _exp_in_range(log_values: np.ndarray, out: np.ndarray | None = None,
+                  inside: np.ndarray | None = None) -> np.ndarray:
+    """exp of values <= 0, with 0 for those below -_RHO_RANGE (not evaluated), into `out` if given (`inside`: a
+    bool work array of the same shape for the mask)."""
+    e = np.zeros_like(log_values) if out is None else out
+    if out is not None:
+        e.fill(0.0)
+    np.exp(log_values, out=e, where=np.greater(log_values, -_RHO_RANGE, out=inside))
     return e
 
 
