@@ -47,3 +47,23 @@ def test_a_robot_far_from_the_camera_hides_more_floor_on_its_far_side():
     assert not occlusion.hidden(robot[0] + 0.2 * away, robot)
     with pytest.raises(ValueError, match="camera height"):
         RobotOcclusion((1.5, 1.5, 0.1))
+
+
+def test_the_hidden_test_is_the_union_of_the_discs_between_the_two_rings_for_any_points():
+    """`hidden` tests only the points within reach of a robot: it must give what testing every point against the
+    nine discs between the foot ring and the top ring gives, for points in clumps of any shape, near and far,
+    with several robots, one of them at the arena's corner (where the top ring is pushed farthest)."""
+    occlusion = RobotOcclusion((1.5, 1.5, 2.6))
+    robots = np.array([[0.05, 0.05], [1.4, 1.6], [2.2, 0.7]])
+    rng = np.random.default_rng(7)
+    points = np.concatenate([robots[rng.integers(0, 3, 6000)] + rng.uniform(-0.25, 0.25, (6000, 2)),
+                             rng.uniform(0.0, 3.0, (2000, 2))]).reshape(40, 200, 2)
+    foot, foot_r, top, top_r = occlusion.discs(robots)
+    along = np.linspace(0.0, 1.0, 9)[None, :, None]
+    centres = foot[:, None, :] + along * (top - foot)[:, None, :]
+    radii = foot_r[:, None] + along[..., 0] * (top_r - foot_r)[:, None]
+    brute = np.any(np.linalg.norm(points[:, :, None, None, :] - centres, axis=-1) <= radii, axis=(-2, -1))
+    hidden = occlusion.hidden(points, robots)
+    assert hidden.shape == (40, 200) and 500 < hidden.sum() < 4000
+    assert np.array_equal(hidden, brute)
+    assert not occlusion.hidden(np.zeros((0, 2)), robots).size and not occlusion.hidden(points, np.zeros((0, 2))).any()

@@ -33,16 +33,20 @@ class RobotOcclusion:
         if not camera[2] > self.robot_height_m > self.feature_height_m >= 0.0:
             raise ValueError(f"need camera height ({camera[2]} m) > robot height ({self.robot_height_m} m) > "
                              f"feature height ({self.feature_height_m} m) >= 0")
+        # The projection's constants, once (the tracker asks for the discs several times a frame; the dataclass
+        # is frozen, hence object.__setattr__).
+        scales = tuple((camera[2] - self.feature_height_m) / (camera[2] - z) for z in (0.0, self.robot_height_m))
+        object.__setattr__(self, "_camera_xy", camera[:2].copy())
+        object.__setattr__(self, "_scales", scales)
 
     def discs(self, robots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For robots at (M, 2): the centres (M, 2) and radii (M,) of their foot rings, then of their top rings,
         as the camera sees them on the feature plane."""
         robots = np.asarray(robots, dtype=float).reshape(-1, 2)
-        camera = np.asarray(self.camera_position_m, dtype=float)
+        camera = self._camera_xy
         out = []
-        for z in (0.0, self.robot_height_m):
-            scale = (camera[2] - self.feature_height_m) / (camera[2] - z)
-            out += [camera[:2] + scale * (robots - camera[:2]), np.full(len(robots), scale * self.robot_radius_m)]
+        for scale in self._scales:
+            out += [camera + scale * (robots - camera), np.full(len(robots), scale * self.robot_radius_m)]
         return tuple(out)
 
     def hidden(self, points: np.ndarray, robots: np.ndarray) -> np.ndarray:
@@ -52,7 +56,18 @@ class RobotOcclusion:
         if len(robots) == 0:
             return np.zeros(points.shape[:-1], dtype=bool)
         foot, foot_r, top, top_r = self.discs(robots)
-        centres = foot[:, None, :] + _ALONG[None, :, None] * (top - foot)[:, None, :]  # (M, T, 2)
-        radii = foot_r[:, None] + _ALONG[None, :] * (top_r - foot_r)[:, None]  # (M, T)
-        offsets = points[..., None, None, :] - centres  # (..., M, T, 2)
-        return np.any(np.einsum("...i,...i->...", offsets, offsets) <= radii ** 2, axis=(-2, -1))
+        flat = points.reshape(-1, 2)
+        hidden = np.zeros(len(flat), dtype=bool)
+        # Only the points within reach of a robot's hull (a disc round the robot holding both rings) are tested:
+        # most points the tracker asks about are of chicks far from every robot.
+        reach = np.maximum(np.linalg.norm(foot - robots, axis=1) + foot_r, np.linalg.norm(top - robots, axis=1) + top_r)
+        dx = flat[:, 0:1] - robots[:, 0]
+        dy = flat[:, 1:2] - robots[:, 1]
+        near = np.flatnonzero(np.any(dx * dx + dy * dy <= (reach + 1e-9) ** 2, axis=1))
+        if len(near):
+            centres = (foot[:, None, :] + _ALONG[None, :, None] * (top - foot)[:, None, :]).reshape(-1, 2)  # (M T, 2)
+            radii = (foot_r[:, None] + _ALONG[None, :] * (top_r - foot_r)[:, None]).reshape(-1)  # (M T,)
+            dx = flat[near, 0:1] - centres[:, 0]
+            dy = flat[near, 1:2] - centres[:, 1]
+            hidden[near] = np.any(dx * dx + dy * dy <= radii * radii, axis=1)
+        return hidden.reshape(points.shape[:-1])

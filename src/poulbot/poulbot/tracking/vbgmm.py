@@ -410,7 +410,9 @@ class VBGMM:
         self.weights_ = self._alpha / self._alpha.sum()
         self.nk_ = nk.copy()
         self.kept_ = self._kept.copy()
-        self.merged_into_ = np.where(np.isin(self._into, self._kept), self._into, -1)
+        present = np.zeros(len(self._into), dtype=bool)  # which seeds are kept (np.isin sorts: slower here)
+        present[self._kept] = True
+        self.merged_into_ = np.where(present[self._into], self._into, -1)
 
     def _set_empty(self, n_iter: int) -> "VBGMM":
         self._origin = np.zeros(_D)
