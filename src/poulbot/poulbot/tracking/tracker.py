@@ -63,13 +63,14 @@ class TrackerConfig:
     # the chicks in view within 16.5 cm of a robot moving faster than 3 cm/s keep a mean 0.86, median 0.89 of its
     # velocity along it), and as the robot draws ahead its body pushes the lagging particles round the bumper, as
     # it pushes the chick. With 10 chicks, 40 development minutes x 3 filter seeds: 128 switches at 1.0, 117 at
-    # 0.9, 110 at 0.85, 112 at 0.8, 136 at 0.75; on 40 held-out minutes x 3: 140 at 1.0, 119 at 0.85, 109 at 0.8.
-    # Below 0.8 it soon gets worse: measure it on real chicks the same way (their velocity projected on the
-    # robot's, over its speed squared) rather than guess low. The
-    # particles get `hidden_speed_sigma_mps` of their own speed, plus the chick's motion relative to the robot
-    # over the last `hidden_relative_window_s` it was seen, fading with time constant `hidden_relative_time_s`
-    # (0: not used): chicks lag or close in on the robot for a while after it hides them (at 1-2 s hidden, the
-    # robot's displacement alone misses by a median 2.1 cm, with the relative motion fading over 1 s, 1.3 cm).
+    # 0.9, 110 at 0.85, 112 at 0.8, 136 at 0.75; on 40 held-out minutes x 3: 140 at 1.0, 119 at 0.85, 109 at 0.8;
+    # on 40 fresh minutes (seeds 81-120, not used for any choice) x 3: 103 at 0.8. Below 0.8 it soon gets worse:
+    # measure it on real chicks the same way (their velocity projected on the robot's, over its speed squared)
+    # rather than guess low. The particles get `hidden_speed_sigma_mps` of their own speed, plus the chick's
+    # motion relative to the robot over the last `hidden_relative_window_s` it was seen, fading with time
+    # constant `hidden_relative_time_s` (0: not used): chicks lag or close in on the robot for a while after it
+    # hides them (at 1-2 s hidden, the robot's displacement alone misses by a median 2.1 cm, with the relative
+    # motion fading over 1 s, 1.3 cm).
     # Off by default: with 10 chicks, 2.5 s gave 247 switches against 264 over 40 development minutes x 6 filter
     # seeds, but 150 against 140 over 40 held-out minutes x 3 (5 s: 181 against 128 on development minutes).
     hidden_follow_robot: bool = True
