@@ -10,7 +10,9 @@ Goals: (a) with 10 chicks MOTA >= 0.97, IDF1 >= 0.95, at most 1 switch per chick
 0.85 and fewer switches than every peer.
 
 (a) runs once per simulator seed (--seeds) and scores the runs together, as one long run: one seed's minute
-differs a lot from another's (10 chicks, one minute each: MOTA 0.95-0.997, 0-6 switches).
+differs a lot from another's (10 chicks, one minute each: MOTA 0.95-0.997, 0-9 switches). The switch goal is a
+rate of rare events (about 1 per 100 chick-minutes), so the default 5 minutes only sketch it: measure it over 40
+minutes or more, e.g. --chicks 10 --seeds $(seq 81 120) --no-sklearn --no-zebrafish (about 20 min).
 
     python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--seeds 21 22 23 24 25]
                                            [--no-sklearn] [--no-zebrafish]
