@@ -27,6 +27,11 @@ import time
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+# Switches come about once per 100 chick-minutes, in bursts (most minutes have none): over 40 minutes of 10 chicks
+# one filter seed's count still varies by about +-6 around ~37.
+RATE_MINUTES = 40
+
+
 def trackers(settings: dict, with_sklearn: bool):
     from poulbot.tracking.accuracy import settings_trackers
 
@@ -89,8 +94,14 @@ def main() -> None:
                 ours = results["ours (VB-GMM + particle filters)"][0]
                 rate = switches_per_chick_per_10_min(ours, chicks, sequence.duration_s)
                 met = ours.mota >= 0.97 and ours.idf1 >= 0.95 and rate <= 1.0
+                verdict = "met" if met else "NOT met"
+                minutes = sequence.duration_s / 60.0
+                if minutes < RATE_MINUTES:  # switches are rare: a short run's rate is mostly chance
+                    verdict = (f"{'NOT met' if not (ours.mota >= 0.97 and ours.idf1 >= 0.95) else 'not judged'}: "
+                               f"{minutes:.0f} min is too short to judge the switch rate (run >= {RATE_MINUTES} "
+                               "min, e.g. --chicks 10 --seeds $(seq 81 120))")
                 goals.append(f"(a) 10 chicks: MOTA {ours.mota:.3f} >= 0.97, IDF1 {ours.idf1:.3f} >= 0.95, "
-                             f"{rate:.2f} switches per chick per 10 min <= 1: {'met' if met else 'NOT met'}")
+                             f"{rate:.2f} switches per chick per 10 min <= 1: {verdict}")
         if not args.no_zebrafish:
             if not (ZEBRAFISH_FOLDER / "frames").is_dir():
                 print(f"zebrafish: no frames at {ZEBRAFISH_FOLDER}; skipped")
