@@ -93,13 +93,13 @@ def main() -> None:
             if chicks == 10:
                 ours = results["ours (VB-GMM + particle filters)"][0]
                 rate = switches_per_chick_per_10_min(ours, chicks, sequence.duration_s)
-                met = ours.mota >= 0.97 and ours.idf1 >= 0.95 and rate <= 1.0
-                verdict = "met" if met else "NOT met"
+                scores_met = ours.mota >= 0.97 and ours.idf1 >= 0.95
+                verdict = "met" if scores_met and rate <= 1.0 else "NOT met"
                 minutes = sequence.duration_s / 60.0
                 if minutes < RATE_MINUTES:  # switches are rare: a short run's rate is mostly chance
-                    verdict = (f"{'NOT met' if not (ours.mota >= 0.97 and ours.idf1 >= 0.95) else 'not judged'}: "
-                               f"{minutes:.0f} min is too short to judge the switch rate (run >= {RATE_MINUTES} "
-                               "min, e.g. --chicks 10 --seeds $(seq 81 120))")
+                    verdict = (f"{'not judged' if scores_met else 'NOT met'}: {minutes:.0f} min is too short to "
+                               f"judge the switch rate (run >= {RATE_MINUTES} min, e.g. --chicks 10 --seeds "
+                               "$(seq 81 120))")
                 goals.append(f"(a) 10 chicks: MOTA {ours.mota:.3f} >= 0.97, IDF1 {ours.idf1:.3f} >= 0.95, "
                              f"{rate:.2f} switches per chick per 10 min <= 1: {verdict}")
         if not args.no_zebrafish:
