@@ -29,3 +29,17 @@ import signal  # noqa: E402
 
 if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+# The fuzz suites (Hypothesis): a short deterministic smoke run in `make test`, and the full run of
+# `make fuzz` (POULBOT_FUZZ_EXAMPLES=10000, random seeds). No deadline: a loaded machine is slow, not wrong.
+try:
+    from hypothesis import HealthCheck, settings as _hypothesis_settings
+except ImportError:  # the venv is older than requirements.txt: the fuzz tests say so when they import hypothesis
+    pass
+else:
+    _fuzz_examples = int(os.environ.get("POULBOT_FUZZ_EXAMPLES", "200"))
+    _hypothesis_settings.register_profile(
+        "poulbot", max_examples=_fuzz_examples, deadline=None, derandomize="POULBOT_FUZZ_EXAMPLES" not in os.environ,
+        database=None, print_blob=True,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
+    _hypothesis_settings.load_profile("poulbot")

@@ -31,10 +31,51 @@ def _context_shuts_down(rclpy, within_s: float) -> bool:
     return True
 
 
+def guarded_executor_class():
+    """rclpy's SingleThreadedExecutor, except that an exception raised by a callback is reported to its node's
+    health (logged once per kind, counted in /diagnostics) and the executor goes on: one bad message never stops
+    a node. Stop requests (KeyboardInterrupt, ExternalShutdownException) and a shut-down context still end it."""
+    import rclpy
+    from rclpy.executors import (ConditionReachedException, ExternalShutdownException, ShutdownException,
+                                 SingleThreadedExecutor, TimeoutException)
+
+    from poulbot.tooling.node_health import health_of
+
+    class GuardedExecutor(SingleThreadedExecutor):
+        def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
+            try:
+                handler, entity, node = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
+            except (ShutdownException, TimeoutException, ConditionReachedException):
+                return
+            try:
+                handler()
+                if handler.exception() is not None:
+                    raise handler.exception()
+                handler.result()
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as error:  # noqa: BLE001 - reported to the node's health, then the node goes on
+                if not self.context.ok() or node is None:
+                    raise
+                health_of(node).callback_failed(_callback_name(entity), error)
+
+    return GuardedExecutor
+
+
+def _callback_name(entity) -> str:
+    """'subscription leds', 'service behavior/set_behavior', 'timer', ... for the log and /diagnostics."""
+    for kind, attribute in (("subscription", "topic_name"), ("service", "srv_name"), ("client", "srv_name")):
+        name = getattr(entity, attribute, None)
+        if name:
+            return f"{kind} {name}"
+    callback = getattr(entity, "callback", None)
+    return f"{type(entity).__name__.lower()} {getattr(callback, '__qualname__', '')}".strip()
+
+
 def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | None = None) -> int:
     """Build the nodes (each factory returns an rclpy Node) and spin them in one executor until shutdown."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     from poulbot.tooling.ros_params import ParameterError
 
@@ -52,7 +93,7 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
             print(f"[FATAL] cannot start: {error}", file=sys.stderr, flush=True)
             code = EXIT_CONFIGURATION_ERROR
         else:
-            executor = SingleThreadedExecutor()
+            executor = guarded_executor_class()()
             for node in nodes:
                 executor.add_node(node)
             executor.spin()
