@@ -9,12 +9,13 @@ BUILD_STAMP := install/.poulbot-built
 PACKAGE_FILES := $(shell find $(PACKAGES) -type f -not -path '*/__pycache__/*' -not -path '*/node_modules/*' -not -path '*/test/*' -not -name '*.pyc' 2>/dev/null)
 VENV_INPUTS := requirements.txt requirements-ros.txt constraints.txt src/poulbot/pyproject.toml tools/bootstrap.sh
 
-.PHONY: help setup build demo test bench clean distclean system-packages
+.PHONY: help setup build demo test bench fuzz clean distclean system-packages
 
 help:
 	@echo "make demo    set up if needed, then run a simulated arena experiment (outputs under runs/)"
 	@echo "make test    set up if needed, then run every test (unit, graph over DDS, launcher, benchmarks smoke)"
 	@echo "make bench   run the benchmarks in full (test/bench/)"
+	@echo "make fuzz    run the fuzz suites in full (10000 generated inputs per interface)"
 	@echo "make build   set up and colcon-build only; then 'source env.sh' to use the nodes from a shell"
 	@echo "make clean   remove build/ install/ log/ (keeps .venv)"
 
@@ -42,6 +43,9 @@ test: build
 
 bench: build
 	tools/run_bench.sh
+
+fuzz: build
+	tools/run_fuzz.sh
 
 clean:
 	rm -rf build install log
