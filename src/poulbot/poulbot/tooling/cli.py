@@ -7,6 +7,7 @@
     poulbot calibrate --simulate SCENARIO -o calibration.yaml   calibrate the camera (error in mm on held-out points)
     poulbot track BAG [--corrections YAML] [-o tracks.csv]  re-track a recording, applying manual corrections
     poulbot topic|node|param|interface ...                  look at the running graph, as the ros2 CLI does
+    poulbot service list|type|find|call ...                 list and call services (e.g. the emergency stop)
     poulbot bag record|play|info|reindex ...                record and replay bags, as `ros2 bag` does
 """
 from __future__ import annotations
@@ -230,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     track.set_defaults(handler=_cmd_track)
 
     cli_ros.add_verbs(verbs)
+    from poulbot.tooling import cli_service
+
+    cli_service.add_verbs(verbs, cli_ros.guarded)
     cli_bag.add_verbs(verbs)
     cli_analyze.add_verbs(verbs)
     return parser
