@@ -10,6 +10,13 @@ Safety: the robot is sent a stop (speed 0) as the first message of every connect
 command it heard before the link broke, and the behaviour node's commands are stale by then), when no cmd_vel
 arrived within `cmd_timeout_s`, and at shutdown (SIGINT, SIGTERM) before the port is closed. Commands given
 while the link is down are dropped, not replayed.
+
+Bad input (poulbot.robot.commands, the same checks as the simulators'): a cmd_vel with a NaN or infinite speed is
+refused and the robot stopped; finite speeds are clamped to max_linear_mps / max_angular_radps and the treels to
+max_wheel_mps. An LED pattern or a call with any field out of its range (NaN included) is refused whole, link up
+or down, and the previous one stays. Every refusal is counted by kind (health_of(node): the log, once per kind,
+and /diagnostics); so are the frames the stream decoder drops (on the line: implausible headers or payloads,
+truncated frames) and the events the table does not know or that do not fit it.
 """
 from __future__ import annotations
 
@@ -23,10 +30,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
 
 from poulbot.robot import aseba_codec as codec
+from poulbot.robot.commands import KIND_CALL, KIND_LEDS, CommandError, check_call, check_leds, check_twist
 from poulbot.robot.aseba_link import AsebaLink, Backoff, LinkState, check_port_url
 from poulbot.robot.aseba_table import TableError, check_bridge_events, load_table
 from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, cap_wheels, twist_to_wheels, wheels_to_twist
 from poulbot.sim.diff_drive import DiffDriveLimits
+from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, state_qos
@@ -135,13 +144,21 @@ class RobotBridgeNode(Node):
         link.send(self.stop_message, codec.list_nodes(), *self._speed_limit_messages())
 
     def _wheel_speeds(self, message: Twist) -> tuple[float, float]:
+        """Clamped to the limits; CommandError for a speed that is not finite."""
         p = self.params.values
-        linear = min(max(message.linear.x, -p["max_linear_mps"]), p["max_linear_mps"])
-        angular = min(max(message.angular.z, -p["max_angular_radps"]), p["max_angular_radps"])
+        linear, angular = check_twist(message.linear.x, message.angular.z, p["max_linear_mps"],
+                                      p["max_angular_radps"])
         return cap_wheels(*twist_to_wheels(linear, angular, p["wheel_base_m"]), p["max_wheel_mps"])
 
     def _on_cmd_vel(self, message: Twist) -> None:
-        left, right = self._wheel_speeds(message)
+        try:
+            left, right = self._wheel_speeds(message)
+        except CommandError as error:
+            # Unreadable: stop rather than let the previous command run on.
+            self._refuse(error.kind, str(error))
+            self.last_command_time = None
+            self.link.send(self.stop_message)
+            return
         if self.link.send(self.table.encode("set_speed", left=left, right=right)):
             self.last_command_time = time.monotonic() if (left, right) != (0.0, 0.0) else None
         else:
@@ -157,29 +174,40 @@ class RobotBridgeNode(Node):
             self.get_logger().warning(f"{self.robot_id}: no cmd_vel for {self.params.values['cmd_timeout_s']:g} s:"
                                       " robot stopped")
 
+    def _refuse(self, kind: str, detail: str) -> None:
+        health_of(self).refuse(kind, f"{self.robot_id}: {detail}")
+
     def _on_leds(self, message: LedPattern) -> None:
-        blink_s = max(float(message.blink_period_s), 0.0)
-        events = [self.table.encode("set_leds", ring=ring, blink_period=blink_s, rgb=values)
-                  for ring, values in enumerate(led_ring_values(message))]
+        try:
+            _rgb, _intensity, blink_s = check_leds(message)
+            events = [self.table.encode("set_leds", ring=ring, blink_period=blink_s, rgb=values)
+                      for ring, values in enumerate(led_ring_values(message))]
+        except (CommandError, TableError) as error:  # (TableError: a table whose words cannot carry the values)
+            self._refuse(KIND_LEDS, str(error))
+            return
         if self.link.send(*events):
             self.led_pattern = message.pattern_name
         else:
             self.counts["commands_dropped"] += 1
 
     def _on_call(self, message: SoundCall) -> None:
-        if message.action == SoundCall.ACTION_STOP:
-            event = self.table.encode("stop_call")
-        else:
-            try:
+        try:
+            play = check_call(message)
+            sound = self.table.sound_index(message.sound_name) if play else None
+        except (CommandError, TableError) as error:
+            self._refuse(KIND_CALL if isinstance(error, CommandError) else "call sound unknown", str(error))
+            return
+        try:
+            if play:
                 event = self.table.encode(
-                    "play_call", sound=self.table.sound_index(message.sound_name),
-                    frequency=max(message.frequency_hz, 0.0), duration=max(message.duration_s, 0.0),
-                    repetition_rate=max(message.repetition_rate_hz, 0.0),
-                    repetitions=min(message.repetitions, 32767), volume=min(max(message.volume, 0.0), 1.0))
-            except TableError as error:
-                self.counts["commands_dropped"] += 1
-                self.get_logger().warning(f"{self.robot_id}: call not sent: {error}")
-                return
+                    "play_call", sound=sound, frequency=message.frequency_hz,
+                    duration=message.duration_s, repetition_rate=message.repetition_rate_hz,
+                    repetitions=message.repetitions, volume=message.volume)
+            else:
+                event = self.table.encode("stop_call")
+        except TableError as error:  # (a table whose words cannot carry the values)
+            self._refuse(KIND_CALL, str(error))
+            return
         if not self.link.send(event):
             self.counts["commands_dropped"] += 1
 
@@ -228,20 +256,24 @@ class RobotBridgeNode(Node):
         self._publish_state()
 
     def _on_message(self, message: codec.Message) -> None:
-        if message.type == codec.MessageType.NODE_PRESENT:
-            node, version = codec.parse_node_present(message)
-            self.get_logger().info(f"{self.robot_id}: ASEBA node {node} present (protocol {version})")
-            return
-        if message.type == codec.MessageType.VARIABLES:
-            self._on_variables(codec.parse_variables(message))
-            return
         try:
+            if message.type == codec.MessageType.NODE_PRESENT:
+                node, version = codec.parse_node_present(message)
+                self.get_logger().info(f"{self.robot_id}: ASEBA node {node} present (protocol {version})")
+                return
+            if message.type == codec.MessageType.VARIABLES:
+                self._on_variables(codec.parse_variables(message))
+                return
             event = self.table.decode(message)
-        except TableError:
+        except (codec.CodecError, TableError) as error:
             self.counts["malformed_events"] += 1
+            self._refuse("aseba message malformed", str(error))
             return
         if event is None or event.name not in ("battery", "proximity", "robot_state"):
             self.counts["unknown_events"] += 1
+            self._refuse("aseba message unexpected", f"message type 0x{message.type:04x} from node "
+                         f"{message.source} ({event.name if event else 'not in ' + self.table.source}) is not one "
+                         "the bridge reads")
             return
         stamp = self.get_clock().now().to_msg()
         values = event.values
@@ -285,7 +317,7 @@ class RobotBridgeNode(Node):
                 f"{self.robot_id}: dropped so far: {stats.garbage_runs} garbage run(s) ({stats.garbage_bytes} bytes) "
                 f"and {stats.truncated_frames} truncated frame(s) on the line ({stats.frames} frames decoded), "
                 f"{self.counts['unknown_events']} unknown and {self.counts['malformed_events']} malformed event(s), "
-                f"{self.counts['commands_dropped']} command(s) not sent (link down, or a sound not in the table)")
+                f"{self.counts['commands_dropped']} command(s) not sent (link down)")
         linear, angular = self.measured_twist
         self.state_pub.publish(bridge_state_message(
             self.robot_id, self.get_clock().now().to_msg(), _LINK_FIELD[self.link_state], self.behavior,

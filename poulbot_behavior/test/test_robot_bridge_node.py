@@ -366,3 +366,100 @@ def test_a_table_without_the_bridge_events_is_refused(tmp_path, rclpy_context):
     table.write_text(text.replace("  stop_call:", "  halt_call:"))
     with pytest.raises(ParameterError, match="no event 'stop_call'"):
         RobotBridgeNode(context=rclpy_context, parameter_overrides=[Parameter("table_file", value=str(table))])
+
+
+# --- bad commands (issue 21) ------------------------------------------------------------------------------
+
+def _led(intensity: float = 1.0, blink_period_s: float = 0.0, pattern_name: str = "bad"):
+    from poulbot_msgs.msg import LedPattern
+    from std_msgs.msg import ColorRGBA
+
+    return LedPattern(pattern_name=pattern_name, intensity=intensity, blink_period_s=blink_period_s,
+                      colors=[ColorRGBA(r=0.0, g=1.0, b=0.0, a=1.0)] * 72)
+
+
+class DiagnosticsWatch:
+    """The bridge's refusal counts as it publishes them on /diagnostics."""
+
+    def __init__(self, ros):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from poulbot.tooling.qos import state_qos
+
+        self.counts: dict[str, int] = {}
+        ros.node.create_subscription(DiagnosticArray, "/diagnostics", self._on, state_qos(50))
+
+    def _on(self, message) -> None:
+        for status in message.status:
+            if status.name.startswith("/robot_bridge"):
+                self.counts = {kv.key: int(kv.value) for kv in status.values}
+
+
+def test_bad_leds_cmd_vel_and_calls_are_refused_counted_and_the_bridge_obeys_the_next_valid_one(tmp_path):
+    """Issue 21: one LED message {intensity 1, blink_period_s 40} (or a NaN) killed the bridge, even with the
+    link down. Now refused with its field and range, counted in /diagnostics, and the bridge goes on."""
+    from poulbot_msgs.msg import SoundCall
+
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()  # nothing listens there yet: the link is down
+    log = tmp_path / "bridge.log"
+    bad_leds = [_led(1.0, 40.0), _led(1.0, math.nan), _led(math.nan, 0.5), _led(1.5, 0.0), _led(1.0, -1.0)]
+    with _bridge(port, tmp_path) as bridge, ros_node("bad_commands") as ros:
+        observer, diagnostics = BridgeObserver(ros), DiagnosticsWatch(ros)
+        ros.spin_until(lambda: observer.leds.get_subscription_count() and observer.cmd.get_subscription_count()
+                       and observer.call.get_subscription_count(), 30.0, "the bridge's subscriptions")
+        observer.wait_link(observer.RobotState.LINK_LOST, 30.0, "the link down")
+        for message in bad_leds:
+            observer.leds.publish(message)
+        ros.spin_until(lambda: diagnostics.counts.get("leds out of range") == len(bad_leds), 20.0,
+                       "the refusals counted with the link down")
+        assert bridge.poll() is None
+        text = log.read_text()
+        assert "blink_period_s = 40.0 s is outside [0, 32.767] s (0 = steady)" in text, text
+
+        peer = FakeRobot(port)
+        try:
+            ros.spin_until(lambda: len(peer.messages()) >= 4, 30.0, "the bridge's greeting")
+            for message in bad_leds:
+                observer.leds.publish(message)
+            observer.leds.publish(_led(0.5, 2.0, "good"))
+            ros.spin_until(lambda: len(peer.events("set_leds")) >= 3, 10.0, "the valid pattern's events")
+            assert [e[:2] for e in peer.events("set_leds")] == [(0, 2000), (1, 2000), (2, 2000)]
+            assert peer.events("set_leds")[0][2:5] == (0, 50, 0)
+            ros.spin_until(lambda: observer.states and observer.states[-1].led_pattern == "good", 10.0,
+                           "the valid pattern in state")
+
+            # cmd_vel: NaN/inf refused and the robot stopped; finite speeds clamped to the limits.
+            observer.cmd.publish(observer.twist(0.1, 0.0))
+            ros.spin_until(lambda: (100, 100) in peer.events("set_speed"), 10.0, "a valid set_speed")
+            observer.cmd.publish(observer.twist(math.nan, 0.0))
+            ros.spin_until(lambda: peer.events("set_speed")[-1] == (0, 0), 10.0, "the stop after a NaN speed")
+            observer.cmd.publish(observer.twist(0.05, math.inf))  # (cmd_vel keeps the newest only: one at a time)
+            ros.spin_until(lambda: diagnostics.counts.get("cmd_vel not finite") == 2, 10.0, "the inf refused")
+            observer.cmd.publish(observer.twist(1e9, 0.0))
+            ros.spin_until(lambda: peer.events("set_speed")[-1] == (300, 300), 10.0, "a clamped set_speed")
+
+            # Calls: NaN volume, a 100 s call, an unknown action refused; the valid one played.
+            def call(**fields):
+                values = dict(action=SoundCall.ACTION_PLAY, sound_name="maternal", frequency_hz=0.0,
+                              duration_s=0.2, repetition_rate_hz=1.0, repetitions=3, volume=0.5)
+                return SoundCall(**{**values, **fields})
+
+            for bad in (call(volume=math.nan), call(duration_s=100.0), call(action=7), call(sound_name="bark")):
+                observer.call.publish(bad)
+            observer.call.publish(call())
+            ros.spin_until(lambda: peer.events("play_call"), 10.0, "the valid call")
+            assert peer.events("play_call") == [(TABLE.sounds.index("maternal"), 0, 200, 100, 3, 50)]
+            ros.spin_until(lambda: diagnostics.counts.get("leds out of range") == 2 * len(bad_leds)
+                           and diagnostics.counts.get("cmd_vel not finite") == 2
+                           and diagnostics.counts.get("call out of range") == 3
+                           and diagnostics.counts.get("call sound unknown") == 1, 20.0,
+                           f"every refusal counted in /diagnostics (so far {diagnostics.counts})")
+            assert bridge.poll() is None
+            text = log.read_text()
+            assert "volume = nan is outside [0, 1]" in text and "sound 'bark' is not in" in text, text
+            assert "Traceback" not in text
+        finally:
+            peer.close()
