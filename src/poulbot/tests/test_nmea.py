@@ -207,3 +207,178 @@ def test_a_port_in_use_is_a_clear_error():
     with NmeaServer(port=0) as server:
         with pytest.raises(OSError, match="another server"):
             NmeaServer(port=server.port).start()
+
+
+# --- issue 21: guessing, idle slots, garbage floods, the emergency stop ------------------------------------------
+def read_until_closed(sock: socket.socket, timeout_s: float = 10.0) -> list:
+    """Every sentence the server sends until it closes the connection (TimeoutError if it never does)."""
+    sock.settimeout(timeout_s)
+    parser, out = SentenceParser(), []
+    while True:
+        try:
+            chunk = sock.recv(65536)
+        except socket.timeout:
+            raise TimeoutError(f"the server did not close the connection within {timeout_s} s") from None
+        except ConnectionResetError:
+            return out
+        if not chunk:
+            return out
+        out += parser.feed(chunk)
+
+
+def test_two_thousand_guesses_on_one_socket_get_three_checked_then_the_connection_is_closed_at_once():
+    # Before: the close came 0.2 s after the third failure, and every guess sent meanwhile was checked (2,000).
+    with NmeaServer(port=0, token="right-token", on_control=lambda *a: None) as server:
+        sock = socket.create_connection(("127.0.0.1", server.port))
+        sock.sendall(b"".join(sentence("AUTH", f"guess{i}") for i in range(2000)) + sentence("AUTH", "right-token"))
+        replies = read_until_closed(sock)
+        sock.close()
+        assert [(s.name, s.fields[0]) for s in replies] == [("ERROR", "bad_token")] * 3, replies[:5]
+        assert "closing" in replies[-1].fields[2]
+        assert server.refusal_counts() == {"bad_token": 3}
+
+
+def test_reconnecting_keeps_the_address_s_failures_and_the_delay_doubles():
+    # Before: each new connection had 3 fresh tries (444 guesses in 10 s by reconnecting).
+    with NmeaServer(port=0, token="right-token", on_control=lambda *a: None, auth_base_delay_s=0.5,
+                    auth_max_delay_s=4.0) as server:
+        def attempt(token: str) -> list:
+            sock = socket.create_connection(("127.0.0.1", server.port))
+            sock.sendall(sentence("AUTH", token))
+            sock.settimeout(10.0)
+            parser = SentenceParser()
+            while True:  # the first reply
+                got = parser.feed(sock.recv(65536))
+                if got:
+                    break
+            closed = False
+            sock.settimeout(0.3)
+            try:
+                closed = sock.recv(65536) == b""
+            except socket.timeout:
+                pass
+            except ConnectionResetError:
+                closed = True
+            sock.close()
+            return [got[0].fields[0], closed, got[0].fields[2]]
+
+        assert attempt("guess1")[:2] == ["bad_token", False]
+        assert attempt("guess2")[:2] == ["bad_token", False]
+        code, closed, message = attempt("guess3")  # the third, on a third connection: closed at once
+        assert (code, closed) == ("bad_token", True) and "next try in 0.5 s" in message
+        # Even the right token is not checked before the delay is over.
+        code, closed, message = attempt("right-token")
+        assert (code, closed) == ("rate_limited", True) and "try again in" in message
+        # A loop of reconnections gets one checked guess per delay, the delay doubling up to its cap.
+        checked, start = 3, time.monotonic()
+        delays = []
+        while time.monotonic() - start < 3.0:
+            code, closed, message = attempt(f"guess{checked + 1}")
+            assert closed
+            if code == "bad_token":
+                checked += 1
+                delays.append(float(message.split("next try in ")[1].split(" ")[0]))
+        assert delays[:3] == [1.0, 2.0, 4.0][:len(delays)] and delays, delays
+        assert checked <= 3 + 4  # 0.5 + 1 + 2 s of delays fit in 3 s of trying (plus the one that starts each)
+        counts = server.refusal_counts()
+        assert counts["bad_token"] == checked and counts["rate_limited"] >= 1
+
+
+def test_idle_sockets_cannot_lock_a_new_client_out_and_subscribed_viewers_keep_their_slots():
+    # Before: 32 idle sockets held every slot and a new client got "server full".
+    with NmeaServer(port=0, max_clients=32) as server:
+        viewer = NmeaClient(port=server.port, timeout_s=10.0)
+        viewer.subscribe()
+        assert viewer.next_reply("SUBSCRIBE").name == "OK"
+        idle = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(40)]
+        wait_for(lambda: server.stats().accepted == 41, 10.0, "the 40 idle connections")
+        with NmeaClient(port=server.port, timeout_s=10.0) as newcomer:
+            newcomer.subscribe("FRAMENUMBER")
+            assert newcomer.next_reply("SUBSCRIBE").name == "OK"
+            server.broadcast(frame(7, count=2))
+            assert next(newcomer.sentences()).fields == ("7",)
+            assert next(viewer.steps()).frame_number == 7  # never evicted: it sent a sentence
+            stats = server.stats()
+        assert stats.evicted >= 40 - 24 and server.refusal_counts()["evicted_idle"] == stats.evicted
+        assert stats.connected <= 32
+        viewer.close()
+        for sock in idle:
+            sock.close()
+
+
+def test_a_silent_connection_times_out_while_a_reader_of_the_stream_and_a_subscriber_stay():
+    with NmeaServer(port=0, idle_timeout_s=0.5) as server:
+        silent = socket.create_connection(("127.0.0.1", server.port))
+        subscriber = NmeaClient(port=server.port, timeout_s=10.0)
+        subscriber.subscribe("EVENT")
+        assert subscriber.next_reply("SUBSCRIBE").name == "OK"
+        replies = read_until_closed(silent)
+        assert [(s.name, s.fields[0]) for s in replies] == [("ERROR", "idle_timeout")]
+        reader = NmeaClient(port=server.port, timeout_s=10.0)  # SwisTrack's way: connects and only reads
+        wait_for(lambda: server.stats().connected == 2, 5.0, "the reader's connection")
+        steps = reader.steps()
+        for n in range(1, 16):  # 1.5 s of stream: three idle timeouts
+            server.broadcast(frame(n, count=1))
+            assert next(steps).frame_number == n
+            time.sleep(0.1)  # the stream's pace
+        assert server.stats().connected == 2 and server.refusal_counts() == {"idle_timeout": 1}
+        reader.close()
+        subscriber.close()
+
+
+def test_garbage_floods_are_refused_by_kind_and_counted_and_the_server_goes_on():
+    import random
+
+    rng = random.Random(21)
+    with NmeaServer(port=0, token="right-token", on_control=lambda *a: None) as server:
+        sock = socket.create_connection(("127.0.0.1", server.port))
+        good = sentence("SUBSCRIBE", "EVENT")
+        flood = [b"\xff\xfe\x00garbage\r\n", "$é,ü\r\n".encode("latin-1"), b"$A,\x01\x02\r\n",
+                 good[:-4] + b"00\r\n", b"$" + b"x" * 10_000 + b"\n"]
+        sock.sendall(b"".join(flood) + good)  # five refused, then a valid sentence
+        sock.sendall(bytes(rng.getrandbits(8) for _ in range(300_000)).replace(b"$", b"\n"))
+        replies = read_until_closed(sock)  # closed after 100 refused lines in a row
+        sock.close()
+        codes = [s.fields[0] for s in replies if s.name == "ERROR"]
+        assert codes[:5] == ["malformed", "malformed", "malformed", "bad_checksum", "line_too_long"]
+        assert replies[5].name == "OK" and codes[-1] == "too_many_errors"
+        counts = server.refusal_counts()
+        assert counts["too_many_errors"] == 1 and sum(counts.values()) == len(codes)
+        with NmeaClient(port=server.port) as client:  # the server goes on
+            client.subscribe()
+            assert client.next_reply("SUBSCRIBE").name == "OK"
+
+
+def test_estop_engages_without_a_token_and_releasing_needs_it():
+    calls = []
+
+    def on_control(command, fields, reply):
+        calls.append((command, fields))
+        reply(True, f"{command} {','.join(fields)} done")
+
+    with NmeaServer(port=0, token="right-token", on_control=on_control) as server:
+        with NmeaClient(port=server.port) as client:
+            client.send("ESTOP")
+            assert client.next_reply("ESTOP").name == "OK" and calls == [("ESTOP", ("true",))]
+            client.send("ESTOP", "TRUE")
+            assert client.next_reply("ESTOP").name == "OK" and calls[-1] == ("ESTOP", ("true",))
+            client.send("ESTOP", "maybe")
+            assert client.next_reply("ESTOP").fields[0] == "bad_argument"
+            client.send("ESTOP", "false")
+            assert client.next_reply("ESTOP").fields[0] == "unauthenticated" and len(calls) == 2
+            client.authenticate("right-token")
+            assert client.next_reply("AUTH").name == "OK"
+            client.send("ESTOP", "false")
+            assert client.next_reply("ESTOP").name == "OK" and calls[-1] == ("ESTOP", ("false",))
+    calls.clear()
+    with NmeaServer(port=0, token=None, on_control=on_control) as server:  # control disabled: the stop still works
+        with NmeaClient(port=server.port) as client:
+            client.send("ESTOP")
+            assert client.next_reply("ESTOP").name == "OK" and calls == [("ESTOP", ("true",))]
+            client.send("ESTOP", "false")
+            assert client.next_reply("ESTOP").fields[0] == "control_disabled" and len(calls) == 1
+    with NmeaServer(port=0) as server:  # no behaviour node behind it: the client is told the stop did not happen
+        with NmeaClient(port=server.port) as client:
+            client.send("ESTOP")
+            error = client.next_reply("ESTOP")
+            assert error.fields[0] == "failed" and "NOT" in error.fields[2]

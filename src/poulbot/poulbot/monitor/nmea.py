@@ -44,11 +44,24 @@ Client commands (client to server):
     $SUBSCRIBE,NAME,...                  send only these sentence names (no name = everything, the default);
                                          $OK and $ERROR replies always go
     $AUTH,<token>                        authenticate with the token the server reads from its token file; needed
-                                         before any control command. AUTH_ATTEMPTS failures close the connection.
+                                         before any control command. After AUTH_ATTEMPTS wrong tokens from one
+                                         address (over any number of connections) the connection is closed at
+                                         once, and that address may try again only after a delay that doubles with
+                                         each further failure (1 s, 2 s, 4 s, ... capped); an $AUTH before then is
+                                         refused (`rate_limited`, with the seconds left) and closes the connection.
+    $ESTOP  or  $ESTOP,true              EMERGENCY STOP: engage the behaviour node's emergency stop (its motors are
+                                         held at zero). Needs NO token, and works even when control is disabled:
+                                         anyone who can connect may stop the robot, since stopping is always safe.
+                                         Answer: $OK,ESTOP,<the behaviour node's answer> once it is engaged, or
+                                         $ERROR,failed,ESTOP,<why> (no behaviour node, no answer in time).
+    $ESTOP,false                         release the emergency stop (control: needs $AUTH first)
     $RUN,true|false                      resume / pause the experiment (control)
     $START[,experiment]                  start an experiment (control; no name = the behaviour node's own)
     $STOP[,reason]                       stop the running experiment (control)
     $STEP                                SwisTrack's single step: refused (`unsupported`), a live arena has no step
+
+A received line is refused (and answered with $ERROR) when it is longer than MAX_LINE_BYTES, is not UTF-8, has a
+bad checksum, a name that is not letters/digits/'_', or a control character (other than tab) in a field.
 
 Text fields are cleaned so that they cannot break the framing: `,` becomes `;`, and `$`, `*`, CR and LF become
 spaces; each is cut at TEXT_FIELD_CHARS characters.
@@ -80,10 +93,12 @@ SENTENCE_FIELDS = {
     "ERROR": ("code", "command", "message"),
 }
 ERROR_CODES = ("malformed", "bad_checksum", "line_too_long", "unknown_command", "bad_argument", "unauthenticated",
-               "bad_token", "control_disabled", "unsupported", "failed")
+               "bad_token", "rate_limited", "control_disabled", "unsupported", "failed", "server_full",
+               "idle_timeout", "too_many_errors")
 CONTROL_COMMANDS = ("RUN", "START", "STOP")
-CLIENT_COMMANDS = ("SUBSCRIBE", "AUTH", "STEP") + CONTROL_COMMANDS
+CLIENT_COMMANDS = ("SUBSCRIBE", "AUTH", "STEP", "ESTOP") + CONTROL_COMMANDS
 _NAME = re.compile(r"[A-Za-z0-9_]+\Z")
+_CONTROL_CHARACTER = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")  # tab is allowed
 
 
 # --- formatting ------------------------------------------------------------------------------------------------
@@ -230,6 +245,9 @@ def parse_line(line: bytes) -> Sentence | Rejected:
     name, *fields = text.split(",")
     if not _NAME.match(name):
         return Rejected("malformed", "the name must be letters and digits and underscores")
+    bad = _CONTROL_CHARACTER.search(text)
+    if bad:
+        return Rejected("malformed", f"control character {ord(bad.group()):#04x} in a field: send printable text")
     return Sentence(name, tuple(fields), checksummed)
 
 
