@@ -1,5 +1,8 @@
 """arena_sim: the kinematic arena (poulbot.sim.kinematic_arena) as a node. It owns time: it publishes /clock,
-so that the rest of the graph runs on sim time (use_sim_time), as fast as `real_time_factor` allows."""
+so that the rest of the graph runs on sim time (use_sim_time), as fast as `real_time_factor` allows.
+
+cmd_vel is checked as the real robot's bridge checks it (poulbot.robot.commands): a NaN/inf speed is refused
+(counted by health_of(node), logged once) and the robot stopped; finite speeds are clamped to the limits."""
 from __future__ import annotations
 
 import math
@@ -9,9 +12,11 @@ from poulbot_msgs.msg import GroundTruthAgentArray, RobotState
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from poulbot.robot.commands import CommandError, check_twist
 from poulbot.sim.battery import Battery
 from poulbot.sim.diff_drive import DiffDriveBase, DiffDriveLimits
 from poulbot.sim.kinematic_arena import KinematicArena
+from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import command_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterTable
@@ -73,7 +78,14 @@ class ArenaSimNode(Node):
         self.timer.reset()
 
     def _on_cmd_vel(self, message: Twist) -> None:
-        self.sim.robot.command(message.linear.x, message.angular.z)
+        limits = self.sim.robot.limits
+        try:
+            linear, angular = check_twist(message.linear.x, message.angular.z, limits.max_linear_mps,
+                                          limits.max_angular_radps)
+        except CommandError as error:
+            health_of(self).refuse(error.kind, f"{self.robot_id}: {error}")
+            linear = angular = 0.0  # unreadable: stop rather than let the previous command run on
+        self.sim.robot.command(linear, angular)
 
     def _step(self) -> None:
         step_ns = round(self.params.values["time_step_s"] * 1e9)

@@ -4,7 +4,11 @@ on `use_sim_time`. With `real_time_factor` 0 it runs as fast as it can; otherwis
 times real time.
 
 Per robot (in the robot's namespace): subscribes `cmd_vel`, `leds`, `call`; publishes `proximity`, `battery`,
-`state`. Globally: `camera/image_raw` (bgr8), `camera/camera_info`, `sim/ground_truth` at the camera rate."""
+`state`. Globally: `camera/image_raw` (bgr8), `camera/camera_info`, `sim/ground_truth` at the camera rate.
+
+Commands are checked as the real robot's bridge checks them (poulbot.robot.commands): a NaN/inf speed is refused
+and the robot stopped, finite speeds are clamped to the limits; an LED pattern or call with a field out of its
+range is refused whole. Each refusal is counted by kind (health_of(node): logged once per kind, /diagnostics)."""
 from __future__ import annotations
 
 import dataclasses
@@ -19,8 +23,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState, CameraInfo, Image
 
+from poulbot.robot.commands import CommandError, check_call, check_leds, check_twist
 from poulbot.sim.mujoco_arena import IR_RANGE_M, MujocoArena
 from poulbot.sim.scenario import ScenarioError, load_scenario
+from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, sensor_qos, state_qos
@@ -105,8 +111,7 @@ class MujocoSimNode(Node):
                 self.create_publisher(Proximity, f"{robot_id}/proximity", state_qos()),
                 self.create_publisher(BatteryState, f"{robot_id}/battery", state_qos()),
                 self.create_publisher(RobotState, f"{robot_id}/state", state_qos()))
-            self.create_subscription(Twist, f"{robot_id}/cmd_vel",
-                                     lambda m, r=robot_id: self.arena.set_command(r, m.linear.x, m.angular.z),
+            self.create_subscription(Twist, f"{robot_id}/cmd_vel", lambda m, r=robot_id: self._on_cmd_vel(r, m),
                                      command_qos())
             self.create_subscription(LedPattern, f"{robot_id}/leds",
                                      lambda m, r=robot_id: self._on_leds(r, m), state_qos())
@@ -162,14 +167,37 @@ class MujocoSimNode(Node):
         if message.robot_id in self.arena.robots:
             self.behaviors[message.robot_id] = (message.active_primitive, message.safety_stop)
 
+    def _refuse(self, robot_id: str, error: CommandError) -> None:
+        health_of(self).refuse(error.kind, f"{robot_id}: {error}")
+
+    def _on_cmd_vel(self, robot_id: str, message: Twist) -> None:
+        limits = self.arena.robots[robot_id].drive.limits
+        try:
+            linear, angular = check_twist(message.linear.x, message.angular.z, limits.max_linear_mps,
+                                          limits.max_angular_radps)
+        except CommandError as error:
+            self._refuse(robot_id, error)
+            linear = angular = 0.0  # unreadable: stop rather than let the previous command run on
+        self.arena.set_command(robot_id, linear, angular)
+
     def _on_leds(self, robot_id: str, message: LedPattern) -> None:
+        try:
+            check_leds(message)
+        except CommandError as error:
+            self._refuse(robot_id, error)
+            return
         self.arena.set_leds(robot_id, led_colours(message), message.intensity, message.pattern_name)
 
     def _on_call(self, robot_id: str, message: SoundCall) -> None:
-        if message.action == SoundCall.ACTION_STOP:
-            self.arena.stop_call(robot_id)
-        else:
+        try:
+            play = check_call(message)
+        except CommandError as error:
+            self._refuse(robot_id, error)
+            return
+        if play:
             self.arena.play_call(robot_id, call_duration_s(message), message.sound_name)
+        else:
+            self.arena.stop_call(robot_id)
 
     def _tick(self) -> None:
         factor = self.params.values["real_time_factor"]
