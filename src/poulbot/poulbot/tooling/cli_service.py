@@ -267,6 +267,7 @@ class EmergencyStopper:
             self.presses += 1
             if self._guard is None:  # the participant is still starting: it handles the press once up
                 self._pending_press = True
+                self.say("emergency stop: joining the ROS graph first...")
                 return
             self._guard.trigger()
 

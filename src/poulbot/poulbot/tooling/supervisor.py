@@ -17,6 +17,9 @@ from typing import IO
 
 from poulbot.tooling.launch_file import LaunchFile, NodeSpec, command_for
 
+EMERGENCY_STOP_KEYS = (b"e", b"E")
+KEY_HINT = "press e for the emergency stop, Ctrl-C to stop"
+
 
 def describe_exit(code: int) -> str:
     if code < 0:
@@ -45,9 +48,105 @@ class ManagedProcess:
         return self.nodes[0].on_exit
 
 
+class TerminalKeys:
+    """Key presses from a terminal, one by one, in a thread of its own: `on_key(byte)` for each. Does nothing
+    (active is False) unless `fd` is a terminal whose foreground process group is ours (a background job
+    reading or setting it would be stopped by SIGTTIN/SIGTTOU)."""
+
+    def __init__(self, fd: int, on_key):
+        self.fd = fd
+        self.on_key = on_key
+        self.active = False
+        self._saved = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._previous_tstp = None
+
+    def _in_foreground(self) -> bool:
+        try:
+            return os.isatty(self.fd) and os.tcgetpgrp(self.fd) == os.getpgrp()
+        except OSError:
+            return False
+
+    def start(self) -> bool:
+        import termios
+        import tty
+
+        if not self._in_foreground():
+            return False
+        try:
+            self._saved = termios.tcgetattr(self.fd)
+            tty.setcbreak(self.fd, termios.TCSANOW)
+        except (termios.error, OSError):
+            return False
+        self.active = True
+        # Ctrl-Z: give the terminal back as it was while suspended, and take it again on `fg`.
+        if threading.current_thread() is threading.main_thread():
+            self._previous_tstp = signal.signal(signal.SIGTSTP, self._on_suspend)
+        self._thread = threading.Thread(target=self._read, name="terminal-keys", daemon=True)
+        self._thread.start()
+        return True
+
+    def _on_suspend(self, signum, frame) -> None:
+        self.restore()
+        signal.signal(signal.SIGTSTP, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTSTP)
+        # Running again (fg or bg): cbreak again only in the foreground.
+        signal.signal(signal.SIGTSTP, self._on_suspend)
+        if self.active and self._in_foreground():
+            import termios
+            import tty
+
+            try:
+                tty.setcbreak(self.fd, termios.TCSANOW)
+            except (termios.error, OSError):
+                pass
+
+    def _read(self) -> None:
+        import select
+
+        while not self._stop.is_set():
+            try:
+                readable, _, _ = select.select([self.fd], [], [], 0.2)
+                if not readable or not self._in_foreground():
+                    continue
+                data = os.read(self.fd, 64)
+            except OSError:
+                return
+            if not data:  # the terminal hung up
+                return
+            for byte in data:
+                self.on_key(bytes([byte]))
+
+    def restore(self) -> None:
+        """The terminal's settings as they were before start()."""
+        if self._saved is None:
+            return
+        import termios
+
+        try:
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+        except (termios.error, OSError):
+            pass
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        self.restore()
+        if self._previous_tstp is not None:
+            signal.signal(signal.SIGTSTP, self._previous_tstp)
+            self._previous_tstp = None
+        self.active = False
+
+
 class Supervisor:
-    def __init__(self, launch: LaunchFile, run_dir: Path, out: IO[str] = sys.stdout):
+    def __init__(self, launch: LaunchFile, run_dir: Path, out: IO[str] = sys.stdout, keys_fd: int | None = 0):
+        """`keys_fd`: the terminal to read keys from (standard input by default; None: no keys)."""
         self.launch = launch
+        self.keys_fd = keys_fd
+        self._keys: TerminalKeys | None = None
+        self._stopper = None
         self.run_dir = run_dir
         self.out = out
         self._print_lock = threading.Lock()
@@ -79,6 +178,36 @@ class Supervisor:
                     self.out.write(f"[{process.name}] {line.decode(errors='replace').rstrip()}\n")
                     self.out.flush()
         stream.close()
+
+    # -- keys ----------------------------------------------------------------------------------------------
+    def _start_keys(self) -> None:
+        if self.keys_fd is None:
+            return
+        keys = TerminalKeys(self.keys_fd, self._on_key)
+        if not keys.start():
+            return
+        from poulbot.tooling.cli_service import EmergencyStopper
+
+        self._keys = keys
+        # Its own DDS participant from the start, so that the services are discovered before the key is pressed.
+        self._stopper = EmergencyStopper(self.say).start()
+        self.say(KEY_HINT)
+
+    def _on_key(self, key: bytes) -> None:
+        if key in EMERGENCY_STOP_KEYS:
+            self._stopper.press()
+        elif key not in (b"\n", b"\r", b" "):
+            self.say(KEY_HINT)
+
+    def _stop_keys(self) -> None:
+        if self._keys is not None:
+            self._keys.close()
+            self._keys = None
+
+    def _stop_stopper(self) -> None:
+        if self._stopper is not None:
+            self._stopper.close()
+            self._stopper = None
 
     # -- life cycle ----------------------------------------------------------------------------------------
     def _start(self, process: ManagedProcess) -> None:
@@ -168,6 +297,7 @@ class Supervisor:
         try:
             for process in self.processes:
                 self._start(process)
+            self._start_keys()
             while self._stop_reason is None:
                 now = time.monotonic()
                 for process in self.processes:
@@ -183,7 +313,9 @@ class Supervisor:
                 time.sleep(0.05)
             self.say(f"stopping: {self._stop_reason}")
         finally:
+            self._stop_keys()  # the terminal as it was, before anything else can fail
             self._stop_all()
+            self._stop_stopper()
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         self._write_summary()
