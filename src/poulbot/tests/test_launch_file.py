@@ -35,7 +35,7 @@ def test_full_launch_file_is_parsed(tmp_path, params_file):
           stop_timeout_s: 2
         nodes:
           - name: arena_sim
-            package: poulbot_sim
+            package: demo_sim  # not installed: the names of its parameters are not checked here
             executable: arena_sim
             parameters:
               - {params_file}
@@ -147,8 +147,9 @@ def test_entry_index_is_named(tmp_path):
 
 
 def test_unknown_key_message_lists_the_known_keys(tmp_path):
-    path = _write(tmp_path, "nodes:\n  - {name: a, package: p, executable: e, remap: {}}\n")
-    with pytest.raises(LaunchFileError, match=r"unknown keys \['remap'\]; known: .*'remappings'"):
+    path = _write(tmp_path, "nodes:\n  - {name: a, package: p, executable: e, remap: {}}\n", "bad.launch.yaml")
+    with pytest.raises(LaunchFileError, match=r"bad\.launch\.yaml:2: nodes\[0\]: unknown key 'remap' \(did you mean "
+                                              r"'remappings'\?\); known: name, package, .*remappings"):
         load_launch_file(path)
 
 

@@ -25,6 +25,8 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     from poulbot.tooling.supervisor import Supervisor, new_run_dir
 
     try:
+        if args.duration is not None and not (0 <= args.duration < float("inf")):
+            raise LaunchFileError(f"--duration {args.duration:g}: give a number of seconds >= 0 (0 = until Ctrl-C)")
         launch = load_launch_file(args.file)
         if args.duration is not None:
             launch.duration_s = args.duration
@@ -35,6 +37,9 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         supervisor = Supervisor(launch, run_dir)
     except (LaunchFileError, PackageNotFoundError) as error:
         print(f"poulbot launch: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # e.g. an output folder that cannot be created
+        print(f"poulbot launch: cannot create the run folder: {error}", file=sys.stderr)
         return 2
     return supervisor.run()
 

@@ -32,18 +32,29 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import yaml
 
-from poulbot.yaml_files import read_yaml
+from poulbot.safe_yaml import LineIndex, SafeYamlError, is_finite_number, read_yaml_file
+from poulbot.tooling.ros_params import (ParamsFileError, check_parameter_mapping, check_params_file, did_you_mean,
+                                        static_parameter_names)
 
 ON_EXIT_CHOICES = ("shutdown", "restart", "ignore")
-_NODE_KEYS = {
-    "name", "package", "executable", "namespace", "parameters", "remappings", "arguments", "env",
-    "on_exit", "max_restarts", "restart_delay_s", "process", "plugin",
-}
-_LAUNCH_KEYS = {"name", "duration_s", "output_dir", "stop_timeout_s"}
+_NODE_KEY_ORDER = ("name", "package", "executable", "namespace", "parameters", "remappings", "arguments", "env",
+                   "on_exit", "max_restarts", "restart_delay_s", "process", "plugin")
+_LAUNCH_KEY_ORDER = ("name", "duration_s", "output_dir", "stop_timeout_s")
+_NODE_KEYS = set(_NODE_KEY_ORDER)
+_LAUNCH_KEYS = set(_LAUNCH_KEY_ORDER)
+# ROS names (rcl refuses others with a traceback at init) and names that become file or folder names.
+_BASE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_NAMESPACE = re.compile(r"/?([A-Za-z_][A-Za-z0-9_]*/?)*")
+_TOPIC_NAME = re.compile(r"[~/]?([A-Za-z_][A-Za-z0-9_]*|\{[a-z]+\})?(/[A-Za-z_][A-Za-z0-9_]*)*/?")
+_FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
+_PROCESS_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_/-]*")
+_RUN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+_PLUGIN = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
+_ENV_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _SUBSTITUTION = re.compile(r"\$\((?P<verb>[a-z-_]+)(?:\s+(?P<args>[^)]*))?\)")
 
 
@@ -133,76 +144,231 @@ def _substitute(value: Any, context: dict[str, str], where: str) -> Any:
     return value
 
 
-def _remappings(raw: Any, where: str) -> list[tuple[str, str]]:
+class _Check:
+    """Schema checks of one launch file: each refusal is one line, `file:line: where: what`, naming the key."""
+
+    def __init__(self, path: Path, lines: LineIndex):
+        self.path, self.lines = path, lines
+
+    def at(self, container: Any, key: Any = None) -> str:
+        line = self.lines.line(container, key)
+        return f"{self.path}:{line}" if line else str(self.path)
+
+    def fail(self, container: Any, key: Any, where: str, problem: str) -> LaunchFileError:
+        return LaunchFileError(f"{self.at(container, key)}: {where}: {problem}")
+
+    def keys(self, mapping: dict, known: Sequence[str], where: str) -> None:
+        for key in mapping:
+            if key not in known:
+                raise self.fail(mapping, key, where, f"unknown key {key!r}{did_you_mean(str(key), known)}; known: "
+                                                     f"{', '.join(known)}")
+
+    def text(self, mapping: dict, key: str, where: str, pattern: re.Pattern | None = None,
+             hint: str = "") -> str | None:
+        """A string value (None if the key is absent or null); NUL bytes refused, as no argument carries them."""
+        value = mapping.get(key)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            raise self.fail(mapping, key, where, f"'{key}' must be a string, got {_shown(value)}")
+        if "\x00" in value:
+            raise self.fail(mapping, key, where, f"'{key}' holds a NUL character")
+        if pattern is not None and not pattern.fullmatch(value):
+            raise self.fail(mapping, key, where, f"'{key}' {value!r} is not valid: {hint}")
+        return value
+
+    def number(self, mapping: dict, key: str, where: str, default: float, minimum: float = 0.0,
+               strictly_above: bool = False) -> float:
+        value = mapping.get(key, default)
+        if not is_finite_number(value):
+            raise self.fail(mapping, key, where, f"'{key}' must be a number of seconds, got {_shown(value)}")
+        if value < minimum or (strictly_above and value == minimum):
+            bound = f"above {minimum:g}" if strictly_above else f">= {minimum:g}"
+            raise self.fail(mapping, key, where, f"'{key}' must be {bound}, got {value:g}")
+        return float(value)
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 40 else text[:37] + '...'}"
+
+
+def _remappings(raw: Any, check: _Check, holder: dict, where: str) -> list[tuple[str, str]]:
     if raw is None:
         return []
+    pairs: list[tuple[Any, Any, Any, Any]] = []  # (from, to, container, key) for the message's line
     if isinstance(raw, dict):
-        return [(str(k), str(v)) for k, v in raw.items()]
-    if isinstance(raw, list) and all(isinstance(r, (list, tuple)) and len(r) == 2 for r in raw):
-        return [(str(a), str(b)) for a, b in raw]
-    raise LaunchFileError(f"{where}: remappings must be a mapping {{from: to}} or a list of [from, to] pairs")
+        pairs = [(k, v, raw, k) for k, v in raw.items()]
+    elif isinstance(raw, list) and all(isinstance(r, list) and len(r) == 2 for r in raw):
+        pairs = [(a, b, raw, i) for i, (a, b) in enumerate(raw)]
+    else:
+        raise check.fail(holder, "remappings", where, "remappings must be a mapping {from: to} or a list of "
+                                                      "[from, to] pairs")
+    for source, target, container, key in pairs:
+        for name in (source, target):
+            if not isinstance(name, str) or not name or not _TOPIC_NAME.fullmatch(name):
+                raise check.fail(container, key, where, f"remapping {source!r} -> {target!r}: {name!r} is not a "
+                                                        f"topic or service name (e.g. poulbot1/cmd_vel)")
+    return [(a, b) for a, b, _, _ in pairs]
+
+
+def _node_module(node: dict) -> str | None:
+    """The Python module that defines a node, found without starting it: its plugin's module, or the module
+    its console script loads (setuptools writes that in the script's header). None if it cannot be told."""
+    if node.get("plugin"):
+        return str(node["plugin"]).partition(":")[0]
+    from poulbot.tooling.packages import PackageNotFoundError, executable_path
+
+    try:
+        script = executable_path(node["package"], node["executable"])
+        with open(script, "rb") as stream:
+            head = stream.read(4096).decode("utf-8", errors="replace")
+    except (PackageNotFoundError, OSError):
+        return None
+    match = re.search(r"EASY-INSTALL-ENTRY-SCRIPT: '([^']+)','console_scripts','([^']+)'", head)
+    if match:
+        from importlib.metadata import PackageNotFoundError as DistributionNotFound, distribution
+
+        try:
+            for entry_point in distribution(match.group(1)).entry_points:
+                if entry_point.group == "console_scripts" and entry_point.name == match.group(2):
+                    return entry_point.value.partition(":")[0]
+        except DistributionNotFound:
+            return None
+        return None
+    match = re.search(r"^from ([\w.]+) import \w+", head, re.M)  # newer setuptools' console scripts
+    return match.group(1) if match else None
+
+
+def _check_parameters(raw: dict, resolved: dict, check: _Check, where: str, fully_qualified_name: str) -> list[Any]:
+    """The node's resolved `parameters`, each params file and inline mapping checked as rcl will read it,
+    parameter names against the node's table when it can be read without starting the node. Lines come from
+    `raw` (substitutions change strings only, so its shape is the resolved one's)."""
+    raw_parameters = raw.get("parameters")
+    if raw_parameters is None:
+        return []
+    if not isinstance(raw_parameters, list):
+        raise check.fail(raw, "parameters", where, "parameters must be a list of params-file paths and/or mappings")
+    module = _node_module(resolved)
+    known = static_parameter_names(module) if module else None
+    for index, (entry, resolved_entry) in enumerate(zip(raw_parameters, resolved["parameters"])):
+        entry_where = f"{where}.parameters[{index}]"
+        if isinstance(entry, str):
+            if "\x00" in resolved_entry or not Path(resolved_entry).is_file():
+                raise check.fail(raw_parameters, index, entry_where, f"params file {resolved_entry} does not exist")
+            try:
+                check_params_file(resolved_entry, fully_qualified_name, known)
+            except ParamsFileError as error:
+                raise check.fail(raw_parameters, index, entry_where, f"params file {error}") from None
+        elif isinstance(entry, dict):
+            try:
+                check_parameter_mapping(entry, lambda container, key: check.at(container, key), known)
+            except ParamsFileError as error:
+                # "file:line: problem" -> "file:line: nodes[i].parameters[j]: problem"
+                location, _, problem = str(error).partition(": ")
+                raise LaunchFileError(f"{location}: {entry_where}: {problem}") from None
+        else:
+            raise check.fail(raw_parameters, index, entry_where, f"parameters must be a list of params-file paths "
+                                                                 f"and/or mappings, got {_shown(entry)}")
+    return list(resolved["parameters"])
+
+
+def _check_node(raw: Any, index: int, check: _Check, context: dict[str, str], document_nodes: list) -> NodeSpec:
+    where = f"nodes[{index}]"
+    if not isinstance(raw, dict):
+        raise check.fail(document_nodes, index, where, "each node must be a mapping")
+    check.keys(raw, _NODE_KEY_ORDER, where)
+    for key in ("name", "package"):
+        if not isinstance(raw.get(key), str) or not raw[key]:
+            raise check.fail(raw, key, where, f"'{key}' is required (a non-empty string)")
+    for key in ("executable", "namespace", "process", "plugin"):
+        check.text(raw, key, where)
+    # Substitutions change strings only: the checked types hold, and lines are looked up in `raw`.
+    resolved = _substitute(raw, context, f"{check.at(raw)}: {where}")
+    name = check.text(resolved, "name", where, _BASE_NAME, "a node name is letters, digits and '_', not starting "
+                                                          "with a digit")
+    check.text(resolved, "package", where, _BASE_NAME, "a package name is letters, digits and '_'")
+    namespace = check.text(resolved, "namespace", where, _NAMESPACE, "a namespace is names separated by '/', "
+                                                                     "e.g. /poulbot1") or ""
+    executable = check.text(resolved, "executable", where, _FILE_NAME, "an executable is a file name in the "
+                                                                       "package (no '/')") or ""
+    plugin = check.text(resolved, "plugin", where) or ""
+    process = check.text(resolved, "process", where, _PROCESS_NAME, "a process name is letters, digits, '_', "
+                                                                    "'-' and '/'") or ""
+    if not executable and not plugin:
+        raise check.fail(raw, None, where, "give 'executable' (or 'plugin' with 'process')")
+    if plugin and not _PLUGIN.fullmatch(plugin):
+        raise check.fail(raw, "plugin", where, f"plugin must read 'module:NodeClass', got {plugin!r}")
+    if process and not plugin:
+        raise check.fail(raw, "process", where, f"a node sharing process '{process}' needs 'plugin: module:Class'")
+    on_exit = resolved.get("on_exit", "shutdown")
+    if on_exit not in ON_EXIT_CHOICES:
+        raise check.fail(raw, "on_exit", where, f"on_exit {on_exit!r} is not one of {', '.join(ON_EXIT_CHOICES)}"
+                                                f"{did_you_mean(str(on_exit), ON_EXIT_CHOICES)}")
+    max_restarts = resolved.get("max_restarts", 3)
+    if not isinstance(max_restarts, int) or isinstance(max_restarts, bool) or max_restarts < 0:
+        raise check.fail(raw, "max_restarts", where, f"max_restarts must be an integer >= 0, got "
+                                                     f"{_shown(max_restarts)}")
+    restart_delay_s = check.number(resolved, "restart_delay_s", where, 1.0)
+    arguments = resolved.get("arguments") or []
+    if not isinstance(arguments, list) or not all(_is_argument(a) for a in arguments):
+        raise check.fail(raw, "arguments", where, "arguments must be a list of strings or numbers")
+    env = resolved.get("env") or {}
+    if not isinstance(env, dict):
+        raise check.fail(raw, "env", where, f"env must be a mapping {{NAME: value}}, got {_shown(env)}")
+    for key, value in env.items():
+        if not isinstance(key, str) or not _ENV_NAME.fullmatch(key):
+            raise check.fail(raw.get("env"), key, where, f"env: {key!r} is not an environment variable name")
+        if not _is_argument(value):
+            raise check.fail(raw.get("env"), key, where, f"env: {key} must be a string or a number, got "
+                                                         f"{_shown(value)}")
+    node = NodeSpec(
+        name=name, package=resolved["package"], executable=executable, namespace=namespace,
+        remappings=_remappings(resolved.get("remappings"), check, raw, where),
+        arguments=[str(a) for a in arguments], env={k: str(v) for k, v in env.items()},
+        on_exit=on_exit, max_restarts=max_restarts, restart_delay_s=restart_delay_s,
+        process=process, plugin=plugin,
+    )
+    node.parameters = _check_parameters(raw, resolved, check, where, node.fully_qualified_name)
+    return node
+
+
+def _is_argument(value: Any) -> bool:
+    return (isinstance(value, str) and "\x00" not in value) or is_finite_number(value)
 
 
 def load_launch_file(path: str | os.PathLike, run_dir: str | os.PathLike = "") -> LaunchFile:
-    """Parse and check a launch file; substitutions are resolved ($(run_dir) to `run_dir`)."""
+    """Parse and check a launch file; substitutions are resolved ($(run_dir) to `run_dir`). Every problem
+    raises LaunchFileError: one line, `file:line: where: what`, e.g. an unknown key with the closest known one."""
     path = Path(path).resolve()
-    document = read_yaml(path, LaunchFileError, "launch")
+    try:
+        document, lines = read_yaml_file(path, "launch")
+    except SafeYamlError as error:
+        raise LaunchFileError(str(error)) from None
+    check = _Check(path, lines)
     if not isinstance(document, dict) or not isinstance(document.get("nodes"), list) or not document["nodes"]:
-        raise LaunchFileError(f"{path}: expected a mapping with a non-empty 'nodes' list (see `poulbot launch -h`)")
-    header = document.get("launch") or {}
-    unknown = set(header) - _LAUNCH_KEYS
-    if unknown:
-        raise LaunchFileError(f"{path}: unknown keys in 'launch': {sorted(unknown)}; known: {sorted(_LAUNCH_KEYS)}")
+        raise LaunchFileError(f"{check.at(document, 'nodes')}: expected a mapping with a non-empty 'nodes' list "
+                              f"(see `poulbot launch -h`)")
+    check.keys(document, ("launch", "nodes"), "top level")
+    header = document.get("launch")
+    if header is None:
+        header = {}
+    if not isinstance(header, dict):
+        raise check.fail(document, "launch", "launch", f"'launch' must be a mapping, got {_shown(header)}")
+    check.keys(header, _LAUNCH_KEY_ORDER, "launch")
+    name = check.text(header, "name", "launch", _RUN_NAME, "a run name is letters, digits, '_', '-' and '.', "
+                                                           "not starting with '.' (it names the run folder)")
+    output_dir = check.text(header, "output_dir", "launch")
+    duration_s = check.number(header, "duration_s", "launch", 0.0)
+    stop_timeout_s = check.number(header, "stop_timeout_s", "launch", 4.0, strictly_above=True)
     context = {"dirname": str(path.parent), "run_dir": str(run_dir)}
-    nodes: list[NodeSpec] = []
-    for index, raw in enumerate(document["nodes"]):
-        where = f"{path}: nodes[{index}]"
-        if not isinstance(raw, dict):
-            raise LaunchFileError(f"{where}: each node must be a mapping")
-        unknown = set(raw) - _NODE_KEYS
-        if unknown:
-            raise LaunchFileError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(_NODE_KEYS)}")
-        raw = _substitute(raw, context, where)
-        for key in ("name", "package"):
-            if not isinstance(raw.get(key), str) or not raw[key]:
-                raise LaunchFileError(f"{where}: '{key}' is required (a non-empty string)")
-        if not raw.get("executable") and not raw.get("plugin"):
-            raise LaunchFileError(f"{where}: give 'executable' (or 'plugin' with 'process')")
-        if raw.get("plugin") and ":" not in raw["plugin"]:
-            raise LaunchFileError(f"{where}: plugin must read 'module:NodeClass', got {raw['plugin']!r}")
-        if raw.get("process") and not raw.get("plugin"):
-            raise LaunchFileError(f"{where}: a node sharing process '{raw['process']}' needs 'plugin: module:Class'")
-        on_exit = raw.get("on_exit", "shutdown")
-        if on_exit not in ON_EXIT_CHOICES:
-            raise LaunchFileError(f"{where}: on_exit {on_exit!r} is not one of {', '.join(ON_EXIT_CHOICES)}")
-        parameters = raw.get("parameters") or []
-        if not isinstance(parameters, list) or not all(isinstance(p, (str, dict)) for p in parameters):
-            raise LaunchFileError(f"{where}: parameters must be a list of params-file paths and/or mappings")
-        files = [p for p in parameters if isinstance(p, str)]
-        for params_file in files:
-            if not Path(params_file).is_file():
-                raise LaunchFileError(f"{where}: params file {params_file} does not exist")
-        max_restarts = raw.get("max_restarts", 3)
-        if not isinstance(max_restarts, int) or max_restarts < 0:
-            raise LaunchFileError(f"{where}: max_restarts must be an integer >= 0")
-        nodes.append(NodeSpec(
-            name=raw["name"], package=raw["package"], executable=raw.get("executable", ""),
-            namespace=str(raw.get("namespace") or ""), parameters=parameters,
-            remappings=_remappings(raw.get("remappings"), where),
-            arguments=[str(a) for a in raw.get("arguments") or []],
-            env={str(k): str(v) for k, v in (raw.get("env") or {}).items()},
-            on_exit=on_exit, max_restarts=max_restarts,
-            restart_delay_s=float(raw.get("restart_delay_s", 1.0)),
-            process=str(raw.get("process") or ""), plugin=str(raw.get("plugin") or ""),
-        ))
+    nodes = [_check_node(raw, index, check, context, document["nodes"]) for index, raw in enumerate(document["nodes"])]
     names = [n.fully_qualified_name for n in nodes]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise LaunchFileError(f"{path}: node names must be unique, repeated: {duplicates}")
-    launch = LaunchFile(path=path, name=str(header.get("name") or path.stem.split(".")[0]), nodes=nodes,
-                        duration_s=float(header.get("duration_s", 0) or 0),
-                        output_dir=str(header.get("output_dir", "runs")),
-                        stop_timeout_s=float(header.get("stop_timeout_s", 4.0)))
+    launch = LaunchFile(path=path, name=name or path.stem.split(".")[0], nodes=nodes, duration_s=duration_s,
+                        output_dir=output_dir if output_dir is not None else "runs", stop_timeout_s=stop_timeout_s)
     for process, members in launch.processes().items():
         if len(members) > 1 and any(m.on_exit == "restart" for m in members):
             raise LaunchFileError(f"{path}: process '{process}' holds several nodes: on_exit: restart is not "
