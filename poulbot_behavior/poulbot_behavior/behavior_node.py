@@ -6,7 +6,14 @@ publishes `<robot>/cmd_vel`, `<robot>/leds`, `<robot>/call`, `behavior/status` a
 `experiment/events` (transient local) at every change. Services: `behavior/emergency_stop` and `behavior/pause`
 (std_srvs/SetBool), `behavior/set_behavior` (SetBehavior), `experiment/start` (StartExperiment),
 `experiment/stop` (StopExperiment). Every parameter the experiment uses is a live-tunable parameter of this node,
-with its range; the experiment file gives its values, a params file or `-p` overrides them."""
+with its range; the experiment file gives its values, a params file or `-p` overrides them.
+
+Inputs are checked where they enter, and every refusal is counted in /diagnostics (node_health): a value the
+loop cannot use (poulbot.behavior.inputs: NaN, infinite or far-off positions, malformed arrays), a stamp not
+accepted by time sanity (poulbot.tooling.message_time: in the future beyond `future_stamp_tolerance_s`, not a
+time, jumping backwards, or before the clock runs), and a service request outside the parameters' ranges and
+types. The ages the safety layer reads are the times since the last accepted message of each input, on this
+node's clock (sim time under use_sim_time), never less, so that no stamp can make stale data look fresh."""
 from __future__ import annotations
 
 import collections
@@ -27,13 +34,16 @@ from std_srvs.srv import SetBool
 from poulbot.behavior.experiment import Experiment, ExperimentError
 from poulbot.behavior.primitives import PRIMITIVES
 from poulbot.behavior.runner import ExperimentRunner
+from poulbot.behavior.inputs import InputRefused
 from poulbot.behavior.types import Observation
+from poulbot.tooling.message_time import FUTURE_TOLERANCE_S, Refusal, StampedInput, stamp_seconds
+from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
 from poulbot_behavior.conversions import (call_message, chick_positions, distress_call_position, event_message,
-                                          group_measures, led_message, proximity_arrays, robot_pose, stamp_s,
+                                          group_measures, led_message, proximity_arrays, robot_pose,
                                           status_message, twist)
 
 EXPERIMENT = ParamSpec("experiment", "individual_test", "experiment YAML: a path, or the name of one in "
@@ -89,6 +99,9 @@ PARAMETERS = [
     ParamSpec("pose_timeout_s", 0.5, "the robot stops when its pose is older than this", range=(0.05, 5.0)),
     ParamSpec("tracking_timeout_s", 0.5, "the robot stops when the tracking is older than this",
               range=(0.05, 5.0)),
+    ParamSpec("future_stamp_tolerance_s", FUTURE_TOLERANCE_S, "a perception message (pose, tracking, proximity, "
+              "call) stamped further ahead of this node's clock, or further before the last one, is refused: DDS "
+              "latency plus the clock skew between two machines", range=(0.0, 5.0)),
     ParamSpec("chick_stop_distance_m", 0.005, "the robot stops advancing when a chick is this close in front (IR)",
               range=(0.0, 0.25)),
     ParamSpec("chick_slow_distance_m", 0.02, "the robot slows down when a chick is this close in front (IR)",
@@ -170,7 +183,12 @@ class BehaviorNode(Node):
         self.paused = False
         self.observation = Observation()
         self.pose_stamp = None
-        self.pose_time_s = self.tracking_time_s = self.proximity_time_s = self.distress_time_s = -math.inf
+        # The freshness of each stamped input the safety layer and the primitives read (message_time: the age is
+        # the time since the last accepted message on this node's clock, whatever the stamps say).
+        self.pose_time = StampedInput("vision/robots")
+        self.tracking_time = StampedInput("tracking/group")
+        self.proximity_time = StampedInput(f"{self.robot_id}/proximity")
+        self.distress_time = StampedInput("audio/calls")
         self.last_tick_s = None
         self.last_leds = self.last_call = None
         self.signal_subscribers = (0, 0)
@@ -211,37 +229,60 @@ class BehaviorNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _stamp_or_now(self, header) -> float:
-        stamp = stamp_s(header.stamp)
-        return stamp if stamp > 0 else self._now_s()
+    def _refuse(self, kind: str, detail: str) -> None:
+        health_of(self).refuse(kind, detail)
+
+    def _fresh(self, stream: StampedInput, header) -> bool:
+        """Whether this message's stamp is accepted (then it is `stream`'s latest); a refusal is counted."""
+        stream.future_tolerance_s = self.params.values["future_stamp_tolerance_s"]
+        stamp = stamp_seconds(header.stamp)
+        refusal = stamp if isinstance(stamp, Refusal) else stream.accept(stamp, self._now_s())
+        if refusal is not None:
+            self._refuse(refusal.kind, refusal.detail)
+            return False
+        return True
 
     def _on_robots(self, message: RobotDetectionArray) -> None:
-        pose = robot_pose(message, self.robot_id)
-        if pose is not None:
-            self.observation.pose = pose
-            self.pose_time_s, self.pose_stamp = self._stamp_or_now(message.header), message.header.stamp
+        try:
+            pose = robot_pose(message, self.robot_id)
+        except InputRefused as refused:
+            return self._refuse(refused.kind, f"vision/robots: {refused.detail}")
+        if pose is not None and self._fresh(self.pose_time, message.header):
+            self.observation.pose, self.pose_stamp = pose, message.header.stamp
             if self.params.values["tick_on_pose"]:
                 self._tick()
 
     def _on_group(self, message: GroupState) -> None:
-        count, centre, dispersion, distance = group_measures(message, self.robot_id)
-        o = self.observation
-        o.group_count, o.group_centre_m, o.group_dispersion_m, o.robot_group_distance_m = (count, centre, dispersion,
-                                                                                          distance)
-        self.tracking_time_s = self._stamp_or_now(message.header)
+        try:
+            measures = group_measures(message, self.robot_id)
+        except InputRefused as refused:
+            return self._refuse(refused.kind, f"tracking/group: {refused.detail}")
+        if self._fresh(self.tracking_time, message.header):
+            o = self.observation
+            o.group_count, o.group_centre_m, o.group_dispersion_m, o.robot_group_distance_m = measures
 
     def _on_chicks(self, message: TrackedChickArray) -> None:
-        self.observation.chick_positions_m = chick_positions(message)
+        positions, dropped = chick_positions(message)
+        if dropped:
+            self._refuse("bad tracking/chicks", f"tracking/chicks: {dropped} position(s) not finite or beyond "
+                                                f"reach, dropped")
+        self.observation.chick_positions_m = positions
 
     def _on_proximity(self, message: Proximity) -> None:
-        self.observation.ir_ranges_m, self.observation.ir_bearings_rad = proximity_arrays(message)
-        self.proximity_time_s = self._stamp_or_now(message.header)
+        try:
+            arrays = proximity_arrays(message)
+        except InputRefused as refused:
+            return self._refuse(refused.kind, f"{self.robot_id}/proximity: {refused.detail}")
+        if self._fresh(self.proximity_time, message.header):
+            self.observation.ir_ranges_m, self.observation.ir_bearings_rad = arrays
 
     def _on_call(self, message: ChickCall) -> None:
-        position = distress_call_position(message)
-        if position is not None:
+        try:
+            position = distress_call_position(message)
+        except InputRefused as refused:
+            return self._refuse(refused.kind, f"audio/calls: {refused.detail}")
+        if position is not None and self._fresh(self.distress_time, message.header):
             self.observation.distress_call_m = position
-            self.distress_time_s = self._stamp_or_now(message.header)
 
     def _on_state(self, message: RobotState) -> None:
         self.observation.link_lost = message.link == RobotState.LINK_LOST
@@ -335,10 +376,10 @@ class BehaviorNode(Node):
             self._start()
         o = self.observation
         o.time_s = now_s
-        o.pose_age_s = now_s - self.pose_time_s
-        o.tracking_age_s = now_s - self.tracking_time_s
-        o.proximity_age_s = now_s - self.proximity_time_s
-        o.distress_call_age_s = now_s - self.distress_time_s
+        o.pose_age_s = self.pose_time.age_s(now_s)
+        o.tracking_age_s = self.tracking_time.age_s(now_s)
+        o.proximity_age_s = self.proximity_time.age_s(now_s)
+        o.distress_call_age_s = self.distress_time.age_s(now_s)
         self._drain(self.runner.step(o, dt_s, self.emergency_stop, self.paused))
 
     def _drain(self, decision) -> None:

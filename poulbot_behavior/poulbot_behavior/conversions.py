@@ -8,16 +8,16 @@ from poulbot_msgs.msg import (BehaviorStatus, ExperimentEvent, GroupState, LedPa
                               RobotDetectionArray, SoundCall, TrackedChick, TrackedChickArray)
 from std_msgs.msg import ColorRGBA
 
-from poulbot import geometry
+from poulbot.behavior import inputs
 
 
 def robot_pose(message: RobotDetectionArray, robot_id: str) -> np.ndarray | None:
-    """(x, y, heading) of `robot_id` if its markers gave a pose in this frame, else None."""
+    """(x, y, heading) of `robot_id` if its markers gave a pose in this frame, else None; InputRefused
+    (poulbot.behavior.inputs) if that pose is not a usable one."""
     for robot in message.robots:
         if robot.robot_id == robot_id and robot.status == RobotDetection.STATUS_OK:
-            q = robot.pose.pose.orientation
-            return np.array([robot.pose.pose.position.x, robot.pose.pose.position.y,
-                             geometry.quaternion_to_yaw(q.x, q.y, q.z, q.w)])
+            position, q = robot.pose.pose.position, robot.pose.pose.orientation
+            return inputs.pose(position.x, position.y, q.x, q.y, q.z, q.w, robot_id)
     return None
 
 
@@ -29,31 +29,23 @@ def twist(linear_mps: float, angular_radps: float) -> Twist:
 
 
 # --- behaviour node: perception in, LEDs / calls / status / events out --------------------------------------
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
 def group_measures(message: GroupState, robot_id: str) -> tuple[int, np.ndarray, float, float]:
     """(count, centre (2,), dispersion, robot-group distance) of a GroupState; the distance is this robot's
-    entry, NaN if the frame did not see it."""
-    centre = np.array([message.centre.x, message.centre.y]) if message.count > 0 else np.full(2, np.nan)
-    distance = float("nan")
-    for name, value in zip(message.robot_ids, message.robot_group_distance_m):
-        if name == robot_id:
-            distance = float(value)
-    return int(message.count), centre, float(message.dispersion_m), distance
+    entry, NaN if the frame did not see it. InputRefused if a value is not usable."""
+    return inputs.group(message.count, message.centre.x, message.centre.y, message.dispersion_m,
+                        message.robot_ids, message.robot_group_distance_m, robot_id)
 
 
-def chick_positions(message: TrackedChickArray) -> np.ndarray:
-    """(N, 2) positions of the confirmed and coasting tracks."""
+def chick_positions(message: TrackedChickArray) -> tuple[np.ndarray, int]:
+    """(N, 2) positions of the confirmed and coasting tracks, and how many were dropped as not positions."""
     kept = (TrackedChick.STATUS_CONFIRMED, TrackedChick.STATUS_COASTING)
-    return np.array([(c.pose.pose.position.x, c.pose.pose.position.y) for c in message.chicks if c.status in kept],
-                    dtype=float).reshape(-1, 2)
+    return inputs.chick_positions([(c.pose.pose.position.x, c.pose.pose.position.y) for c in message.chicks
+                                   if c.status in kept])
 
 
 def proximity_arrays(message: Proximity) -> tuple[np.ndarray, np.ndarray]:
-    """(24,) ranges (+inf = nothing) and (24,) bearings of a Proximity message."""
-    return np.asarray(message.ranges_m, dtype=float), np.asarray(message.bearings_rad, dtype=float)
+    """(24,) ranges (+inf = nothing) and (24,) bearings of a Proximity message; InputRefused if unusable."""
+    return inputs.proximity(message.ranges_m, message.bearings_rad)
 
 
 def led_message(leds, stamp) -> LedPattern:
@@ -165,10 +157,10 @@ def led_ring_values(message: LedPattern) -> list[list[float]]:
 
 
 def distress_call_position(message) -> np.ndarray | None:
-    """(x, y) of a localised distress call (poulbot_msgs/ChickCall), else None (another type, or not localised)."""
+    """(x, y) of a localised distress call (poulbot_msgs/ChickCall), else None (another type, or not localised);
+    InputRefused if its position is not one."""
     from poulbot_msgs.msg import ChickCall
 
-    position = np.array([message.position.x, message.position.y], dtype=float)
-    if message.call_type != ChickCall.TYPE_DISTRESS or not np.all(np.isfinite(position)):
+    if message.call_type != ChickCall.TYPE_DISTRESS:
         return None
-    return position
+    return inputs.call_position(message.position.x, message.position.y)
