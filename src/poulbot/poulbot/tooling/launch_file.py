@@ -164,27 +164,30 @@ class _Check:
                                                      f"{', '.join(known)}")
 
     def text(self, mapping: dict, key: str, where: str, pattern: re.Pattern | None = None,
-             hint: str = "") -> str | None:
-        """A string value (None if the key is absent or null); NUL bytes refused, as no argument carries them."""
+             hint: str = "", lines_from: dict | None = None) -> str | None:
+        """A string value (None if the key is absent or null); NUL bytes refused, as no argument carries them.
+        `lines_from`: the mapping as read, when `mapping` is its copy with substitutions resolved."""
         value = mapping.get(key)
+        line_of = mapping if lines_from is None else lines_from
         if value is None:
             return None
         if not isinstance(value, str):
-            raise self.fail(mapping, key, where, f"'{key}' must be a string, got {_shown(value)}")
+            raise self.fail(line_of, key, where, f"'{key}' must be a string, got {_shown(value)}")
         if "\x00" in value:
-            raise self.fail(mapping, key, where, f"'{key}' holds a NUL character")
+            raise self.fail(line_of, key, where, f"'{key}' holds a NUL character")
         if pattern is not None and not pattern.fullmatch(value):
-            raise self.fail(mapping, key, where, f"'{key}' {value!r} is not valid: {hint}")
+            raise self.fail(line_of, key, where, f"'{key}' {value!r} is not valid: {hint}")
         return value
 
     def number(self, mapping: dict, key: str, where: str, default: float, minimum: float = 0.0,
-               strictly_above: bool = False) -> float:
+               strictly_above: bool = False, lines_from: dict | None = None) -> float:
         value = mapping.get(key, default)
+        line_of = mapping if lines_from is None else lines_from
         if not is_finite_number(value):
-            raise self.fail(mapping, key, where, f"'{key}' must be a number of seconds, got {_shown(value)}")
+            raise self.fail(line_of, key, where, f"'{key}' must be a number of seconds, got {_shown(value)}")
         if value < minimum or (strictly_above and value == minimum):
             bound = f"above {minimum:g}" if strictly_above else f">= {minimum:g}"
-            raise self.fail(mapping, key, where, f"'{key}' must be {bound}, got {value:g}")
+            raise self.fail(line_of, key, where, f"'{key}' must be {bound}, got {value:g}")
         return float(value)
 
 
@@ -197,10 +200,11 @@ def _remappings(raw: Any, check: _Check, holder: dict, where: str) -> list[tuple
     if raw is None:
         return []
     pairs: list[tuple[Any, Any, Any, Any]] = []  # (from, to, container, key) for the message's line
+    as_read = holder.get("remappings")  # `raw` resolved; keys and indices are the same
     if isinstance(raw, dict):
-        pairs = [(k, v, raw, k) for k, v in raw.items()]
+        pairs = [(k, v, as_read, k) for k, v in raw.items()]
     elif isinstance(raw, list) and all(isinstance(r, list) and len(r) == 2 for r in raw):
-        pairs = [(a, b, raw, i) for i, (a, b) in enumerate(raw)]
+        pairs = [(a, b, as_read, i) for i, (a, b) in enumerate(raw)]
     else:
         raise check.fail(holder, "remappings", where, "remappings must be a mapping {from: to} or a list of "
                                                       "[from, to] pairs")
@@ -286,15 +290,15 @@ def _check_node(raw: Any, index: int, check: _Check, context: dict[str, str], do
     # Substitutions change strings only: the checked types hold, and lines are looked up in `raw`.
     resolved = _substitute(raw, context, f"{check.at(raw)}: {where}")
     name = check.text(resolved, "name", where, _BASE_NAME, "a node name is letters, digits and '_', not starting "
-                                                          "with a digit")
-    check.text(resolved, "package", where, _BASE_NAME, "a package name is letters, digits and '_'")
+                                                          "with a digit", raw)
+    check.text(resolved, "package", where, _BASE_NAME, "a package name is letters, digits and '_'", raw)
     namespace = check.text(resolved, "namespace", where, _NAMESPACE, "a namespace is names separated by '/', "
-                                                                     "e.g. /poulbot1") or ""
+                                                                     "e.g. /poulbot1", raw) or ""
     executable = check.text(resolved, "executable", where, _FILE_NAME, "an executable is a file name in the "
-                                                                       "package (no '/')") or ""
-    plugin = check.text(resolved, "plugin", where) or ""
+                                                                       "package (no '/')", raw) or ""
+    plugin = check.text(resolved, "plugin", where, lines_from=raw) or ""
     process = check.text(resolved, "process", where, _PROCESS_NAME, "a process name is letters, digits, '_', "
-                                                                    "'-' and '/'") or ""
+                                                                    "'-' and '/'", raw) or ""
     if not executable and not plugin:
         raise check.fail(raw, None, where, "give 'executable' (or 'plugin' with 'process')")
     if plugin and not _PLUGIN.fullmatch(plugin):
@@ -309,7 +313,7 @@ def _check_node(raw: Any, index: int, check: _Check, context: dict[str, str], do
     if not isinstance(max_restarts, int) or isinstance(max_restarts, bool) or max_restarts < 0:
         raise check.fail(raw, "max_restarts", where, f"max_restarts must be an integer >= 0, got "
                                                      f"{_shown(max_restarts)}")
-    restart_delay_s = check.number(resolved, "restart_delay_s", where, 1.0)
+    restart_delay_s = check.number(resolved, "restart_delay_s", where, 1.0, lines_from=raw)
     arguments = resolved.get("arguments") or []
     if not isinstance(arguments, list) or not all(_is_argument(a) for a in arguments):
         raise check.fail(raw, "arguments", where, "arguments must be a list of strings or numbers")
