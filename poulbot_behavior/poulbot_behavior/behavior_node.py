@@ -20,6 +20,7 @@ import collections
 import csv
 import dataclasses
 import math
+import re
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -112,6 +113,12 @@ PARAMETERS = [
     ParamSpec("max_angular_accel_radps2", 4.0, "angular acceleration cap", range=(0.1, 20.0)),
 ]
 
+
+# Service requests: bounds on what a request may carry (anyone on the DDS domain can call the services).
+MAX_REQUEST_TEXT = 200        # a name or a parameter value
+MAX_REQUEST_SETTINGS = 50
+MAX_NOTE_CHARS = 2000         # an operator note or a stop reason, kept in the events
+EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9_-]{1,100}")
 
 TRACE_COLUMNS = ["time_s", "robot_x_m", "robot_y_m", "robot_heading_rad", "group_x_m", "group_y_m", "group_count",
                  "group_dispersion_m", "robot_group_distance_m", "phase", "active_primitive", "trial", "linear_mps",
@@ -305,40 +312,81 @@ class BehaviorNode(Node):
         response.success, response.message = True, "paused" if request.data else "running"
         return response
 
+    def _refused(self, response, service: str, message: str):
+        """Answer success=false with the reason, and count it."""
+        self._refuse("service request refused", f"{service}: {message}")
+        response.success, response.message = False, message
+        return response
+
+    def _ranges(self) -> dict[str, tuple[float, float]]:
+        return {spec.name: spec.range for spec in self.params.specs if spec.range is not None}
+
+    def _settings(self, parameters) -> dict:
+        """The request's parameters as YAML scalars; ValueError naming the one that is not."""
+        if len(parameters) > MAX_REQUEST_SETTINGS:
+            raise ValueError(f"{len(parameters)} parameters: at most {MAX_REQUEST_SETTINGS}")
+        settings = {}
+        for kv in parameters:
+            if kv.key in settings:
+                raise ValueError(f"parameter '{kv.key}' given twice")
+            if len(kv.value) > MAX_REQUEST_TEXT:
+                raise ValueError(f"parameter '{kv.key}': a value is a YAML scalar of at most {MAX_REQUEST_TEXT} "
+                                 f"characters")
+            value = yaml.safe_load(kv.value)
+            if not isinstance(value, (bool, int, float, str)):
+                raise ValueError(f"parameter '{kv.key}' = {kv.value!r} is not a number, true/false or a text")
+            settings[kv.key] = value
+        return settings
+
     def _on_set_behavior(self, request, response):
+        service = "behavior/set_behavior"
         if request.robot_id and request.robot_id != self.robot_id:
-            response.success, response.message = False, f"this node drives {self.robot_id}, not {request.robot_id}"
-            return response
+            return self._refused(response, service, f"this node drives {self.robot_id}, not "
+                                                    f"{request.robot_id[:MAX_REQUEST_TEXT]}")
+        if len(request.behavior) > MAX_REQUEST_TEXT:
+            return self._refused(response, service, f"a behaviour name has at most {MAX_REQUEST_TEXT} characters")
         try:
-            settings = {kv.key: yaml.safe_load(kv.value) for kv in request.parameters}
+            settings = self._settings(request.parameters)
             if request.behavior in self.runner.experiment.states and not settings:
                 if not self.runner.running:
                     self._start()
                 self.runner.jump(request.behavior)
             elif request.behavior in PRIMITIVES:
-                self._switch(Experiment.single(request.behavior, settings))
+                self._switch(Experiment.single(request.behavior, settings, self._ranges()))
             else:
                 raise ExperimentError(f"unknown behaviour '{request.behavior}': a state of "
                                       f"{self.runner.experiment.name} ({', '.join(self.runner.experiment.states)}) "
                                       f"or a primitive ({', '.join(PRIMITIVES)}, with parameters)")
         except (ExperimentError, yaml.YAMLError, TypeError, ValueError) as error:
-            response.success, response.message = False, str(error)
-            return response
+            return self._refused(response, service, str(error))
         self._drain(self.runner.step(self.observation, 0.0, self.emergency_stop, self.paused))
         response.success, response.message = True, f"{self.robot_id}: {request.behavior}"
         return response
 
     def _on_start(self, request, response):
+        service = "experiment/start"
+        trials = self._ranges()["trials"]
+        if not trials[0] <= request.trials <= trials[1]:
+            return self._refused(response, service, f"trials = {request.trials} is outside the range of the "
+                                                    f"'trials' parameter [{trials[0]}, {trials[1]}] (0 = the "
+                                                    f"file's own count)")
+        if len(request.operator_note) > MAX_NOTE_CHARS:
+            return self._refused(response, service, f"operator_note has {len(request.operator_note)} characters: "
+                                                    f"at most {MAX_NOTE_CHARS}")
+        name = request.experiment
+        if name and Path(name).suffix not in (".yaml", ".yml") and not EXPERIMENT_NAME.fullmatch(name):
+            # Only experiment files: a name in config/experiments/, or a path ending in .yaml (not any file).
+            return self._refused(response, service, f"experiment {name[:MAX_REQUEST_TEXT]!r}: give the name of one "
+                                                    f"in poulbot_behavior's config/experiments/ (letters, digits, "
+                                                    f"_ and -) or the path of a .yaml file")
         try:
-            experiment = (Experiment.load(experiment_path(request.experiment)) if request.experiment
-                          else self.experiment)
+            experiment = Experiment.load(experiment_path(name)) if name else self.experiment
             if request.trials > 0:
                 experiment = dataclasses.replace(experiment, settings={**experiment.settings,
                                                                        "trials": int(request.trials)})
             self._switch(experiment, request.operator_note)
         except ExperimentError as error:
-            response.success, response.message = False, str(error)
-            return response
+            return self._refused(response, service, str(error))
         response.success, response.session_id = True, self.session_id
         response.message = f"started {experiment.name} ({self.session_id})"
         return response
@@ -347,6 +395,9 @@ class BehaviorNode(Node):
         if not self.runner.running:
             response.success, response.message = False, "no experiment is running"
             return response
+        if len(request.reason) > MAX_NOTE_CHARS:
+            return self._refused(response, "experiment/stop", f"reason has {len(request.reason)} characters: at "
+                                                              f"most {MAX_NOTE_CHARS}")
         self.runner.stop(request.reason or "stopped by the operator")
         self._drain(self.runner.step(self.observation, 0.0, self.emergency_stop, self.paused))
         response.success, response.message = True, f"stopped {self.runner.experiment.name}"

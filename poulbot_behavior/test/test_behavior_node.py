@@ -189,6 +189,21 @@ def test_events_are_kept_for_late_joiners_and_experiments_start_and_stop(tmp_pat
         bad = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(
             behavior="rest", parameters=[KeyValue(key="speed_mps", value="0.1")]))
         assert not bad.success and "rest has no parameter 'speed_mps'" in bad.message
+        # Issue 21: a request checks the same ranges and types as the parameters.
+        bad = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(
+            behavior="goal_following", parameters=[KeyValue(key="speed_mps", value="5.0")]))
+        assert not bad.success and "speed_mps = 5.0 is outside its range [0, 0.3]" in bad.message, bad.message
+        bad = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(
+            behavior="goal_following", parameters=[KeyValue(key="speed_mps", value=".nan")]))
+        assert not bad.success and "not a finite number" in bad.message, bad.message
+        bad = _call(ros, SetBehavior, "behavior/set_behavior", SetBehavior.Request(
+            behavior="goal_following", parameters=[KeyValue(key="speed_mps", value="[1, 2]")]))
+        assert not bad.success and "is not a number, true/false or a text" in bad.message, bad.message
+        assert abs(feed.speed() - 0.05) < 1e-6  # still the accepted behaviour
+        bad = _call(ros, StartExperiment, "experiment/start", StartExperiment.Request(trials=20000))
+        assert not bad.success and "trials = 20000 is outside the range" in bad.message and "10000" in bad.message
+        bad = _call(ros, StartExperiment, "experiment/start", StartExperiment.Request(experiment="/etc/passwd"))
+        assert not bad.success and "config/experiments" in bad.message, bad.message
 
         answer = _call(ros, StartExperiment, "experiment/start",
                        StartExperiment.Request(experiment="individual_test", operator_note="chick 7"))
@@ -203,6 +218,14 @@ def test_events_are_kept_for_late_joiners_and_experiments_start_and_stop(tmp_pat
         ros.spin_until(lambda: not feed.statuses[-1].running and feed.speed() == 0.0, 5.0, "the robot idle")
         missing = _call(ros, StartExperiment, "experiment/start", StartExperiment.Request(experiment="nope"))
         assert not missing.success and "no such experiment file" in missing.message
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from poulbot.tooling.qos import state_qos
+
+        refused = []
+        ros.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: refused.extend(
+            int(kv.value) for s in m.status for kv in s.values if kv.key == "service request refused"), state_qos())
+        ros.spin_until(lambda: refused and refused[-1] == 8, 5.0, "the refused requests counted in /diagnostics")
 
 
 def test_a_bad_experiment_file_stops_the_node_with_the_reason(tmp_path):

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from poulbot.behavior.conditions import Condition, ConditionError, compile_condition
-from poulbot.behavior.primitives import PRIMITIVES, parameter_names
+from poulbot.behavior.primitives import PRIMITIVES, SETTING_RANGES, parameter_names
 from poulbot.yaml_files import read_yaml
 
 # What conditions can measure (the runner fills them at every tick) and the flags it computes.
@@ -125,8 +125,12 @@ class Experiment:
             raise ExperimentError(f"{source}: {error}") from None
 
     @classmethod
-    def single(cls, primitive: str, settings: Mapping[str, Any] | None = None) -> "Experiment":
-        """A one-state experiment running one primitive (SetBehavior), with literal settings."""
+    def single(cls, primitive: str, settings: Mapping[str, Any] | None = None,
+               ranges: Mapping[str, tuple[float, float]] | None = None) -> "Experiment":
+        """A one-state experiment running one primitive (SetBehavior), with literal settings, each checked for
+        its type and range (`check_settings`; `ranges`: the behaviour node's parameter ranges)."""
+        if primitive in PRIMITIVES:
+            settings = check_settings(primitive, settings or {}, ranges)
         return cls.from_dict({"experiment": {"name": f"manual_{primitive}", "require_tracking": False},
                               "initial": primitive,
                               "states": {primitive: {"do": [{"primitive": primitive, **dict(settings or {})}]}}},
@@ -311,3 +315,37 @@ def field_types(primitive: str) -> dict[str, type]:
     cls = PRIMITIVES[primitive].Params
     return {f.name: type(getattr(cls(), f.name)) if f.name != "arena" else object for f in fields(cls)}
 
+
+
+def setting_range(primitive: str, name: str,
+                  ranges: Mapping[str, tuple[float, float]] | None = None) -> tuple[float, float] | None:
+    """The accepted range of a primitive's setting: the node parameter's of the same name, else the primitive's."""
+    if ranges and name in ranges:
+        return ranges[name]
+    return SETTING_RANGES.get(primitive, {}).get(name)
+
+
+def check_settings(primitive: str, settings: Mapping[str, Any],
+                   ranges: Mapping[str, tuple[float, float]] | None = None) -> dict[str, Any]:
+    """Literal settings of a primitive, of its fields' types (an int for a float is converted) and within their
+    ranges; ExperimentError naming the setting, the value and what is accepted otherwise."""
+    types = field_types(primitive)
+    checked = {}
+    for name, value in settings.items():
+        kind = types.get(name)
+        if kind is None or name == "target_m":
+            continue  # the parser names the unknown ones, with the primitive's parameters
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if kind in (bool, int, float, str) and type(value) is not kind:
+            article = {bool: "true or false", int: "an integer", float: "a number", str: "a text"}[kind]
+            raise ExperimentError(f"{primitive}: {name} must be {article}, got {value!r}")
+        if kind in (int, float):
+            bounds = setting_range(primitive, name, ranges)
+            if not math.isfinite(value):
+                raise ExperimentError(f"{primitive}: {name} = {value!r} is not a finite number")
+            if bounds is not None and not bounds[0] <= value <= bounds[1]:
+                raise ExperimentError(f"{primitive}: {name} = {value!r} is outside its range "
+                                      f"[{bounds[0]:g}, {bounds[1]:g}]")
+        checked[name] = value
+    return {**settings, **checked}

@@ -430,3 +430,32 @@ def make_primitive(primitive: str, values: dict, arena: Arena | None = None) -> 
         return cls(RandomWalk(**values, **({"arena": arena} if arena is not None else {})))
     return cls(cls.Params(**values))
 
+
+
+# Accepted range of each numeric setting of each primitive, inclusive, in the field's unit: what a manual
+# `set_behavior` (or any literal setting) may ask. A setting named like one of the behaviour node's parameters
+# takes that parameter's range instead (e.g. speed_mps, turn_rate_radps), so the two never disagree.
+SETTING_RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "obstacle_avoidance": {"avoid_distance_m": (0.0, 0.25), "stop_distance_m": (0.0, 0.25),
+                           "sector_half_width_rad": (0.0, math.pi), "speed_mps": (0.0, 0.3),
+                           "turn_rate_radps": (0.0, 3.0)},
+    "wall_following": {"side": (-1, 1), "distance_m": (0.0, 0.25), "speed_mps": (0.0, 0.3),
+                       "gain_radps_per_m": (0.0, 100.0), "angle_gain_radps_per_m": (0.0, 100.0),
+                       "turn_rate_radps": (0.0, 3.0)},
+    "random_walk": {"speed_mps": (0.0, 0.3), "turn_rate_radps": (0.0, 3.0), "mean_run_s": (0.5, 60.0),
+                    "wall_margin_m": (0.1, 1.0), "body_radius_m": (0.01, 0.5), "seed": (0, 2**31 - 1)},
+    "goal_following": {"speed_mps": (0.0, 0.3), "arrival_radius_m": (0.02, 1.0), "slow_radius_m": (0.0, 3.0),
+                       "turn_gain": (0.0, 20.0), "turn_rate_radps": (0.0, 3.0)},
+    "wait": {"join_distance_m": (0.05, 2.0), "turn_rate_radps": (0.0, 3.0)},
+    "fetch": {"near_distance_m": (0.05, 2.0), "speed_mps": (0.0, 0.3), "turn_gain": (0.0, 20.0),
+              "turn_rate_radps": (0.0, 3.0)},
+    "rest": {"duration_s": (0.0, 3600.0)},
+    "stop": {},
+    "calling": {"volume": (0.0, 1.0), "duration_s": (0.01, 10.0), "repetition_rate_hz": (0.0, 10.0),
+                "repetitions": (0, 10000)},
+    "colour_pattern": {"red": (0.0, 1.0), "green": (0.0, 1.0), "blue": (0.0, 1.0), "intensity": (0.0, 1.0),
+                       "blink_period_s": (0.0, 10.0)},
+    "distress_reaction": {"approach_distance_m": (0.0, 3.0), "facing_tolerance_rad": (0.0, math.pi),
+                          "max_call_age_s": (0.0, 60.0), "speed_mps": (0.0, 0.3), "turn_gain": (0.0, 20.0),
+                          "turn_rate_radps": (0.0, 3.0)},
+}
