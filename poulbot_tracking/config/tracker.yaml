@@ -28,3 +28,4 @@
     separate_distance_m: 0.06
     calibration_file: ''
     seed: 0
+    future_stamp_tolerance_s: 1.0

@@ -18,7 +18,9 @@ def tracked_positions(message: TrackedChickArray) -> np.ndarray:
 def robot_positions(message: RobotDetectionArray | None) -> tuple[list[str], np.ndarray]:
     if message is None:
         return [], np.empty((0, 2))
-    found = [r for r in message.robots if r.status == RobotDetection.STATUS_OK]
+    # A pose that is not finite is no sighting (the tracker refuses frames with non-finite robot positions).
+    found = [r for r in message.robots if r.status == RobotDetection.STATUS_OK
+             and np.isfinite((r.pose.pose.position.x, r.pose.pose.position.y)).all()]
     return [r.robot_id for r in found], np.array(
         [(r.pose.pose.position.x, r.pose.pose.position.y) for r in found], dtype=float).reshape(-1, 2)
 

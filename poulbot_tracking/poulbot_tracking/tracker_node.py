@@ -3,7 +3,12 @@ identities) from the detector's foreground, and the group's statistics.
 
 Subscribes `vision/foreground` and `vision/robots`; publishes `tracking/chicks`, `tracking/group`, and an
 experiment event for every manual correction, which the `tracking/correct` service (poulbot_msgs/CorrectTrack)
-accepts: move a track, swap two identities, or delete a track, from a given time on."""
+accepts: move a track, swap two identities, or delete a track, from a given time on.
+
+A foreground message the tracker cannot use (points without weights, values that are not finite, a frame
+older than the last one, or stamped more than `future_stamp_tolerance_s` ahead of this node's clock) is refused
+before it changes any track, logged once per kind and counted in /diagnostics: one bad frame must not scatter
+every track over an hour of predicted motion."""
 from __future__ import annotations
 
 from diagnostic_msgs.msg import KeyValue
@@ -11,12 +16,14 @@ from poulbot_msgs.msg import ExperimentEvent, Foreground, GroupState, RobotDetec
 from poulbot_msgs.srv import CorrectTrack
 from rclpy.node import Node
 
+from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
 from poulbot.tracking.group_stats import group_statistics
 from poulbot.tracking.particle_filter import ParticleFilterBank
-from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig
+from poulbot.tracking.tracker import (CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig,
+                                     TrackerInputError)
 from poulbot.tracking.vbgmm import VBGMM
 from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
 from poulbot_tracking.conversions import (foreground_arrays, group_state_message, robot_positions,
@@ -71,6 +78,9 @@ PARAMETERS = [
               "camera is, so that a chick a robot hides is looked for in the robot's shadow; empty = not used",
               read_only=True),
     ParamSpec("seed", 0, "seed of the particle filters", range=(0, 2**31 - 1), read_only=True),
+    ParamSpec("future_stamp_tolerance_s", 1.0, "a foreground frame stamped further than this ahead of this node's "
+              "clock is refused (a wrong clock; DDS latency and the clock skew of two machines stay far below)",
+              range=(0.0, 3600.0)),
 ]
 
 
@@ -126,10 +136,24 @@ class TrackerNode(Node):
         self.last_robots = message
 
     def _on_foreground(self, message: Foreground) -> None:
-        points, weights, blobs = foreground_arrays(message)
-        robot_ids, robots = robot_positions(self.last_robots)
+        health = health_of(self)
         time_s = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-        tracks = self.tracker.update(time_s, points, weights, blobs, robots)
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        ahead_s = time_s - now_s
+        if now_s > 0 and ahead_s > self.params.values["future_stamp_tolerance_s"]:
+            return health.refuse("foreground stamped in the future",
+                                 f"frame {message.frame_number} stamped {ahead_s:.3f} s ahead of this node's clock "
+                                 f"(future_stamp_tolerance_s {self.params.values['future_stamp_tolerance_s']:g}): "
+                                 f"check the camera PC's clock (NTP) or use_sim_time on both")
+        try:
+            points, weights, blobs = foreground_arrays(message)
+        except ValueError as error:  # x_m and y_m of different lengths
+            return health.refuse("malformed foreground", f"frame {message.frame_number}: {error}")
+        robot_ids, robots = robot_positions(self.last_robots)
+        try:
+            tracks = self.tracker.update(time_s, points, weights, blobs, robots)
+        except TrackerInputError as error:
+            return health.refuse("unusable foreground", f"frame {message.frame_number}: {error}")
         self.chicks_pub.publish(tracked_chicks_message([t for t in tracks if t.status != LOST], message.header,
                                                        message.frame_number, message.feature_height_m))
         counted = [t.position for t in tracks if t.status in (CONFIRMED, COASTING)]

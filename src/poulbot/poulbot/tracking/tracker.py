@@ -127,6 +127,28 @@ class Correction:
     position: tuple[float, float] = (np.nan, np.nan)
 
 
+class TrackerInputError(ValueError):
+    """A frame the tracker refuses before it changes anything: the tracks stay as they were."""
+
+
+def check_frame(time_s: float, last_time_s: float | None, points: np.ndarray, weights: np.ndarray,
+                blobs: np.ndarray, robots: np.ndarray) -> None:
+    """Raise TrackerInputError naming what is wrong with one frame's inputs (already shaped by `update`)."""
+    if not np.isfinite(time_s):
+        raise TrackerInputError(f"frame time {time_s!r} s is not a time")
+    if last_time_s is not None and time_s < last_time_s:
+        raise TrackerInputError(f"frame at {time_s:.3f} s is older than the last one ({last_time_s:.3f} s): frames "
+                                f"must come in time order")
+    if len(points) != len(weights):
+        raise TrackerInputError(f"{len(points)} foreground points but {len(weights)} weights")
+    for name, values in (("foreground points", points), ("blobs", blobs), ("robot positions", robots)):
+        if not np.isfinite(values).all():
+            raise TrackerInputError(f"{name} hold {int(np.count_nonzero(~np.isfinite(values)))} values that are not "
+                                    f"finite numbers")
+    if not (np.isfinite(weights).all() and (weights >= 0).all()):
+        raise TrackerInputError("foreground weights must be finite and non-negative")
+
+
 class ChickTracker:
     """Configure with a TrackerConfig and the estimators; `update` takes one frame's foreground and the
     robots' positions and returns the tracks; `correct` applies a manual correction."""
@@ -360,7 +382,8 @@ class ChickTracker:
         weights = np.asarray(weights, dtype=float).reshape(-1)
         blobs = np.zeros((0, 5)) if blobs is None else np.asarray(blobs, dtype=float).reshape(-1, 5)
         robots = np.zeros((0, 2)) if robot_positions is None else np.asarray(robot_positions, float).reshape(-1, 2)
-        dt_s = 0.0 if self.time_s is None else max(0.0, time_s - self.time_s)
+        check_frame(time_s, self.time_s, points, weights, blobs, robots)
+        dt_s = 0.0 if self.time_s is None else time_s - self.time_s
         self.time_s = time_s
         self._apply_due_corrections()
 
@@ -514,6 +537,10 @@ class ChickTracker:
         """Apply now if `from_s` is not in the future, else when the tracker reaches it."""
         if correction.action not in ("move", "swap", "delete"):
             raise ValueError(f"correction action {correction.action!r} is not one of move, swap, delete")
+        if not np.isfinite(correction.from_s):
+            raise ValueError(f"correction time {correction.from_s!r} s is not a time")
+        if correction.action == "move" and not np.isfinite(np.asarray(correction.position, dtype=float)).all():
+            raise ValueError(f"move to {correction.position}: the position must be finite, in metres")
         for track_id in (correction.track_id, correction.other_track_id) if correction.action == "swap" else (
                 correction.track_id,):
             if track_id not in self.tracks:
