@@ -8,10 +8,21 @@ newest earlier one). `$START` and `$STOP` when a session starts and ends (experi
 sentences: `$ROBOT` (<robot>/state), `$BEHAVIOR` (behavior/status), `$GROUP` (tracking/group), `$EVENT`
 (experiment/events).
 
+Emergency stop, from ANY client, no token needed (stopping is always safe): `$ESTOP` (or `$ESTOP,true`) calls
+the behaviour node's `behavior/emergency_stop` (std_srvs/SetBool, data=true); the answer is `$OK,ESTOP,<the
+behaviour node's message>` once it is engaged, or `$ERROR,failed,ESTOP,<why>` (no behaviour node, no answer within
+service_timeout_s). Releasing it, `$ESTOP,false`, needs the token like every control command.
+
 Control commands, from an authenticated client only ($AUTH,<token>, the token being the first line of
-`token_file`): `$RUN,false|true` calls the behaviour node's `behavior/pause` (std_srvs/SetBool, true = pause),
-`$START[,experiment]` its `experiment/start`, `$STOP[,reason]` its `experiment/stop`; the service's answer comes
-back as `$OK` or `$ERROR,failed`."""
+`token_file`): `$ESTOP,false` releases the emergency stop, `$RUN,false|true` calls the behaviour node's
+`behavior/pause` (std_srvs/SetBool, true = pause), `$START[,experiment]` its `experiment/start`,
+`$STOP[,reason]` its `experiment/stop`; the service's answer comes back as `$OK` or `$ERROR,failed`. Identical
+requests while one is in flight share its call and its answer.
+
+Every refused line, connection and token (by kind: malformed, bad_checksum, line_too_long, unknown_command,
+bad_argument, unauthenticated, bad_token, rate_limited, server_full, evicted_idle, idle_timeout, slow_client, ...)
+is counted and reaches /diagnostics as `nmea <kind>` (health_of(node)); token-guessing limits and the slot policy:
+poulbot.monitor.nmea_server."""
 from __future__ import annotations
 
 import collections
@@ -27,6 +38,8 @@ from poulbot_msgs.msg import BehaviorStatus, ExperimentEvent, GroupState, RobotD
 from poulbot_msgs.srv import StartExperiment, StopExperiment
 from rclpy.node import Node
 from std_srvs.srv import SetBool
+
+from poulbot.tooling.node_health import health_of
 
 from poulbot.monitor.nmea import FIELD_ORDERS, iso_date, sentence, step_sentences
 from poulbot.monitor.nmea_server import NmeaServer
@@ -53,11 +66,19 @@ PARAMETERS = [
     ParamSpec("send_buffer_bytes", 262144, "per client: the kernel's send buffer (bounds what a stuck client holds "
               "and how soon it is found)", range=(4096, 16777216), read_only=True),
     ParamSpec("max_clients", 32, "connections served at once", range=(1, 1000), read_only=True),
+    ParamSpec("max_clients_per_address", 24, "unauthenticated connections one address may hold (at most "
+              "max_clients); beyond, its oldest that never sent a sentence is closed", range=(1, 1000),
+              read_only=True),
+    ParamSpec("idle_timeout_s", 60.0, "a connection that never sent a sentence and was sent nothing for this long "
+              "is closed (0 = never)", range=(0.0, 86400.0), read_only=True),
+    ParamSpec("auth_max_delay_s", 60.0, "after 3 wrong tokens from one address, it waits 1 s, then 2 s, 4 s, ... "
+              "up to this, between tries", range=(1.0, 86400.0), read_only=True),
     ParamSpec("service_timeout_s", 5.0, "control: how long the behaviour node's service may take to answer",
               range=(0.1, 60.0), read_only=True),
 ]
 ROBOT_FRAMES_KEPT = 10  # vision/robots messages kept to pair each tracked frame with its own robots
 PENDING_WAIT_S = 0.05  # how long a tracked frame waits for its own vision/robots
+REFUSALS_FORWARD_S = 0.5  # how often the server thread's refusal counts are handed to /diagnostics
 
 
 def read_token(path: Path) -> str:
@@ -91,12 +112,21 @@ class SwisTrackServerNode(Node):
         self.pending: TrackedChickArray | None = None
         self.pending_since = 0.0
         self.pause_client = self.create_client(SetBool, "behavior/pause")
+        self.estop_client = self.create_client(SetBool, "behavior/emergency_stop")
+        self._in_flight: dict[tuple, list] = {}  # (command, fields) -> the replies waiting for its one call
+        self._in_flight_lock = threading.Lock()
+        self._forwarded: dict[str, int] = {}
+        if p["max_clients_per_address"] > p["max_clients"]:
+            raise ParameterError(f"max_clients_per_address ({p['max_clients_per_address']}) cannot exceed "
+                                 f"max_clients ({p['max_clients']})")
         self.start_client = self.create_client(StartExperiment, "experiment/start")
         self.stop_client = self.create_client(StopExperiment, "experiment/stop")
         self.server = NmeaServer(p["bind_address"], p["port"], token, self._on_control,
                                  queue_sentences=p["queue_sentences"], write_timeout_s=p["write_timeout_s"],
                                  max_clients=p["max_clients"], send_buffer_bytes=p["send_buffer_bytes"],
-                                 log=lambda text: self.get_logger().info(text))
+                                 log=lambda text: self.get_logger().info(text),
+                                 max_clients_per_address=p["max_clients_per_address"],
+                                 idle_timeout_s=p["idle_timeout_s"], auth_max_delay_s=p["auth_max_delay_s"])
         try:
             self.server.start()
         except OSError as error:
@@ -110,6 +140,7 @@ class SwisTrackServerNode(Node):
         self.create_subscription(GroupState, "tracking/group", self._on_group, state_qos(depth=20))
         self.create_subscription(ExperimentEvent, "experiment/events", self._on_event, event_qos())
         self.create_timer(PENDING_WAIT_S, self._flush_pending)
+        self.create_timer(REFUSALS_FORWARD_S, self._forward_refusals)
         self.get_logger().info(f"NMEA stream on {p['bind_address']}:{self.server.port} ({self.order} $PARTICLE "
                                f"order; control {'with token' if token else 'disabled: no token_file'})")
 
@@ -175,9 +206,42 @@ class SwisTrackServerNode(Node):
             items.insert(0, (name, sentence(name, iso_date(when))))
         self.server.broadcast(items)
 
+    def _forward_refusals(self) -> None:
+        """The server thread counts what it refuses; this (the executor's thread) hands the new ones to
+        health_of(node), which logs the first of each kind and publishes the counts on /diagnostics."""
+        health = health_of(self)
+        for kind, n in self.server.refusal_counts().items():
+            new = n - self._forwarded.get(kind, 0)
+            if new <= 0:
+                continue
+            self._forwarded[kind] = n
+            detail = self.server.refusal_detail(kind)
+            for _ in range(new):
+                health.refuse(f"nmea {kind}", detail)
+
     # --- control (called from the server thread; answers through `reply`, once) ------------------------------
     def _on_control(self, command: str, fields, reply) -> None:
-        if command == "RUN":
+        # A flood of the same request (say $ESTOP from every viewer at once) makes one service call.
+        key = (command, tuple(fields))
+        with self._in_flight_lock:
+            waiting = self._in_flight.get(key)
+            if waiting is not None:
+                waiting.append(reply)
+                return
+            self._in_flight[key] = [reply]
+
+        def answer(ok: bool, text: str) -> None:
+            with self._in_flight_lock:
+                replies = self._in_flight.pop(key, [])
+            for waiting_reply in replies:
+                waiting_reply(ok, text)
+
+        self._call(command, fields, answer)
+
+    def _call(self, command: str, fields, reply) -> None:
+        if command == "ESTOP":
+            client, request = self.estop_client, SetBool.Request(data=fields[0].lower() == "true")
+        elif command == "RUN":
             client, request = self.pause_client, SetBool.Request(data=fields[0].lower() == "false")
         elif command == "START":
             client = self.start_client

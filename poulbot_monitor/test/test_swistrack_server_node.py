@@ -1,7 +1,8 @@
 """swistrack_server as a real process over DDS, read by real TCP clients: SwisTrack's framing and classic field
 order with the published tracks' values, read the way SwisTrack's example clients read; 20 clients of which two
 never read; malformed input and control without the token refused; authenticated $RUN,false pauses the real
-behaviour node."""
+behaviour node; $ESTOP from a client with no token stops the real behaviour node's robot (zero cmd_vel), releasing
+needs the token, and what the server refused reaches /diagnostics by kind."""
 from __future__ import annotations
 
 import functools
@@ -305,6 +306,122 @@ def test_malformed_input_and_control_without_the_token_are_refused_and_run_false
     assert status[0]["robot_id"] == "poulbot1" and status[-1]["running"] == "false", status[-1:]
     pause = next(s.as_dict() for s in seen if s.name == "EVENT" and s.fields[1] == "pause")
     assert pause["robot_id"] == "poulbot1" and pause["description"] == "paused"
+
+
+class Perception:
+    """The robot's pose and the group's state at 20 Hz, stamped now, so that the behaviour node drives."""
+
+    def __init__(self, ros):
+        from poulbot_msgs.msg import GroupState, RobotDetection, RobotDetectionArray
+
+        from poulbot.geometry import yaw_to_quaternion
+        from poulbot.tooling.qos import sensor_qos, state_qos
+
+        robots_pub = ros.node.create_publisher(RobotDetectionArray, "vision/robots", sensor_qos())
+        group_pub = ros.node.create_publisher(GroupState, "tracking/group", state_qos())
+
+        def publish():
+            stamp = ros.node.get_clock().now().to_msg()
+            detection = RobotDetection(robot_id="poulbot1", status=RobotDetection.STATUS_OK)
+            detection.pose.pose.position.x, detection.pose.pose.position.y = 1.0, 1.0
+            o = detection.pose.pose.orientation
+            o.x, o.y, o.z, o.w = yaw_to_quaternion(0.785)
+            robots = RobotDetectionArray(robots=[detection])
+            robots.header.stamp = stamp
+            robots_pub.publish(robots)
+            group = GroupState(count=6, dispersion_m=0.1, robot_ids=["poulbot1"], robot_group_distance_m=[0.14])
+            group.centre.x, group.centre.y = 0.9, 0.9
+            group.header.stamp = stamp
+            group_pub.publish(group)
+
+        ros.node.create_timer(0.05, publish)
+
+
+def test_estop_from_a_client_without_the_token_stops_the_robot_and_refusals_reach_diagnostics(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import Twist
+
+    from poulbot.monitor.nmea import SentenceParser, sentence
+    from poulbot.tooling.qos import state_qos
+
+    port = free_port()
+    token_file = tmp_path / "token"
+    token_file.write_text("correct-horse-battery\n")
+    token_file.chmod(0o600)
+    behavior = ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", "-p", "experiment:=leadership_test",
+                "-p", "react_after_s:=1000.0"]
+    with process(server_command(port, "-p", f"token_file:={token_file}"), tmp_path / "server.log"), \
+            process(behavior, tmp_path / "behavior.log"), ros_node("nmea_estop") as ros:
+        commands, diagnostics = [], []
+        ros.node.create_subscription(Twist, "poulbot1/cmd_vel", commands.append, state_qos(depth=100))
+        ros.node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, state_qos(depth=50))
+        Perception(ros)
+        ros.spin_until(lambda: commands and commands[-1].linear.x > 0.05, 60.0, f"the robot moving (logs {tmp_path})")
+        _wait_port(port)
+        sock = socket.create_connection(("127.0.0.1", port), timeout=10.0)
+        parser, pending = SentenceParser(), []
+
+        def reply(command: str):
+            def answered():
+                try:
+                    sock.settimeout(0.0)
+                    pending.extend(parser.feed(sock.recv(65536)))
+                except (BlockingIOError, socket.timeout):
+                    pass
+                while pending:
+                    s = pending.pop(0)
+                    if s.name in ("OK", "ERROR") and s.fields[s.name == "ERROR"] == command:
+                        return s
+            return ros.spin_until(answered, 20.0, f"the reply to ${command} (logs {tmp_path})")
+
+        sock.sendall(sentence("SUBSCRIBE", "EVENT"))  # no stream but events and the replies
+        assert reply("SUBSCRIBE").name == "OK"
+        # No $AUTH on this connection: the stop needs no token. (The server's client to behavior/emergency_stop
+        # may still be matching on a loaded machine: it says so, and the test asks again.)
+        deadline = time.monotonic() + 30.0
+        while True:
+            sock.sendall(sentence("ESTOP"))
+            answer = reply("ESTOP")
+            if answer.name == "OK" or time.monotonic() > deadline:
+                break
+            assert "no behaviour node" in answer.fields[2], answer
+            pause_until = time.monotonic() + 0.5
+            while time.monotonic() < pause_until:
+                ros.executor.spin_once(timeout_sec=0.05)
+        assert answer.name == "OK" and "engaged" in answer.fields[1], answer
+        engaged = len(commands)
+        ros.spin_until(lambda: len(commands) > engaged + 10, 10.0, "ten commands after the stop")
+        assert commands[-1].linear.x == 0.0 and commands[-1].angular.z == 0.0
+        assert all(c.linear.x == 0.0 for c in commands[engaged + 1:]), [c.linear.x for c in commands[engaged:]]
+        # Releasing needs the token: refused, and the robot stays stopped.
+        sock.sendall(sentence("ESTOP", "false"))
+        assert reply("ESTOP").fields[0] == "unauthenticated"
+        held = len(commands)
+        ros.spin_until(lambda: len(commands) > held + 5, 10.0, "five more commands")
+        assert all(c.linear.x == 0.0 for c in commands[held:])
+        sock.sendall(sentence("AUTH", "correct-horse-battery"))
+        assert reply("AUTH").name == "OK"
+        sock.sendall(sentence("ESTOP", "false"))
+        assert reply("ESTOP").name == "OK"
+        ros.spin_until(lambda: commands[-1].linear.x > 0.05, 10.0, "the robot moving again")
+        sock.close()
+
+        # What the server refuses is counted by kind in /diagnostics.
+        garbage = socket.create_connection(("127.0.0.1", port), timeout=10.0)
+        garbage.sendall(b"\xff\xfe garbage\r\n$RUN,false*00\r\n" + sentence("AUTH", "guess") + sentence("FLY"))
+
+        def counted():
+            for array in diagnostics:
+                for status in array.status:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if "swistrack_server" in status.name and all(
+                            k in values for k in ("nmea malformed", "nmea bad_checksum", "nmea bad_token",
+                                                  "nmea unknown_command", "nmea unauthenticated")):
+                        return values
+        values = ros.spin_until(counted, 15.0, f"the refusals on /diagnostics (logs {tmp_path})")
+        garbage.close()
+    assert values["nmea malformed"] == "1" and values["nmea bad_token"] == "1", values
+    assert values["nmea unauthenticated"] == "1"  # the $ESTOP,false without the token
 
 
 def _wait_port(port: int, timeout_s: float = 30.0) -> bool:

@@ -203,7 +203,7 @@ class CommandHandler:
     @staticmethod
     def _error(command: str, message: str, code: str, close: str = "") -> Outcome:
         return Outcome([record_sentence("ERROR", code=code, command=command, message=message)], close, code,
-                       f"${command or '(not a sentence)'}: {message}")
+                       f"${command}: {message}" if command else f"a line: {message}")
 
     def _command(self, session: Session, name: str, fields: tuple[str, ...], post) -> Outcome:
         if name == "SUBSCRIBE":
@@ -540,6 +540,9 @@ class NmeaServer:
                     if not outcome.refused:
                         client.stats.proven = True
                         client.last_activity_s = time.monotonic()
+                        if item.name.upper() == "ESTOP":  # who stopped (or released) the robot, for the record
+                            self._log(f"client {address}: ${item.name},{','.join(item.fields) or 'true'} "
+                                      "(emergency stop) passed to the behaviour node")
                     if outcome.close:
                         self._close(client, outcome.close)
                         break  # the rest of what it sent is not read
