@@ -25,7 +25,7 @@ def chick_b(t):  # right to left along y = 1.6: the two never meet
     return np.array([1.6 - 0.1 * t, 1.6])
 
 
-def write_bag(path, swap_event_at_s=None):
+def write_bag(path, swap_event_at_s=None, broken_frames=()):
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from poulbot.bag.typestore import BagTypestore
@@ -57,6 +57,8 @@ def write_bag(path, swap_event_at_s=None):
                                  x_m=points[:, 0].astype(np.float32), y_m=points[:, 1].astype(np.float32),
                                  weight=np.full(len(points), 4.0, np.float32), foreground_pixel_count=480,
                                  blobs=blobs)
+            if frame in broken_frames:  # a frame with NaN in its points: the tracker must not take it
+                message.x_m[::7] = np.nan
             stamp_ns = (START_S * 10 + frame) * 100_000_000
             writer.write(fg, stamp_ns, bag.store.serialize_cdr(message, "poulbot_msgs/msg/Foreground"))
         if swap_event_at_s is not None:
@@ -132,3 +134,16 @@ def test_malformed_corrections_are_refused_naming_the_entry(tmp_path):
     (tmp_path / "bad2.yaml").write_text("corrections:\n  - {action: teleport, from_s: 3.0, track_id: 1}\n")
     with pytest.raises(RetrackError, match="'teleport' is not one of move, swap, delete"):
         read_corrections(tmp_path / "bad2.yaml")
+
+
+def test_unusable_frames_are_skipped_and_said(tmp_path):
+    write_bag(tmp_path / "bag", broken_frames=(12, 13))
+    result = retrack(tmp_path / "bag")
+    assert [number for number, _ in result.skipped] == [12, 13]
+    assert "not finite" in result.skipped[0][1]
+    assert len(result.frames) == FRAMES - 2
+    assert all(len(set(frame.values())) == 2 for frame in owners(result)[5:])  # both chicks tracked throughout
+    done = subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "bag"), "-o",
+                           str(tmp_path / "tracks.csv")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "skipped 2 unusable frames (the first, frame 12:" in done.stderr and "Traceback" not in done.stderr

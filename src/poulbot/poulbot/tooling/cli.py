@@ -137,6 +137,10 @@ def _cmd_track(args: argparse.Namespace) -> int:
     path = write_tracks_csv(result.frames, args.output)
     ids = {t.track_id for frame in result.frames for t in frame.tracks}
     print(f"re-tracked {len(result.frames)} frames: {len(ids)} tracks; {len(result.applied)} corrections applied")
+    if result.skipped:
+        number, reason = result.skipped[0]
+        print(f"poulbot track: skipped {len(result.skipped)} unusable frames (the first, frame {number}: {reason})",
+              file=sys.stderr)
     for correction, reason in result.refused:
         print(f"poulbot track: correction {correction.action} of track {correction.track_id} from "
               f"{correction.from_s:.3f} s not applied: {reason}", file=sys.stderr)

@@ -16,7 +16,7 @@ A track id in a correction is the id the re-tracker gives (the same as live when
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -109,6 +109,7 @@ class RetrackResult:
     frames: list[RetrackedFrame]
     applied: list[Correction]  # every correction given, in time order
     refused: list[tuple[Correction, str]]  # those that named a track that did not exist at their time
+    skipped: list[tuple[int, str]] = field(default_factory=list)  # (frame number, why): unusable frames
 
 
 def _topic_of(connections, suffix: str):
@@ -143,19 +144,23 @@ def retrack(bag: str | Path, corrections: list[Correction] | None = None, use_re
                     applied.append(found)
         applied.sort(key=lambda c: c.from_s)
         tracker.corrections.extend(applied)  # checked against the tracks when due
-        frames = []
+        frames, skipped = [], []
         latest_robots = None
         for connection, _, raw in reader.messages(connections=foreground + robots):
             message = reader.deserialize(raw, connection.msgtype)
             if connection in robots:
                 latest_robots = message
                 continue
-            points, weights, blobs = foreground_arrays(message)
-            tracks = tracker.update(stamp_s(message.header), points, weights, blobs,
-                                    robot_detection_positions(latest_robots))
+            try:
+                points, weights, blobs = foreground_arrays(message)
+                tracks = tracker.update(stamp_s(message.header), points, weights, blobs,
+                                        robot_detection_positions(latest_robots))
+            except ValueError as error:  # TrackerInputError, or x_m and y_m of different lengths: the tracks stay
+                skipped.append((int(message.frame_number), str(error)))
+                continue
             frames.append(RetrackedFrame(stamp_s(message.header), int(message.frame_number),
                                          [copy.copy(t) for t in tracks if t.status != LOST]))
-    return RetrackResult(frames, applied, list(tracker.refused_corrections))
+    return RetrackResult(frames, applied, list(tracker.refused_corrections), skipped)
 
 
 def write_tracks_csv(frames: list[RetrackedFrame], path: str | Path) -> Path:
