@@ -242,3 +242,65 @@ def test_nodes_naming_one_process_share_it_and_still_talk(tmp_path):
         assert processes_of_run(run_dir) == []
     finally:
         launch.kill()
+
+
+def _billion_laughs() -> str:
+    lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for previous, name in zip("abcdefgh", "bcdefghi"):
+        lines.append(f"{name}: &{name} [" + ",".join([f"*{previous}"] * 9) + "]")
+    return "\n".join(lines) + "\nnodes:\n  - {name: x, package: poulbot_sim, executable: arena_sim, arguments: *i}\n"
+
+
+SIM_NODE = "  - {name: arena_sim, package: poulbot_sim, executable: arena_sim"
+BAD_LAUNCH_FILES = {
+    # name: (file content, words the one line of stderr must hold)
+    "random bytes": (bytes(range(256)) * 3, "not UTF-8 text"),
+    "recursive alias": ("nodes: &n\n" + SIM_NODE + ", arguments: *n}\n", "recursive alias"),
+    "wrong type": ("launch: {duration_s: soon}\nnodes:\n" + SIM_NODE + "}\n",
+                   ":1: launch: 'duration_s' must be a number of seconds"),
+    "billion laughs": (_billion_laughs(), "expands to more than 200000 values through its aliases"),
+    "negative duration": ("launch: {duration_s: -5}\nnodes:\n" + SIM_NODE + "}\n", "'duration_s' must be >= 0"),
+    "unknown inline parameter": ("nodes:\n" + SIM_NODE + ", parameters: [{chick_cout: 3}]}\n",
+                                 ":2: nodes[0].parameters[0]: unknown parameter 'chick_cout' (did you mean "
+                                 "'chick_count'?)"),
+    "params file with a syntax error": ("nodes:\n" + SIM_NODE + ", parameters: [PARAMS_SYNTAX]}\n",
+                                        "params file PARAMS_SYNTAX:4: not valid YAML"),
+    "params file without ros__parameters": ("nodes:\n" + SIM_NODE + ", parameters: [PARAMS_NO_ROS]}\n",
+                                            "'chick_count' under node '/**' is not 'ros__parameters'"),
+    "params file with an unknown key": ("nodes:\n" + SIM_NODE + ", parameters: [PARAMS_UNKNOWN]}\n",
+                                        "PARAMS_UNKNOWN:3: unknown parameter 'chick_cout' (did you mean "
+                                        "'chick_count'?)"),
+}
+
+
+@pytest.mark.parametrize("content,words", BAD_LAUNCH_FILES.values(), ids=BAD_LAUNCH_FILES.keys())
+def test_bad_launch_files_are_refused_in_one_line_with_exit_2(tmp_path, content, words):
+    """Issue 21: tracebacks, silent acceptance and a hang before; now one line naming the file, the line and
+    the key, exit code 2, nothing started (no run folder)."""
+    params = {"PARAMS_SYNTAX": "/**:\n  ros__parameters:\n    chick_count: [3\n",
+              "PARAMS_NO_ROS": "/**:\n  chick_count: 3\n",
+              "PARAMS_UNKNOWN": "/**:\n  ros__parameters:\n    chick_cout: 3\n"}
+    for marker, text in params.items():
+        path = tmp_path / f"{marker.lower()}.yaml"
+        path.write_text(text)
+        if isinstance(content, str):
+            content, words = content.replace(marker, str(path)), words.replace(marker, str(path))
+    launch_file = tmp_path / "bad.launch.yaml"
+    launch_file.write_bytes(content if isinstance(content, bytes) else content.encode())
+    # The timeout is the hang's bound (the billion-laughs file never ended), not a speed requirement.
+    result = subprocess.run(["poulbot", "launch", str(launch_file), "--output-dir", str(tmp_path / "runs")],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    assert result.stderr.count("\n") == 1, result.stderr
+    assert result.stderr.startswith(f"poulbot launch: {launch_file}"), result.stderr
+    assert words in result.stderr, result.stderr
+    assert not (tmp_path / "runs").exists(), "nothing may start"
+
+
+def test_a_negative_duration_on_the_command_line_is_refused(tmp_path):
+    path = write_launch(tmp_path / "ok.launch.yaml", sim_graph())
+    result = subprocess.run(["poulbot", "launch", str(path), "--duration", "-5", "--output-dir", str(tmp_path / "r")],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "--duration -5: give a number of seconds >= 0" in result.stderr, result.stderr
+    assert not (tmp_path / "r").exists()
