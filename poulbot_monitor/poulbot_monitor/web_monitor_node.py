@@ -4,8 +4,11 @@ Subscribes `tracking/chicks` (one frame pushed per tracked frame, so at the came
 `vision/robots`, `<robot>/state`, `<robot>/leds`, `<robot>/battery`, `behavior/status`, `experiment/events` and
 `/parameter_events`. The page's parameter panel and its start / pause / resume / stop buttons go to the behaviour
 node through its parameter services and its `experiment/start`, `behavior/pause`, `experiment/stop` services;
-each of them needs the token read from `token_file`. The HTTP + WebSocket server (poulbot.monitor.web_server)
-runs in a thread of its own; requests cross to the executor through a guard condition."""
+each of them needs the token read from `token_file`. The page's emergency stop button engages the behaviour
+node's `behavior/emergency_stop` without the token (any viewer may stop the robot); releasing it needs the token.
+The HTTP + WebSocket server (poulbot.monitor.web_server) runs in a thread of its own; requests cross to the
+executor through a guard condition. Every refused request or connection is counted by kind, on /diagnostics
+and on the page."""
 from __future__ import annotations
 
 import collections
@@ -24,9 +27,10 @@ from sensor_msgs.msg import BatteryState
 from std_srvs.srv import SetBool
 
 from poulbot.arena import Arena
-from poulbot.monitor.web_control import (CONTROL_OPS, ControlToken, ParameterPanel, RequestError, parse_request,
-                                         reply)
+from poulbot.monitor.web_control import (CONTROL_OPS, ControlToken, ParameterPanel, RequestError, RequestGate,
+                                         TokenBackoff, reply)
 from poulbot.monitor.web_server import MonitorServer
+from poulbot.tooling.node_health import health_of
 from poulbot.monitor.web_state import ArenaMonitor
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
@@ -41,6 +45,17 @@ PARAMETERS = [
               "interface: then only the token protects control)", read_only=True),
     ParamSpec("port", 8080, "HTTP and WebSocket port (0 = any free port, logged)", range=(0, 65535),
               read_only=True),
+    ParamSpec("allowed_hosts", "", "names or addresses remote browsers use to reach the monitor, comma-separated "
+              "(e.g. arena-pc.lab,192.168.1.20); loopback names and `host` are always served, a request naming any "
+              "other Host is refused with 403 (DNS rebinding)", read_only=True),
+    ParamSpec("max_connections", 64, "open connections at most; at the cap the idlest one is closed for a new one",
+              range=(2, 1000), read_only=True),
+    ParamSpec("handshake_timeout_s", 5.0, "a connection that sends no complete request within this is closed",
+              range=(0.5, 60.0), read_only=True),
+    ParamSpec("idle_timeout_s", 30.0, "a WebSocket without the token that answers no ping or takes no frame for "
+              "this long is closed (pages answer pings by themselves)", range=(1.0, 600.0), read_only=True),
+    ParamSpec("token_max_delay_s", 30.0, "wrong tokens from one address: the next is checked after 0.5 s, then "
+              "twice as long after each further one, up to this", range=(0.5, 3600.0), read_only=True),
     ParamSpec("web_root", "", "folder of the page (empty = the package's web/ folder)", read_only=True),
     ParamSpec("robot_ids", ["poulbot1"], "namespaces of the robots shown", read_only=True),
     ParamSpec("behavior_node", "behavior", "name of the behaviour node whose parameters and services the panel "
@@ -85,6 +100,11 @@ class WebMonitorNode(Node):
             self.get_logger().warning(f"three.js is not installed under {web_root}/node_modules: the 3D view will "
                                       f"not load (run `make build`, which runs npm ci there)")
         self.token = ControlToken.from_file(p["token_file"])
+        self.gate = RequestGate(self.token, TokenBackoff(first_delay_s=min(0.5, p["token_max_delay_s"]),
+                                                         max_delay_s=p["token_max_delay_s"]))
+        self.health = health_of(self)
+        self.server_refusals: collections.deque = collections.deque(maxlen=1024)
+        self.status_shown: dict | None = None
         self.monitor = ArenaMonitor(Arena(size_m=p["arena_size_m"]), trail_length=p["trail_length"],
                                     event_count=p["event_count"])
         behavior = p["behavior_node"]
@@ -107,6 +127,7 @@ class WebMonitorNode(Node):
             "set": self.create_client(SetParameters, f"{behavior}/set_parameters"),
             "start": self.create_client(StartExperiment, "experiment/start"),
             "pause": self.create_client(SetBool, "behavior/pause"),
+            "emergency_stop": self.create_client(SetBool, "behavior/emergency_stop"),
             "stop": self.create_client(StopExperiment, "experiment/stop"),
         }
         self.create_subscription(TrackedChickArray, "tracking/chicks", self._on_chicks, state_qos())
@@ -131,7 +152,11 @@ class WebMonitorNode(Node):
         self.create_timer(p["parameter_refresh_s"], self._load_panel_if_needed)
         self.add_post_set_parameters_callback(self._on_own_parameters)
 
-        self.server = MonitorServer(web_root, p["host"], p["port"], on_message=self._on_page_message)
+        allowed = [name.strip() for name in p["allowed_hosts"].split(",") if name.strip()]
+        self.server = MonitorServer(web_root, p["host"], p["port"], on_message=self._on_page_message,
+                                    allowed_hosts=allowed, on_refusal=self._on_server_refusal,
+                                    max_connections=p["max_connections"],
+                                    handshake_timeout_s=p["handshake_timeout_s"], idle_timeout_s=p["idle_timeout_s"])
         try:
             self.server.start()
         except OSError as error:
@@ -141,7 +166,8 @@ class WebMonitorNode(Node):
         self.server.retain("hello", json.dumps({"type": "hello", "control_enabled": self.token.enabled,
                                                 "behavior_node": self.behavior_name}))
         self.get_logger().info(f"web monitor on http://{p['host']}:{self.server.port}/ (page from {web_root}; "
-                               f"control {control})")
+                               f"control {control}; serves the names {', '.join(sorted(self.server.names))})")
+        self.create_timer(1.0, self._show_refusals)
         self._load_panel_if_needed()
 
     # --- arena data --------------------------------------------------------------------------------------------
@@ -226,40 +252,83 @@ class WebMonitorNode(Node):
             self.server.retain("parameters", self.panel.encode())
 
     # --- requests from the page (server thread -> executor) ----------------------------------------------------
-    def _on_page_message(self, client_id: int, text: str) -> None:
+    def _on_page_message(self, client_id: int, address: str, text) -> None:
         with self.requests_lock:
-            self.requests.append((client_id, text))
+            if len(self.requests) == self.requests.maxlen:
+                self.server_refusals.append(("request queue full", f"client {client_id}: a request dropped"))
+            self.requests.append((client_id, address, text))
+        self.wake.trigger()
+
+    def _on_server_refusal(self, kind: str, detail: str) -> None:
+        with self.requests_lock:
+            self.server_refusals.append((kind, detail))
         self.wake.trigger()
 
     def _drain_requests(self) -> None:
         while True:
             with self.requests_lock:
-                if not self.requests:
-                    return
-                client_id, text = self.requests.popleft()
-            request_id = None
-            try:
-                request = parse_request(text)
-                request_id = request.request_id
-                self._handle(client_id, request)
-                self.requests_handled += 1  # answered, or relayed to the behaviour node
-            except RequestError as error:
-                self.requests_refused += 1
-                self.get_logger().warning(f"page client {client_id}: {error}")
-                self.server.send_to(client_id, reply(request_id, False, str(error)))
+                refused = list(self.server_refusals)
+                self.server_refusals.clear()
+                item = self.requests.popleft() if self.requests else None
+            if item is None and not refused:
+                return
+            for kind, detail in refused:
+                self.health.refuse(f"web: {kind}", detail)
+            if item is not None:
+                self._answer_request(*item)
+
+    def _answer_request(self, client_id: int, address: str, text) -> None:
+        try:
+            request = self.gate.admit(text, address, time.monotonic())  # counts its own refusals
+        except RequestError as error:
+            self._refused(client_id, address, error.request_id, error)
+            return
+        if request.op in CONTROL_OPS:
+            self.server.authenticated(client_id)  # the gate checked the token
+        try:
+            self._handle(client_id, request)
+            self.requests_handled += 1  # answered, or relayed to the behaviour node
+        except RequestError as error:  # found after the gate: a value out of range, the node not running
+            self.gate.refuse(error)
+            self._refused(client_id, address, request.request_id, error)
+        except Exception as error:  # noqa: BLE001 - one request fails, the monitor goes on
+            self.requests_refused += 1
+            self.gate.refuse(RequestError("", f"internal error: {type(error).__name__}"))
+            self.health.callback_failed("web request", error)
+            self.server.send_to(client_id, reply(request.request_id, False, f"{request.op} failed in the monitor: "
+                                                 f"{type(error).__name__}: {error} (counted in /diagnostics)"))
+
+    def _refused(self, client_id: int, address: str, request_id, error: RequestError) -> None:
+        self.requests_refused += 1
+        self.health.refuse(f"web request: {error.kind}", f"page client {client_id} ({address}): {error}")
+        self.server.send_to(client_id, reply(request_id, False, str(error)))
+
+    def _show_refusals(self) -> None:
+        """The refusal counts on the page (retained, so that a new page sees them), when they changed."""
+        status = {"type": "monitor_status", "requests": dict(self.gate.refusals.counts),
+                  "connections": dict(self.server.refusals.counts)}
+        if status != self.status_shown:
+            self.status_shown = status
+            total = sum(status["requests"].values()) + sum(status["connections"].values())
+            self.server.retain("monitor_status", json.dumps({**status, "refused_total": total}))
 
     def _handle(self, client_id: int, request) -> None:
-        if request.op in CONTROL_OPS:
-            refusal = self.token.refusal(request.token)
-            if refusal:
-                raise RequestError(f"{request.op}: {refusal}")
+        if request.op == "emergency_stop":  # no token: anyone who sees the page may stop the robot
+            self.estop_requests += 1
+            self._call("emergency_stop", SetBool.Request(data=True), client_id, request.request_id,
+                       "emergency stop")
+            return
+        if request.op == "release_emergency_stop":
+            self._call("emergency_stop", SetBool.Request(data=False), client_id, request.request_id,
+                       "release of the emergency stop")
+            return
         if request.op == "get_parameters":
             self.server.send_to(client_id, self.panel.encode())
             return
         if request.op == "set_parameter":
             if not self.panel_loaded:
                 raise RequestError(f"the parameters of {self.behavior_name} are not known yet (is the behaviour "
-                                   f"node running?)")
+                                   f"node running?)", "behaviour node unavailable")
             value = self.panel.check(request.name, request.value)
             kind = self.panel.parameters[request.name].type
             service_request = SetParameters.Request(parameters=[parameter_message(request.name, kind, value)])
@@ -279,7 +348,8 @@ class WebMonitorNode(Node):
     def _call(self, which: str, service_request, client_id: int, request_id, what: str, parameter=None) -> None:
         client = self.behavior_services[which]
         if not client.service_is_ready():
-            raise RequestError(f"{what}: the behaviour node does not answer on {client.srv_name} (is it running?)")
+            raise RequestError(f"{what}: the behaviour node does not answer on {client.srv_name} (is it running?)",
+                               "behaviour node unavailable")
         self.get_logger().info(f"page client {client_id}: {what}")
         future = client.call_async(service_request)
         self.pending.append((future, client_id, request_id, time.monotonic() + self.params.values[
@@ -303,7 +373,8 @@ class WebMonitorNode(Node):
             ok, message = bool(response.success), response.message
         if not ok:
             self.requests_refused += 1
-            self.get_logger().warning(f"page client {client_id}: {message}")
+            self.gate.refuse(RequestError(message, "refused by the behaviour node"))
+            self.health.refuse("web request: refused by the behaviour node", f"page client {client_id}: {message}")
         self.server.send_to(client_id, reply(request_id, ok, message))
 
     def _expire_pending(self) -> None:
@@ -313,6 +384,8 @@ class WebMonitorNode(Node):
                 self.pending.remove((future, client_id, request_id, deadline, what))
                 future.cancel()
                 self.requests_refused += 1
+                self.gate.refuse(RequestError(what, "behaviour node timeout"))
+                self.health.refuse("web request: behaviour node timeout", f"{what}: no answer in time")
                 self.server.send_to(client_id, reply(request_id, False, f"{what}: {self.behavior_name} did not "
                                                      f"answer within {self.params.values['service_timeout_s']:g} s"))
 
@@ -320,7 +393,8 @@ class WebMonitorNode(Node):
         self.server.close()
         stats = self.server.client_stats(include_closed=True)
         print(f"web_monitor: {self.frames_pushed} frames pushed, {self.requests_handled} requests handled, "
-              f"{self.requests_refused} refused" + "".join(f"; client {s.client_id}: {s.frames_sent} sent, "
+              f"{self.requests_refused} refused ({self.gate.refusals.summary()}; connections: "
+              f"{self.server.refusals.summary()})" + "".join(f"; client {s.client_id}: {s.frames_sent} sent, "
                                                            f"{s.frames_skipped} skipped" for s in stats), flush=True)
 
 

@@ -8,6 +8,8 @@ const monitor = window.poulbotMonitor = {
   connected: false, framesReceived: 0, framesDrawn: 0, firstFrameMs: null, lastFrameMs: null, lastFrame: null,
   parameters: null, replies: [], view3d: "loading",
   drawn: null,  // {frame_number, top: chick ids, view3d: chick ids, robots} of the last drawing
+  // The last emergency stop pressed: wall-clock ms (epoch) of the click and of the answer shown, and the answer.
+  estop: null, monitorStatus: null,
 };
 
 let socket = null;
@@ -33,6 +35,30 @@ const control = new ControlPanel(document.getElementById("control"), (op, onRepl
 const parameters = new ParameterPanel(document.getElementById("parameter-table"), (name, value, onReply) =>
   send("set_parameter", { name, value, token: tokenInput.value }, onReply));
 let view3d = null;
+
+// The emergency stop: one click, no token, the behaviour node's answer shown beside the button.
+const estopButton = document.getElementById("emergency-stop");
+const estopReply = document.getElementById("estop-reply");
+estopButton.addEventListener("click", () => {
+  const pressed = { clickedMs: performance.timeOrigin + performance.now(), answeredMs: null, ok: null, message: "" };
+  monitor.estop = pressed;
+  estopReply.textContent = "stopping…";
+  estopReply.className = "reply";
+  send("emergency_stop", {}, (reply) => {
+    pressed.answeredMs = performance.timeOrigin + performance.now();
+    pressed.ok = reply.ok;
+    pressed.message = reply.message;
+    estopReply.textContent = reply.message;
+    estopReply.className = `reply ${reply.ok ? "ok" : "refused"}`;
+  });
+});
+
+function showRefusals(status) {
+  monitor.monitorStatus = status;
+  const kinds = { ...status.requests, ...status.connections };
+  document.getElementById("refusals").textContent = status.refused_total ?
+    `${status.refused_total} refused (${Object.entries(kinds).map(([k, n]) => `${k} ${n}`).join(", ")})` : "";
+}
 
 // The 3D view is optional: without WebGL (or without three.js installed) the rest of the page still works.
 import("./arena_3d.js").then(({ ArenaView3D }) => {
@@ -111,6 +137,8 @@ function connect() {
     } else if (message.type === "hello") {
       monitor.controlEnabled = message.control_enabled;
       control.showMode(message.control_enabled);
+    } else if (message.type === "monitor_status") {
+      showRefusals(message);
     } else if (message.type === "reply") {
       monitor.replies.push(message);
       const onReply = waiting.get(message.request_id);

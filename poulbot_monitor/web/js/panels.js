@@ -98,8 +98,10 @@ export class ControlPanel {
   }
 
   showMode(enabled) {
-    this.mode.textContent = enabled ? "Every change needs the control token." :
-      "View only: this monitor was started without a token file, so it refuses every change.";
+    this.mode.textContent = enabled ?
+      "Every change needs the control token (the emergency stop does not; releasing it does)." :
+      "View only: this monitor was started without a token file, so it refuses every change (the emergency " +
+      "stop still works).";
   }
 
   show(text, state) {

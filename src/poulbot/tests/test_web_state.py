@@ -146,7 +146,7 @@ def test_the_server_serves_the_page_and_pushes_the_newest_frame_and_relays_reque
     from websockets.sync.client import connect
 
     received = []
-    server = MonitorServer(_web_root(tmp_path), "127.0.0.1", 0, on_message=lambda cid, text: received.append(text))
+    server = MonitorServer(_web_root(tmp_path), "127.0.0.1", 0, on_message=lambda cid, address, text: received.append(text))
     server.start()
     try:
         base = f"http://127.0.0.1:{server.port}"

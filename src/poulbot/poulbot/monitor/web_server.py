@@ -3,19 +3,32 @@ over a WebSocket (`/ws`), from an asyncio loop in a thread of its own, so that t
 for a browser.
 
 Each client gets the newest frame only: a slow browser skips frames (counted) instead of queueing them, and
-the graph never slows down for it. Replies and retained messages (the parameter list) are queued, bounded."""
+the graph never slows down for it. Replies and retained messages (the parameter list) are queued, bounded.
+
+What it refuses, each counted by kind in `refusals` and handed to `on_refusal` (the node puts them on
+/diagnostics): a Host header that names none of the served names (DNS rebinding: a page of another site whose
+name resolves to 127.0.0.1 would otherwise read the arena), a page of another origin, a message over
+MAX_MESSAGE_BYTES, a connection that sends no request within `handshake_timeout_s`, and a WebSocket that has
+not shown the token and answers no ping, or takes no frame, for `idle_timeout_s`. At `max_connections` a
+connection is closed to make room for the new one (one that sent no request first, then one stuck on a send,
+then the oldest without the token; a page reconnects by itself), so that a flood of idle sockets never locks
+new clients out; connections that showed the token are never closed for it."""
 from __future__ import annotations
 
 import asyncio
 import collections
 import itertools
+import logging
 import mimetypes
 import threading
+import time
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 from urllib.parse import urlsplit
+
+from poulbot.tooling.refusals import RefusalCounter
 
 WEBSOCKET_PATH = "/ws"
 # Only these parts of the web folder are served (the page, its modules, three.js from the npm install).
@@ -23,6 +36,9 @@ SERVED_PREFIXES = ("js/", "css/", "node_modules/three/build/", "node_modules/thr
 SERVED_TOP_LEVEL = (".html", ".css", ".js", ".png", ".ico")
 MAX_MESSAGE_BYTES = 8192
 MAX_QUEUED_MESSAGES = 64
+# The names a browser on this machine uses for it; `allowed_hosts` adds the names remote viewers use.
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "localhost.localdomain", "ip6-localhost")
+UNSPECIFIED_ADDRESSES = ("", "0.0.0.0", "::")
 CONTENT_TYPES = {".js": "text/javascript; charset=utf-8", ".html": "text/html; charset=utf-8",
                  ".css": "text/css; charset=utf-8", ".json": "application/json", ".png": "image/png",
                  ".ico": "image/x-icon"}
@@ -35,6 +51,7 @@ class ClientStats:
     frames_sent: int = 0
     frames_skipped: int = 0  # replaced by a newer frame before this client could take them
     messages_dropped: int = 0  # replies or retained messages dropped from a full queue
+    authenticated: bool = False  # a request with the right token came on this connection
 
 
 @dataclass
@@ -44,6 +61,34 @@ class _Client:
     frame: str | None = None
     queue: collections.deque = field(default_factory=lambda: collections.deque(maxlen=MAX_QUEUED_MESSAGES))
     wake: asyncio.Event = field(default_factory=asyncio.Event)
+    sending_since_s: float | None = None  # monotonic time a send began that has not finished (a stuck reader)
+    closed_as_idle: bool = False  # counted once, however its close then ends
+
+
+def host_name(host_header: str | None) -> str | None:
+    """The name in a Host header, lower case, without port or brackets ("[::1]:8080" -> "::1"); None if
+    there is none."""
+    if not host_header:
+        return None
+    host = host_header.strip().lower()
+    if host.startswith("["):
+        end = host.find("]")
+        return host[1:end] if end > 0 else None
+    if host.count(":") == 1:
+        host = host.split(":", 1)[0]
+    return host.rstrip(".") or None
+
+
+def served_names(bind_host: str, allowed_hosts: Iterable[str] = ()) -> frozenset[str]:
+    """The Host names the monitor answers: loopback, the address it is bound to, and the configured names."""
+    names = set(LOOPBACK_NAMES)
+    if bind_host not in UNSPECIFIED_ADDRESSES:
+        names.add(bind_host.lower().strip("[]"))
+    for name in allowed_hosts:
+        clean = host_name(name)
+        if clean:
+            names.add(clean)
+    return frozenset(names)
 
 
 def resolve_static(web_root: Path, url_path: str) -> Path | None:
@@ -65,19 +110,30 @@ def resolve_static(web_root: Path, url_path: str) -> Path | None:
 
 
 class MonitorServer:
-    """HTTP + WebSocket server in its own thread. `on_message(client_id, text)` is called in the server's
-    thread for every message a page sends; `publish_frame`, `send_to` and `retain` may be called from any
-    thread."""
+    """HTTP + WebSocket server in its own thread. `on_message(client_id, address, text)` is called in the
+    server's thread for every message a page sends (address: the client's IP address; text: str, or bytes for
+    a binary frame); `on_refusal(kind, detail)` too, for every refusal (both must return at once).
+    `publish_frame`, `send_to`, `retain` and `authenticated` may be called from any thread."""
 
     def __init__(self, web_root: Path, host: str = "127.0.0.1", port: int = 8080,
-                 on_message: Callable[[int, str], None] | None = None):
+                 on_message: Callable[[int, str, str | bytes], None] | None = None,
+                 allowed_hosts: Iterable[str] = (), on_refusal: Callable[[str, str], None] | None = None,
+                 max_connections: int = 64, handshake_timeout_s: float = 5.0, idle_timeout_s: float = 30.0):
+        if max_connections < 2 or handshake_timeout_s <= 0 or idle_timeout_s <= 0:
+            raise ValueError("need max_connections >= 2 and positive handshake_timeout_s and idle_timeout_s")
         self.web_root = Path(web_root)
         self.host, self.port = host, port
-        self.on_message = on_message or (lambda client_id, text: None)
+        self.on_message = on_message or (lambda client_id, address, text: None)
+        self.on_refusal = on_refusal or (lambda kind, detail: None)
+        self.names = served_names(host, allowed_hosts)
+        self.max_connections = max_connections
+        self.handshake_timeout_s, self.idle_timeout_s = handshake_timeout_s, idle_timeout_s
+        self.refusals = RefusalCounter()
         self.frames_published = 0
         self.http_requests = 0
         self.http_refused = 0
         self.websocket_refused = 0
+        self._open: dict[object, float] = {}  # every TCP connection -> monotonic time it was accepted
         self._clients: dict[int, _Client] = {}
         self._retained: dict[str, str] = {}
         self._closed: collections.deque[ClientStats] = collections.deque(maxlen=100)
@@ -119,32 +175,148 @@ class MonitorServer:
 
         self._loop = asyncio.get_running_loop()
         self._stop = self._loop.create_future()
+        # The library's own log lines (a malformed handshake, a timeout) would print tracebacks: what it refuses
+        # is counted here instead.
+        quiet = logging.getLogger("poulbot.monitor.websockets")
+        quiet.propagate, quiet.disabled = False, True
         async with serve(self._handle, self.host, self.port, process_request=self._process_request,
-                         max_size=MAX_MESSAGE_BYTES, ping_interval=20, ping_timeout=20,
-                         server_header=None) as server:
+                         # A page answers pings by itself; a socket that does not is closed within
+                         # idle_timeout_s.
+                         max_size=MAX_MESSAGE_BYTES, ping_interval=self.idle_timeout_s / 2,
+                         ping_timeout=self.idle_timeout_s / 2,
+                         open_timeout=self.handshake_timeout_s, server_header=None, logger=quiet,
+                         create_connection=self._connection_class()) as server:
             self.port = server.sockets[0].getsockname()[1]
             self._ready.set()
+            sweeper = asyncio.create_task(self._sweep_idle())
             await self._stop
+            sweeper.cancel()
+
+    # --- connections: a cap, and the idle ones closed -----------------------------------------------------------
+    def refuse(self, kind: str, detail: str = "") -> None:
+        self.refusals.count(kind)
+        try:
+            self.on_refusal(kind, detail)
+        except Exception:  # noqa: BLE001 - the node's hook must not take the server down
+            pass
+
+    def _connection_class(self):
+        from websockets.asyncio.server import ServerConnection
+
+        monitor = self
+
+        class TrackedConnection(ServerConnection):
+            def connection_made(self, transport) -> None:
+                super().connection_made(transport)
+                monitor._accepted(self)
+
+            def connection_lost(self, exc) -> None:
+                monitor._lost(self)
+                super().connection_lost(exc)
+
+        return TrackedConnection
+
+    def _accepted(self, connection) -> None:
+        self._open[connection] = time.monotonic()
+        if len(self._open) <= self.max_connections:
+            return
+        victim = self._idlest(exclude=connection)
+        if victim is None:
+            self.refuse("connections full", f"{self.max_connections} connections, none idle: a new one refused")
+            del self._open[connection]
+            connection.transport.abort()
+        else:
+            self.refuse("idle connection evicted", f"{self.max_connections} connections: the idlest closed to "
+                                                   f"make room for a new one")
+            del self._open[victim]  # at once: its connection_lost comes later, and it must not be picked again
+            victim.transport.abort()
+
+    def _idlest(self, exclude) -> object | None:
+        """The connection to close for a new one: the oldest that has sent no request yet, else the WebSocket
+        without the token that has been stuck longest on a send, else the oldest WebSocket without the token
+        (a page reconnects by itself within a second); None if every connection has shown the token."""
+        waiting = [(opened, c) for c, opened in self._open.items() if c is not exclude and c.request is None]
+        if waiting:
+            return min(waiting, key=lambda item: item[0])[1]
+        anonymous = [client for client in self._clients.values()
+                     if not client.stats.authenticated and client.connection in self._open]  # not closing already
+        stuck = [(client.sending_since_s, client.connection) for client in anonymous
+                 if client.sending_since_s is not None]
+        if stuck:
+            return min(stuck, key=lambda item: item[0])[1]
+        return anonymous[0].connection if anonymous else None  # dicts keep order: the oldest first
+
+    def _lost(self, connection) -> None:
+        opened = self._open.pop(connection, None)
+        if opened is not None and connection.request is None \
+                and time.monotonic() - opened >= 0.95 * self.handshake_timeout_s:
+            self.refuse("no request in time", f"a connection sent no request within {self.handshake_timeout_s:g} s")
+
+    async def _sweep_idle(self) -> None:
+        while True:
+            await asyncio.sleep(min(1.0, self.idle_timeout_s / 4))
+            now = time.monotonic()
+            for client in list(self._clients.values()):
+                since = client.sending_since_s
+                if not client.stats.authenticated and not client.closed_as_idle and since is not None \
+                        and now - since > self.idle_timeout_s:
+                    client.closed_as_idle = True
+                    self.refuse("idle connection closed", f"client {client.stats.client_id} ({client.stats.address})"
+                                f" took no frame for {self.idle_timeout_s:g} s")
+                    client.connection.transport.abort()
+
+    def authenticated(self, client_id: int) -> None:
+        """This client showed the right token: its connection is never closed as idle (thread-safe)."""
+        self._call(self._mark_authenticated, client_id)
+
+    def _mark_authenticated(self, client_id: int) -> None:
+        client = self._clients.get(client_id)
+        if client is not None:
+            client.stats.authenticated = True
 
     # --- HTTP: the static page ---------------------------------------------------------------------------------
     def _process_request(self, connection, request):
+        try:
+            return self._answer(connection, request)
+        except Exception as error:  # noqa: BLE001 - one bad request is refused, the server goes on
+            self.refuse(f"server error: {type(error).__name__}", str(error))
+            return connection.respond(HTTPStatus.INTERNAL_SERVER_ERROR, f"request refused: {type(error).__name__}\n")
+
+    def _answer(self, connection, request):
         from websockets.datastructures import Headers
         from websockets.http11 import Response
 
         self.http_requests += 1
         path = request.path.split("?", 1)[0]
+        # DNS rebinding: a page of evil.example, whose name the attacker then resolves to 127.0.0.1, sends
+        # "Host: evil.example:PORT" (and a matching Origin): only the names this monitor serves are answered.
+        hosts = request.headers.get_all("Host")
+        host = hosts[0] if len(hosts) == 1 else None
+        name = host_name(host)
+        if name not in self.names:  # none, two, or a name not served
+            self.refuse("host refused", f"Host {', '.join(hosts)!r}")
+            if path == WEBSOCKET_PATH:
+                self.websocket_refused += 1
+            else:
+                self.http_refused += 1
+            return connection.respond(HTTPStatus.FORBIDDEN, f"refused: this monitor does not serve the name "
+                                                            f"{name!r} (served: {', '.join(sorted(self.names))}; "
+                                                            f"add it to the allowed_hosts parameter)\n")
         if path == WEBSOCKET_PATH:
             # A page from another site open in the operator's browser must not read the arena (or try tokens):
             # browsers send the page's Origin, which must name this server.
-            origin = request.headers.get("Origin")
-            if origin is not None and urlsplit(origin).netloc != request.headers.get("Host"):
+            origins = request.headers.get_all("Origin")
+            origin = origins[0] if origins else None
+            if origins and (len(origins) > 1 or urlsplit(origin).netloc != host):
                 self.websocket_refused += 1
+                self.refuse("origin refused", f"Origin {origin!r} for Host {host!r}")
                 return connection.respond(HTTPStatus.FORBIDDEN, f"WebSocket refused: the page comes from {origin}, "
                                                                 f"not from this monitor\n")
             return None  # go on with the WebSocket handshake
         file = resolve_static(self.web_root, path)
         if file is None:
             self.http_refused += 1
+            self.refuse("not found", path[:200])
             hint = ""
             if path.startswith("/node_modules/"):
                 hint = " (three.js is installed by the build: run `make build`, which runs npm ci in web/)"
@@ -159,21 +331,34 @@ class MonitorServer:
 
     # --- WebSocket: the live data ------------------------------------------------------------------------------
     async def _handle(self, connection) -> None:
-        from websockets.exceptions import ConnectionClosed
+        from websockets.exceptions import ConnectionClosed, ConnectionClosedError
 
         client_id = next(self._ids)
         address = connection.remote_address
-        client = _Client(connection, ClientStats(client_id, f"{address[0]}:{address[1]}" if address else "?"))
+        ip = str(address[0]) if address else "?"
+        client = _Client(connection, ClientStats(client_id, f"{ip}:{address[1]}" if address else "?"))
         for text in self._retained.values():
             client.queue.append(text)
         self._clients[client_id] = client
         sender = asyncio.create_task(self._send_loop(client))
         try:
             async for message in connection:
-                self.on_message(client_id, message if isinstance(message, str) else message.decode("utf-8",
-                                                                                                    "replace"))
+                try:
+                    self.on_message(client_id, ip, message)
+                except Exception as error:  # noqa: BLE001 - the node's hook must not end the connection
+                    self.refuse(f"server error: {type(error).__name__}", str(error))
+        except ConnectionClosedError as closed:
+            code = closed.sent.code if closed.sent is not None else None
+            if code == 1009:  # the library's "message too big"
+                self.refuse("message too large", f"client {client_id}: over {MAX_MESSAGE_BYTES} bytes")
+            elif code == 1011 and not client.stats.authenticated and not client.closed_as_idle:
+                client.closed_as_idle = True  # the library's "keepalive ping timeout"
+                self.refuse("idle connection closed", f"client {client_id} answered no ping within "
+                            f"{self.idle_timeout_s / 2:g} s")
         except ConnectionClosed:
             pass
+        except Exception as error:  # noqa: BLE001 - counted; the server goes on
+            self.refuse(f"server error: {type(error).__name__}", str(error))
         finally:
             del self._clients[client_id]
             self._closed.append(client.stats)
@@ -188,13 +373,19 @@ class MonitorServer:
                 await client.wake.wait()
                 client.wake.clear()
                 while client.queue:
+                    client.sending_since_s = time.monotonic()
                     await client.connection.send(client.queue.popleft())
+                    client.sending_since_s = None
                 if client.frame is not None:
                     frame, client.frame = client.frame, None
+                    client.sending_since_s = time.monotonic()
                     await client.connection.send(frame)  # waits while this browser's buffer is full
+                    client.sending_since_s = None
                     client.stats.frames_sent += 1
         except ConnectionClosed:
             pass
+        except Exception as error:  # noqa: BLE001 - counted; this client's loop ends, the server goes on
+            self.refuse(f"server error: {type(error).__name__}", str(error))
 
     def _call(self, function, *args) -> None:
         loop = self._loop
