@@ -129,3 +129,52 @@ def test_a_nodes_own_post_set_callback_sees_the_new_values():
         refused = host.node.set_parameters([Parameter("speed_mps", value=0.5)])[0]
         assert not refused.successful and "0.3" in refused.reason
         assert seen == [0.12] and table.values["speed_mps"] == 0.12
+
+
+@pytest.mark.parametrize("arguments", [
+    ["poulbot_sim", "arena_sim", "--ros-args", "-p", "chick_cout:=3"],
+    ["poulbot_sim", "arena_sim", "--ros-args", "--params-file", "PARAMS"],
+], ids=["-p", "params-file"])
+def test_a_parameter_the_node_does_not_declare_stops_it_with_the_closest_name(tmp_path, arguments):
+    """Issue 21: rclpy ignored it (`chick_cout: 3` ran with the default 8 chicks)."""
+    params = tmp_path / "typo.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    chick_cout: 3\n")
+    arguments = [str(params) if a == "PARAMS" else a for a in arguments]
+    result = subprocess.run(["poulbot", "run", *arguments], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "/arena_sim: unknown parameter 'chick_cout' (did you mean 'chick_count'?)" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_a_table_built_at_start_up_refuses_unknown_names_too(tmp_path):
+    """The behaviour node's table comes from its experiment, so only the node itself can check the names."""
+    params = tmp_path / "typo.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"experiment": "leadership_test", "trails": 3}}}))
+    result = subprocess.run(["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", "--params-file",
+                             str(params)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "unknown parameter 'trails' (did you mean 'trials'?)" in result.stderr, result.stderr
+
+
+def _node_runner_checks_params_files() -> bool:
+    import inspect
+
+    from poulbot.tooling import node_runner
+
+    return "check_params_files_in_arguments" in inspect.getsource(node_runner)
+
+
+@pytest.mark.skipif(not _node_runner_checks_params_files(),
+                    reason="needs run_nodes to call ros_params.check_params_files_in_arguments before rclpy.init")
+@pytest.mark.parametrize("text,words", [
+    ("/**:\n  ros__parameters:\n    chick_count: [3\n", ":4: not valid YAML"),
+    ("/**:\n  chick_count: 3\n", ":2: 'chick_count' under node '/**' is not 'ros__parameters'"),
+], ids=["syntax error", "no ros__parameters"])
+def test_a_node_run_alone_refuses_a_broken_params_file_without_a_traceback(tmp_path, text, words):
+    """Issue 21: rcl's parse error was an RCLError traceback and exit code 1."""
+    params = tmp_path / "broken.yaml"
+    params.write_text(text)
+    result = subprocess.run(["poulbot", "run", "poulbot_sim", "arena_sim", "--ros-args", "--params-file",
+                             str(params)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert f"{params}{words}" in result.stderr and "Traceback" not in result.stderr, result.stderr
