@@ -4,6 +4,7 @@
 node) answers node listing and serves variables that the bridge writes and reads back."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import shutil
@@ -173,7 +174,9 @@ def test_asebadummynode_lists_itself_and_serves_the_variables_the_link_writes(tm
     """The core link alone against the VM node: LIST_NODES, SET_VARIABLES, GET_VARIABLES."""
     port = _free_port()
     with process([_tool("asebadummynode"), "--port", str(port), "0"], tmp_path / "dummynode.log"):
-        link = AsebaLink(f"socket://127.0.0.1:{port}", rules=TABLE.frame_rules(), backoff=Backoff(0.05, 0.5)).start()
+        rules = TABLE.frame_rules()  # plus the slice read below: a VARIABLES answer counts only for a slice asked
+        rules = dataclasses.replace(rules, variable_slices=rules.variable_slices | {(0, 6)})
+        link = AsebaLink(f"socket://127.0.0.1:{port}", rules=rules, backoff=Backoff(0.05, 0.5)).start()
         try:
             _wait_for(lambda: link.connected, 20.0, "a connection to the node")
 

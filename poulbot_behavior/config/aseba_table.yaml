@@ -3,7 +3,9 @@
 #
 # events.<name>: id = the user event type (0..32767); direction = to_robot | from_robot; args in order, each
 #   {name, count (int16 words, default 1), scale (raw = round(value_SI * scale), default 1), unit (of the raw
-#   value, informative), none (raw value meaning "no reading", decoded as +inf)}.
+#   value, informative), none (raw value meaning "no reading", decoded as +inf), range ([low, high] in SI units:
+#   the values the robot can plausibly send; with no checksum on the line, a frame with a word outside is taken
+#   for a truncated or corrupted one and dropped, counted)}.
 # variables.<name>: {address, size (words), scale, unit}: read and written with GET/SET_VARIABLES.
 # sounds: SoundCall.sound_name -> index sent as play_call.sound. behaviors: robot_state.behavior code -> name.
 node_id: 1
@@ -42,22 +44,22 @@ events:
     id: 16
     direction: from_robot
     args:
-      - {name: voltage, scale: 1000, unit: mV}
-      - {name: percentage, scale: 1000, unit: permille}
+      - {name: voltage, scale: 1000, unit: mV, range: [1, 15]}
+      - {name: percentage, scale: 1000, unit: permille, range: [0, 1]}
   proximity:
     id: 17
     direction: from_robot
     description: 24 IR ranges, sensor 0 forward, counter-clockwise
     args:
-      - {name: ranges, count: 24, scale: 1000, unit: mm, none: -1}
+      - {name: ranges, count: 24, scale: 1000, unit: mm, none: -1, range: [0, 2]}
   robot_state:
     id: 18
     direction: from_robot
     args:
-      - {name: behavior}
-      - {name: motors_enabled}
-      - {name: left, scale: 1000, unit: mm/s}
-      - {name: right, scale: 1000, unit: mm/s}
+      - {name: behavior, range: [0, 255]}
+      - {name: motors_enabled, range: [0, 1]}
+      - {name: left, scale: 1000, unit: mm/s, range: [-1, 1]}
+      - {name: right, scale: 1000, unit: mm/s, range: [-1, 1]}
 
 variables:
   speed_limit:

@@ -114,6 +114,7 @@ class RobotBridgeNode(Node):
         self.last_command_time = None  # monotonic time of the last cmd_vel acted on; None = stopped
         self.speed_limit_confirmed = None
         self.dropped_reported = (0, 0, 0, 0)
+        self.line_drops_counted: dict[str, int] = {}
 
         self.state_pub = self.create_publisher(RobotState, f"{self.robot_id}/state", state_qos())
         self.battery_pub = self.create_publisher(BatteryState, f"{self.robot_id}/battery", state_qos())
@@ -307,15 +308,27 @@ class RobotBridgeNode(Node):
         event.header.stamp = stamp
         self.event_pub.publish(event)
 
+    def _count_line_drops(self, stats) -> None:
+        """The decoder's drops (counted in the link thread) as refusals, by kind."""
+        for kind, count in (("aseba line garbage", stats.garbage_runs),
+                            ("aseba frame truncated", stats.truncated_frames),
+                            ("aseba frame unconfirmed", stats.unconfirmed_frames)):
+            for _ in range(count - self.line_drops_counted.get(kind, 0)):
+                self._refuse(kind, f"{stats.garbage_runs} garbage run(s), {stats.truncated_frames} truncated and "
+                             f"{stats.unconfirmed_frames} unconfirmed frame(s) dropped so far")
+            self.line_drops_counted[kind] = count
+
     def _publish_state(self) -> None:
         stats = self.link.stream_stats
+        self._count_line_drops(stats)
         dropped = (stats.rejected, self.counts["unknown_events"], self.counts["malformed_events"],
                    self.counts["commands_dropped"])
         if dropped != self.dropped_reported:  # counted as they happen, reported at most at the state rate
             self.dropped_reported = dropped
             self.get_logger().warning(
-                f"{self.robot_id}: dropped so far: {stats.garbage_runs} garbage run(s) ({stats.garbage_bytes} bytes) "
-                f"and {stats.truncated_frames} truncated frame(s) on the line ({stats.frames} frames decoded), "
+                f"{self.robot_id}: dropped so far: {stats.garbage_runs} garbage run(s) ({stats.garbage_bytes} bytes), "
+                f"{stats.truncated_frames} truncated frame(s) and {stats.unconfirmed_frames} unconfirmed one(s) "
+                f"(whole but followed by junk) on the line ({stats.frames} frames decoded), "
                 f"{self.counts['unknown_events']} unknown and {self.counts['malformed_events']} malformed event(s), "
                 f"{self.counts['commands_dropped']} command(s) not sent (link down)")
         linear, angular = self.measured_twist

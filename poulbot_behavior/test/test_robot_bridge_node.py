@@ -51,7 +51,7 @@ class FakeRobot:
                 connection, _ = self.server.accept()
             except OSError:
                 return
-            self.connection, decoder = connection, StreamDecoder(TABLE.frame_rules())
+            self.connection, decoder = connection, StreamDecoder(TABLE.frame_rules("to_robot"))
             self.connections += 1
             connection.settimeout(0.05)
             while not self.closed.is_set():
@@ -170,7 +170,9 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
         assert state.linear_velocity_mps == pytest.approx(0.1)
         assert state.angular_velocity_radps == pytest.approx(0.12 / MARXBOT_WHEEL_BASE_M)
 
-        # Line noise: a truncated frame right before valid ones, then garbage; both counted, sync regained.
+        # Line noise: a truncated frame right before valid ones (its announced payload, which swallows the
+        # battery frame, reads 3900 mm at one IR sensor: beyond the table's range, so its header is garbage),
+        # then garbage after a pause; both counted, sync regained.
         proximity = codec.Message(1, IDS["proximity"], codec.pack_words([200] * 24)).encode()
         peer.send_bytes(proximity[:20] + codec.Message(1, IDS["battery"], codec.pack_words([3900, 700])).encode()
                         + codec.Message(1, IDS["robot_state"], codec.pack_words([2, 1, 0, 0])).encode() + proximity)
@@ -181,8 +183,8 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
                                                                    codec.pack_words([3800, 690])).encode())
         ros.spin_until(lambda: abs(observer.battery[-1].voltage - 3.8) < 1e-4, 10.0, "the frame after garbage")
         log = tmp_path / "bridge.log"
-        ros.spin_until(lambda: "1 garbage run(s) (17 bytes) and 1 truncated frame(s)" in log.read_text(), 10.0,
-                       "the line noise reported")
+        ros.spin_until(lambda: "2 garbage run(s) (37 bytes), 0 truncated frame(s) and 0 unconfirmed" in
+                       log.read_text(), 10.0, "the line noise reported")
 
         # cmd_vel -> set_speed in mm/s; over the caps, both treels scaled together.
         observer.cmd.publish(observer.twist(0.1, 0.5))

@@ -58,22 +58,25 @@ def test_a_frame_is_delivered_when_the_next_one_starts_or_the_line_goes_idle():
 
 @pytest.mark.parametrize("seed", range(8))
 def test_random_garbage_between_frames_is_counted_and_every_frame_after_it_decoded(seed):
+    """A frame followed by garbage cannot be told from a truncated one: it is dropped (unconfirmed) with the
+    garbage; every frame after the garbage is decoded, and every byte dropped is counted."""
     rng = np.random.default_rng(seed)
     frames = _valid_frames(rng, 200)
-    data, garbage_runs, garbage_bytes = b"", 0, 0
+    data, expected, garbage_runs, dropped_bytes = b"", [], 0, 0
     for index, frame in enumerate(frames):
         if index > 0 and rng.random() < 0.3:
             garbage = rng.integers(0, 256, int(rng.integers(1, 120)), dtype=np.uint8).tobytes()
             data += garbage
-            garbage_runs, garbage_bytes = garbage_runs + 1, garbage_bytes + len(garbage)
+            garbage_runs += 1
+            dropped_bytes += len(garbage) + len(expected.pop().encode())
         data += frame.encode()
+        expected.append(frame)
     decoder = StreamDecoder(RULES)
     out = _feed_in_chunks(decoder, data, rng)
-    assert out == frames
-    # Garbage that starts like a header right after a frame is dropped as a truncated frame: still one run.
+    assert out == expected
     stats = decoder.stats
-    assert stats.rejected == garbage_runs and stats.garbage_bytes + stats.truncated_bytes == garbage_bytes
-    assert stats.frames == len(frames)
+    assert stats.unconfirmed_frames + stats.truncated_frames == garbage_runs and stats.garbage_runs <= garbage_runs
+    assert stats.dropped_bytes == dropped_bytes and stats.frames == len(expected)
 
 
 def _truncated_stream(rng, count):

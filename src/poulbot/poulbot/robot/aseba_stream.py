@@ -3,10 +3,15 @@ not one.
 
 ASEBA frames carry no sync byte and no checksum, so after line noise, a reconnect in the middle of a frame, or a
 truncated frame, nothing marks where the next frame starts. The decoder's resync heuristic uses what is known of
-the traffic instead (`FrameRules`): the 16-bit type must be one the bridge knows (an event of the YAML table or
-a system message), and the 16-bit length must be the one that type has (exact for table events and
-fixed-size system messages, a range for the variable ones such as VARIABLES). A random 6-byte window passes
-that test with odds of about one in 10^7 (mostly VARIABLES and SET_VARIABLES, whose lengths vary), so:
+the traffic instead (`FrameRules`): the 16-bit type must be one the bridge knows for the direction it reads (an
+event of the YAML table or a system message: node -> host 0x90xx from a robot, host -> node 0xA0xx from a
+host), the 16-bit length must be the one that type has (exact for table events and fixed-size system messages,
+a range for the variable ones such as VARIABLES), the 16-bit source one of the ids that speak on the line (the
+robot's node id, and 0, the id of hosts such as asebacmd), and the payload plausible: each word of a table
+event within its argument's range (`word_ranges`, from the table's `range`), a NODE_PRESENT's protocol version
+a small number, a VARIABLES answer one of the slices the reader asks for (`variable_slices`, the table's
+variables). A random 6-byte window passes the header test with odds of about one in 10^7 without the
+source check (mostly VARIABLES and SET_VARIABLES, whose lengths vary), about one in 10^11 with it, so:
 
 - In sync (the previous frame ended here), a header may be accepted under lenient rules
   (`accept_unknown_events`): also any other user event with an even length up to 516 bytes, provided the frame
@@ -14,22 +19,33 @@ that test with odds of about one in 10^7 (mostly VARIABLES and SET_VARIABLES, wh
   bridge has no use for events its table does not list (they are counted as garbage).
 - After a rejected header the decoder is hunting: it slides one byte at a time to the next offset whose header
   passes the strict rules, and drops what it skipped as one garbage run.
+- A frame whose header passes but whose payload does not is no frame: its header is garbage (most often a
+  truncated frame whose announced length swallowed the start of the next frames), and the decoder hunts on
+  from the next byte, which finds the frames inside it.
 - A frame is confirmed by what follows it: a strictly plausible next header, or the line going idle right
   after it (`idle()`, called by the reader on a read timeout; chunk boundaries are arbitrary, so the end of the
   received bytes alone proves nothing). A frame is thus delivered when the next one starts or after one read
   timeout of silence. A frame followed by anything else is either valid-then-garbage or a truncated
-  frame whose announced length swallowed the start of the next frames; if a strictly plausible frame,
-  itself confirmed, starts inside its extent, it was truncated: the bytes before that frame are dropped and
-  counted as one truncated frame. Otherwise it is kept, and the next offset is checked as usual.
+  frame whose announced length swallowed the start of the next frames; if a strictly plausible header starts
+  inside its extent, it was truncated: the bytes before that header are dropped and counted as one truncated
+  frame. Otherwise it is dropped whole and counted as unconfirmed: a truncated frame followed by a header cut
+  short looks just like it, and a lost reading (the robot sends them again) costs less than a false one (a
+  phantom "nothing in range", a battery level). Before issue 21 such frames were kept, and an inner header
+  had to be confirmed by the one after it, so a run of truncated frames let each through whole: 50 truncated
+  frames gave 14 phantom messages.
+
+Every byte dropped is counted (`StreamStats`): as a garbage run, a truncated or an unconfirmed frame. Every message
+delivered has a header that passes the rules and a plausible payload.
 
 Limits (inherent to a framing without checksum): a truncated frame whose announced end happens to fall on a
-later frame boundary (or on a pause of the line) is taken as valid, and the frames inside it are lost; so is a
-truncated frame followed by another truncated one whose successor starts beyond the first one's announced end;
-a frame cut at the end of the stream stays pending until more bytes come or `flush` drops it.
+later frame boundary (or on a pause of the line), and whose swallowed bytes make a plausible payload, is taken
+as valid, and the frames inside it are lost; a valid frame followed by line noise is lost with the noise; a
+frame cut at the end of the stream stays pending until more bytes come or `flush` drops it.
 """
 from __future__ import annotations
 
 import enum
+import struct
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -69,25 +85,65 @@ IN_SYNC_ONLY = frozenset({MessageType.DESCRIPTION, MessageType.NAMED_VARIABLE_DE
                           MessageType.NODE_SPECIFIC_ERROR})
 
 
+NODE_TO_HOST, HOST_TO_NODE = 0x9000, 0xA000  # the high byte of a system type says its direction
+PROTOCOL_VERSION_MAX = 64  # a NODE_PRESENT announces a small protocol version (5 today)
+# A word's plausible values: (low, high) as int16, and one extra raw value (an argument's "no reading") or None.
+WordRange = tuple[int, int, "int | None"]
+
+
 @dataclass(frozen=True)
 class FrameRules:
-    """What a plausible header looks like: the known user events' payload sizes (bytes), by event id."""
+    """What a plausible frame looks like: the known user events' payload sizes (bytes) by event id; the system
+    messages of one direction (`system_direction` NODE_TO_HOST or HOST_TO_NODE; None = both); the sources that
+    speak (None = any); the plausible values of each event's words (by event id; events not listed: any)."""
 
     event_lengths: Mapping[int, int] = field(default_factory=dict)
     accept_unknown_events: bool = False  # in sync only
+    system_direction: int | None = None
+    sources: frozenset[int] | None = None
+    word_ranges: Mapping[int, tuple[WordRange, ...]] = field(default_factory=dict)
+    # The (start address, word count) slices a VARIABLES answer may carry (those the reader asks for); None = any.
+    variable_slices: frozenset[tuple[int, int]] | None = None
 
-    def plausible(self, length: int, kind: int, strict: bool) -> bool:
+    def plausible(self, length: int, kind: int, strict: bool, source: int | None = None) -> bool:
         if length > MAX_PAYLOAD_BYTES:
+            return False
+        if source is not None and self.sources is not None and source not in self.sources:
             return False
         if kind < FIRST_SYSTEM_TYPE:
             if kind in self.event_lengths:
                 return length == self.event_lengths[kind]
             return self.accept_unknown_events and not strict and length % 2 == 0
+        if self.system_direction is not None and kind & 0xF000 != self.system_direction:
+            return False
         rule = SYSTEM_LENGTHS.get(kind)
         if rule is None or (strict and kind in IN_SYNC_ONLY):
             return False
         low, high, even = rule
+        if kind == MessageType.VARIABLES and self.variable_slices is not None:
+            return any(length == 2 + 2 * count for _start, count in self.variable_slices)
         return low <= length <= high and not (even and length % 2)
+
+    def plausible_payload(self, kind: int, payload: bytes | bytearray | memoryview) -> bool:
+        """The payload of a frame whose header is plausible."""
+        if kind == MessageType.NODE_PRESENT:
+            return 1 <= int.from_bytes(payload[:2], "little") <= PROTOCOL_VERSION_MAX
+        if kind == MessageType.VARIABLES and self.variable_slices is not None:
+            start = int.from_bytes(payload[:2], "little")
+            return (start, len(payload) // 2 - 1) in self.variable_slices
+        ranges = self.word_ranges.get(kind)
+        if ranges is None:
+            return True
+        words = struct.unpack_from(f"<{len(ranges)}h", payload)
+        return all(low <= word <= high or word == extra for word, (low, high, extra) in zip(words, ranges))
+
+    def plausible_frame(self, frame: bytes, strict: bool = False) -> bool:
+        """One whole frame, judged by the rules in sync (or, `strict`, as when resynchronising)."""
+        if len(frame) < HEADER_SIZE:
+            return False
+        length, source, kind = HEADER.unpack_from(frame)
+        return (len(frame) == HEADER_SIZE + length and self.plausible(length, kind, strict, source)
+                and self.plausible_payload(kind, frame[HEADER_SIZE:]))
 
 
 @dataclass
@@ -97,15 +153,21 @@ class StreamStats:
     garbage_bytes: int = 0
     truncated_frames: int = 0  # frames cut short by the next frame (or by the end of the stream), dropped
     truncated_bytes: int = 0
+    unconfirmed_frames: int = 0  # whole-looking frames followed by junk, dropped
+    unconfirmed_bytes: int = 0
 
     @property
     def rejected(self) -> int:
-        return self.garbage_runs + self.truncated_frames
+        return self.garbage_runs + self.truncated_frames + self.unconfirmed_frames
+
+    @property
+    def dropped_bytes(self) -> int:
+        return self.garbage_bytes + self.truncated_bytes + self.unconfirmed_bytes
 
 
 class _Status(enum.Enum):
     ACCEPT = enum.auto()  # a whole frame, confirmed by what follows it
-    ORPHAN = enum.auto()  # a whole frame followed by junk
+    ORPHAN = enum.auto()  # a whole frame followed by junk: truncated, or valid and then noise
     NEED_MORE = enum.auto()  # plausible so far, more bytes needed to decide
     REJECT = enum.auto()
 
@@ -147,11 +209,9 @@ class StreamDecoder:
                     break
                 if inner is not None:
                     self._drop_truncated(inner)
-                    self._in_sync = False
                 else:
-                    # Valid, followed by junk: the lenient check at the next offset decides whether to hunt.
-                    messages.append(self._take(end))
-                    self._in_sync = True
+                    self._drop_unconfirmed(end)
+                self._in_sync = False
             else:
                 self._drop_garbage(self._next_candidate())
                 self._in_sync = False
@@ -169,8 +229,8 @@ class StreamDecoder:
         """(plausible?, frame end): None when fewer than 6 bytes are there and they do not contradict a header."""
         available = len(self._buffer) - offset
         if available >= HEADER_SIZE:
-            length, _source, kind = HEADER.unpack_from(self._buffer, offset)
-            return self.rules.plausible(length, kind, strict), offset + HEADER_SIZE + length
+            length, source, kind = HEADER.unpack_from(self._buffer, offset)
+            return self.rules.plausible(length, kind, strict, source), offset + HEADER_SIZE + length
         if available >= 2 and int.from_bytes(self._buffer[offset:offset + 2], "little") > MAX_PAYLOAD_BYTES:
             return False, 0
         return None, 0
@@ -183,6 +243,9 @@ class StreamDecoder:
             return _Status.REJECT, 0
         if end > len(self._buffer):
             return _Status.NEED_MORE, end
+        kind = HEADER.unpack_from(self._buffer, offset)[2]
+        if not self.rules.plausible_payload(kind, memoryview(self._buffer)[offset + HEADER_SIZE:end]):
+            return _Status.REJECT, 0
         if end == len(self._buffer):
             return (_Status.ACCEPT if idle else _Status.NEED_MORE), end
         # Strict: an unknown event after a truncated frame only costs the scan for a frame inside it.
@@ -198,16 +261,16 @@ class StreamDecoder:
         return _Status.ORPHAN, end
 
     def _header_within(self, end: int) -> tuple[int | None, _Status | None]:
-        """The first offset inside (0, end) where a strictly plausible frame starts that is itself confirmed by
-        the header after it, or NEED_MORE if bytes are missing to tell. Confirmation matters: a payload of
-        small numbers (IR ranges in mm) holds a header look-alike such as (8, x, 18) about once in a thousand
-        frames, and it must not turn into a false event."""
+        """The first offset inside (0, end) where a strictly plausible header starts, or NEED_MORE if bytes are
+        missing to tell. The header alone decides (not the frame it announces, which may be truncated too): a
+        look-alike in a valid payload costs that frame, never adds a false one, and with the source checked it
+        is rare (three words such as (8, 1, 18) in a row of IR ranges in mm)."""
         for offset in range(1, end):
-            status, _ = self._status(offset, strict=True)
-            if status is _Status.ACCEPT:
+            plausible, _ = self._header(offset, strict=True)
+            if plausible:
                 return offset, None
-            if status is _Status.NEED_MORE:
-                return None, status
+            if plausible is None:
+                return None, _Status.NEED_MORE
         return None, None
 
     def _next_candidate(self) -> int:
@@ -230,6 +293,12 @@ class StreamDecoder:
             self.stats.garbage_runs += 1
         self.stats.garbage_bytes += count
         self._in_garbage = True
+        del self._buffer[:count]
+
+    def _drop_unconfirmed(self, count: int) -> None:
+        self.stats.unconfirmed_frames += 1
+        self.stats.unconfirmed_bytes += count
+        self._in_garbage = False
         del self._buffer[:count]
 
     def _drop_truncated(self, count: int) -> None:

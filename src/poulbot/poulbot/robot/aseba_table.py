@@ -4,8 +4,10 @@
 Each event has an id (a user event type, 0..0x7FFF), a direction (`to_robot` or `from_robot`) and arguments
 in order; an argument is `count` int16 words holding `round(value * scale)` of a value in SI units (e.g. m/s
 with scale 1000 puts mm/s on the wire). An argument may name a raw `none` value that stands for "no reading"
-(decoded as +inf, encoded from any non-finite value). Variables are slices of the node's memory (address,
-size, scale) read and written with GET/SET_VARIABLES.
+(decoded as +inf, encoded from any non-finite value), and a `range: [low, high]` (SI units) of the values it
+can plausibly carry: the stream decoder drops a frame whose words fall outside (`frame_rules`), since with no
+checksum on the line that is how a truncated or corrupted frame shows. Variables are slices of the node's
+memory (address, size, scale) read and written with GET/SET_VARIABLES.
 """
 from __future__ import annotations
 
@@ -14,8 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from poulbot.robot.aseba_codec import FIRST_SYSTEM_TYPE, MAX_PAYLOAD_BYTES, Message, user_event
-from poulbot.robot.aseba_stream import FrameRules
+from poulbot.robot.aseba_codec import FIRST_SYSTEM_TYPE, HOST_SOURCE, MAX_PAYLOAD_BYTES, Message, user_event
+from poulbot.robot.aseba_stream import HOST_TO_NODE, NODE_TO_HOST, FrameRules, WordRange
 from poulbot.yaml_files import read_yaml
 
 INT16_MIN, INT16_MAX = -0x8000, 0x7FFF
@@ -43,6 +45,14 @@ class ArgumentSpec:
     scale: float = 1.0
     unit: str = ""
     none: int | None = None  # raw word meaning "no reading"
+    range: tuple[float, float] | None = None  # plausible values (SI units), checked on what the robot sends
+
+    def word_range(self) -> WordRange:
+        """(low, high, extra) of one raw word: int16 bounds from `range`, and the `none` value."""
+        if self.range is None:
+            return INT16_MIN, INT16_MAX, self.none
+        low, high = (round(v * self.scale) for v in self.range)
+        return max(low, INT16_MIN), min(high, INT16_MAX), self.none
 
     def encode(self, value: Any, event: str) -> list[int]:
         if self.count > 1 and not hasattr(value, "__len__"):
@@ -143,8 +153,22 @@ class AsebaTable:
             index += argument.count
         return Event(spec.name, message.source, values)
 
-    def frame_rules(self) -> FrameRules:
-        return FrameRules({e.id: 2 * e.word_count for e in self.events.values()})
+    def frame_rules(self, direction: str = "from_robot") -> FrameRules:
+        """What a reader of `direction` accepts on the line: that direction's events (with their arguments'
+        ranges) and system messages, from the robot's node id or from a host (id 0: asebacmd and the other
+        hosts of an asebaswitch speak as 0), or, to the robot, from a host only. From the robot, VARIABLES
+        answers only for the table's variables (the slices the bridge reads)."""
+        if direction not in DIRECTIONS:
+            raise TableError(f"direction must be one of {', '.join(DIRECTIONS)}, got {direction!r}")
+        events = [e for e in self.events.values() if e.direction == direction]
+        return FrameRules({e.id: 2 * e.word_count for e in events},
+                          system_direction=NODE_TO_HOST if direction == "from_robot" else HOST_TO_NODE,
+                          sources=frozenset({self.node_id, HOST_SOURCE} if direction == "from_robot"
+                                            else {HOST_SOURCE}),
+                          word_ranges={e.id: tuple(a.word_range() for a in e.arguments for _ in range(a.count))
+                                       for e in events},
+                          variable_slices=frozenset((v.address, v.size) for v in self.variables.values())
+                          if direction == "from_robot" else None)
 
     def sound_index(self, sound_name: str) -> int:
         try:
@@ -175,13 +199,24 @@ def _scale(value: Any, where: str) -> float:
 def _argument(doc: Any, where: str) -> ArgumentSpec:
     if not isinstance(doc, Mapping) or not isinstance(doc.get("name"), str):
         raise TableError(f"{where} must be a mapping with a 'name', got {doc!r}")
-    unknown = set(doc) - {"name", "count", "scale", "unit", "none"}
+    unknown = set(doc) - {"name", "count", "scale", "unit", "none", "range"}
     if unknown:
-        raise TableError(f"{where}: unknown keys {sorted(unknown)} (allowed: name, count, scale, unit, none)")
+        raise TableError(f"{where}: unknown keys {sorted(unknown)} (allowed: name, count, scale, unit, none, range)")
     none = doc.get("none")
     return ArgumentSpec(name=doc["name"], count=_int(doc.get("count", 1), f"{where}.count", 1, MAX_PAYLOAD_BYTES // 2),
                         scale=_scale(doc.get("scale", 1.0), f"{where}.scale"), unit=str(doc.get("unit", "")),
-                        none=None if none is None else _int(none, f"{where}.none", INT16_MIN, INT16_MAX))
+                        none=None if none is None else _int(none, f"{where}.none", INT16_MIN, INT16_MAX),
+                        range=_range(doc.get("range"), f"{where}.range"))
+
+
+def _range(value: Any, where: str) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    if (not isinstance(value, list) or len(value) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+            or not value[0] <= value[1]):
+        raise TableError(f"{where} must be [low, high] with low <= high (SI units), got {value!r}")
+    return float(value[0]), float(value[1])
 
 
 def _event(name: str, doc: Any, where: str) -> EventSpec:
