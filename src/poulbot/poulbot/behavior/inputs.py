@@ -41,7 +41,7 @@ def pose(x_m, y_m, qx, qy, qz, qw, robot_id: str) -> np.ndarray:
     kind = "bad robot pose"
     x, y = _coordinate(x_m, f"{robot_id} x", kind), _coordinate(y_m, f"{robot_id} y", kind)
     q = np.array([qx, qy, qz, qw], dtype=float)
-    norm = float(np.sqrt(np.sum(q * q))) if np.all(np.isfinite(q)) else math.nan
+    norm = math.hypot(*q) if np.all(np.isfinite(q)) else math.nan  # hypot: no overflow on the way
     if not (math.isfinite(norm) and 1e-6 < norm < 1e6):
         raise InputRefused(kind, f"{robot_id} orientation {q.tolist()} is not a rotation (a quaternion of finite, "
                                  f"non-zero norm)")
