@@ -240,7 +240,7 @@ def test_reindex_recovers_a_killed_bag_up_to_its_last_flush(tmp_path, storage):
                   for c, _t, data in reader.messages() if c.topic == "/tracking/chicks"]
         assert frames == list(range(30))  # the flushed 30 of 35, in order, over the two files
         assert reader.message_count == 33
-    assert reindex(killed, store) == [f"nothing to do: metadata.yaml lists every file of {killed}"]
+    assert reindex(killed, store) == [f"nothing to do: metadata.yaml lists every file of {killed}, and each is there"]
     assert "Messages:          33" in bag_info_text(killed)
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from poulbot.bag.player import check_bag_dir
 from poulbot.bag.writer import BagError
 
 LABEL_WIDTH = 19  # ros2 bag info aligns values after "Topic information: "
@@ -29,32 +28,49 @@ def _field(label: str, lines: list[str]) -> list[str]:
     return [head + (lines[0] if lines else "")] + [" " * LABEL_WIDTH + line for line in lines[1:]]
 
 
-def bag_info_text(path: Path | str) -> str:
-    from rosbags.rosbag2 import Reader
-    from rosbags.rosbag2.errors import ReaderError
-    from ruamel.yaml import YAML
+def integrity_lines(checks) -> list[str]:
+    chunks = sum(c.chunks for c in checks)
+    with_crc = sum(c.chunks_with_crc for c in checks)
+    messages = sum(c.messages for c in checks)
+    if chunks:
+        crc = "all with CRCs" if with_crc == chunks else f"{with_crc} with CRCs" if with_crc else "no CRCs"
+        return [f"ok: {messages} messages in {chunks} chunks ({crc}) read and checked"]
+    return [f"ok: {messages} messages read and checked"]
 
-    path = check_bag_dir(path)
-    try:
-        with Reader(path) as reader:
-            info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-            files = [path / Path(p).name for p in info["relative_file_paths"]]
-            lines = _field("Files", [p.name for p in files])
-            lines += _field("Bag size", [_size(sum(p.stat().st_size for p in files))])
-            lines += _field("Storage id", [info["storage_identifier"]])
-            lines += _field("ROS Distro", [info.get("ros_distro", "unknown")])
-            count = reader.message_count
-            duration = reader.duration if count else 0
-            lines += _field("Duration", [f"{duration / 1e9:.3f}s"])
-            if count:
-                lines += _field("Start", [_time(reader.start_time)])
-                lines += _field("End", [_time(reader.end_time)])
-            lines += _field("Messages", [str(count)])
-            topics = [f"Topic: {c.topic} | Type: {c.msgtype} | Count: {c.msgcount} | "
-                      f"Serialization Format: {c.ext.serialization_format}" for c in reader.connections]
-            lines += _field("Topic information", topics)
-            lines += _field("Service", ["0"])
-            lines += _field("Service information", [])
-    except (ReaderError, KeyError) as error:
-        raise BagError(f"{path}: not a readable bag: {error}") from None
+
+def bag_info_text(path: Path | str, check: bool = True) -> str:
+    """The report; BagError (one line: the file, the problem, what to do) for a broken bag. With `check`, every
+    chunk and message is read and checked first (poulbot.bag.integrity), so that a damaged bag says where."""
+    from poulbot.bag.integrity import check_file
+    from poulbot.bag.reading import first_damage, open_bag
+
+    bag = open_bag(path)
+    start = bag.info["starting_time"]["nanoseconds_since_epoch"]
+    checks = []
+    if check:
+        checks = [check_file(file) for file in bag.files]
+        located = first_damage(checks, start)
+        if located:
+            raise BagError(f"{bag.path}: damaged: {located}; restore the bag from a copy")
+    with bag as reader:
+        info = bag.info
+        files = bag.files
+        lines = _field("Files", [p.name for p in files])
+        lines += _field("Bag size", [_size(sum(p.stat().st_size for p in files))])
+        lines += _field("Storage id", [info["storage_identifier"]])
+        lines += _field("ROS Distro", [str(info.get("ros_distro", "unknown"))])
+        count = reader.message_count
+        duration = reader.duration if count else 0
+        lines += _field("Duration", [f"{duration / 1e9:.3f}s"])
+        if count:
+            lines += _field("Start", [_time(reader.start_time)])
+            lines += _field("End", [_time(reader.end_time)])
+        lines += _field("Messages", [str(count)])
+        topics = [f"Topic: {c.topic} | Type: {c.msgtype} | Count: {c.msgcount} | "
+                  f"Serialization Format: {c.ext.serialization_format}" for c in reader.connections]
+        lines += _field("Topic information", topics)
+        lines += _field("Service", ["0"])
+        lines += _field("Service information", [])
+        if check:
+            lines += _field("Integrity", integrity_lines(checks))
     return "\n".join(lines)

@@ -9,8 +9,9 @@ import time
 from dataclasses import dataclass
 
 from poulbot.bag.live_recorder import message_class
-from poulbot.bag.player import PlaybackClock, check_bag_dir, select_topics
+from poulbot.bag.player import PlaybackClock, select_topics
 from poulbot.bag.qos_profiles import playback_qos, rclpy_profile
+from poulbot.bag.reading import open_bag
 from poulbot.bag.writer import BagError
 
 
@@ -36,15 +37,35 @@ def _clock_message(nanoseconds: int):
     return Clock(clock=Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000))
 
 
-def play(options: PlayOptions) -> int:
-    from rosbags.highlevel import AnyReader
+def _message_classes(path, topics: list[str], connections) -> dict[str, type]:
+    """Each played topic's installed message class; a type that is not installed is a BagError."""
+    classes = {}
+    for topic in topics:
+        msgtype = next(c.msgtype for c in connections if c.topic == topic)
+        try:
+            classes[topic] = message_class(msgtype)
+        except (ImportError, AttributeError, ValueError) as error:
+            raise BagError(f"{path}: topic {topic} has type {msgtype!r:.80}, which is not installed here "
+                           f"({type(error).__name__}: {error}): build the package that defines it and source env.sh, "
+                           f"or leave the topic out with --topics") from None
+    return classes
 
-    path = check_bag_dir(options.path)
+
+def play(options: PlayOptions) -> int:
     if not options.rate > 0:
         raise BagError(f"--rate {options.rate:g}: must be > 0")
     if options.clock_hz < 0:
         raise BagError(f"--clock {options.clock_hz:g}: the /clock rate must be > 0 Hz")
+    bag = open_bag(options.path)
+    path = bag.path
+    with bag as reader:
+        topics = select_topics(sorted(reader.topics), options.topics)
+        connections = [c for c in reader.connections if c.topic in topics]
+        classes = _message_classes(path, topics, connections)
+        return _play(options, reader, path, topics, connections, classes)
 
+
+def _play(options: PlayOptions, reader, path, topics, connections, classes) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -59,47 +80,48 @@ def play(options: PlayOptions) -> int:
     node = rclpy.create_node("poulbot_bag_player", context=context, start_parameter_services=False)
     played = 0
     try:
-        with AnyReader([path]) as reader:
-            topics = select_topics(sorted(reader.topics), options.topics)
-            connections = [c for c in reader.connections if c.topic in topics]
-            publishers = {}
-            for topic in topics:
-                conns = [c for c in connections if c.topic == topic]
-                offered = [q for c in conns for q in getattr(c.ext, "offered_qos_profiles", [])]
-                publishers[topic] = node.create_publisher(message_class(conns[0].msgtype), topic,
-                                                          rclpy_profile(playback_qos(offered)))
-            clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), "/clock", 10) \
-                if options.clock_hz else None
-            _wait_for_subscribers(publishers, options.wait_for_subscribers_s, stop)
-            start_ns = reader.start_time
-            clock_period = 1.0 / options.clock_hz if options.clock_hz else None
-            _log(f"[play] {path}: {sum(reader.topics[t].msgcount for t in topics)} messages on {len(topics)} "
-                 f"topics, {reader.duration / 1e9:.3f} s at rate {options.rate:g}")
-            while not stop["requested"]:
-                clock = PlaybackClock(start_ns, time.monotonic() + options.delay_s, options.rate)
-                next_tick = [clock.wall_start_s]
+        publishers = {}
+        for topic in topics:
+            conns = [c for c in connections if c.topic == topic]
+            offered = [q for c in conns for q in getattr(c.ext, "offered_qos_profiles", [])]
+            publishers[topic] = node.create_publisher(classes[topic], topic, rclpy_profile(playback_qos(offered)))
+        clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), "/clock", 10) \
+            if options.clock_hz else None
+        _wait_for_subscribers(publishers, options.wait_for_subscribers_s, stop)
+        start_ns = reader.start_time
+        clock_period = 1.0 / options.clock_hz if options.clock_hz else None
+        _log(f"[play] {path}: {sum(reader.topics[t].msgcount for t in topics)} messages on {len(topics)} "
+             f"topics, {reader.duration / 1e9:.3f} s at rate {options.rate:g}")
+        while not stop["requested"]:
+            clock = PlaybackClock(start_ns, time.monotonic() + options.delay_s, options.rate)
+            next_tick = [clock.wall_start_s]
 
-                def wait_until(due: float) -> None:
-                    while not stop["requested"]:
-                        now = time.monotonic()
-                        if clock_pub is not None and next_tick[0] <= min(now, due):
-                            clock_pub.publish(_clock_message(clock.bag_time_ns(max(now, clock.wall_start_s))))
-                            next_tick[0] += clock_period
-                            continue
-                        wake = min(due, next_tick[0]) if clock_pub is not None else due
-                        if wake <= now:
-                            return
-                        time.sleep(min(wake - now, 0.1))
+            def wait_until(due: float) -> None:
+                while not stop["requested"]:
+                    now = time.monotonic()
+                    if clock_pub is not None and next_tick[0] <= min(now, due):
+                        clock_pub.publish(_clock_message(clock.bag_time_ns(max(now, clock.wall_start_s))))
+                        next_tick[0] += clock_period
+                        continue
+                    wake = min(due, next_tick[0]) if clock_pub is not None else due
+                    if wake <= now:
+                        return
+                    time.sleep(min(wake - now, 0.1))
 
+            try:
                 for connection, timestamp, data in reader.messages(connections=connections):
                     wait_until(clock.due(timestamp))
                     if stop["requested"]:
                         break
                     publishers[connection.topic].publish(bytes(data))
                     played += 1
-                if not options.loop:
-                    break
-            _wait_for_acknowledgements(publishers.values())
+            except BagError:
+                _wait_for_acknowledgements(publishers.values())  # what was played before the damage arrives whole
+                _log(f"[play] published {played} messages before the damage")
+                raise
+            if not options.loop:
+                break
+        _wait_for_acknowledgements(publishers.values())
     finally:
         node.destroy_node()
         context.try_shutdown()

@@ -1,4 +1,6 @@
-"""`poulbot bag reindex DIR`: makes a bag whose recorder was killed whole again, as `ros2 bag reindex` does.
+"""`poulbot bag reindex DIR`: makes a bag whose recorder was killed whole again, as `ros2 bag reindex` does, and
+rebuilds metadata.yaml when it is damaged or lists a file that is missing, empty, cut short or not a bag file
+(each such file is named in the report; one that is not a bag file is moved aside, never overwritten).
 
 The file being written when the recorder died has no index (MCAP: no summary and footer; SQLITE3: still in its
 DIR/DIR_N/ folder, its last transaction in the journal) and metadata.yaml does not list it. Its complete records
@@ -11,6 +13,7 @@ import os
 import re
 import shutil
 import sqlite3
+import struct
 from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -18,7 +21,7 @@ from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
 
 from poulbot.bag.typestore import BagTypestore, UnknownTypeError
-from poulbot.bag.writer import BagError, merge_file_metadata, write_metadata
+from poulbot.bag.writer import BagError, merge_file_metadata, with_chunk_crcs, write_metadata
 
 
 def _file_index(name: str) -> tuple[int, str]:
@@ -36,6 +39,7 @@ class _Copy:
             shutil.rmtree(self.stage)  # left by an interrupted reindex
         self.writer = Writer(self.stage, version=9, storage_plugin=plugin)
         self.writer.open()
+        with_chunk_crcs(self.writer)
         self.store = store
         self.connections = {}
         self.messages = 0
@@ -74,17 +78,17 @@ def _recover_mcap(path: Path, store: BagTypestore) -> tuple[dict, int]:
     schemas = {}
     with path.open("rb") as stream:
         try:
-            for record in StreamReader(stream).records:
+            for record in StreamReader(stream, validate_crcs=True).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record
-                elif isinstance(record, Channel):
+                elif isinstance(record, Channel) and record.id not in copy.connections:  # again in the summary
                     schema = schemas[record.schema_id]
                     copy.add(record.id, record.topic, schema.name, schema.data.decode(), record.message_encoding,
                              record.metadata.get("offered_qos_profiles", ""))
                 elif isinstance(record, Message):
                     copy.write(record.channel_id, record.log_time, record.data)
-        except (McapError, EOFError, ValueError):
-            pass  # the record cut short by the kill, and nothing after it
+        except (McapError, EOFError, ValueError, KeyError, UnicodeDecodeError, struct.error, BagError):
+            pass  # the record cut short by the kill (or damaged), and nothing after it
     info = copy.finish()
     os.replace(copy.final, path)  # the indexed copy takes the truncated file's place and name
     info["relative_file_paths"] = [path.name]
@@ -93,56 +97,158 @@ def _recover_mcap(path: Path, store: BagTypestore) -> tuple[dict, int]:
     return info, copy.messages
 
 
-def _recover_sqlite3(stage: Path, store: BagTypestore) -> tuple[dict, int]:
-    database = stage / f"{stage.name}.db3"
+def _recover_sqlite3(database: Path, store: BagTypestore, final: Path) -> tuple[dict, int]:
+    """Copy the committed messages of `database` (a killed recording's DIR_N/DIR_N.db3, or a closed file
+    metadata.yaml does not list) into an indexed file at `final`; a damaged database gives what it can."""
     # Opening read-write lets SQLite roll the hot journal (the transaction cut short) back.
-    with sqlite3.connect(database) as connection:
+    connection = sqlite3.connect(database)
+    try:
         topics = connection.execute("SELECT id, name, type, serialization_format, offered_qos_profiles "
                                     "FROM topics").fetchall()
-        definitions = dict(connection.execute("SELECT topic_type, encoded_message_definition "
-                                              "FROM message_definitions").fetchall())
-        copy = _Copy(stage.parent / f"{stage.name}.db3", StoragePlugin.SQLITE3, store)
+        try:
+            definitions = dict(connection.execute("SELECT topic_type, encoded_message_definition "
+                                                  "FROM message_definitions").fetchall())
+        except sqlite3.DatabaseError:
+            definitions = {}
+        staged = final.parent / f".reindex_{final.stem}.db3"
+        copy = _Copy(staged, StoragePlugin.SQLITE3, store)
         for topic_id, name, msgtype, serialization, qos_text in topics:
             copy.add(topic_id, name, msgtype, definitions.get(msgtype) or store.msgdef(msgtype), serialization,
                      qos_text)
-        for topic_id, timestamp, data in connection.execute(
-                "SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
-            copy.write(topic_id, timestamp, data)
+        try:
+            for topic_id, timestamp, data in connection.execute(
+                    "SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
+                if topic_id in copy.connections:
+                    copy.write(topic_id, timestamp, data)
+        except sqlite3.DatabaseError:
+            pass  # a damaged page: the messages before it are kept
+    finally:
+        connection.close()
     info = copy.finish()
-    shutil.rmtree(stage)
+    if database.parent != final.parent:
+        shutil.rmtree(database.parent)  # the killed recording's staging folder
+    os.replace(staged, final)
+    info["relative_file_paths"] = [final.name]
+    for entry in info["files"]:
+        entry["path"] = final.name
     return info, copy.messages
 
 
+def _problem(file: Path) -> str | None:
+    """Why a file metadata.yaml lists cannot be read as it is (None: it can)."""
+    from poulbot.bag.integrity import MCAP_MAGIC, SQLITE_MAGIC
+
+    size = file.stat().st_size
+    with file.open("rb") as stream:
+        head = stream.read(len(SQLITE_MAGIC))
+        stream.seek(max(0, size - len(MCAP_MAGIC)))
+        tail = stream.read(len(MCAP_MAGIC))
+    if size == 0:
+        return "empty"
+    if file.suffix == ".mcap":
+        if not head.startswith(MCAP_MAGIC):
+            return "not an MCAP file"
+        return None if tail == MCAP_MAGIC else "cut short"
+    from poulbot.bag.integrity import sqlite_cut_short
+
+    if head != SQLITE_MAGIC:
+        return "not an SQLite database"
+    return "cut short" if sqlite_cut_short(file) else None
+
+
+def _aside(file: Path, why: str) -> Path:
+    return file.with_name(f"{file.name}.{why.split()[0]}")
+
+
 def reindex(path: Path | str, typestore: BagTypestore | None = None) -> list[str]:
-    """Recover the files metadata.yaml does not list; returns one line per recovered file."""
+    """Recover the files metadata.yaml does not list, and rebuild it when it is damaged or lists a file that is
+    missing or broken; returns one line per recovered, missing or set-aside file."""
+    from poulbot.bag.reading import read_metadata
+
     path = Path(path)
     if not path.is_dir():
         raise BagError(f"no bag folder at {path}: give the folder that `poulbot bag record -o` wrote")
     store = typestore or BagTypestore()
     metadata_path = path / "metadata.yaml"
-    old = YAML(typ="safe").load(metadata_path.read_text())["rosbag2_bagfile_information"] \
-        if metadata_path.exists() else None
+    report = []
+    set_aside: list[tuple[Path, Path]] = []  # done only once a new metadata.yaml is written
+    old = None
+    if metadata_path.exists():
+        try:
+            old = read_metadata(path)
+        except BagError as error:
+            aside = _aside(metadata_path, "damaged")
+            set_aside.append((metadata_path, aside))
+            report.append(f"metadata.yaml: damaged ({str(error).split(': ', 1)[-1].split(': the file')[0]}): "
+                          f"rebuilt from the bag's files; the old one is {aside.name}")
     listed = set(old["relative_file_paths"]) if old else set()
-    recovered, report = [], []
+    broken = False
+    for name in sorted(listed):
+        file = path / Path(name).name
+        entry = next((f for f in (old or {}).get("files") or [] if isinstance(f, dict) and f.get("path") == name), {})
+        held = f" (it held {entry['message_count']} messages)" if isinstance(entry.get("message_count"), int) else ""
+        if not file.is_file():
+            report.append(f"{file.name}: listed in metadata.yaml but missing{held}: left out; restore it from a copy "
+                          f"and reindex again to get it back")
+            broken = True
+            continue
+        why = _problem(file)
+        if why in ("empty", "not an MCAP file", "not an SQLite database"):
+            set_aside.append((file, _aside(file, why)))
+            report.append(f"{file.name}: {why}{held}: left out, set aside as {_aside(file, why).name}")
+            broken = True
+        elif file.suffix != {"mcap": ".mcap", "sqlite3": ".db3"}[old["storage_identifier"]]:
+            report.append(f"{file.name}: metadata.yaml says storage {old['storage_identifier']}: rebuilt")
+            broken = True
+        elif why == "cut short":
+            broken = True  # recovered below, as the file of a killed recording
+    if broken:
+        old, listed = None, set()  # metadata.yaml is rebuilt from the files that remain
+    recovered = []
     for file in sorted(path.glob("*.mcap"), key=lambda p: _file_index(p.name)):
         if file.name not in listed:
+            why = _problem(file)
+            if why and why != "cut short":
+                if (file, _aside(file, why)) not in set_aside:
+                    set_aside.append((file, _aside(file, why)))
+                    report.append(f"{file.name}: {why}: left out, set aside as {_aside(file, why).name}")
+                continue
             info, count = _recover_mcap(file, store)
             recovered.append(info)
             report.append(f"{file.name}: recovered {count} messages")
-    for stage in sorted((d for d in path.iterdir() if d.is_dir() and (d / f"{d.name}.db3").exists()),
-                        key=lambda d: _file_index(f"{d.name}.db3")):
-        if f"{stage.name}.db3" not in listed:
-            info, count = _recover_sqlite3(stage, store)
-            recovered.append(info)
-            report.append(f"{stage.name}.db3: recovered {count} messages")
+    databases = [(d / f"{d.name}.db3", path / f"{d.name}.db3") for d in path.iterdir()
+                 if d.is_dir() and (d / f"{d.name}.db3").exists()]
+    databases += [(f, f) for f in path.glob("*.db3")]
+    for database, final in sorted(databases, key=lambda pair: _file_index(pair[1].name)):
+        if final.name in listed:
+            continue
+        why = _problem(database)
+        if why and why != "cut short":
+            if (database, _aside(database, why)) not in set_aside:
+                set_aside.append((database, _aside(database, why)))
+                report.append(f"{database.name}: {why}: left out, set aside as {_aside(database, why).name}")
+            continue
+        try:
+            info, count = _recover_sqlite3(database, store, final)
+        except sqlite3.DatabaseError as error:
+            set_aside.append((database, _aside(database, "damaged")))
+            report.append(f"{database.name}: SQLite cannot read it ({error}): left out, set aside as "
+                          f"{_aside(database, 'damaged').name}")
+            continue
+        recovered.append(info)
+        report.append(f"{final.name}: recovered {count} messages")
     staging = re.compile(re.escape(path.name) + r"_\d+")
     for folder in path.iterdir():  # a killed MCAP recording's staging folder, empty
         if folder.is_dir() and staging.fullmatch(folder.name) and not any(folder.iterdir()):
             folder.rmdir()
     if not recovered:
         if old is None:
-            raise BagError(f"{path} holds no bag file (*.mcap, or DIR_N/DIR_N.db3 of a killed SQLITE3 recording)")
-        return [f"nothing to do: metadata.yaml lists every file of {path}"]
+            raise BagError("; ".join([line.split(": left out")[0] for line in report] +
+                                     [f"{path} holds no readable bag file (*.mcap, *.db3, or DIR_N/DIR_N.db3 of a "
+                                      f"killed SQLITE3 recording): nothing was changed; restore the bag from a copy"]))
+        return report + [f"nothing to do: metadata.yaml lists every file of {path}, and each is there"]
     files = ([old] if old else []) + recovered
+    for file, aside in set_aside:
+        os.replace(file, aside)
     write_metadata(path, merge_file_metadata(files))
     return report

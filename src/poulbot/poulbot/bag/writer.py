@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import shutil
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,8 +32,38 @@ EXTENSIONS = {"mcap": ".mcap", "sqlite3": ".db3"}
 DEFAULT_FLUSH_INTERVAL_S = 1.0
 
 
+CHUNK_CRC_OFFSET = 1 + 8 + 8 + 8 + 8  # in a chunk record: opcode, record length, start and end times, size
+
+
 class BagError(Exception):
     """A bag that cannot be written or read as asked; the message says why and what to do."""
+
+
+class DiskFullError(BagError):
+    """The disk (or the file size limit) has no room for the next message: the recording cannot go on."""
+
+
+def with_chunk_crcs(writer: Writer) -> Writer:
+    """Make an open rosbags MCAP Writer store each chunk's CRC32 (rosbags 0.11.9 writes 0, "no CRC"), so that
+    readers (rosbags' own, poulbot.bag.integrity) detect bytes changed after writing. The record is written by
+    rosbags, then its CRC field is filled in; `close_chunk` is looked up on the instance by rosbags' write() and
+    close(), so every chunk gets one."""
+    storage = writer.storage
+    if not hasattr(storage, "close_chunk"):
+        return writer  # SQLITE3: no chunks
+    close_chunk = storage.close_chunk
+
+    def close_chunk_with_crc() -> None:
+        crc = zlib.crc32(storage.chunk.bio.getbuffer())
+        start = storage.bio.tell()
+        close_chunk()
+        end = storage.bio.tell()
+        storage.bio.seek(start + CHUNK_CRC_OFFSET)
+        storage.bio.write(crc.to_bytes(4, "little"))
+        storage.bio.seek(end)
+
+    storage.close_chunk = close_chunk_with_crc
+    return writer
 
 
 @dataclass
@@ -90,6 +121,7 @@ class SplitBagWriter:
         stage = self.path / name
         writer = Writer(stage, version=9, storage_plugin=STORAGES[self.storage])
         writer.open()
+        with_chunk_crcs(writer)
         final = self.path / f"{name}{EXTENSIONS[self.storage]}"
         if self.storage == "mcap":
             os.rename(writer.storage.path, final)

@@ -33,10 +33,18 @@ examples:
 REINDEX_DESCRIPTION = """\
 Make a bag whose recorder was killed (SIGKILL, power cut) whole again: the file it was writing gets an index
 (its complete chunks, or committed SQLITE3 transactions, are kept) and metadata.yaml lists every file. Run it
-before `bag info` or `bag play` on such a bag; on a closed bag it does nothing.
+before `bag info` or `bag play` on such a bag; on a closed bag it does nothing. It also rebuilds a damaged
+metadata.yaml (kept as metadata.yaml.damaged) from the bag's files, and one that lists a file that is missing,
+empty, cut short or not a bag file: each such file is named (one that is not a bag file is set aside, e.g.
+DIR_1.mcap.empty, never overwritten).
 """
 
-INFO_DESCRIPTION = "Print a bag's files, size, storage, duration, start and end, and per topic its type and count."
+INFO_DESCRIPTION = """\
+Print a bag's files, size, storage, duration, start and end, and per topic its type and count. First every
+chunk and message is read and checked (MCAP CRCs where the file has them, as poulbot's recorder writes them;
+every message as valid CDR of its type; the index against the data): a damaged bag gets one line saying
+which file, chunk or row and time, and exit status 2.
+"""
 
 
 def _positive(text: str) -> float:
@@ -73,40 +81,52 @@ def _cmd_record(args: argparse.Namespace) -> int:
         return 2
 
 
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    return text or type(error).__name__
+
+
+def _failed(verb: str, bag: str, error: BaseException) -> int:
+    """The one line a broken bag gets (exit 2). Errors other than BagError are not expected from poulbot.bag's
+    checked open path; if one comes anyway, it is still one line naming the bag, not a traceback."""
+    from poulbot.bag.writer import BagError
+
+    if isinstance(error, BagError):
+        print(f"poulbot bag {verb}: error: {_one_line(error)}", file=sys.stderr)
+    else:
+        print(f"poulbot bag {verb}: error: {bag}: cannot be read ({type(error).__name__}: {_one_line(error)}); "
+              f"`poulbot bag info {bag}` checks it", file=sys.stderr)
+    return 2
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     from poulbot.bag.live_player import PlayOptions, play
-    from poulbot.bag.writer import BagError
 
     try:
         return play(PlayOptions(args.bag, args.rate, args.loop, args.topics, args.clock or 0.0, args.delay,
                                 args.wait_for_subscribers))
-    except (BagError, OSError, ImportError) as error:
-        print(f"poulbot bag play: error: {error}", file=sys.stderr)
-        return 2
+    except Exception as error:  # noqa: BLE001 - see _failed
+        return _failed("play", args.bag, error)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
     from poulbot.bag.info import bag_info_text
-    from poulbot.bag.writer import BagError
 
     try:
-        print(bag_info_text(args.bag))
-    except (BagError, OSError) as error:
-        print(f"poulbot bag info: error: {error}", file=sys.stderr)
-        return 2
+        print(bag_info_text(args.bag, check=not args.no_check))
+    except Exception as error:  # noqa: BLE001 - see _failed
+        return _failed("info", args.bag, error)
     return 0
 
 
 def _cmd_reindex(args: argparse.Namespace) -> int:
     from poulbot.bag.reindex import reindex
-    from poulbot.bag.writer import BagError
 
     try:
         for line in reindex(args.bag):
             print(line)
-    except (BagError, OSError) as error:
-        print(f"poulbot bag reindex: error: {error}", file=sys.stderr)
-        return 2
+    except Exception as error:  # noqa: BLE001 - see _failed
+        return _failed("reindex", args.bag, error)
     return 0
 
 
@@ -150,9 +170,11 @@ def add_verbs(verbs) -> None:
                       help="before starting, wait up to S seconds until every played topic has a subscriber")
     play.set_defaults(handler=_cmd_play)
 
-    info = bag_verbs.add_parser("info", help="describe a bag (files, duration, topics, counts)",
-                                description=INFO_DESCRIPTION)
+    info = bag_verbs.add_parser("info", help="describe and check a bag (files, duration, topics, counts)",
+                                description=INFO_DESCRIPTION, formatter_class=raw)
     info.add_argument("bag", metavar="DIR", help="the bag's folder")
+    info.add_argument("--no-check", action="store_true",
+                      help="do not read every message first (faster on a large bag; damage goes unnoticed)")
     info.set_defaults(handler=_cmd_info)
 
     reindex = bag_verbs.add_parser("reindex", help="recover a bag whose recorder was killed",
