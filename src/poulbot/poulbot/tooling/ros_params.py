@@ -107,6 +107,9 @@ def check_parameter_mapping(values: Any, where: Callable[[Any, Any], str], known
                               f"{type(values).__name__}")
     flat = {}
     for name, value, holder, key in flatten_parameters(values):
+        if isinstance(key, bool):
+            raise ParamsFileError(f"{where(holder, key)}: a parameter name reads as {key} (YAML takes yes, no, on "
+                                  f"and off for booleans): quote it")
         if not isinstance(key, str) or not _PARAMETER_NAME.match(name):
             raise ParamsFileError(f"{where(holder, key)}: {name!r} is not a parameter name (letters, digits and "
                                   f"'_', dots between namespaces)")
