@@ -113,8 +113,10 @@ class WebMonitorNode(Node):
         self.panel = ParameterPanel(self.behavior_name)
         self.panel_loaded = False
         self.requests: collections.deque = collections.deque(maxlen=256)
+        self.urgent_requests: collections.deque = collections.deque(maxlen=64)
         self.requests_lock = threading.Lock()
         self.requests_handled = self.requests_refused = 0
+        self.estop_requests = 0
         self.pending: list[tuple[object, int, object, float, str]] = []
         self.last_push_s = -1e9
         self.recent_pushes: collections.deque[float] = collections.deque()
@@ -253,10 +255,18 @@ class WebMonitorNode(Node):
 
     # --- requests from the page (server thread -> executor) ----------------------------------------------------
     def _on_page_message(self, client_id: int, address: str, text) -> None:
+        # An emergency stop jumps the queue, and a flood of other requests can never crowd it out.
+        urgent = isinstance(text, str) and "emergency_stop" in text
         with self.requests_lock:
-            if len(self.requests) == self.requests.maxlen:
+            queue = self.urgent_requests if urgent else self.requests
+            full = len(queue) == queue.maxlen
+            if full:
                 self.server_refusals.append(("request queue full", f"client {client_id}: a request dropped"))
-            self.requests.append((client_id, address, text))
+            else:
+                queue.append((client_id, address, text))
+        if full:
+            self.server.send_to(client_id, reply(None, False, f"request dropped: {queue.maxlen} requests are "
+                                                 f"waiting already; send fewer at a time"))
         self.wake.trigger()
 
     def _on_server_refusal(self, kind: str, detail: str) -> None:
@@ -269,7 +279,8 @@ class WebMonitorNode(Node):
             with self.requests_lock:
                 refused = list(self.server_refusals)
                 self.server_refusals.clear()
-                item = self.requests.popleft() if self.requests else None
+                item = (self.urgent_requests.popleft() if self.urgent_requests else
+                        self.requests.popleft() if self.requests else None)
             if item is None and not refused:
                 return
             for kind, detail in refused:
@@ -348,7 +359,8 @@ class WebMonitorNode(Node):
     def _call(self, which: str, service_request, client_id: int, request_id, what: str, parameter=None) -> None:
         client = self.behavior_services[which]
         if not client.service_is_ready():
-            raise RequestError(f"{what}: the behaviour node does not answer on {client.srv_name} (is it running?)",
+            raise RequestError(f"{what}: the behaviour node does not answer on "
+                               f"{self.resolve_service_name(client.srv_name)} (is it running?)",
                                "behaviour node unavailable")
         self.get_logger().info(f"page client {client_id}: {what}")
         future = client.call_async(service_request)
