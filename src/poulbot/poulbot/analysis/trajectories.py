@@ -287,22 +287,21 @@ def _matching(connections, suffix: str):
 
 
 def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) -> Trajectories:
-    from rosbags.highlevel import AnyReader
     from tqdm import tqdm
 
-    from poulbot.bag.player import check_bag_dir
+    from poulbot.bag.reading import open_bag
     from poulbot.bag.writer import BagError
 
     path = Path(path)
     try:
-        check_bag_dir(path)
+        checked = open_bag(path)  # a broken bag: a BagError saying what is wrong and what to do
     except BagError as error:
         raise RecordingError(str(error)) from None
     times, frame_ids, frame_xy, events = [], [], [], []
     robots: dict[str, tuple[list, list]] = {}
     truth_t, truth_xy, truth_class = [], [], []
     try:
-        with AnyReader([path]) as reader:
+        with checked as reader:
             chicks = _matching(reader.connections, "tracking/chicks")
             foreground = _matching(reader.connections, "vision/foreground")
             wanted = {"chicks": chicks, "robots": _matching(reader.connections, "vision/robots"),
@@ -345,6 +344,8 @@ def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) ->
             bar.close()
     except RecordingError:
         raise
+    except BagError as error:
+        raise RecordingError(str(error)) from None
     except Exception as error:  # rosbags' and mcap's many errors for a damaged file all mean the same here
         raise RecordingError(f"{path}: cannot read the bag ({type(error).__name__}: {error}); if its recorder "
                              f"was killed, `poulbot bag reindex {path}` recovers what it wrote") from None

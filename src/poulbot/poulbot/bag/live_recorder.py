@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from poulbot.bag.qos_profiles import matching_qos, offered_qos, rclpy_profile
 from poulbot.bag.recorder import TopicSelection, status_line
 from poulbot.bag.typestore import UnknownTypeError
-from poulbot.bag.writer import SplitBagWriter
+from poulbot.bag.writer import BagError, SplitBagWriter
 
 DISCOVERY_PERIOD_S = 0.25
 FLUSH_CHECK_PERIOD_S = 0.1
@@ -117,22 +117,12 @@ def record(options: RecordOptions) -> int:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     recorder = Recorder(options, node, writer)
+    failure = None
     try:
-        recorder.discover()
-        node.create_timer(DISCOVERY_PERIOD_S, recorder.discover)
-        node.create_timer(FLUSH_CHECK_PERIOD_S, writer.flush_due)
-        if options.status_interval_s > 0:
-            node.create_timer(options.status_interval_s, recorder.status)
-        _log(f"[record] recording to {writer.path} ({options.storage}); Ctrl-C to stop")
-        while not stop["requested"]:
-            executor.spin_once(timeout_sec=0.1)
-        # Messages already delivered to our readers are part of the recording: take them before closing.
-        deadline = time.monotonic() + DRAIN_MAX_S
-        quiet_since, last = time.monotonic(), recorder.received
-        while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET_S:
-            executor.spin_once(timeout_sec=0.02)
-            if recorder.received != last:
-                quiet_since, last = time.monotonic(), recorder.received
+        try:
+            _spin(options, executor, node, writer, recorder, stop)
+        except BagError as error:  # a full disk: the recording stops, what is on disk is kept
+            failure = error
     finally:
         writer.close()
         executor.shutdown()
@@ -143,6 +133,8 @@ def record(options: RecordOptions) -> int:
     recorder.status()
     files = ", ".join(p.name for p in writer.file_paths)
     total = sum(r.messages for r in writer.topics.values())
+    if failure is not None:
+        raise failure
     _log(f"[record] closed {writer.path}: {total} messages on {len(writer.topics)} topics in {files}")
     missing = options.selection.never_seen(set(writer.topics))
     if missing:
@@ -150,3 +142,21 @@ def record(options: RecordOptions) -> int:
              f"`poulbot topic list`); the bag holds the other topics")
         return 1
     return 0
+
+
+def _spin(options: RecordOptions, executor, node, writer: SplitBagWriter, recorder: Recorder, stop: dict) -> None:
+    recorder.discover()
+    node.create_timer(DISCOVERY_PERIOD_S, recorder.discover)
+    node.create_timer(FLUSH_CHECK_PERIOD_S, writer.flush_due)
+    if options.status_interval_s > 0:
+        node.create_timer(options.status_interval_s, recorder.status)
+    _log(f"[record] recording to {writer.path} ({options.storage}); Ctrl-C to stop")
+    while not stop["requested"]:
+        executor.spin_once(timeout_sec=0.1)
+    # Messages already delivered to our readers are part of the recording: take them before closing.
+    deadline = time.monotonic() + DRAIN_MAX_S
+    quiet_since, last = time.monotonic(), recorder.received
+    while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+        executor.spin_once(timeout_sec=0.02)
+        if recorder.received != last:
+            quiet_since, last = time.monotonic(), recorder.received

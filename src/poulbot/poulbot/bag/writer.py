@@ -14,8 +14,10 @@ file name; moving an open database would orphan it).
 """
 from __future__ import annotations
 
+import errno
 import os
 import shutil
+import sqlite3
 import time
 import zlib
 from dataclasses import dataclass, field
@@ -110,6 +112,7 @@ class SplitBagWriter:
         self.typestore = typestore or BagTypestore()
         self.topics: dict[str, TopicRecord] = {}
         self.closed_files: list[dict] = []  # each closed file's rosbag2_bagfile_information
+        self.failed: BagError | None = None  # set when the disk filled up (or another write error)
         self.path.mkdir(parents=True)
         self._file: _OpenFile | None = None
         self._open_file()
@@ -161,7 +164,32 @@ class SplitBagWriter:
         self.topics[topic] = record
         return record
 
+    def _failure(self, error: BaseException) -> BagError:
+        """The writer cannot go on: a full disk (ENOSPC, a quota, or EFBIG past the file size limit: SQLite says
+        "database or disk is full") or another write error. Later writes raise the same error; close() keeps
+        what is on disk."""
+        name = self._file.final_path.name if self._file else self.path.name
+        full = (isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)) or \
+            (isinstance(error, sqlite3.OperationalError) and "full" in str(error))
+        total = sum(r.messages for r in self.topics.values())
+        kept = (f"recording stopped; the messages written until then are kept ({total} taken so far, the last "
+                f"{self.flush_interval_s:g} s may be lost): free some space, then run `poulbot bag reindex {self.path}`")
+        if full:
+            self.failed = DiskFullError(f"{self.path}: the disk is full (or the file size limit is reached) while "
+                                        f"writing {name}: {kept}")
+        else:
+            self.failed = BagError(f"{self.path}: cannot write {name} ({type(error).__name__}: {error}): {kept}")
+        return self.failed
+
     def write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
+        if self.failed is not None:
+            raise self.failed
+        try:
+            self._write(record, timestamp_ns, data)
+        except (OSError, sqlite3.Error) as error:
+            raise self._failure(error) from None
+
+    def _write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
         file = self._file
         if file.start_ns is None:
             file.start_ns = timestamp_ns
@@ -189,8 +217,14 @@ class SplitBagWriter:
         """Call periodically: closes and flushes an MCAP chunk older than the flush interval; commits SQLITE3."""
         now = time.monotonic() if now is None else now
         file = self._file
-        if file is None:
+        if file is None or self.failed is not None:
             return
+        try:
+            self._flush_due(file, now)
+        except (OSError, sqlite3.Error) as error:
+            raise self._failure(error) from None
+
+    def _flush_due(self, file: _OpenFile, now: float) -> None:
         if self.storage == "mcap":
             if file.chunk_opened is not None and now - file.chunk_opened >= self.flush_interval_s:
                 file.writer.storage.close_chunk()
@@ -200,8 +234,24 @@ class SplitBagWriter:
             file.last_commit = now
 
     def close(self) -> None:
-        if self._file is not None:
-            self._close_file()
+        """Close the open file (after a failure: leave it as a killed recorder would, for `bag reindex`)."""
+        if self._file is None:
+            return
+        if self.failed is None:
+            try:
+                self._close_file()
+                return
+            except (OSError, sqlite3.Error) as error:
+                self._failure(error)
+        file, self._file = self._file, None
+        storage = file.writer.storage
+        for release in (getattr(getattr(storage, "conn", None), "close", None),
+                        getattr(getattr(storage, "bio", None), "close", None)):
+            try:
+                if release is not None:
+                    release()  # SQLite rolls the transaction cut short back; MCAP keeps its complete chunks
+            except (OSError, sqlite3.Error):
+                pass
 
     @property
     def file_paths(self) -> list[Path]:

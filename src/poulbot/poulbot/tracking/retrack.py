@@ -123,14 +123,13 @@ def retrack(bag: str | Path, corrections: list[Correction] | None = None, use_re
     latest robot detections before each frame; apply the corrections at their times."""
     import copy
 
-    from rosbags.highlevel import AnyReader
+    from poulbot.bag.reading import open_bag
 
-    from poulbot.bag.player import check_bag_dir
-
-    path = check_bag_dir(bag)
+    checked = open_bag(bag)  # a broken bag: a BagError saying what is wrong and what to do
+    path = checked.path
     tracker = tracker if tracker is not None else ChickTracker()
     applied = list(corrections or [])
-    with AnyReader([path]) as reader:
+    with checked as reader:
         foreground = _topic_of(reader.connections, "vision/foreground")
         if not foreground:
             raise RetrackError(f"{path}: no vision/foreground topic; it has "
