@@ -59,23 +59,27 @@ def test_a_frame_is_delivered_when_the_next_one_starts_or_the_line_goes_idle():
 @pytest.mark.parametrize("seed", range(8))
 def test_random_garbage_between_frames_is_counted_and_every_frame_after_it_decoded(seed):
     """A frame followed by garbage cannot be told from a truncated one: it is dropped (unconfirmed) with the
-    garbage; every frame after the garbage is decoded, and every byte dropped is counted."""
+    garbage, unless the garbage can be a header cut short (fewer than 6 bytes that can start one); every frame after the garbage is
+    decoded, and every byte dropped is counted."""
     rng = np.random.default_rng(seed)
     frames = _valid_frames(rng, 200)
-    data, expected, garbage_runs, dropped_bytes = b"", [], 0, 0
+    data, expected, garbage_runs, dropped_bytes, unconfirmed = b"", [], 0, 0, 0
     for index, frame in enumerate(frames):
         if index > 0 and rng.random() < 0.3:
             garbage = rng.integers(0, 256, int(rng.integers(1, 120)), dtype=np.uint8).tobytes()
             data += garbage
             garbage_runs += 1
-            dropped_bytes += len(garbage) + len(expected.pop().encode())
+            dropped_bytes += len(garbage)
+            if not RULES.plausible_prefix(garbage):  # (a few bytes that can start a header: a header cut)
+                dropped_bytes += len(expected.pop().encode())
+                unconfirmed += 1
         data += frame.encode()
         expected.append(frame)
     decoder = StreamDecoder(RULES)
     out = _feed_in_chunks(decoder, data, rng)
     assert out == expected
     stats = decoder.stats
-    assert stats.unconfirmed_frames + stats.truncated_frames == garbage_runs and stats.garbage_runs <= garbage_runs
+    assert stats.unconfirmed_frames + stats.truncated_frames == unconfirmed and stats.garbage_runs <= garbage_runs
     assert stats.dropped_bytes == dropped_bytes and stats.frames == len(expected)
 
 
@@ -148,3 +152,79 @@ def test_unknown_events_are_garbage_by_default_and_when_allowed_pass_in_sync_but
     decoder = StreamDecoder(rules)
     out = decoder.feed(b"\xff" * 9 + unknown.encode() + battery.encode()) + decoder.idle()
     assert out == [battery] and decoder.stats.garbage_runs == 1
+
+
+# --- the robot's own traffic under the bridge's table (issue 21: 50 truncated frames gave 14 phantoms) ------
+
+def _robot_traffic(rng, count):
+    """What a robot sends the bridge, under the reference table: battery, proximity, state, the speed_limit
+    read back, node presence; in plausible values."""
+    from poulbot.robot.aseba_table import load_table
+    from test.helpers.ros_testing import ROOT
+
+    table = load_table(ROOT / "poulbot_behavior" / "config" / "aseba_table.yaml")
+    frames = []
+    for _ in range(count):
+        kind = rng.integers(5)
+        if kind == 0:
+            message = table.encode("battery", voltage=rng.uniform(3.3, 4.2), percentage=rng.uniform(0, 1))
+        elif kind == 1:
+            ranges = [np.inf if rng.random() < 0.3 else rng.uniform(0.0, 0.25) for _ in range(24)]
+            message = table.encode("proximity", ranges=ranges)
+        elif kind == 2:
+            message = table.encode("robot_state", behavior=rng.integers(4), motors_enabled=rng.integers(2),
+                                   left=rng.uniform(-0.3, 0.3), right=rng.uniform(-0.3, 0.3))
+        elif kind == 3:
+            message = codec.Message(0, codec.MessageType.VARIABLES, codec.pack_words([2, rng.integers(0, 500)]))
+        else:
+            message = codec.Message(0, codec.MessageType.NODE_PRESENT, codec.pack_words([5]))
+        frames.append(codec.Message(table.node_id, message.type, message.payload))
+    return table.frame_rules(), frames
+
+
+def _decode_all(rules, data, rng):
+    decoder = StreamDecoder(rules)
+    out = _feed_in_chunks(decoder, data, rng)
+    decoder.flush()
+    return decoder, out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_truncated_robot_frames_give_no_phantom_message_and_every_drop_is_counted(seed):
+    """50 truncated frames among the robot's traffic (cut anywhere, header included): before issue 21 about 10
+    of them came out as messages with the next frames' bytes in their payload; now none does, each is counted,
+    and the whole frames around them are decoded."""
+    rng = np.random.default_rng(300 + seed)
+    rules, frames = _robot_traffic(rng, 100)
+    data, whole = b"", []
+    for index, frame in enumerate(frames):
+        encoded = frame.encode()
+        if index % 2 == 0:
+            data += encoded[:int(rng.integers(1, len(encoded)))]
+        else:
+            data += encoded
+            whole.append(frame)
+    decoder, out = _decode_all(rules, data, rng)
+    assert [m for m in out if m not in whole] == []  # no phantom
+    assert len(out) >= 0.9 * len(whole)  # (a whole frame whose successor is cut inside its header goes too)
+    stats = decoder.stats
+    assert stats.dropped_bytes + sum(len(m.encode()) for m in out) == len(data)
+    assert stats.rejected >= 50
+
+
+def test_a_run_of_truncated_robot_frames_gives_almost_no_phantom():
+    """The worst case: 50 frames in a row, each cut anywhere. A truncated frame whose announced end falls on a
+    header (or on the start of one cut short, then a header), and whose swallowed bytes read as plausible
+    values, cannot be told from a whole one: measured 221 in 10,000 frames (2.2 %; 23.5 % before issue 21).
+    Interleaved with whole frames as in the test above: 0 in 10,000 (21 % before), 9,967 of the 10,000 whole
+    frames decoded."""
+    phantoms = 0
+    for seed in range(20):
+        rng = np.random.default_rng(400 + seed)
+        rules, frames = _robot_traffic(rng, 50)
+        data = b"".join(f.encode()[:int(rng.integers(1, len(f.encode())))] for f in frames)
+        decoder, out = _decode_all(rules, data, rng)
+        assert all(rules.plausible_frame(m.encode()) for m in out)
+        assert decoder.stats.dropped_bytes + sum(len(m.encode()) for m in out) == len(data)
+        phantoms += len(out)
+    assert phantoms <= 0.04 * 20 * 50, phantoms

@@ -28,9 +28,10 @@ source check (mostly VARIABLES and SET_VARIABLES, whose lengths vary), about one
   timeout of silence. A frame followed by anything else is either valid-then-garbage or a truncated
   frame whose announced length swallowed the start of the next frames; if a strictly plausible header starts
   inside its extent, it was truncated: the bytes before that header are dropped and counted as one truncated
-  frame. Otherwise it is dropped whole and counted as unconfirmed: a truncated frame followed by a header cut
-  short looks just like it, and a lost reading (the robot sends them again) costs less than a false one (a
-  phantom "nothing in range", a battery level). Before issue 21 such frames were kept, and an inner header
+  frame. If it is followed by fewer than 6 bytes that can start a header, then a strictly plausible header, it
+  is kept (the next frame's header was cut). Otherwise it is dropped whole and counted as unconfirmed: a
+  truncated frame looks just like it, and a lost reading (the robot sends them again) costs less than a false
+  one (a phantom "nothing in range", a battery level). Before issue 21 such frames were kept, and an inner header
   had to be confirmed by the one after it, so a run of truncated frames let each through whole: 50 truncated
   frames gave 14 phantom messages.
 
@@ -137,6 +138,25 @@ class FrameRules:
         words = struct.unpack_from(f"<{len(ranges)}h", payload)
         return all(low <= word <= high or word == extra for word, (low, high, extra) in zip(words, ranges))
 
+    def plausible_prefix(self, prefix: bytes | bytearray) -> bool:
+        """Whether 1 to 5 bytes can be the start of a strictly plausible header (a header cut short)."""
+        count = len(prefix)
+        if not 1 <= count < HEADER_SIZE:
+            return False
+        if count >= 2:
+            lengths = [int.from_bytes(prefix[:2], "little")]
+        else:
+            lengths = [length for length in (prefix[0], prefix[0] + 256, prefix[0] + 512) if length <= MAX_PAYLOAD_BYTES]
+        if self.sources is not None:
+            if count >= 4 and int.from_bytes(prefix[2:4], "little") not in self.sources:
+                return False
+            if count == 3 and not any(source & 0xFF == prefix[2] for source in self.sources):
+                return False
+        kinds = [*self.event_lengths, *SYSTEM_LENGTHS]
+        if count == 5:
+            kinds = [kind for kind in kinds if kind & 0xFF == prefix[4]]
+        return any(self.plausible(length, kind, strict=True) for kind in kinds for length in lengths)
+
     def plausible_frame(self, frame: bytes, strict: bool = False) -> bool:
         """One whole frame, judged by the rules in sync (or, `strict`, as when resynchronising)."""
         if len(frame) < HEADER_SIZE:
@@ -209,6 +229,15 @@ class StreamDecoder:
                     break
                 if inner is not None:
                     self._drop_truncated(inner)
+                    self._in_sync = False
+                    continue
+                cut_header, cut_status = self._header_after_cut(end)
+                if cut_status is _Status.NEED_MORE:
+                    break
+                if cut_header:
+                    # Followed by the start of a header, then a frame: the next frame's header was cut (a
+                    # truncated frame swallowing pieces would have to end on such bytes by chance).
+                    messages.append(self._take(end))
                 else:
                     self._drop_unconfirmed(end)
                 self._in_sync = False
@@ -272,6 +301,17 @@ class StreamDecoder:
             if plausible is None:
                 return None, _Status.NEED_MORE
         return None, None
+
+    def _header_after_cut(self, end: int) -> tuple[bool, _Status | None]:
+        """Whether a strictly plausible header starts less than a header's length after `end`, and the bytes
+        between can be the start of one (a header cut short)."""
+        for offset in range(end + 1, end + HEADER_SIZE):
+            plausible, _ = self._header(offset, strict=True)
+            if plausible:
+                return self.rules.plausible_prefix(self._buffer[end:offset]), None
+            if plausible is None:
+                return False, _Status.NEED_MORE
+        return False, None
 
     def _next_candidate(self) -> int:
         for offset in range(1, len(self._buffer)):
