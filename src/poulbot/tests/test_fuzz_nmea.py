@@ -5,6 +5,8 @@ buffers more than a line, every refused line is counted (by kind) and answered w
 and no refusal is an internal error."""
 from __future__ import annotations
 
+import re
+
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis", reason="hypothesis is in requirements.txt: run `make setup`")
@@ -87,7 +89,7 @@ def test_the_parser_survives_any_bytes_cut_anywhere_and_counts_every_refused_lin
     assert all(i.code in ERROR_CODES and i.detail for i in rejected)
     for s in items:
         if isinstance(s, Sentence):
-            assert s.name.isascii() and s.name.replace("_", "").isalnum()
+            assert re.fullmatch(r"[A-Za-z0-9_]+", s.name), s.name  # SwisTrack's names: ASCII letters, digits, _
             assert not any(ord(c) < 0x20 and c != "\t" for f in s.fields for c in f)
 
 

@@ -373,10 +373,8 @@ def test_estop_engages_without_a_token_and_releasing_needs_it():
     calls.clear()
     with NmeaServer(port=0, token=None, on_control=on_control) as server:  # control disabled: the stop still works
         with NmeaClient(port=server.port) as client:
-            client.send("ESTOP")
-            assert client.next_reply("ESTOP").name == "OK" and calls == [("ESTOP", ("true",))]
-            client.send("ESTOP", "false")
-            assert client.next_reply("ESTOP").fields[0] == "control_disabled" and len(calls) == 1
+            assert client.emergency_stop().name == "OK" and calls == [("ESTOP", ("true",))]
+            assert client.emergency_stop(False).fields[0] == "control_disabled" and len(calls) == 1
     with NmeaServer(port=0) as server:  # no behaviour node behind it: the client is told the stop did not happen
         with NmeaClient(port=server.port) as client:
             client.send("ESTOP")

@@ -6,7 +6,8 @@
         for step in client.steps():
             print(step.frame_number, [(p.id, p.x_m, p.y_m) for p in step.particles])
 
-Sentences with a wrong checksum are dropped and counted in `client.parser.counts`."""
+Sentences with a wrong checksum are dropped and counted in `client.parser.counts`. `client.emergency_stop()`
+stops the robot (no token needed); `client.emergency_stop(False)` releases it after `client.authenticate(token)`."""
 from __future__ import annotations
 
 import socket
@@ -31,6 +32,12 @@ class NmeaClient:
 
     def authenticate(self, token: str) -> None:
         self.send("AUTH", token)
+
+    def emergency_stop(self, engage: bool = True) -> Sentence:
+        """Engage (no token needed) or release (after `authenticate`) the behaviour node's emergency stop; returns
+        the server's $OK or $ERROR (read `fields[0]` for an error's code)."""
+        self.send("ESTOP", engage)
+        return self.next_reply("ESTOP")
 
     def sentences(self) -> Iterator[Sentence]:
         """Every checked sentence until the server closes the connection (socket.timeout if it goes silent)."""

@@ -451,15 +451,21 @@ class NmeaServer:
         period_s = min(1.0, self.idle_timeout_s / 4)
         while True:
             await asyncio.sleep(period_s)
-            now = time.monotonic()
-            for client in list(self._clients):
-                if not client.session.proven and now - client.last_activity_s > self.idle_timeout_s:
-                    self._stats.closed_idle += 1
-                    self._refuse("idle_timeout", f"{client.stats.address}: silent for {self.idle_timeout_s:g} s")
-                    self._close(client, f"idle for {self.idle_timeout_s:g} s without a sentence",
-                                record_sentence("ERROR", code="idle_timeout", command="", message=(
-                                    f"nothing sent either way for {self.idle_timeout_s:g} s: closing; send "
-                                    "SUBSCRIBE to stay connected while the stream is silent")))
+            try:
+                self._close_idle_now()
+            except Exception as error:  # noqa: BLE001 - the sweep must go on (counted, logged)
+                self._refuse(f"internal error {type(error).__name__}", f"idle sweep: {error}")
+
+    def _close_idle_now(self) -> None:
+        now = time.monotonic()
+        for client in list(self._clients):
+            if not client.session.proven and now - client.last_activity_s > self.idle_timeout_s:
+                self._stats.closed_idle += 1
+                self._refuse("idle_timeout", f"{client.stats.address}: silent for {self.idle_timeout_s:g} s")
+                self._close(client, f"idle for {self.idle_timeout_s:g} s without a sentence",
+                            record_sentence("ERROR", code="idle_timeout", command="", message=(
+                                f"nothing sent either way for {self.idle_timeout_s:g} s: closing; send "
+                                "SUBSCRIBE to stay connected while the stream is silent")))
 
     def _make_room(self, host: str) -> str:
         """Close an unproven connection if the new one from `host` needs its slot; the refusal if none can go."""
