@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import functools
 import re
 import sys
 import threading
@@ -39,10 +40,16 @@ def service_name(name: str) -> str:
     return full
 
 
-def installed_service_types() -> list[str]:
+@functools.lru_cache(maxsize=1)
+def _interface_index() -> dict[str, list[str]]:
+    # Read once per command: the ament index does not change while it runs.
     from poulbot.tooling.cli_interface import interface_index
 
-    return [f"{package}/{entry}" for package, entries in interface_index().items() for entry in entries
+    return interface_index()
+
+
+def installed_service_types() -> list[str]:
+    return [f"{package}/{entry}" for package, entries in _interface_index().items() for entry in entries
             if entry.startswith("srv/")]
 
 
@@ -75,13 +82,34 @@ def service_class(type_name: str):
     try:
         return get_interface(type_name, kinds=("srv",))
     except MessageYamlError as error:
-        from poulbot.tooling.cli_interface import interface_index
-
-        if package in interface_index() and not any(e.startswith("srv/") for e in interface_index()[package]):
+        index = _interface_index()
+        if package in index and not any(entry.startswith("srv/") for entry in index[package]):
             error = f"unknown type '{type_name}': package '{package}' defines no services"
         close = close_type_names(type_name, installed_service_types())
         hint = f"; did you mean {' or '.join(close)}?" if close else "; see `poulbot interface list -s`"
         raise MessageYamlError(f"{error}{hint}") from None
+
+
+def request_from_yaml(srv_class, text: str, now=None):
+    """The service's Request with the fields given in YAML (message_yaml's rules, as `topic pub`)."""
+    import yaml
+
+    from poulbot.tooling.message_yaml import field_names, message_from_yaml
+
+    try:
+        values = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError as error:  # one line, where the problem is
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(error, "problem", None) or type(error).__name__
+        raise MessageYamlError(f"the values are not valid YAML ({problem}{where}): {text!r}; give a mapping of "
+                               f"the request's fields, e.g. '{{data: true}}'") from None
+    if not field_names(srv_class.Request):  # e.g. std_srvs/Trigger: nothing to give
+        if values not in (None, {}):
+            raise MessageYamlError(f"{service_type_name(srv_class)}'s request has no fields: give no values "
+                                   f"(or {{}}), got {text!r}")
+        return srv_class.Request()
+    return message_from_yaml(srv_class.Request, text, now=now)
 
 
 def service_type_name(srv_class) -> str:
@@ -144,17 +172,22 @@ def cmd_find(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_call(args: argparse.Namespace) -> int:
-    from poulbot.tooling.message_yaml import message_from_yaml
+def _system_time():
+    from builtin_interfaces.msg import Time
 
+    now_ns = time.time_ns()
+    return Time(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000)
+
+
+def cmd_call(args: argparse.Namespace) -> int:
     name = service_name(args.service_name)
     srv = service_class(args.service_type)
     wanted = service_type_name(srv)
     if args.timeout <= 0:
         raise GraphError(f"--timeout must be positive, got {args.timeout:g}")
+    # A bad field fails before anything starts. 'now' and 'auto' stamps: the CLI node's clock is the system's.
+    request = request_from_yaml(srv, args.values, now=_system_time)
     with graph_session(args.timeout) as graph:
-        now = lambda: graph.node.get_clock().now().to_msg()  # noqa: E731 - 'now' and 'auto' stamps
-        request = message_from_yaml(srv.Request, args.values, now=now)  # a bad field fails before any waiting
         client = graph.node.create_client(srv, name)
         if not client.service_is_ready():
             print("waiting for service to become available...", flush=True)
