@@ -11,9 +11,11 @@ import shutil
 import signal
 import socket
 import subprocess
+import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from poulbot.robot import aseba_codec as codec
@@ -216,3 +218,151 @@ def test_the_bridge_sets_and_confirms_the_robot_speed_limit_on_asebadummynode(tm
         assert future.result().results[0].successful
         _wait_for(lambda: "robot speed_limit = 0.2 m/s, as set" in log.read_text(), 10.0,
                   "the new limit written and read back", ros)
+
+
+# --- the decoder on the reference tools' own bytes, whole, truncated and corrupted (issue 21) ---------------
+
+def _record_connections(count: int, port_holder: list, received: list) -> threading.Thread:
+    """A TCP server that records what each of `count` clients sends until it closes."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(count)
+    server.settimeout(30)
+    port_holder.append(server.getsockname()[1])
+
+    def serve():
+        with server:
+            for _ in range(count):
+                connection, _ = server.accept()
+                with connection:
+                    data = b""
+                    while chunk := connection.recv(4096):
+                        data += chunk
+                    received.append(data)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    return thread
+
+
+def _frames(data: bytes) -> list[bytes]:
+    """A clean capture cut into its frames by their headers."""
+    frames = []
+    while data:
+        length = int.from_bytes(data[:2], "little")
+        frames.append(data[:codec.HEADER_SIZE + length])
+        data = data[codec.HEADER_SIZE + length:]
+    return frames
+
+
+@pytest.fixture(scope="module")
+def reference_capture(tmp_path_factory):
+    """The bytes asebacmd sends for the robot's events (battery, proximity, state; as the bridge receives them
+    through asebaswitch) and those asebadummynode answers to node listing and speed_limit reads, as frames."""
+    asebacmd = _tool("asebacmd")
+    rng = np.random.default_rng(21)
+    commands = []
+    for _ in range(4):
+        commands.append([IDS["battery"], int(rng.integers(3300, 4200)), int(rng.integers(0, 1001))])
+        commands.append([IDS["proximity"], *(int(v) for v in rng.choice([-1, *range(10, 250)], 24))])
+        commands.append([IDS["robot_state"], int(rng.integers(4)), int(rng.integers(2)),
+                         *(int(v) for v in rng.integers(-300, 301, 2))])
+    port, received = [], []
+    thread = _record_connections(len(commands), port, received)
+    for words in commands:
+        result = subprocess.run([asebacmd, "-t", f"tcp:127.0.0.1;{port[0]}", "usermsg", *map(str, words)],
+                                capture_output=True, text=True, timeout=20)
+        assert result.returncode == 0, result.stdout + result.stderr
+    thread.join(timeout=30)
+    from_cmd = _frames(b"".join(received))
+    assert len(from_cmd) == len(commands)
+
+    dummy_port = _free_port()
+    log = tmp_path_factory.mktemp("dummynode") / "dummynode.log"
+    speed_limit = TABLE.variables["speed_limit"]
+    with process([_tool("asebadummynode"), "--port", str(dummy_port), "0"], log):
+        connection = _wait_for(lambda: _try_connect(dummy_port), 20.0, "asebadummynode listening")
+        with connection:
+            connection.settimeout(0.1)
+            data, expected = b"", 0
+            for value in rng.integers(0, 500, 6):
+                connection.sendall(codec.list_nodes().encode()
+                                   + codec.set_variables(TABLE.node_id, speed_limit.address, [int(value)]).encode()
+                                   + codec.get_variables(TABLE.node_id, speed_limit.address, 1).encode())
+                expected += 8 + 10  # the NODE_PRESENT and VARIABLES answers (SET_VARIABLES has none)
+                deadline = time.monotonic() + 10
+                while len(data) < expected and time.monotonic() < deadline:
+                    try:
+                        data += connection.recv(4096)
+                    except socket.timeout:
+                        pass
+    from_node = _frames(data)
+    kinds = {int.from_bytes(f[4:6], "little") for f in from_node}
+    assert kinds == {codec.MessageType.NODE_PRESENT, codec.MessageType.VARIABLES}, [f.hex() for f in from_node]
+    # Interleaved as the bridge would hear them on an asebaswitch.
+    frames = [f for pair in zip(from_cmd, from_node) for f in pair] + from_cmd[len(from_node):]
+    return [codec.decode_frame(f) for f in frames]
+
+
+def _try_connect(port: int):
+    try:
+        return socket.create_connection(("127.0.0.1", port), timeout=1.0)
+    except OSError:
+        return None
+
+
+def _decode(data: bytes, rng) -> tuple:
+    from poulbot.robot.aseba_stream import StreamDecoder
+
+    decoder, out, position = StreamDecoder(TABLE.frame_rules()), [], 0
+    while position < len(data):
+        size = int(rng.integers(1, 64))
+        out += decoder.feed(data[position:position + size])
+        position += size
+    out += decoder.idle()
+    decoder.flush()
+    assert decoder.stats.dropped_bytes + sum(len(m.encode()) for m in out) == len(data)  # every byte accounted
+    return out, decoder.stats
+
+
+def test_the_reference_tools_bytes_decode_whole(reference_capture):
+    out, stats = _decode(b"".join(m.encode() for m in reference_capture), np.random.default_rng(0))
+    assert out == reference_capture and stats.rejected == 0
+    events = [TABLE.decode(m) for m in out if m.is_user_event]
+    assert [e.name for e in events[:3]] == ["battery", "proximity", "robot_state"]
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_reference_tools_bytes_truncated_give_no_phantom_and_every_cut_is_counted(reference_capture, seed):
+    rng = np.random.default_rng(seed)
+    data, whole, cuts = b"", [], 0
+    for index, message in enumerate(reference_capture):
+        encoded = message.encode()
+        if index % 2 == seed % 2:
+            data += encoded[:int(rng.integers(1, len(encoded)))]
+            cuts += 1
+        else:
+            data += encoded
+            whole.append(message)
+    out, stats = _decode(data, rng)
+    assert [m for m in out if m not in whole] == []
+    assert stats.rejected >= cuts // 2 and len(out) >= 0.8 * len(whole)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_reference_tools_bytes_corrupted_give_only_plausible_frames(reference_capture, seed):
+    """One flipped bit in every third frame: with no checksum a flip inside a value that stays in range cannot
+    be seen, but nothing implausible comes out, and the frames around are decoded."""
+    rng = np.random.default_rng(100 + seed)
+    data, flipped = b"", 0
+    for index, message in enumerate(reference_capture):
+        encoded = bytearray(message.encode())
+        if index % 3 == 0:
+            encoded[int(rng.integers(len(encoded)))] ^= 1 << int(rng.integers(8))
+            flipped += 1
+        data += bytes(encoded)
+    out, stats = _decode(data, rng)
+    rules = TABLE.frame_rules()
+    assert all(rules.plausible_frame(m.encode()) for m in out)
+    assert len([m for m in out if m not in reference_capture]) <= flipped
+    assert len([m for m in out if m in reference_capture]) >= 0.5 * (len(reference_capture) - flipped)
