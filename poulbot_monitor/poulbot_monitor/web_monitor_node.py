@@ -383,11 +383,15 @@ class WebMonitorNode(Node):
                 self.server.retain("parameters", self.panel.encode())
         else:
             ok, message = bool(response.success), response.message
+        extra = {}
+        if which_is_estop(what):
+            self.get_logger().info(f"page client {client_id}: {message}")
+            extra["answered_at_s"] = time.time()  # wall clock, so that the page can tell where time went
         if not ok:
             self.requests_refused += 1
             self.gate.refuse(RequestError(message, "refused by the behaviour node"))
             self.health.refuse("web request: refused by the behaviour node", f"page client {client_id}: {message}")
-        self.server.send_to(client_id, reply(request_id, ok, message))
+        self.server.send_to(client_id, reply(request_id, ok, message, **extra))
 
     def _expire_pending(self) -> None:
         now = time.monotonic()
@@ -408,6 +412,10 @@ class WebMonitorNode(Node):
               f"{self.requests_refused} refused ({self.gate.refusals.summary()}; connections: "
               f"{self.server.refusals.summary()})" + "".join(f"; client {s.client_id}: {s.frames_sent} sent, "
                                                            f"{s.frames_skipped} skipped" for s in stats), flush=True)
+
+
+def which_is_estop(what: str) -> bool:
+    return "emergency stop" in what
 
 
 main = main_for(WebMonitorNode)

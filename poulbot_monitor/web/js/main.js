@@ -13,6 +13,7 @@ const monitor = window.poulbotMonitor = {
 };
 
 let socket = null;
+let framesBeforeConnect = 0;
 let nextRequestId = 1;
 const waiting = new Map();  // request_id -> callback(reply)
 
@@ -46,10 +47,13 @@ estopButton.addEventListener("click", () => {
   estopReply.className = "reply";
   send("emergency_stop", {}, (reply) => {
     pressed.answeredMs = performance.timeOrigin + performance.now();
+    pressed.messageMs = monitor.lastMessageMs;  // when the page's thread took the reply
+    pressed.monitorAnsweredMs = reply.answered_at_s ? reply.answered_at_s * 1000 : null;
     pressed.ok = reply.ok;
     pressed.message = reply.message;
     estopReply.textContent = reply.message;
     estopReply.className = `reply ${reply.ok ? "ok" : "refused"}`;
+    requestDraw();
   });
 });
 
@@ -79,10 +83,30 @@ import("./arena_3d.js").then(({ ArenaView3D }) => {
 });
 
 let drawPending = false;
+// While an emergency stop waits for its answer the page does not draw: on a slow machine one drawing of the 3D
+// view takes hundreds of ms, and the answer must not queue behind them (at most 2 s, then drawing resumes).
+const ESTOP_DRAW_PAUSE_MS = 2000;
+function estopWaiting() {
+  const e = monitor.estop;
+  return e !== null && e.answeredMs === null && performance.timeOrigin + performance.now() - e.clickedMs <
+    ESTOP_DRAW_PAUSE_MS;
+}
+
+function requestDraw() {
+  if (!drawPending) {
+    drawPending = true;
+    requestAnimationFrame(draw);
+  }
+}
+
 function draw() {
   drawPending = false;
   const frame = monitor.lastFrame;
   if (!frame) return;
+  if (estopWaiting()) {
+    setTimeout(requestDraw, 50);
+    return;
+  }
   const started = performance.now();
   topView.draw(frame);
   if (view3d) view3d.update(frame);
@@ -103,10 +127,7 @@ function onFrame(frame) {
   monitor.lastFrame = frame;
   document.getElementById("frame-info").textContent =
     `frame ${frame.frame_number} · ${frame.chicks.length} chicks · t = ${frame.stamp_s ?? "–"} s`;
-  if (!drawPending) {
-    drawPending = true;
-    requestAnimationFrame(draw);
-  }
+  requestDraw();
 }
 
 function setConnected(connected, text) {
@@ -119,6 +140,7 @@ function setConnected(connected, text) {
 function connect() {
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   socket = new WebSocket(`${scheme}://${location.host}/ws`);
+  framesBeforeConnect = monitor.framesReceived;  // acknowledgements count this connection's frames
   socket.onopen = () => setConnected(true, "live");
   socket.onclose = () => {
     setConnected(false, "disconnected: retrying…");
@@ -127,9 +149,12 @@ function connect() {
     setTimeout(connect, 1000);
   };
   socket.onmessage = (event) => {
+    monitor.lastMessageMs = performance.timeOrigin + performance.now();
     const message = JSON.parse(event.data);
     if (message.type === "frame") {
       onFrame(message);
+      // Taken: the monitor sends the next one (it keeps at most two ahead of what the page took).
+      socket.send(JSON.stringify({ op: "ack", frames: monitor.framesReceived - framesBeforeConnect }));
     } else if (message.type === "parameters") {
       monitor.parameters = message;
       document.getElementById("parameter-node").textContent = message.node;

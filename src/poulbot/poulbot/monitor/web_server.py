@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import itertools
+import json
 import logging
 import mimetypes
 import threading
@@ -36,6 +37,10 @@ SERVED_PREFIXES = ("js/", "css/", "node_modules/three/build/", "node_modules/thr
 SERVED_TOP_LEVEL = (".html", ".css", ".js", ".png", ".ico")
 MAX_MESSAGE_BYTES = 8192
 MAX_QUEUED_MESSAGES = 64
+# A page that acknowledges frames ({"op": "ack", "frames": n}: how many it has taken) gets at most this many
+# ahead of what it took: the socket buffers (megabytes on loopback) then never hold seconds of old frames in
+# front of a reply, such as the emergency stop's confirmation.
+MAX_FRAMES_IN_FLIGHT = 2
 # The names a browser on this machine uses for it; `allowed_hosts` adds the names remote viewers use.
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "localhost.localdomain", "ip6-localhost")
 UNSPECIFIED_ADDRESSES = ("", "0.0.0.0", "::")
@@ -63,6 +68,7 @@ class _Client:
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     sending_since_s: float | None = None  # monotonic time a send began that has not finished (a stuck reader)
     closed_as_idle: bool = False  # counted once, however its close then ends
+    frames_acked: int | None = None  # frames the page says it took; None: it does not acknowledge
 
 
 def host_name(host_header: str | None) -> str | None:
@@ -343,6 +349,8 @@ class MonitorServer:
         sender = asyncio.create_task(self._send_loop(client))
         try:
             async for message in connection:
+                if self._is_ack(client, message):
+                    continue
                 try:
                     self.on_message(client_id, ip, message)
                 except Exception as error:  # noqa: BLE001 - the node's hook must not end the connection
@@ -364,6 +372,22 @@ class MonitorServer:
             self._closed.append(client.stats)
             sender.cancel()
 
+    @staticmethod
+    def _is_ack(client: _Client, message) -> bool:
+        """A page's frame acknowledgement, taken here (not a request for the node)."""
+        if not isinstance(message, str) or len(message) > 64 or '"ack"' not in message:
+            return False
+        try:
+            ack = json.loads(message)
+            frames = ack["frames"] if ack.get("op") == "ack" else None
+        except (ValueError, TypeError, KeyError, AttributeError):
+            return False
+        if not isinstance(frames, int) or isinstance(frames, bool):
+            return False
+        client.frames_acked = max(0, min(frames, client.stats.frames_sent))
+        client.wake.set()
+        return True
+
     async def _send_loop(self, client: _Client) -> None:
         from websockets.exceptions import ConnectionClosed
 
@@ -376,12 +400,14 @@ class MonitorServer:
                     client.sending_since_s = time.monotonic()
                     await client.connection.send(client.queue.popleft())
                     client.sending_since_s = None
-                if client.frame is not None:
+                in_flight = (client.stats.frames_sent - client.frames_acked if client.frames_acked is not None
+                             else 0)
+                if client.frame is not None and in_flight < MAX_FRAMES_IN_FLIGHT:
                     frame, client.frame = client.frame, None
                     client.sending_since_s = time.monotonic()
+                    client.stats.frames_sent += 1  # before: the page's acknowledgement may come back first
                     await client.connection.send(frame)  # waits while this browser's buffer is full
                     client.sending_since_s = None
-                    client.stats.frames_sent += 1
         except ConnectionClosed:
             pass
         except Exception as error:  # noqa: BLE001 - counted; this client's loop ends, the server goes on
