@@ -36,12 +36,21 @@ class YamlLimits:
 DEFAULT_LIMITS = YamlLimits()
 
 
+def one_line(text: str) -> str:
+    """`text` with its newlines, other control characters and lone surrogates escaped (e.g. a key read from
+    the file that holds a newline), so that an error message stays one printable line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape", "backslashreplace").decode("ascii")
+                   for c in text)
+
+
 class SafeYamlError(ValueError):
     """The file is not YAML the platform will read; `line` is 1-based (0 when no line applies)."""
 
     def __init__(self, source: str, line: int, problem: str):
         self.source, self.line, self.problem = source, line, problem
-        super().__init__(f"{source}:{line}: {problem}" if line else f"{source}: {problem}")
+        super().__init__(one_line(f"{source}:{line}: {problem}" if line else f"{source}: {problem}"))
 
 
 class LineIndex:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 
 import pytest
 
@@ -22,7 +23,9 @@ from poulbot.tooling.launch_file import (_LAUNCH_KEY_ORDER, _NODE_KEY_ORDER, Lau
 from poulbot.tooling.refusals import RefusalCounter  # noqa: E402
 from poulbot.tooling.ros_params import ParamsFileError, check_params_file  # noqa: E402
 
-pytestmark = pytest.mark.fuzz
+# The full run (10,000 examples per test) takes minutes on a loaded 2-core machine: more than pytest.ini's 300 s.
+_EXAMPLES = int(os.environ.get("POULBOT_FUZZ_EXAMPLES", "200"))
+pytestmark = [pytest.mark.fuzz, pytest.mark.timeout(max(300, 0.25 * _EXAMPLES))]
 
 VALID_LAUNCH = """\
 launch:

@@ -36,7 +36,7 @@ from typing import Any, Sequence
 
 import yaml
 
-from poulbot.safe_yaml import LineIndex, SafeYamlError, is_finite_number, read_yaml_file
+from poulbot.safe_yaml import LineIndex, SafeYamlError, is_finite_number, one_line, read_yaml_file
 from poulbot.tooling.ros_params import (ParamsFileError, check_parameter_mapping, check_params_file, did_you_mean,
                                         static_parameter_names)
 
@@ -59,7 +59,11 @@ _SUBSTITUTION = re.compile(r"\$\((?P<verb>[a-z-_]+)(?:\s+(?P<args>[^)]*))?\)")
 
 
 class LaunchFileError(ValueError):
-    """The launch file is malformed; the message names the file, the entry and what to write instead."""
+    """The launch file is malformed; the message names the file, the entry and what to write instead, on one
+    line (characters read from the file that would break it are escaped)."""
+
+    def __init__(self, message: str):
+        super().__init__(one_line(message))
 
 
 @dataclass

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from poulbot.safe_yaml import LineIndex, SafeYamlError, YamlLimits, read_yaml_file
+from poulbot.safe_yaml import SafeYamlError, YamlLimits, one_line, read_yaml_file
 
 
 class ParameterError(ValueError):
@@ -28,6 +28,9 @@ class ParameterError(ValueError):
 class ParamsFileError(ParameterError):
     """A params file rcl would choke on, or that names parameters the node does not have: one line,
     `file:line: what`, so that the node (or the launcher) can refuse it before rcl reads it."""
+
+    def __init__(self, message: str):
+        super().__init__(one_line(message))
 
 
 # Declared by rclpy itself on every node.
