@@ -23,13 +23,37 @@ from test.helpers.ros_testing import ros_node
 pytestmark = pytest.mark.graph
 
 POULBOT = str(Path(sys.executable).parent / "poulbot")
-# Becomes the leader of a new session, opens the pty's slave (which thereby becomes its controlling terminal,
-# with this process group in the foreground, as a shell would arrange) and runs the command on it.
-ON_TERMINAL = ("import os, sys\n"
-               "fd = os.open(sys.argv[1], os.O_RDWR)\n"
-               "for target in (0, 1, 2): os.dup2(fd, target)\n"
-               "os.close(fd)\n"
-               "os.execv(sys.argv[2], sys.argv[2:])\n")
+# What a shell does for a foreground job: as the leader of a new session, open the pty's slave (it becomes the
+# session's controlling terminal), start the command in a process group of its own, give that group the
+# terminal's foreground and wait for the command (through its stops, as job control does). The command's pid
+# goes to the file in argv[2].
+AS_FOREGROUND_JOB = """
+import os, sys, time
+fd = os.open(sys.argv[1], os.O_RDWR)
+pid = os.fork()
+if pid == 0:
+    os.setpgid(0, 0)
+    deadline = time.monotonic() + 10
+    while os.tcgetpgrp(fd) != os.getpgrp() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    for target in (0, 1, 2):
+        os.dup2(fd, target)
+    os.close(fd)
+    os.execv(sys.argv[3], sys.argv[3:])
+try:
+    os.setpgid(pid, pid)
+except OSError:
+    pass
+os.tcsetpgrp(fd, pid)
+with open(sys.argv[2], "w") as out:
+    out.write(str(pid))
+while True:
+    _, status = os.waitpid(pid, os.WUNTRACED)
+    if not os.WIFSTOPPED(status):
+        sys.exit(os.waitstatus_to_exitcode(status))
+"""
+# Control keys the terminal turns into signals in cbreak mode (Ctrl-C, Ctrl-\, Ctrl-Z): not typed as junk.
+SIGNAL_KEYS = {0x03, 0x1c, 0x1a}
 
 
 def closed_loop_launch(path: Path) -> Path:
@@ -56,18 +80,30 @@ class TerminalLaunch:
 
     def __init__(self, launch_file: Path, output_dir: Path):
         self.master, slave = os.openpty()
-        self.slave_name = os.ttyname(slave)
         self.settings_before = termios.tcgetattr(slave)
         self._slave = slave  # kept open: the terminal's settings stay readable after the launcher exits
-        self.popen = subprocess.Popen(
-            [sys.executable, "-c", ON_TERMINAL, self.slave_name, POULBOT, "launch", str(launch_file),
-             "--output-dir", str(output_dir)],
+        pid_file = output_dir.parent / "launcher.pid"
+        self.job = subprocess.Popen(
+            [sys.executable, "-c", AS_FOREGROUND_JOB, os.ttyname(slave), str(pid_file), POULBOT, "launch",
+             str(launch_file), "--output-dir", str(output_dir)],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        deadline = time.monotonic() + 30
+        while not (pid_file.exists() and pid_file.read_text()):
+            assert time.monotonic() < deadline and self.job.poll() is None, "the launcher did not start"
+            time.sleep(0.01)
+        self.pid = int(pid_file.read_text())
         self.output = ""
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
+
+    def running(self) -> bool:
+        return self.job.poll() is None
+
+    def state(self) -> str:
+        """The launcher's state letter in /proc (R, S, T for stopped...)."""
+        return Path(f"/proc/{self.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
 
     def _read(self) -> None:
         while True:
@@ -90,14 +126,14 @@ class TerminalLaunch:
             match = re.search(pattern, self.text())
             if match:
                 return match
-            if self.popen.poll() is not None:
+            if self.job.poll() is not None:
                 time.sleep(0.2)  # the last output
                 match = re.search(pattern, self.text())
                 if match:
                     return match
                 break
             time.sleep(0.05)
-        raise AssertionError(f"no output matching {pattern!r} within {timeout_s:g} s (exit {self.popen.poll()}); "
+        raise AssertionError(f"no output matching {pattern!r} within {timeout_s:g} s (exit {self.job.poll()}); "
                              f"output:\n{self.text()}")
 
     def type(self, keys: bytes) -> None:
@@ -107,9 +143,13 @@ class TerminalLaunch:
         return termios.tcgetattr(self._slave)
 
     def close(self) -> None:
-        if self.popen.poll() is None:
-            os.killpg(self.popen.pid, signal.SIGKILL)
-            self.popen.wait()
+        if self.job.poll() is None:
+            for group in (self.pid, self.job.pid):
+                try:
+                    os.killpg(group, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            self.job.wait()
         os.close(self._slave)
         self._reader.join(timeout=2)
         os.close(self.master)
@@ -137,15 +177,13 @@ def test_e_key_engages_the_emergency_stop_and_the_run_goes_on(tmp_path):
             settings = launch.settings_now()
             assert not settings[3] & termios.ICANON and not settings[3] & termios.ECHO
             assert settings[3] & termios.ISIG  # Ctrl-C still interrupts
+            assert not settings[0] & termios.IXON  # a Ctrl-S cannot hold the output (and so the nodes)
 
             ros.spin_until(lambda: commands and commands[-1][1].linear.x > 0.05, 60.0,
                            f"the robot leading (output:\n{launch.text()})")
-            # Another key only shows the hint again.
-            launch.type(b"x")
-            launch.wait_for(r"press e for the emergency stop.*\n(.|\n)*press e for the emergency stop", 10.0)
             # The launcher's participant has found the service (its client is in the graph), as it will have
             # seconds into a real run: what is measured is the key press, not discovery.
-            launcher = f"_poulbot_cli_{launch.popen.pid}"
+            launcher = f"_poulbot_cli_{launch.pid}"
 
             def launcher_has_client():
                 try:
@@ -155,6 +193,8 @@ def test_e_key_engages_the_emergency_stop_and_the_run_goes_on(tmp_path):
                 return any(name == "/behavior/emergency_stop" for name, _ in clients)
 
             ros.spin_until(launcher_has_client, 30.0, "the launcher's emergency-stop client")
+            # Every other byte (but the keys the terminal turns into signals) is no emergency stop.
+            launch.type(bytes(b for b in range(256) if b not in SIGNAL_KEYS and b not in b"eE"))
             pressed_at = time.monotonic()
             launch.type(b"e")
             ros.spin_until(lambda: any(t > pressed_at and c.linear.x == 0.0 and c.angular.z == 0.0
@@ -175,13 +215,43 @@ def test_e_key_engages_the_emergency_stop_and_the_run_goes_on(tmp_path):
             stopped_at = time.monotonic()
             ros.spin_until(lambda: sum(t > stopped_at for t, _ in commands) >= 10, 20.0, "commands still coming")
             assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for t, c in commands if t > stopped_at)
-            assert launch.popen.poll() is None
-            assert "stopping:" not in launch.text()
+            assert launch.running() and "stopping:" not in launch.text()
+            assert launch.text().count("emergency stop: engaging") == 1  # once, for the one e
 
         launch.type(b"\x03")  # Ctrl-C, through the terminal's line discipline
-        assert launch.popen.wait(timeout=30) == 0, launch.text()
+        assert launch.job.wait(timeout=30) == 0, launch.text()
         launch.wait_for(r"stopping: SIGINT")
         assert launch.settings_now() == launch.settings_before  # the terminal as it was
+    finally:
+        launch.close()
+
+
+def test_the_terminal_is_given_back_while_suspended_and_on_sigterm(tmp_path):
+    nodes = [{"name": "behavior", "package": "poulbot_behavior", "executable": "behavior",
+              "parameters": [{"experiment": "leadership_test"}]}]
+    path = tmp_path / "one.launch.yaml"
+    path.write_text(yaml.safe_dump({"launch": {"name": "one", "duration_s": 0}, "nodes": nodes}))
+    launch = TerminalLaunch(path, tmp_path / "runs")
+    try:
+        launch.wait_for(r"\[launch\] press e for the emergency stop, Ctrl-C to stop")
+        cbreak = launch.settings_now()
+        assert cbreak != launch.settings_before
+        launch.type(b"\x1a")  # Ctrl-Z
+        deadline = time.monotonic() + 20
+        while launch.state() != "T":
+            assert time.monotonic() < deadline, f"not suspended; output:\n{launch.text()}"
+            time.sleep(0.05)
+        assert launch.settings_now() == launch.settings_before  # a shell's prompt gets a sane terminal
+        os.kill(launch.pid, signal.SIGCONT)  # `fg`: the launcher is still the foreground job
+        deadline = time.monotonic() + 20
+        while launch.settings_now() != cbreak:
+            assert time.monotonic() < deadline, "cbreak mode not taken again after SIGCONT"
+            time.sleep(0.05)
+        assert launch.running() and "stopping:" not in launch.text()
+        os.kill(launch.pid, signal.SIGTERM)
+        assert launch.job.wait(timeout=30) == 0, launch.text()
+        launch.wait_for(r"stopping: SIGTERM")
+        assert launch.settings_now() == launch.settings_before
     finally:
         launch.close()
 

@@ -1,7 +1,13 @@
 """Runs the processes of a launch file: starts them, prefixes and forwards their output (and keeps it in the
 run folder's logs/), reports at once a process that exits, restarts it or stops the graph as its `on_exit`
 says, and stops everything cleanly on Ctrl-C, SIGTERM or the end of the run's duration: SIGINT to each
-process group, then SIGTERM, then SIGKILL, so that nothing is left behind."""
+process group, then SIGTERM, then SIGKILL, so that nothing is left behind.
+
+When its standard input is the terminal it runs in the foreground of, `e` engages the emergency stop of every
+behaviour node of the graph (cli_service.EmergencyStopper), without stopping the run; releasing it is not offered
+there (it needs the token). The terminal is put in cbreak mode (keys arrive one by one, not echoed; Ctrl-C and
+Ctrl-Z still act; no Ctrl-S flow control) and given back as it was on exit, on SIGINT/SIGTERM and while
+suspended."""
 from __future__ import annotations
 
 import os
@@ -19,6 +25,7 @@ from poulbot.tooling.launch_file import LaunchFile, NodeSpec, command_for
 
 EMERGENCY_STOP_KEYS = (b"e", b"E")
 KEY_HINT = "press e for the emergency stop, Ctrl-C to stop"
+HINT_REPEAT_S = 5.0
 
 
 def describe_exit(code: int) -> str:
@@ -70,13 +77,12 @@ class TerminalKeys:
 
     def start(self) -> bool:
         import termios
-        import tty
 
         if not self._in_foreground():
             return False
         try:
             self._saved = termios.tcgetattr(self.fd)
-            tty.setcbreak(self.fd, termios.TCSANOW)
+            self._cbreak()
         except (termios.error, OSError):
             return False
         self.active = True
@@ -95,12 +101,22 @@ class TerminalKeys:
         signal.signal(signal.SIGTSTP, self._on_suspend)
         if self.active and self._in_foreground():
             import termios
-            import tty
 
             try:
-                tty.setcbreak(self.fd, termios.TCSANOW)
+                self._cbreak()
             except (termios.error, OSError):
                 pass
+
+    def _cbreak(self) -> None:
+        import termios
+        import tty
+
+        tty.setcbreak(self.fd, termios.TCSANOW)
+        # Without flow control: a Ctrl-S would hold the terminal's output, then the launcher's forwarding of
+        # the nodes' output, then the nodes themselves as their pipes fill.
+        attributes = termios.tcgetattr(self.fd)
+        attributes[0] &= ~termios.IXON
+        termios.tcsetattr(self.fd, termios.TCSANOW, attributes)
 
     def _read(self) -> None:
         import select
@@ -147,6 +163,7 @@ class Supervisor:
         self.keys_fd = keys_fd
         self._keys: TerminalKeys | None = None
         self._stopper = None
+        self._hint_at = -float("inf")
         self.run_dir = run_dir
         self.out = out
         self._print_lock = threading.Lock()
@@ -191,12 +208,15 @@ class Supervisor:
         self._keys = keys
         # Its own DDS participant from the start, so that the services are discovered before the key is pressed.
         self._stopper = EmergencyStopper(self.say).start()
+        self._hint_at = time.monotonic()
         self.say(KEY_HINT)
 
     def _on_key(self, key: bytes) -> None:
         if key in EMERGENCY_STOP_KEYS:
             self._stopper.press()
-        elif key not in (b"\n", b"\r", b" "):
+        elif key not in (b"\n", b"\r", b" ") and time.monotonic() - self._hint_at > HINT_REPEAT_S:
+            # Any other key shows the hint again, once for a burst (a cat on the keyboard, a paste).
+            self._hint_at = time.monotonic()
             self.say(KEY_HINT)
 
     def _stop_keys(self) -> None:
