@@ -309,7 +309,7 @@ class RobotBridgeNode(Node):
         self.event_pub.publish(event)
 
     def _count_line_drops(self, stats) -> None:
-        """The decoder's drops (counted in the link thread) as refusals, by kind."""
+        """The decoder's drops and the link thread's errors (counted in the link thread) as refusals, by kind."""
         for kind, count in (("aseba line garbage", stats.garbage_runs),
                             ("aseba frame truncated", stats.truncated_frames),
                             ("aseba frame unconfirmed", stats.unconfirmed_frames)):
@@ -317,6 +317,10 @@ class RobotBridgeNode(Node):
                 self._refuse(kind, f"{stats.garbage_runs} garbage run(s), {stats.truncated_frames} truncated and "
                              f"{stats.unconfirmed_frames} unconfirmed frame(s) dropped so far")
             self.line_drops_counted[kind] = count
+        errors = self.link.thread_errors.total
+        for _ in range(errors - self.line_drops_counted.get("link thread", 0)):
+            self._refuse("aseba link thread error", f"the link reconnects; {self.link.last_thread_error.strip()}")
+        self.line_drops_counted["link thread"] = errors
 
     def _publish_state(self) -> None:
         stats = self.link.stream_stats

@@ -44,6 +44,7 @@ def test_system_messages_carry_their_fields_in_order():
     (lambda: codec.decode_frame(struct.pack("<HHHh", 4, 0, 1, 5)), "announces 4 payload bytes, frame has 2"),
     (lambda: codec.Message(0, 1, bytes(600)), "exceeds ASEBA's 516"),
     (lambda: codec.parse_variables(codec.user_event(1, [1])), "not a VARIABLES message"),
+    (lambda: codec.pack_words([float("nan")]), "not a 16-bit word"),
 ])
 def test_malformed_values_and_frames_are_refused_with_the_reason(bad, problem):
     with pytest.raises(codec.CodecError, match=problem):
@@ -97,6 +98,10 @@ def _doc():
     (lambda d: d["events"]["battery"]["args"][0].update(colour=1), "unknown keys"),
     (lambda d: d.update(node_id="one"), r"node_id must be an integer in \[1, 65534\]"),
     (lambda d: d["variables"]["speed_limit"].update(address=-1), r"address must be an integer in \[0, 65535\]"),
+    (lambda d: d["events"]["battery"]["args"][0].update(range=[5, 1]),
+     r"battery.args\[0\].range must be \[low, high\]"),
+    (lambda d: d["events"]["battery"]["args"][0].update(range=[0, ".nan"]),
+     r"battery.args\[0\].range must be \[low, high\]"),
 ])
 def test_malformed_tables_are_refused_naming_the_entry(edit, problem):
     doc = _doc()
@@ -129,3 +134,33 @@ def test_wheel_cap_keeps_the_curvature():
     assert (left, right) == pytest.approx((0.1, 0.3))
     assert cap_wheels(0.1, -0.2, 0.3) == (0.1, -0.2)
     assert cap_wheels(math.nan, 0.1, 0.3) == (0.0, 0.0)
+
+
+def test_frame_rules_read_one_direction_from_the_speakers_with_the_tables_ranges(table):
+    """What the bridge accepts from the robot: its events in their arguments' ranges (and the `none` value),
+    node -> host system messages, from the robot's node id or a host's 0; the reverse for the robot's side."""
+    rules = table.frame_rules()
+    battery, proximity = table.event("battery").id, table.event("proximity").id
+    assert rules.plausible(4, battery, strict=True, source=table.node_id)
+    assert rules.plausible(4, battery, strict=True, source=codec.HOST_SOURCE)
+    assert not rules.plausible(4, battery, strict=True, source=7)
+    assert not rules.plausible(4, table.event("set_speed").id, strict=True, source=0)  # to the robot
+    assert not rules.plausible(6, codec.MessageType.GET_VARIABLES, strict=True, source=0)  # host -> node
+    assert rules.plausible_payload(battery, codec.pack_words([3700, 500]))
+    assert not rules.plausible_payload(battery, codec.pack_words([4, 500]))  # 4 mV: a header's length word
+    assert not rules.plausible_payload(battery, codec.pack_words([3700, 1001]))
+    assert rules.plausible_payload(proximity, codec.pack_words([-1] * 23 + [2000]))
+    assert not rules.plausible_payload(proximity, codec.pack_words([-1] * 23 + [2001]))
+    address = table.variables["speed_limit"].address
+    assert rules.plausible_frame(codec.Message(1, codec.MessageType.VARIABLES, codec.pack_words([address, 300]))
+                                 .encode())
+    assert not rules.plausible_frame(codec.Message(1, codec.MessageType.VARIABLES, codec.pack_words([0, 300]))
+                                     .encode())
+    assert not rules.plausible_frame(codec.Message(1, codec.MessageType.NODE_PRESENT, codec.pack_words([900]))
+                                     .encode())
+    to_robot = table.frame_rules("to_robot")
+    assert to_robot.plausible(4, table.event("set_speed").id, strict=True, source=0)
+    assert not to_robot.plausible(4, table.event("set_speed").id, strict=True, source=table.node_id)
+    assert not to_robot.plausible(4, battery, strict=True, source=0)
+    with pytest.raises(TableError, match="direction must be one of to_robot, from_robot"):
+        table.frame_rules("sideways")

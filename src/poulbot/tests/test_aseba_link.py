@@ -107,3 +107,34 @@ def test_silence_counts_as_a_lost_link():
     finally:
         link.close()
         server.close()
+
+
+def test_an_error_in_the_link_thread_is_counted_reported_as_a_loss_and_the_link_reconnects():
+    """The link thread is no rclpy callback: an exception there (here the greeting callback's, once) must not
+    end it silently."""
+    server = _server()
+    calls = []
+
+    def greet(link):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("greeting failed")
+        link.send(codec.user_event(0, [0, 0]))
+
+    link = AsebaLink(f"socket://127.0.0.1:{server.getsockname()[1]}", backoff=Backoff(0.05, 0.2),
+                     on_connected=greet).start()
+    try:
+        first, _ = server.accept()
+        second, _ = server.accept()
+        second.settimeout(10)
+        assert _read_exactly(second, 10) == codec.user_event(0, [0, 0]).encode()
+        assert link.thread_errors.counts == {"RuntimeError in the link thread": 1}
+        assert "greeting failed" in link.last_thread_error
+        reasons = [e.status.reason for e in link.poll() if e.status is not None]
+        assert "internal error in the link thread: RuntimeError: greeting failed" in reasons
+        _wait_for(lambda: link.connected, what="connected again")
+        first.close()
+        second.close()
+    finally:
+        link.close()
+        server.close()

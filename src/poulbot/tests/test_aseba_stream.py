@@ -59,8 +59,8 @@ def test_a_frame_is_delivered_when_the_next_one_starts_or_the_line_goes_idle():
 @pytest.mark.parametrize("seed", range(8))
 def test_random_garbage_between_frames_is_counted_and_every_frame_after_it_decoded(seed):
     """A frame followed by garbage cannot be told from a truncated one: it is dropped (unconfirmed) with the
-    garbage, unless the garbage can be a header cut short (fewer than 6 bytes that can start one); every frame after the garbage is
-    decoded, and every byte dropped is counted."""
+    garbage, unless the garbage can be a header cut short (fewer than 6 bytes that can start one); every frame
+    after the garbage is decoded, and every byte dropped is counted."""
     rng = np.random.default_rng(seed)
     frames = _valid_frames(rng, 200)
     data, expected, garbage_runs, dropped_bytes, unconfirmed = b"", [], 0, 0, 0

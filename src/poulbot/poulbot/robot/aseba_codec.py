@@ -53,7 +53,10 @@ class CodecError(ValueError):
 
 def to_word(value: int) -> int:
     """An int16 or uint16 value as the uint16 that goes on the wire."""
-    value = int(value)
+    try:
+        value = int(value)
+    except (TypeError, ValueError, OverflowError):  # NaN, inf, not a number
+        raise CodecError(f"{value!r} is not a 16-bit word (an integer in -32768..65535)") from None
     if not -0x8000 <= value <= 0xFFFF:
         raise CodecError(f"{value} does not fit a 16-bit word (-32768..65535)")
     return value & 0xFFFF

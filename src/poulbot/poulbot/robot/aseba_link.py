@@ -4,6 +4,10 @@ and reopened with exponential back-off whenever it fails or falls silent.
 
 The owner writes with `send` from its own thread and collects what happened with `poll()`: decoded messages
 and link state changes, in order. Nothing here blocks the owner for longer than one write.
+
+The link thread is not an rclpy callback (node_runner's guard does not cover it): an unexpected exception in it
+(a bug: the decoder is fuzzed not to raise) is caught, counted in `thread_errors` by kind with its traceback
+kept in `last_thread_error`, and reported as a lost link, so the thread reconnects instead of dying silently.
 """
 from __future__ import annotations
 
@@ -12,6 +16,7 @@ import queue
 import re
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -19,6 +24,7 @@ import serial
 
 from poulbot.robot.aseba_codec import Message
 from poulbot.robot.aseba_stream import FrameRules, StreamDecoder, StreamStats
+from poulbot.tooling.refusals import RefusalCounter
 
 
 class LinkState(enum.Enum):
@@ -104,7 +110,9 @@ class AsebaLink:
         self._write_lock = threading.Lock()
         self._stop = threading.Event()
         self._status = LinkStatus(LinkState.CONNECTING)
-        self._thread = threading.Thread(target=self._run, name=f"aseba-link {url}", daemon=True)
+        self._thread = threading.Thread(target=self._guarded_run, name=f"aseba-link {url}", daemon=True)
+        self.thread_errors = RefusalCounter()
+        self.last_thread_error = ""
 
     @property
     def status(self) -> LinkStatus:
@@ -191,6 +199,18 @@ class AsebaLink:
         if self.on_connected is not None:
             self.on_connected(self)
         return True
+
+    def _guarded_run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._run()
+                return
+            except Exception as error:  # noqa: BLE001 - a bug must not end the link for good
+                self.thread_errors.count(f"{type(error).__name__} in the link thread")
+                self.last_thread_error = traceback.format_exc()
+                with self._write_lock:
+                    self._lose(f"internal error in the link thread: {type(error).__name__}: {error}")
+                self._stop.wait(self.backoff.next_delay())
 
     def _run(self) -> None:
         last_rx = time.monotonic()

@@ -146,7 +146,8 @@ class FrameRules:
         if count >= 2:
             lengths = [int.from_bytes(prefix[:2], "little")]
         else:
-            lengths = [length for length in (prefix[0], prefix[0] + 256, prefix[0] + 512) if length <= MAX_PAYLOAD_BYTES]
+            lengths = [length for length in (prefix[0], prefix[0] + 256, prefix[0] + 512)
+                       if length <= MAX_PAYLOAD_BYTES]
         if self.sources is not None:
             if count >= 4 and int.from_bytes(prefix[2:4], "little") not in self.sources:
                 return False
