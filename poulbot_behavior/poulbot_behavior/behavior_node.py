@@ -33,9 +33,9 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool
 
 from poulbot.behavior.experiment import Experiment, ExperimentError
+from poulbot.behavior.inputs import InputRefused
 from poulbot.behavior.primitives import PRIMITIVES
 from poulbot.behavior.runner import ExperimentRunner
-from poulbot.behavior.inputs import InputRefused
 from poulbot.behavior.types import Observation
 from poulbot.tooling.message_time import FUTURE_TOLERANCE_S, Refusal, StampedInput, stamp_seconds
 from poulbot.tooling.node_health import health_of

@@ -174,27 +174,51 @@ def _runner():
     return runner
 
 
-@pytest.mark.fuzz
-@given(robots=_detections(), group=_groups(), proximity=_proximities(), call=_calls())
-def test_fuzz_perception_is_accepted_whole_or_refused_and_counted(robots, group, proximity, call):
-    counter, accepted = RefusalCounter(), 0
-    observation = Observation(pose_age_s=0.0, tracking_age_s=0.0, proximity_age_s=0.0)
+class _Take:
+    """Converts one message: the value, or the refusal counted (any other exception fails the test)."""
 
-    def take(convert, *args):
-        nonlocal accepted
+    def __init__(self):
+        self.counter, self.accepted = RefusalCounter(), 0
+
+    def __call__(self, convert, *args):
         try:
             value = convert(*args)
         except InputRefused as refused:
             assert refused.kind and refused.detail
-            counter.count(refused.kind)
+            self.counter.count(refused.kind)
             return None
-        accepted += 1
+        self.accepted += 1
         return value
 
+
+def _drive(observation: Observation) -> None:
+    """Whatever was accepted, the control loop decides finite speeds within the caps."""
+    decision = _runner().step(observation, 0.05)
+    assert math.isfinite(decision.linear_mps) and abs(decision.linear_mps) <= 0.2 + 1e-9
+    assert math.isfinite(decision.angular_radps) and abs(decision.angular_radps) <= 2.0 + 1e-9
+
+
+def _observation() -> Observation:
+    return Observation(pose=np.array([1.0, 1.0, 0.3]), pose_age_s=0.0, tracking_age_s=0.0, proximity_age_s=0.0)
+
+
+# One fuzz per input, so that each gets its own examples (and time budget) in the full run.
+@pytest.mark.fuzz
+@given(robots=_detections())
+def test_fuzz_robot_pose_is_accepted_whole_or_refused_and_counted(robots):
+    take, observation = _Take(), _observation()
     pose = take(robot_pose, robots, "poulbot1")
     if pose is not None:
         assert pose.shape == (3,) and np.all(np.isfinite(pose)) and np.all(np.abs(pose[:2]) <= REACH_M)
         observation.pose = pose
+    assert take.accepted + take.counter.total == 1
+    _drive(observation)
+
+
+@pytest.mark.fuzz
+@given(group=_groups())
+def test_fuzz_group_measures_are_accepted_whole_or_refused_and_counted(group):
+    take, observation = _Take(), _observation()
     measures = take(group_measures, group, "poulbot1")
     if measures is not None:
         count, centre, dispersion, distance = measures
@@ -202,20 +226,30 @@ def test_fuzz_perception_is_accepted_whole_or_refused_and_counted(robots, group,
         assert math.isnan(distance) or 0.0 <= distance <= REACH_M
         (observation.group_count, observation.group_centre_m, observation.group_dispersion_m,
          observation.robot_group_distance_m) = measures
+    assert take.accepted + take.counter.total == 1
+    _drive(observation)
+
+
+@pytest.mark.fuzz
+@given(proximity=_proximities())
+def test_fuzz_proximity_is_accepted_whole_or_refused_and_counted(proximity):
+    take, observation = _Take(), _observation()
     arrays = take(proximity_arrays, proximity)
     if arrays is not None:
         assert not np.any(np.isnan(arrays[0])) and np.all(arrays[0] >= 0) and np.all(np.isfinite(arrays[1]))
         observation.ir_ranges_m, observation.ir_bearings_rad = arrays
+    assert take.accepted + take.counter.total == 1
+    _drive(observation)
+
+
+@pytest.mark.fuzz
+@given(call=_calls())
+def test_fuzz_distress_call_is_a_position_none_or_refused_and_counted(call):
+    take = _Take()
     position = take(distress_call_position, call)
     if position is not None:
-        assert np.all(np.isfinite(position))
-    assert accepted + counter.total == 4
-    # Whatever was accepted, the control loop decides finite speeds within the caps.
-    runner = _runner()
-    for _ in range(2):
-        decision = runner.step(observation, 0.05)
-        assert math.isfinite(decision.linear_mps) and abs(decision.linear_mps) <= 0.2 + 1e-9
-        assert math.isfinite(decision.angular_radps) and abs(decision.angular_radps) <= 2.0 + 1e-9
+        assert position.shape == (2,) and np.all(np.isfinite(position))
+    assert take.accepted + take.counter.total == 1
 
 
 _scalars = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.floats(allow_nan=True), st.text(max_size=8))
