@@ -119,6 +119,7 @@ BROKEN_KINDS = {
                         r"'sqlite3'.*set storage_identifier to mcap",
     "zero_length": r"zero_length_0\.mcap: empty \(0 bytes\)",
     "random_bytes": r"random_bytes_0\.mcap: neither an MCAP file nor an SQLite database.*restore it",
-    "flipped_bytes": r"damaged: flipped_bytes_0\.mcap: chunk \d+ at byte \d+.*restore the bag from a copy",
+    "flipped_bytes": r"damaged: flipped_bytes_0\.mcap: (chunk \d+ at byte \d+ \(messages from [\d.]+ s since the "
+                     r"epoch, [\d.]+ s into the bag\)|record at byte \d+|summary).*restore the bag from a copy",
     "flipped_sqlite3": r"damaged: flipped_sqlite3_0\.db3: .*restore the bag from a copy",
 }

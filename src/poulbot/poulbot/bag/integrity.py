@@ -225,15 +225,22 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
             if channels.setdefault(channel_id, value) != value:
                 check.damage(where, f"channel {channel_id} defined twice, differently")
 
+    indexed = _indexed_chunks(data)
     while pos < len(data):
         head = _Bytes(data, pos)
         try:
             op, length = head.u8(), head.u64()
             if length > head.left():
-                raise _Cut(f"its length {length} runs past the end of the file")
+                raise _Cut(f"its length field says {length} bytes, {head.left()} are left")
         except _Cut as cut:
-            check.damage(f"record at byte {pos}", f"cut short ({cut}): the file ends inside it")
-            check.complete = False
+            if pos in indexed:  # the summary knows this chunk: its header was damaged, the file goes on
+                number_then, start = indexed[pos]
+                check.damage(f"chunk {number_then} at byte {pos}", f"malformed ({cut}): its bytes changed after it "
+                                                                    f"was written", start)
+            else:
+                check.damage(f"record at byte {pos}", f"runs past the end of the file ({cut}): the file is cut "
+                                                      f"short there, or that length was damaged")
+                check.complete = False
             break
         body_start, next_pos = head.pos, head.pos + length
         where = f"record at byte {pos}"
@@ -288,7 +295,8 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
                 check.damage(where, f"an unexpected record (opcode {op:#04x}) in the data section")
                 break
         except (_Cut, UnicodeDecodeError, struct.error) as error:
-            check.damage(where, f"malformed ({error}): its bytes changed after it was written")
+            check.damage(where, f"malformed ({error}): its bytes changed after it was written",
+                         indexed.get(pos, (None, None))[1])
         pos = next_pos
     if data_end is None:
         check.complete = False
@@ -297,6 +305,30 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
         return check
     _check_summary(data, pos, check, schemas, channels, chunk_records, counts)
     return check
+
+
+def _indexed_chunks(data: bytes) -> dict[int, tuple[int, int]]:
+    """Chunk offset -> (its number, its first message time), from the summary's chunk indexes (best effort:
+    {} when the footer or summary is unreadable), to name a chunk whose own header is damaged."""
+    footer_size = 1 + 8 + 8 + 8 + 4
+    try:
+        footer = _Bytes(data, len(data) - len(MCAP_MAGIC) - footer_size, len(data) - len(MCAP_MAGIC))
+        if footer.u8() != OP_FOOTER or footer.u64() != 20:
+            return {}
+        pos, found = footer.u64(), []
+        while 0 < pos < len(data) - footer_size:
+            head = _Bytes(data, pos)
+            op, length = head.u8(), head.u64()
+            if op == OP_CHUNK_INDEX:
+                record = _Bytes(data, head.pos, head.pos + length)
+                start, _end, offset = record.u64(), record.u64(), record.u64()
+                found.append((offset, start))
+            elif op == OP_FOOTER:
+                break
+            pos = head.pos + length
+    except (_Cut, struct.error):
+        return {}
+    return {offset: (number, start) for number, (offset, start) in enumerate(sorted(found))}
 
 
 def _check_summary(data: bytes, pos: int, check: FileCheck, schemas, channels, chunk_records, counts) -> None:

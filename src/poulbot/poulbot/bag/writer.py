@@ -170,7 +170,8 @@ class SplitBagWriter:
         what is on disk."""
         name = self._file.final_path.name if self._file else self.path.name
         full = (isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)) or \
-            (isinstance(error, sqlite3.OperationalError) and "full" in str(error))
+            (isinstance(error, sqlite3.OperationalError) and "full" in str(error)) or \
+            (isinstance(error, sqlite3.OperationalError) and "I/O" in str(error) and self._no_room())
         total = sum(r.messages for r in self.topics.values())
         kept = (f"recording stopped; the messages written until then are kept ({total} taken so far, the last "
                 f"{self.flush_interval_s:g} s may be lost): free some space, then run `poulbot bag reindex {self.path}`")
@@ -180,6 +181,14 @@ class SplitBagWriter:
         else:
             self.failed = BagError(f"{self.path}: cannot write {name} ({type(error).__name__}: {error}): {kept}")
         return self.failed
+
+    def _no_room(self) -> bool:
+        """Past the file size limit SQLite reports EFBIG as "disk I/O error": was that it, or a full disk?"""
+        import resource
+
+        # SQLite has rolled its journal (the file that hit the limit) back by now: any limit at all says it.
+        return resource.getrlimit(resource.RLIMIT_FSIZE)[0] != resource.RLIM_INFINITY or \
+            shutil.disk_usage(self.path).free < (1 << 20)
 
     def write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
         if self.failed is not None:
