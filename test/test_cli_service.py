@@ -69,17 +69,20 @@ class TriggerServers:
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
+    """A behaviour node in the root namespace and one in /poulbot2 (a second robot's), and the Trigger servers."""
     logs = tmp_path_factory.mktemp("service_peers")
     servers = TriggerServers()
+    behavior = ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", "-p", "experiment:=leadership_test"]
     try:
-        with process(["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", "-p",
-                      "experiment:=leadership_test"], logs / "behavior.log"):
+        with process(behavior, logs / "behavior.log"), \
+             process([*behavior, "-r", "__ns:=/poulbot2", "-p", "robot_id:=poulbot2"], logs / "behavior2.log"):
             from std_srvs.srv import SetBool
 
-            # The node is up (its services served) before any listing is taken.
+            # The nodes are up (their services served) before any listing is taken.
             with ros_node("cli_service_wait") as ros:
-                client = ros.node.create_client(SetBool, "/behavior/emergency_stop")
-                ros.spin_until(client.service_is_ready, 60.0, f"the behaviour node (log {logs})")
+                for name in ("/behavior/emergency_stop", "/poulbot2/behavior/emergency_stop"):
+                    client = ros.node.create_client(SetBool, name)
+                    ros.spin_until(client.service_is_ready, 60.0, f"{name} (logs {logs})")
             yield servers
     finally:
         servers.close()
@@ -197,6 +200,36 @@ def test_a_missing_or_mistyped_or_silent_service_is_named(graph):
         _no_traceback(result)
     unknown = poulbot("service", "type", "/no/such/service", "--spin-time", "2")
     assert unknown.returncode == 1 and "no service '/no/such/service' within 2 s" in unknown.stderr
+
+
+def test_the_launch_key_engages_every_behaviour_node_of_the_graph(graph):
+    """`poulbot launch`'s e key, without the terminal: the stopper finds both behaviour nodes, engages both and
+    says which answered."""
+    from poulbot.tooling.cli_service import EmergencyStopper
+
+    lines: list[str] = []
+    stopper = EmergencyStopper(lines.append).start()
+    try:
+        names = {"/behavior/emergency_stop", "/poulbot2/behavior/emergency_stop"}
+        deadline = time.monotonic() + 60
+        while not (names <= set(stopper.clients) and all(stopper.clients[n].service_is_ready() for n in names)):
+            assert time.monotonic() < deadline, f"found {sorted(stopper.clients)}"
+            time.sleep(0.05)
+        stopper.press()
+        deadline = time.monotonic() + 30
+        while sum("engaged after" in line for line in lines) < 2:
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.05)
+        assert "Releasing is not offered here: it needs the token" in lines[0]
+        for name in names:
+            assert any(line.startswith(f"emergency stop: {name} engaged after ") and
+                       line.endswith("'emergency stop engaged: motors held'") for line in lines), lines
+    finally:
+        stopper.close()
+    assert not stopper._thread.is_alive()
+    for name in names:  # released from the terminal, as the local operator would
+        result = poulbot("service", "call", name, "std_srvs/srv/SetBool", "{data: false}", "--timeout", "30")
+        assert result.returncode == 0 and "released" in result.stdout, result.stderr
 
 
 # ------------------------------------------------------------------------------------------------- fuzzing
