@@ -92,11 +92,16 @@ function estopWaiting() {
     ESTOP_DRAW_PAUSE_MS;
 }
 
+// Drawing takes at most half of the page's thread: after a drawing of D ms the next one waits D ms, so that
+// frames and replies are taken (and acknowledged) between drawings even when the 3D view draws slowly.
+let drawEndedMs = 0;
+let lastDrawMs = 0;
 function requestDraw() {
-  if (!drawPending) {
-    drawPending = true;
-    requestAnimationFrame(draw);
-  }
+  if (drawPending) return;
+  drawPending = true;
+  const wait = drawEndedMs + lastDrawMs - performance.now();
+  if (wait > 0) setTimeout(() => requestAnimationFrame(draw), wait);
+  else requestAnimationFrame(draw);
 }
 
 function draw() {
@@ -114,6 +119,8 @@ function draw() {
   events.update(frame.events);
   monitor.framesDrawn++;
   monitor.drawMs = performance.now() - started;
+  drawEndedMs = performance.now();
+  lastDrawMs = monitor.drawMs;
   monitor.drawMsMax = Math.max(monitor.drawMsMax ?? 0, monitor.drawMs);
   monitor.drawn = { frame_number: frame.frame_number, top: topView.drawnChickIds,
                     view3d: view3d ? view3d.drawnChickIds : null, robots: topView.drawnRobotIds };
@@ -153,7 +160,7 @@ function connect() {
     const message = JSON.parse(event.data);
     if (message.type === "frame") {
       onFrame(message);
-      // Taken: the monitor sends the next one (it keeps at most two ahead of what the page took).
+      // Taken: the monitor keeps at most a few frames ahead of what the page took.
       socket.send(JSON.stringify({ op: "ack", frames: monitor.framesReceived - framesBeforeConnect }));
     } else if (message.type === "parameters") {
       monitor.parameters = message;

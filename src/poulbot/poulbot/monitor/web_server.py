@@ -40,7 +40,7 @@ MAX_QUEUED_MESSAGES = 64
 # A page that acknowledges frames ({"op": "ack", "frames": n}: how many it has taken) gets at most this many
 # ahead of what it took: the socket buffers (megabytes on loopback) then never hold seconds of old frames in
 # front of a reply, such as the emergency stop's confirmation.
-MAX_FRAMES_IN_FLIGHT = 2
+MAX_FRAMES_IN_FLIGHT = 8
 # The names a browser on this machine uses for it; `allowed_hosts` adds the names remote viewers use.
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "localhost.localdomain", "ip6-localhost")
 UNSPECIFIED_ADDRESSES = ("", "0.0.0.0", "::")
