@@ -112,6 +112,10 @@ def test_tracked_chicks_that_are_not_positions_are_dropped_and_counted():
 
 
 # --- fuzz -----------------------------------------------------------------------------------------------------
+import os  # noqa: E402
+
+# The full run (POULBOT_FUZZ_EXAMPLES=10000) takes minutes on a loaded machine: the test timeout follows the count.
+FUZZ_TIMEOUT_S = max(300.0, 0.1 * int(os.environ.get("POULBOT_FUZZ_EXAMPLES", "200")))
 _any = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-5.0, 5.0),
                  st.sampled_from([0.0, -0.0, REACH_M, REACH_M * 1.0001, 1e308, -1e308, 5e-324]))
 _f32 = st.one_of(st.floats(width=32, allow_nan=True, allow_infinity=True), st.floats(0.0, 0.25, width=32))
@@ -204,6 +208,7 @@ def _observation() -> Observation:
 
 # One fuzz per input, so that each gets its own examples (and time budget) in the full run.
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(robots=_detections())
 def test_fuzz_robot_pose_is_accepted_whole_or_refused_and_counted(robots):
     take, observation = _Take(), _observation()
@@ -216,6 +221,7 @@ def test_fuzz_robot_pose_is_accepted_whole_or_refused_and_counted(robots):
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(group=_groups())
 def test_fuzz_group_measures_are_accepted_whole_or_refused_and_counted(group):
     take, observation = _Take(), _observation()
@@ -231,6 +237,7 @@ def test_fuzz_group_measures_are_accepted_whole_or_refused_and_counted(group):
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(proximity=_proximities())
 def test_fuzz_proximity_is_accepted_whole_or_refused_and_counted(proximity):
     take, observation = _Take(), _observation()
@@ -243,6 +250,7 @@ def test_fuzz_proximity_is_accepted_whole_or_refused_and_counted(proximity):
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(call=_calls())
 def test_fuzz_distress_call_is_a_position_none_or_refused_and_counted(call):
     take = _Take()
@@ -256,6 +264,7 @@ _scalars = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.fl
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(primitive=st.sampled_from(sorted(PRIMITIVES)),
        settings=st.dictionaries(st.sampled_from(["speed_mps", "turn_rate_radps", "duration_s", "volume", "side",
                                                  "repetitions", "face_group", "sound_name", "mode", "seed",

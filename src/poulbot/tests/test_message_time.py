@@ -111,6 +111,10 @@ def test_a_tolerance_that_is_not_a_duration_is_an_error(tolerance):
 
 
 # --- fuzz: random stamp sequences on a clock that advances, stalls and jumps ----------------------------------
+import os  # noqa: E402
+
+# The full run (POULBOT_FUZZ_EXAMPLES=10000) takes minutes on a loaded machine: the test timeout follows the count.
+FUZZ_TIMEOUT_S = max(300.0, 0.1 * int(os.environ.get("POULBOT_FUZZ_EXAMPLES", "200")))
 from hypothesis import given, strategies as st  # noqa: E402
 
 from poulbot.tooling.refusals import RefusalCounter  # noqa: E402
@@ -125,6 +129,7 @@ _events = st.tuples(
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(start_s=st.one_of(st.just(0.0), st.floats(0.0, 100.0), st.just(NOW)),
        tolerance_s=st.floats(0.0, 5.0), events=st.lists(_events, max_size=40))
 def test_fuzz_the_age_is_never_below_the_time_since_the_last_accepted_message(start_s, tolerance_s, events):
