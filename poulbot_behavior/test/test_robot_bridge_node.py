@@ -64,14 +64,20 @@ class FakeRobot:
                     self.closed.set()
                 else:
                     messages = decoder.feed(data) if data else decoder.idle()  # (EOF: the last frame is whole)
+                now = time.monotonic()
                 with self.lock:
-                    self.received += [(self.connections, m) for m in messages]
+                    self.received += [(self.connections, m, now) for m in messages]
                 if not data:
                     break
 
     def messages(self, connection: int | None = None) -> list[codec.Message]:
         with self.lock:
-            return [m for c, m in self.received if connection is None or c == connection]
+            return [m for c, m, _ in self.received if connection is None or c == connection]
+
+    def receipt_times(self, name: str) -> list[float]:
+        """When each event `name` was decoded here (monotonic)."""
+        with self.lock:
+            return [t for _, m, t in self.received if m.type == IDS[name]]
 
     def events(self, name: str, connection: int | None = None) -> list[tuple[int, ...]]:
         return [m.signed_words for m in self.messages(connection) if m.type == IDS[name]]
@@ -196,10 +202,12 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
         left, right = twist_to_wheels(0.3, 3.0, MARXBOT_WHEEL_BASE_M)
         scale = 0.3 / max(abs(left), abs(right))
         assert peer.events("set_speed")[2] == (round(left * scale * 1000), round(right * scale * 1000))
-        # cmd_vel stops coming: the watchdog stops the robot (cmd_timeout_s 0.3).
-        sent_at = time.monotonic()
+        # cmd_vel stops coming: the watchdog stops the robot (cmd_timeout_s 0.3), not before (measured where the
+        # peer decodes both, which may hold a frame up to its 0.05 s read timeout: hence 0.3 - 0.05 - margin).
         ros.spin_until(lambda: peer.events("set_speed")[3:], 10.0, "the watchdog's stop")
-        assert peer.events("set_speed")[3] == (0, 0) and time.monotonic() - sent_at >= 0.25
+        assert peer.events("set_speed")[3] == (0, 0)
+        capped_at, stopped_at = peer.receipt_times("set_speed")[2:4]
+        assert stopped_at - capped_at >= 0.2
 
         # LEDs: one event per ring, intensity applied; a call with its sound's index.
         leds = LedPattern(pattern_name="imprinting", intensity=0.5, blink_period_s=0.5,
