@@ -301,6 +301,8 @@ class BehaviorNode(Node):
             self._publish_event("safety_stop" if request.data else "info",
                                 "emergency stop engaged" if request.data else "emergency stop released",
                                 {"by": "service"})
+        if self.emergency_stop:  # zero cmd_vel now, not at the next tick (up to 1 / control_rate_hz later)
+            self._drain(self.runner.step(self.observation, 0.0, self.emergency_stop, self.paused))
         response.success = True
         response.message = "emergency stop " + ("engaged: motors held" if request.data else "released")
         return response
