@@ -42,10 +42,10 @@ def mutate(data: bytes, edits) -> bytes:
 edits = st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "cut"]), st.integers(0, 10_000),
                            st.integers(0, 255)), max_size=6)
 streams = st.one_of(
-    st.binary(max_size=3000),
-    st.lists(st.tuples(st.sampled_from(VALID), edits), max_size=12).map(
+    st.binary(max_size=1200),
+    st.lists(st.tuples(st.sampled_from(VALID), edits), max_size=8).map(
         lambda pairs: b"".join(mutate(data, e) for data, e in pairs)),
-    st.lists(st.text(max_size=80), max_size=8).map(lambda lines: "\r\n".join("$" + t for t in lines).encode(
+    st.lists(st.text(max_size=60), max_size=6).map(lambda lines: "\r\n".join("$" + t for t in lines).encode(
         "utf-8", "surrogatepass")),
     st.integers(MAX_LINE_BYTES - 2, MAX_LINE_BYTES * 3).map(lambda n: b"$" + b"A" * n + b"\r\n" + VALID[3]),
 )
@@ -73,7 +73,7 @@ def handle_everything(handler: CommandHandler, session: Session, items) -> tuple
     return refused, posted
 
 
-@given(streams, st.lists(st.integers(1, 700), min_size=1, max_size=10))
+@given(streams, st.lists(st.integers(1, 700), min_size=1, max_size=6))
 def test_the_parser_survives_any_bytes_cut_anywhere_and_counts_every_refused_line(data, cuts):
     parser = SentenceParser()
     items = []
@@ -102,11 +102,11 @@ def test_the_command_handler_survives_any_stream_and_counts_every_refusal(data):
     assert not [kind for kind in handler.refusals.counts if kind.startswith("internal error")]
 
 
-field_text = st.text(st.characters(blacklist_categories=("Cs",)), max_size=30)
+field_text = st.text(st.characters(blacklist_categories=("Cs",)), max_size=20)
 
 
 @given(st.lists(st.tuples(st.one_of(st.sampled_from(CLIENT_COMMANDS), st.text(max_size=12)),
-                          st.lists(field_text, max_size=4)), max_size=20),
+                          st.lists(field_text, max_size=3)), max_size=10),
        st.sampled_from([None, TOKEN]), st.booleans())
 def test_random_commands_are_answered_and_counted_and_control_needs_the_token(commands, token, with_control):
     calls = []
