@@ -10,6 +10,7 @@ import threading
 import time
 
 import pytest
+import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -186,8 +187,8 @@ def test_a_missing_or_mistyped_or_silent_service_is_named(graph):
     missing = poulbot("service", "call", "/behavior/emergncy_stop", "std_srvs/srv/SetBool", "{data: true}",
                       "--timeout", "3")
     assert missing.returncode == 1
-    assert ("no service '/behavior/emergncy_stop' within 3 s (did you mean /behavior/emergency_stop?); see "
-            "`poulbot service list`" in missing.stderr), missing.stderr
+    assert ("no service '/behavior/emergncy_stop' within 3 s (did you mean /behavior/emergency_stop or "
+            "/poulbot2/behavior/emergency_stop?); see `poulbot service list`" in missing.stderr), missing.stderr
     assert time.monotonic() - started < 30  # it gave up, after its timeout
     mistyped = poulbot("service", "call", "/behavior/pause", "std_srvs/srv/Trigger", "--timeout", "30")
     assert mistyped.returncode == 1
@@ -258,10 +259,10 @@ def test_fuzz_service_type_names_resolve_or_are_refused_clearly(type_name):
 
 @pytest.mark.fuzz
 @given(type_name=st.sampled_from(SERVICE_TYPES),
-       values=st.one_of(st.text(max_size=60), yaml_values.map(lambda v: __import__("yaml").safe_dump(v)),
+       values=st.one_of(st.text(max_size=60), yaml_values.map(lambda v: yaml.safe_dump(v)),
                         st.dictionaries(st.sampled_from(["data", "behavior", "robot_id", "action", "track_id",
                                                          "position", "from_time", "parameters", "trials", "x"]),
-                                        yaml_values, max_size=4).map(lambda v: __import__("yaml").safe_dump(v))))
+                                        yaml_values, max_size=4).map(lambda v: yaml.safe_dump(v))))
 def test_fuzz_request_values_fill_a_request_or_are_refused_clearly(type_name, values):
     from poulbot.tooling.cli_service import request_from_yaml, service_class
     from poulbot.tooling.message_yaml import MessageYamlError

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import functools
+import math
 import re
 import sys
 import threading
@@ -183,16 +184,18 @@ def cmd_call(args: argparse.Namespace) -> int:
     name = service_name(args.service_name)
     srv = service_class(args.service_type)
     wanted = service_type_name(srv)
-    if args.timeout <= 0:
-        raise GraphError(f"--timeout must be positive, got {args.timeout:g}")
+    if not 0 < args.timeout < math.inf:
+        raise GraphError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
     # A bad field fails before anything starts. 'now' and 'auto' stamps: the CLI node's clock is the system's.
     request = request_from_yaml(srv, args.values, now=_system_time)
     with graph_session(args.timeout) as graph:
         client = graph.node.create_client(srv, name)
         if not client.service_is_ready():
             print("waiting for service to become available...", flush=True)
-        # A server of another type never becomes ready for this client: stop waiting when one shows up.
-        other = lambda: [t for t in _services(graph).get(name, []) if t != wanted]  # noqa: E731
+        # A server of another type never becomes ready for this client: stop waiting when one shows up (a
+        # server under the name, and another type there than ours).
+        other = lambda: [t for t in _services(graph).get(name, [])  # noqa: E731
+                         if t != wanted and graph.node.count_services(name) > 0]
         graph.wait_for(lambda: client.service_is_ready() or other(), timeout_s=args.timeout)
         if other() and not client.service_is_ready():
             raise GraphError(f"service '{name}' is a {', '.join(other())}, not a {wanted}: give its type (see "
