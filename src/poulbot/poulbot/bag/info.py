@@ -38,17 +38,17 @@ def integrity_lines(checks) -> list[str]:
     return [f"ok: {messages} messages read and checked"]
 
 
-def bag_info_text(path: Path | str, check: bool = True) -> str:
+def bag_info_text(path: Path | str, check: bool = True, typestore=None) -> str:
     """The report; BagError (one line: the file, the problem, what to do) for a broken bag. With `check`, every
     chunk and message is read and checked first (poulbot.bag.integrity), so that a damaged bag says where."""
     from poulbot.bag.integrity import check_file
     from poulbot.bag.reading import first_damage, open_bag
 
-    bag = open_bag(path)
+    bag = open_bag(path, check_cdr=False, typestore=typestore)
     start = bag.info["starting_time"]["nanoseconds_since_epoch"]
     checks = []
     if check:
-        checks = [check_file(file) for file in bag.files]
+        checks = [check_file(file, typestore) for file in bag.files]
         located = first_damage(checks, start)
         if located:
             raise BagError(f"{bag.path}: damaged: {located}; restore the bag from a copy")

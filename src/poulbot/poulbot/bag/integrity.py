@@ -74,7 +74,7 @@ class _Bytes:
         self.data, self.pos, self.end = data, offset, len(data) if end is None else end
 
     def take(self, count: int) -> bytes:
-        if count < 0 or self.pos + count > self.end:
+        if count < 0 or self.pos < 0 or self.pos + count > self.end:
             raise _Cut(f"a length field says {count} bytes where {self.end - self.pos} are left")
         value = self.data[self.pos:self.pos + count]
         self.pos += count
@@ -164,6 +164,39 @@ class _CdrChecker:
         return None
 
 
+def _string_map(body: _Bytes) -> dict[str, str]:
+    size = body.u32()
+    entries = _Bytes(body.data, body.pos, body.pos + size)
+    body.take(size)
+    found = {}
+    while entries.left():
+        key = entries.string()
+        found[key] = entries.string()
+    return found
+
+
+def _parse_other(op: int, body: _Bytes) -> None:
+    """Read the records no reader here needs, so that a damaged one is still noticed: every field, exactly."""
+    if op == 0x01:  # header: profile, library
+        body.string(), body.string()
+    elif op == 0x0C:  # metadata: name, map
+        body.string(), _string_map(body)
+    elif op == OP_MESSAGE_INDEX:
+        body.u16()
+        size = body.u32()
+        if size % 16:
+            raise _Cut(f"a message index of {size} bytes, not a whole number of entries")
+        body.take(size)
+    elif op == 0x0D:  # metadata index: offset, length, name
+        body.u64(), body.u64(), body.string()
+    elif op == 0x0E:  # summary offset: group opcode, start, length
+        body.u8(), body.u64(), body.u64()
+    else:
+        return
+    if body.left():
+        raise _Cut(f"{body.left()} bytes left over at its end")
+
+
 def _parse_schema(body: _Bytes) -> tuple[int, tuple[str, str, bytes]]:
     return body.u16(), (body.string(), body.string(), body.blob32())
 
@@ -190,7 +223,7 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
     cdr = cdr or _CdrChecker(typestore)
     schemas: dict[int, tuple[str, str, bytes]] = {}
     channels: dict[int, tuple[int, str, str, bytes]] = {}
-    chunk_records: dict[int, tuple[int, int, int]] = {}  # offset -> (record length, start, end)
+    chunk_records: dict[int, tuple] = {}  # offset -> (record length, start, end, compression, sizes)
     counts: dict[int, int] = {}
     pos, number, data_end = len(MCAP_MAGIC), 0, None
 
@@ -253,7 +286,7 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
                 start, end, size, crc = chunk.u64(), chunk.u64(), chunk.u64(), chunk.u32()
                 compression = chunk.string()
                 compressed = chunk.blob64()
-                chunk_records[pos] = (length + 9, start, end)
+                chunk_records[pos] = (length + 9, start, end, compression, len(compressed), size)
                 try:
                     raw = _decompress(compression, compressed, size)
                 except Exception as error:  # noqa: BLE001 - zstd/lz4 raise their own kinds
@@ -294,6 +327,8 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
             elif op == OP_FOOTER or op not in KNOWN_OPCODES:
                 check.damage(where, f"an unexpected record (opcode {op:#04x}) in the data section")
                 break
+            else:
+                _parse_other(op, _Bytes(data, body_start, next_pos))
         except (_Cut, UnicodeDecodeError, struct.error) as error:
             check.damage(where, f"malformed ({error}): its bytes changed after it was written",
                          indexed.get(pos, (None, None))[1])
@@ -311,6 +346,8 @@ def _indexed_chunks(data: bytes) -> dict[int, tuple[int, int]]:
     """Chunk offset -> (its number, its first message time), from the summary's chunk indexes (best effort:
     {} when the footer or summary is unreadable), to name a chunk whose own header is damaged."""
     footer_size = 1 + 8 + 8 + 8 + 4
+    if len(data) < 2 * len(MCAP_MAGIC) + footer_size:
+        return {}
     try:
         footer = _Bytes(data, len(data) - len(MCAP_MAGIC) - footer_size, len(data) - len(MCAP_MAGIC))
         if footer.u8() != OP_FOOTER or footer.u64() != 20:
@@ -350,7 +387,15 @@ def _check_summary(data: bytes, pos: int, check: FileCheck, schemas, channels, c
                 seen_channels[key] = value
             elif op == OP_CHUNK_INDEX:
                 start, end, offset, chunk_length = record.u64(), record.u64(), record.u64(), record.u64()
-                seen_chunks[offset] = (chunk_length, start, end)
+                size = record.u32()
+                if size % 10 or size > record.left():
+                    raise _Cut(f"a chunk index's message index offsets of {size} bytes")
+                record.take(size)
+                record.u64()  # message index length
+                compression, compressed, uncompressed = record.string(), record.u64(), record.u64()
+                if record.left():
+                    raise _Cut(f"{record.left()} bytes left over at the end of a chunk index")
+                seen_chunks[offset] = (chunk_length, start, end, compression, compressed, uncompressed)
             elif op == OP_STATISTICS:
                 message_count = record.u64()
                 record.u16(), record.u32(), record.u32(), record.u32(), record.u32(), record.u64(), record.u64()
@@ -369,6 +414,8 @@ def _check_summary(data: bytes, pos: int, check: FileCheck, schemas, channels, c
                 break
             elif op not in KNOWN_OPCODES:
                 raise _Cut(f"unknown opcode {op:#04x}")
+            else:
+                _parse_other(op, record)
         except (_Cut, UnicodeDecodeError, struct.error) as error:
             check.damage(f"summary record at byte {pos}", f"malformed ({error})")
             return

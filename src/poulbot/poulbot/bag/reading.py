@@ -147,9 +147,11 @@ class Bag:
     """An open bag: rosbags' AnyReader behind it, its errors turned into BagErrors (see the module docstring).
     Attributes the code reads from an AnyReader (connections, topics, start_time, ...) pass through."""
 
-    def __init__(self, path: Path, info: dict, files: list[Path], check_cdr: bool = True):
+    def __init__(self, path: Path, info: dict, files: list[Path], check_cdr: bool = True, typestore=None):
         self.path, self.info, self.files, self.check_cdr = path, info, files, check_cdr
+        self.typestore = typestore  # a BagTypestore for the CDR check (None: one of its own)
         self._reader = None
+        self._cdr = None
 
     def __enter__(self) -> "Bag":
         from rosbags.highlevel import AnyReader
@@ -199,13 +201,23 @@ class Bag:
             except Exception as error:  # noqa: BLE001 - see _failure
                 raise self._failure("cannot be read", error, last) from None
             if self.check_cdr:
-                try:
-                    self._reader.deserialize(data, connection.msgtype)
-                except Exception as error:  # noqa: BLE001 - not a message of its type: damaged
-                    raise self._failure(f"holds a message on {connection.topic} that is not valid "
-                                        f"{connection.msgtype}", error, timestamp) from None
+                why = self._cdr_problem(connection, data)
+                if why:
+                    raise self._failure(f"holds a message on {connection.topic} that is {why}", ValueError(why),
+                                        timestamp) from None
             last = timestamp
             yield connection, timestamp, data
+
+    def _cdr_problem(self, connection, data) -> str | None:
+        """Why `data` is not valid CDR of the connection's type (None: it is). The installed definition when
+        there is one (its deserializers compiled once per type store), else the one the bag carries."""
+        if self._cdr is None:
+            from poulbot.bag.integrity import _CdrChecker
+
+            self._cdr = _CdrChecker(self.typestore)
+        definition = getattr(connection.msgdef, "data", "") or ""
+        self._cdr.learn(connection.msgtype, definition if isinstance(definition, str) else "")
+        return self._cdr.problem(data, connection.msgtype)
 
     def deserialize(self, data, msgtype: str):
         try:
@@ -214,12 +226,12 @@ class Bag:
             raise self._failure(f"holds a message that is not valid {msgtype}", error) from None
 
 
-def open_bag(path: Path | str, check_cdr: bool = True) -> Bag:
+def open_bag(path: Path | str, check_cdr: bool = True, typestore=None) -> Bag:
     """A checked bag, to use as `with open_bag(path) as bag:` (BagError: one line, what is wrong and what to do)."""
     path = check_bag_dir(path)
     info = read_metadata(path)
     files = bag_files(path, info)
-    return Bag(path, info, files, check_cdr)
+    return Bag(path, info, files, check_cdr, typestore)
 
 
 def verify_bag(path: Path | str, typestore=None) -> list:
