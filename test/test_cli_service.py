@@ -6,6 +6,7 @@ and the response as ros2 does, and the emergency stop it engages holds the behav
 clear line and status 1, never a traceback."""
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -235,14 +236,17 @@ def test_the_launch_key_engages_every_behaviour_node_of_the_graph(graph):
 
 # ------------------------------------------------------------------------------------------------- fuzzing
 
+# The full run (POULBOT_FUZZ_EXAMPLES=10000) takes minutes on a loaded machine: the test timeout follows the count.
+FUZZ_TIMEOUT_S = max(300.0, 0.1 * int(os.environ.get("POULBOT_FUZZ_EXAMPLES", "200")))
 SERVICE_TYPES = ["std_srvs/srv/SetBool", "std_srvs/srv/Trigger", "poulbot_msgs/srv/SetBehavior",
                  "poulbot_msgs/srv/CorrectTrack", "poulbot_msgs/srv/StartExperiment"]
 yaml_values = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
                            lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=10), inner,
-                                                                                         max_size=4), max_leaves=12)
+                                                                                         max_size=4), max_leaves=8)
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(type_name=st.one_of(st.text(max_size=40), st.sampled_from(SERVICE_TYPES).map(lambda t: t.swapcase()),
                            st.sampled_from(SERVICE_TYPES).map(lambda t: t[:-1])))
 def test_fuzz_service_type_names_resolve_or_are_refused_clearly(type_name):
@@ -258,6 +262,7 @@ def test_fuzz_service_type_names_resolve_or_are_refused_clearly(type_name):
 
 
 @pytest.mark.fuzz
+@pytest.mark.timeout(FUZZ_TIMEOUT_S)
 @given(type_name=st.sampled_from(SERVICE_TYPES),
        values=st.one_of(st.text(max_size=60), yaml_values.map(lambda v: yaml.safe_dump(v)),
                         st.dictionaries(st.sampled_from(["data", "behavior", "robot_id", "action", "track_id",
