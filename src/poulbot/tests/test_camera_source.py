@@ -79,8 +79,12 @@ def test_missing_or_empty_folder_is_a_source_error(tmp_path):
     (tmp_path / "bad" / "frame.png").write_bytes(b"not a png")
     source = ImageFolderSource(tmp_path / "bad")
     source.open()
-    with pytest.raises(SourceError, match="cannot decode"):
-        source.read()
+    assert source.read() is None  # an image that does not decode is a bad frame: skipped and counted
+    assert source.bad_frames == 1 and source.bad_frames_text() == "1 bad frame skipped (frames 0)"
+    looping = ImageFolderSource(tmp_path / "bad", loop=True)  # nothing decodes: not a loop for ever
+    looping.open()
+    with pytest.raises(SourceError, match="none of its images decodes"):
+        looping.read()
 
 
 def test_video_timestamps_from_fps_and_from_the_sidecar_and_across_loops(tmp_path):
@@ -286,3 +290,64 @@ def test_reconnecting_source_stops_when_asked_and_reports_a_source_missing_at_st
     assert source.read() is None and source.lost and "does not exist" in str(lost[0].error)
     with pytest.raises(ValueError, match="back-off"):
         ReconnectingSource(ImageFolderSource(tmp_path), 2.0, 1.0)
+
+
+def _corrupt_middle(path, fraction=0.05, seed=3):
+    """Overwrite `fraction` of the file's bytes, in its middle, with random bytes (a damaged disk or copy)."""
+    data = bytearray(path.read_bytes())
+    half = int(len(data) * fraction / 2)
+    middle = len(data) // 2
+    data[middle - half:middle + half] = np.random.default_rng(seed).integers(0, 256, 2 * half, np.uint8).tobytes()
+    path.write_bytes(bytes(data))
+
+
+def _plain_decode_count(path) -> int:
+    capture = cv2.VideoCapture(str(path))
+    count = 0
+    while capture.read()[0]:
+        count += 1
+    capture.release()
+    return count
+
+
+@pytest.mark.parametrize("sidecar", [False, True])
+def test_a_video_with_a_corrupt_middle_skips_and_counts_its_bad_frames_and_plays_the_rest(tmp_path, sidecar):
+    stamps = [1_000_000_000 + 40_000_000 * i for i in range(100)] if sidecar else None
+    path = tmp_path / "run.avi"
+    with VideoRecorder(path, "MJPG", 25.0) as recorder:
+        for index in range(100):
+            recorder.write(pattern(index), stamps[index] if stamps else index)
+    if not sidecar:
+        recorder.sidecar.unlink()
+    _corrupt_middle(path)
+    assert _plain_decode_count(path) < 60  # OpenCV alone stops at the damage (41 of 100 here)
+    source = VideoFileSource(path)
+    frames = list(source)
+    indices = [f.index for f in frames]
+    assert len(frames) >= 90 and indices[-1] == 99  # the frames after the damage are played (94 here)
+    assert indices == sorted(set(indices))
+    assert source.bad_frames == 100 - len(frames) > 0
+    assert source.bad_frames_text().startswith(f"{source.bad_frames} bad frame")
+    for frame in frames[-5:]:  # each frame is the one its index says (MJPG: lossy, so near)
+        assert np.abs(frame.image.astype(int) - pattern(frame.index)).mean() < 12
+        if sidecar:
+            assert frame.timestamp_ns == stamps[frame.index]
+    assert source.truncated_at is None
+
+
+def test_a_folder_skips_and_counts_an_image_that_does_not_decode(tmp_path):
+    folder = write_folder(tmp_path / "frames", 6)
+    (folder / "frame_2.png").write_bytes(b"\x89PNG damaged")
+    source = ImageFolderSource(folder)
+    assert [f.index for f in source] == [0, 1, 3, 4, 5]
+    assert source.bad_frames_text() == "1 bad frame skipped (frames 2)"
+
+
+def test_without_retry_an_unreadable_file_is_reported_once_and_final(tmp_path):
+    path = tmp_path / "broken.avi"
+    path.write_bytes(b"not a video at all" * 100)
+    lost = []
+    reconnecting = ReconnectingSource(VideoFileSource(path), 0.01, 0.02, on_lost=lost.append, retry=False)
+    with pytest.raises(SourceError, match="cannot open video file"):
+        reconnecting.read()
+    assert len(lost) == 1 and reconnecting.lost

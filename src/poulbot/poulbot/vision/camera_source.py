@@ -19,7 +19,13 @@ consumer pulls).
 
 A source that cannot deliver (device gone, file or folder removed, read error) raises `SourceError`;
 `ReconnectingSource` retries it with exponential back-off, reports each loss and recovery through callbacks, and
-resumes where it was (a file or folder continues after the last frame delivered).
+resumes where it was (a file or folder continues after the last frame delivered); with `retry=False` (a file
+that should end the run) the first loss is final.
+
+Bad frames (a video frame that does not decode, an image file of a folder that does not) are skipped and
+counted (`bad_frames`, `bad_spans`): a video whose middle is corrupt goes on after it (the frames past the
+damage are found by seeking), rather than ending there. Frames that are missing at the end of a file (a cut
+recording) are not bad frames: the file just ends.
 """
 from __future__ import annotations
 
@@ -67,6 +73,24 @@ def as_bgr8(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
+MAX_FAILED_READS = 10_000  # failed reads in a row past a bad frame before a video is taken to end there
+
+
+def _count_decodable(path: Path) -> int:
+    """How many frames of a (damaged) video decode, read from the start as VideoFileSource reads it."""
+    capture = cv2.VideoCapture(str(path), cv2.CAP_ANY)
+    count = failed = 0
+    try:
+        while failed < MAX_FAILED_READS:
+            if capture.grab():
+                count, failed = count + 1, 0
+            else:
+                failed += 1
+    finally:
+        capture.release()
+    return count
+
+
 class FrameSource:
     """Base class. `open()` raises SourceError; `read()` returns the next Frame, None at the end of a finite
     source, or raises SourceError. A source keeps its position across close() and open(), so that a reopened
@@ -79,6 +103,23 @@ class FrameSource:
     def __init__(self, description: str):
         self.description = description
         self.nominal_rate_hz: float | None = None
+        self.bad_frames = 0  # frames skipped because they do not decode
+        self.bad_spans: list[tuple[int, int]] = []  # (first, last) index of each run of bad frames
+
+    def _skipped(self, first: int, last: int) -> None:
+        self.bad_frames += last - first + 1
+        if self.bad_spans and self.bad_spans[-1][1] == first - 1:
+            self.bad_spans[-1] = (self.bad_spans[-1][0], last)
+        else:
+            self.bad_spans.append((first, last))
+
+    def bad_frames_text(self) -> str:
+        """'3 bad frames skipped (frames 40-42)', or '' when there were none."""
+        if not self.bad_frames:
+            return ""
+        spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in self.bad_spans[:10])
+        more = f" and {len(self.bad_spans) - 10} more runs" if len(self.bad_spans) > 10 else ""
+        return f"{self.bad_frames} bad frame{'s' if self.bad_frames > 1 else ''} skipped (frames {spans}{more})"
 
     @property
     def is_open(self) -> bool:
@@ -205,20 +246,26 @@ class ImageFolderSource(FrameSource):
     def read(self) -> Frame | None:
         if self._files is None:
             raise SourceError(f"{self.description} is not open")
-        if self._next >= len(self._files):
-            if not self.loop:
-                return None
-            self.passes += 1
-            self._last_key = None
-            self.open()
-        path = self._files[self._next]
-        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if image is None:
+        while True:
+            if self._next >= len(self._files):
+                if not self.loop:
+                    return None
+                self.passes += 1
+                self._last_key = None
+                self.open()
+            path = self._files[self._next]
+            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if image is not None:
+                break
             if not self.folder.is_dir():
                 raise SourceError(f"{self.description} is gone")
             if not path.exists():
                 raise SourceError(f"{path} disappeared")
-            raise SourceError(f"cannot decode {path}")
+            self._skipped(self._next, self._next)  # an image that does not decode: a bad frame, skipped
+            self._last_key = _natural_key(path.name)
+            self._next += 1
+            if self.loop and self.bad_frames >= len(self._files) and not self.passes:
+                raise SourceError(f"{self.description}: none of its images decodes")
         frame = Frame(as_bgr8(image), self._next, None)
         self._last_key = _natural_key(path.name)
         self._next += 1
@@ -248,7 +295,11 @@ class VideoFileSource(FrameSource):
         self._next = 0  # index in the file of the next frame
         self.passes = 0
         self._pass_offset_ns = 0
-        self._ahead = None  # the frame after `_next`, read ahead (see _decode)
+        self._ahead = None  # (index, image) of the frame after `_next`, read ahead (see _decode)
+        self._position = 0  # index of the frame the capture reads next
+        self._frame_count: int | None = None  # as the container states it
+        self._decoded = 0  # frames decoded since the file was opened
+        self._decodable: int | None = None  # how many of its frames decode (counted at the first damage)
         self.truncated_at: int | None = None  # a cut recording: frames from this index on are dropped
         self.has_recorded_stamps = self.sidecar.is_file()
 
@@ -275,10 +326,15 @@ class VideoFileSource(FrameSource):
                 capture.release()
                 raise SourceError(f"{self.description}: {error}") from None
             self.has_recorded_stamps = True
+        count = capture.get(cv2.CAP_PROP_FRAME_COUNT)
+        self._frame_count = int(count) if count and np.isfinite(count) and 0 < count < 1e9 else None
         self._capture = capture
+        self._position = self._decoded = 0
         if self._next > 0 and not self._seek(self._next):
             self.close()
             raise SourceError(f"{self.description}: cannot resume at frame {self._next}")
+        self._position = self._next
+        self._decoded = self._next - self.bad_frames  # as if read from the start
 
     def _seek(self, index: int) -> bool:
         capture = self._capture
@@ -309,8 +365,8 @@ class VideoFileSource(FrameSource):
             raise SourceError(f"{self.description} is not open")
         if not self.path.exists():
             raise SourceError(f"{self.description} was removed")
-        image = self._decode()
-        if image is None:
+        decoded = self._decode()
+        if decoded is None:
             if not self.path.exists():
                 raise SourceError(f"{self.description} was removed")
             if not self.loop or self._next == 0:
@@ -320,32 +376,72 @@ class VideoFileSource(FrameSource):
             self._next = 0
             self.close()
             self.open()
-            image = self._decode()
-            if image is None:
+            decoded = self._decode()
+            if decoded is None:
                 return None
-        frame = Frame(as_bgr8(image), self._next, self._timestamp(self._next))
+        index, image = decoded
+        self._next = index  # past any bad frames skipped
+        frame = Frame(as_bgr8(image), index, self._timestamp(index))
         self._next += 1
         return frame
 
-    def _decode(self) -> np.ndarray | None:
-        """The image of frame `_next`, or None at the end. With a sidecar, the frames are paired with its rows,
-        and a recording that was cut (killed) ends one frame early: its last decodable frame may be torn, so
-        each frame is only given out once the next one decoded too (or it is the sidecar's last row)."""
+    def _read_next(self) -> tuple[int, np.ndarray] | None:
+        """The next frame that decodes, with its index in the file; None at the end.
+
+        A read that fails before the end the file states (its sidecar's rows, else its frame count) is damage:
+        reading goes on, and the decoder finds the next intact frame (seeking is no help: in a damaged file
+        OpenCV's seeks land on the wrong frames). Which frame that is, OpenCV cannot say (its position counts
+        the frames it decoded), so the file's decodable frames are counted once, by a second pass: the frames
+        after the damage are the file's last ones (exact for one damaged stretch; with several, the earlier
+        stretches are placed as late as they can be). The frames skipped are counted as bad frames. Past the
+        stated end, or when nothing after decodes, the file ends there (a cut recording)."""
+        ok, image = self._capture.read()
+        if ok and image is not None:
+            self._decoded += 1
+            self._position += 1
+            return self._position - 1, image
+        stated = len(self._stamps) if self._stamps is not None else self._frame_count
+        if stated is None or self._position + 1 >= stated:
+            return None
+        for _ in range(MAX_FAILED_READS):
+            ok, image = self._capture.read()
+            if ok and image is not None:
+                break
+        else:
+            return None
+        if self._decodable is None:
+            self._decodable = _count_decodable(self.path)
+        self._decoded += 1
+        index = max(self._position, stated - (self._decodable - self._decoded) - 1)
+        if index >= stated:
+            return None
+        if index > self._position:
+            self._skipped(self._position, index - 1)
+        self._position = index + 1
+        return index, image
+
+    def _decode(self) -> tuple[int, np.ndarray] | None:
+        """(index, image) of the next frame, or None at the end. With a sidecar, the frames are paired with its
+        rows, and a recording that was cut (killed) ends one frame early: its last decodable frame may be torn,
+        so each frame is only given out once a later one decoded too (or it is the sidecar's last row)."""
         stamps = self._stamps
         if stamps is not None and self._next >= len(stamps):
             return None  # frames beyond the sidecar have no stamp
-        image, self._ahead = self._ahead, None
-        if image is None:
-            ok, image = self._capture.read()
-            if not ok or image is None:
+        decoded, self._ahead = self._ahead, None
+        if decoded is None:
+            decoded = self._read_next()
+            if decoded is None:
                 return None
-        if stamps is not None and self._next + 1 < len(stamps):
-            ok, ahead = self._capture.read()
-            if not ok or ahead is None:
-                self.truncated_at = self._next  # cut: drop this possibly torn frame
+        index = decoded[0]
+        if stamps is not None and index >= len(stamps):
+            return None
+        if stamps is not None and index + 1 < len(stamps):
+            ahead = self._read_next()
+            if ahead is None:
+                self.truncated_at = index  # cut: drop this possibly torn frame
                 return None
             self._ahead = ahead
-        return image
+        return decoded
 
     def close(self) -> None:
         self._ahead = None
@@ -411,7 +507,8 @@ class ReconnectingSource:
     """Wraps a FrameSource: on SourceError (at opening or reading) it reports the loss once (`on_lost`), tries
     to reopen after `initial_backoff_s`, doubling the wait up to `max_backoff_s`, reports each failed try
     (`on_retry`), and, once a frame comes again, the recovery (`on_restored`) before returning that frame.
-    `read()` blocks meanwhile; it returns None at the end of a finite source, or when `stop` is set."""
+    `read()` blocks meanwhile; it returns None at the end of a finite source, or when `stop` is set. With
+    `retry=False`, a loss is reported (`on_lost`) and its SourceError raised: nothing is retried."""
 
     def __init__(self, source: FrameSource, initial_backoff_s: float = 0.5, max_backoff_s: float = 10.0,
                  on_lost: Callable[[Outage], None] | None = None,
@@ -419,7 +516,8 @@ class ReconnectingSource:
                  on_retry: Callable[[Outage, SourceError, float], None] | None = None,
                  stop: threading.Event | None = None,
                  clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] | None = None):
+                 sleep: Callable[[float], None] | None = None,
+                 retry: bool = True):
         if not 0 < initial_backoff_s <= max_backoff_s:
             raise ValueError(f"back-off needs 0 < initial ({initial_backoff_s}) <= max ({max_backoff_s})")
         self.source = source
@@ -430,6 +528,7 @@ class ReconnectingSource:
         self._sleep = sleep
         self.outage: Outage | None = None  # the current one, while the source is down
         self.outages: list[Outage] = []  # every loss so far, the current one included
+        self.retry = retry  # False: the first loss is final (read() raises its SourceError after on_lost)
 
     @property
     def lost(self) -> bool:
@@ -465,6 +564,13 @@ class ReconnectingSource:
                     self.source.open()
                 frame = self.source.read()
             except SourceError as error:
+                if not self.retry:
+                    self.source.close()
+                    self.outage = Outage(error, self.clock())
+                    self.outages.append(self.outage)
+                    if self.on_lost:
+                        self.on_lost(self.outage)
+                    raise
                 self._failed(error)
                 continue
             if self.outage is not None:  # reachable again (a frame, or the end of a finite source)
