@@ -224,3 +224,55 @@ def test_calibration_file_becomes_camera_info(tmp_path):
                             text=True, timeout=60)
     assert result.returncode == 2, result.stdout + result.stderr
     assert "camera_matrix" in result.stderr and "needs 9 values" in result.stderr, result.stderr
+
+
+def test_a_video_with_a_corrupt_middle_plays_on_and_its_bad_frames_are_counted(tmp_path):
+    """Issue 21: OpenCV alone stops at the damage (41 of 100 frames here, the rest lost without a word); the node
+    skips the frames that do not decode, plays the rest, says how many it skipped and counts them in
+    /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from poulbot.tooling.qos import state_qos
+    from poulbot.vision.video_recorder import VideoRecorder
+
+    video = tmp_path / "run.avi"
+    with VideoRecorder(video, "MJPG", 25.0) as recorder:
+        for index in range(100):
+            recorder.write(noise_frame(index) // 4 + index, index)  # compressible: MJPG frames of a few KiB
+    recorder.sidecar.unlink()
+    data = bytearray(video.read_bytes())
+    half = len(data) // 40
+    data[len(data) // 2 - half:len(data) // 2 + half] = np.random.default_rng(3).integers(0, 256, 2 * half,
+                                                                                         np.uint8).tobytes()
+    video.write_bytes(bytes(data))
+    log = tmp_path / "camera.log"
+    with ros_node("bad_frames_observer") as ros:
+        cam = CameraObserver(ros)
+        diagnostics = []
+        ros.node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, state_qos())
+        with process(camera(f"source:={video}", "rate_mode:=fixed", "rate_hz:=100.0", "wait_for_subscribers:=1",
+                            "shutdown_at_end:=true"), log) as node:
+            ros.spin_until(lambda: node.poll() is not None, 60.0, f"the end of the video (log {log})")
+            assert node.returncode == 0, log.read_text()
+        ros.spin_until(lambda: len(cam.images) >= 90, 5.0, "the frames after the damage too")
+        counted = [int(kv.value) for array in diagnostics for status in array.status for kv in status.values
+                   if kv.key == "bad video frame"]
+    text = log.read_text()
+    assert "Traceback" not in text
+    skipped = 100 - len(cam.images)
+    assert 0 < skipped <= 10
+    assert f"end of video file {video}: {len(cam.images)} frames published; {skipped} bad frame" in text, text
+    assert "refused (bad video frame)" in text
+    assert counted and max(counted) == skipped, counted
+
+
+def test_an_unreadable_file_with_shutdown_at_end_ends_the_node_with_exit_2(tmp_path):
+    """Issue 21: it was retried for ever. A live camera that is lost is still retried (the test above)."""
+    broken = tmp_path / "broken.avi"
+    broken.write_bytes(b"not a video" * 1000)
+    result = subprocess.run(camera(f"source:={broken}", "shutdown_at_end:=true", "reconnect_initial_s:=0.05",
+                                   "reconnect_max_s:=0.1"), capture_output=True, text=True, timeout=60)
+    output = result.stdout + result.stderr
+    assert result.returncode == 2, output
+    assert f"cannot open video file {broken} (not a video OpenCV can read?): shutting down" in output, output
+    assert "Traceback" not in output and "still lost" not in output

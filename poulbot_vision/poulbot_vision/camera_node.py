@@ -8,7 +8,12 @@ node clock's now() (sim time under `use_sim_time`).
 
 A lost source (camera unplugged, file or folder removed, read error) is logged and reported on
 `experiment/events` (TYPE_LINK_LOST, then TYPE_LINK_RESTORED); the node retries with exponential back-off
-(`reconnect_initial_s` doubling up to `reconnect_max_s`) and resumes where the source was. With `record_path`,
+(`reconnect_initial_s` doubling up to `reconnect_max_s`) and resumes where the source was. A file or folder
+with `shutdown_at_end` is not retried: if it cannot be read, the node says why and exits with code 2.
+
+Bad frames (a video frame or an image that does not decode) are skipped, and a video goes on past damage in
+its middle; each is refused through the node's health (kind "bad video frame": logged once, counted in
+/diagnostics), and the end-of-source line says how many and which. With `record_path`,
 every published frame goes to a video file and its timestamps sidecar (poulbot.vision.video_recorder).
 
 Frames are read and paced in a capture thread of their own, so that a blocking read or a reconnection never
@@ -24,11 +29,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from poulbot.tooling.node_runner import main_for
+from poulbot.tooling.node_health import health_of
+from poulbot.tooling.node_runner import EXIT_CONFIGURATION_ERROR, main_for
 from poulbot.tooling.qos import event_qos, sensor_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
 from poulbot.vision.camera_info_yaml import CalibrationFileError, read_calibration
-from poulbot.vision.camera_source import RATE_MODES, Pacer, ReconnectingSource, source_from_spec
+from poulbot.vision.camera_source import RATE_MODES, Pacer, ReconnectingSource, SourceError, source_from_spec
 from poulbot.vision.video_recorder import CODECS, RecorderError, VideoRecorder, free_path
 from poulbot_vision.conversions import camera_info_message, event_message, image_message, stamp_from_ns
 
@@ -46,7 +52,7 @@ PARAMETERS = [
               range=(0.1, 240.0)),
     ParamSpec("loop", False, "start a video file or a folder again at its end", read_only=True),
     ParamSpec("shutdown_at_end", False, "stop the node (exit code 0) at the end of a file or folder that does not "
-              "loop", read_only=True),
+              "loop; one that cannot be read then ends it with exit code 2 instead of being retried", read_only=True),
     ParamSpec("wait_for_subscribers", 0, "start a file or folder only once this many subscribers listen to "
               "camera/image_raw (0 = at once), so that a replay loses no frame", range=(0, 100), read_only=True),
     ParamSpec("frame_id", "camera_optical_frame", "frame_id of the images and camera_info", read_only=True),
@@ -118,7 +124,8 @@ class CameraNode(Node):
         self.stop = threading.Event()
         self.reconnecting = ReconnectingSource(self.source, p["reconnect_initial_s"], p["reconnect_max_s"],
                                                on_lost=self._on_lost, on_restored=self._on_restored,
-                                               on_retry=self._on_retry, stop=self.stop)
+                                               on_retry=self._on_retry, stop=self.stop,
+                                               retry=not (self.source.finite and p["shutdown_at_end"]))
         self.pacer = Pacer(p["rate_mode"], p["rate_hz"])
         self.frames_published = 0
         self._info = None  # the camera_info message, built at the first frame (its size)
@@ -126,6 +133,8 @@ class CameraNode(Node):
         self._restored = False
         self.finished = False  # the source ended (no loop)
         self.failure: BaseException | None = None  # the capture thread died of it
+        self.unreadable: SourceError | None = None  # a file or folder that cannot be read (not retried)
+        self._bad_frames_refused = 0  # bad frames of the source already counted in the node's health
         self._thread = threading.Thread(target=self._run, name="camera_capture", daemon=True)
         # The executor watches the capture thread on a steady clock (sim time may not run).
         self.create_timer(0.05, self._watch, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -156,7 +165,11 @@ class CameraNode(Node):
             if self.stop.wait(DISCOVERY_SETTLE_S):
                 return
         while not self.stop.is_set():
-            frame = self.reconnecting.read()
+            try:
+                frame = self.reconnecting.read()
+            except SourceError as error:  # retry=False: a file that should end the run cannot be read
+                self.unreadable = error
+                return
             if frame is None:
                 break
             if self._restored:
@@ -174,8 +187,10 @@ class CameraNode(Node):
             self._publish(frame)
         if not self.stop.is_set():
             cut = getattr(self.source, "truncated_at", None)
+            bad = self.source.bad_frames_text()
             self.get_logger().info(f"end of {self.source.description}: {self.frames_published} frames published"
-                                   f"{f' (the recording was cut: frames from {cut} on are missing)' if cut else ''}")
+                                   f"{f' (the recording was cut: frames from {cut} on are missing)' if cut else ''}"
+                                   f"{f'; {bad}' if bad else ''}")
             self.finished = True
 
     def _publish(self, frame) -> None:
@@ -236,10 +251,36 @@ class CameraNode(Node):
 
     # Executor side -----------------------------------------------------------------------------------------
 
+    def _count_bad_frames(self) -> None:
+        """Each bad frame the source skipped, as a refusal (the executor's thread: health_of creates its
+        /diagnostics publisher here)."""
+        bad = self.source.bad_frames
+        if bad > self._bad_frames_refused:
+            health = health_of(self)
+            for _ in range(bad - self._bad_frames_refused):
+                health.refuse("bad video frame", f"{self.source.description}: {self.source.bad_frames_text()} "
+                                                 f"so far")
+            self._bad_frames_refused = bad
+
     def _watch(self) -> None:
+        self._count_bad_frames()
+        if self.unreadable is not None:
+            # SystemExit passes the guarded executor (which keeps the node up on exceptions): the end is wanted.
+            self.get_logger().error(f"{self.unreadable}: shutting down (shutdown_at_end: a file that cannot be read "
+                                    f"is not retried); check the source parameter")
+            raise SystemExit(EXIT_CONFIGURATION_ERROR)
         if self.failure is not None:
-            raise RuntimeError(f"camera capture failed: {self.failure!r}") from self.failure
+            self.get_logger().error(f"camera capture failed: {self.failure!r}")
+            raise SystemExit(1)
         if self.finished and self.params.values["shutdown_at_end"]:
+            if self._bad_frames_refused:  # the count goes out before the node does (it may have come at the end)
+                from rclpy.duration import Duration
+
+                health = health_of(self)
+                health.publish()
+                publisher = getattr(health, "_publisher", None)
+                if publisher is not None:
+                    publisher.wait_for_all_acked(Duration(seconds=1.0))
             self.get_logger().info("shutting down at the end of the source (shutdown_at_end)")
             self.finished = False
             self.context.try_shutdown()

@@ -103,8 +103,9 @@ class FrameSource:
     def __init__(self, description: str):
         self.description = description
         self.nominal_rate_hz: float | None = None
-        self.bad_frames = 0  # frames skipped because they do not decode
-        self.bad_spans: list[tuple[int, int]] = []  # (first, last) index of each run of bad frames
+        self.bad_frames = 0  # frames skipped because they do not decode, or missing (below)
+        self.bad_spans: list[tuple[int, int]] = []  # (first, last) index of each run of skipped frames
+        self.missing_frames = 0  # frames the file states that never came (place unknown)
 
     def _skipped(self, first: int, last: int) -> None:
         self.bad_frames += last - first + 1
@@ -117,9 +118,14 @@ class FrameSource:
         """'3 bad frames skipped (frames 40-42)', or '' when there were none."""
         if not self.bad_frames:
             return ""
-        spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in self.bad_spans[:10])
-        more = f" and {len(self.bad_spans) - 10} more runs" if len(self.bad_spans) > 10 else ""
-        return f"{self.bad_frames} bad frame{'s' if self.bad_frames > 1 else ''} skipped (frames {spans}{more})"
+        parts = []
+        if self.bad_spans:
+            spans = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in self.bad_spans[:10])
+            more = f" and {len(self.bad_spans) - 10} more runs" if len(self.bad_spans) > 10 else ""
+            parts.append(f"frames {spans}{more}")
+        if self.missing_frames:
+            parts.append(f"{self.missing_frames} that the file states never came: lost in damage or cut off")
+        return f"{self.bad_frames} bad frame{'s' if self.bad_frames > 1 else ''} skipped ({'; '.join(parts)})"
 
     @property
     def is_open(self) -> bool:
@@ -402,12 +408,14 @@ class VideoFileSource(FrameSource):
             return self._position - 1, image
         stated = len(self._stamps) if self._stamps is not None else self._frame_count
         if stated is None or self._position + 1 >= stated:
+            self._ended(stated)
             return None
         for _ in range(MAX_FAILED_READS):
             ok, image = self._capture.read()
             if ok and image is not None:
                 break
         else:
+            self._ended(stated)
             return None
         if self._decodable is None:
             self._decodable = _count_decodable(self.path)
@@ -419,6 +427,15 @@ class VideoFileSource(FrameSource):
             self._skipped(self._position, index - 1)
         self._position = index + 1
         return index, image
+
+    def _ended(self, stated: int | None) -> None:
+        """The file ended at `_position`. Without a sidecar, frames its container states but that never came
+        are missing: lost in damage the decoder passed over without a failed read (an AVI demuxer resyncs on
+        the next intact packet) or cut off; counted as bad frames, their place unknown. (With a sidecar, the
+        missing rows are a cut recording: `truncated_at`.)"""
+        if self._stamps is None and stated is not None and stated > self._position and not self.missing_frames:
+            self.missing_frames = stated - self._position
+            self.bad_frames += self.missing_frames
 
     def _decode(self) -> tuple[int, np.ndarray] | None:
         """(index, image) of the next frame, or None at the end. With a sidecar, the frames are paired with its
