@@ -5,6 +5,7 @@ keeps what was written."""
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -199,3 +200,38 @@ def test_a_full_disk_stops_the_recording_with_one_line_and_keeps_what_was_writte
         frames = [reader.deserialize(d, c.msgtype).frame_number for c, _t, d in reader.messages()]
     assert frames == list(range(len(frames)))
     assert len(frames) >= written * 0.8  # at most the last flush interval's messages are lost
+
+
+@pytest.mark.graph
+def test_poulbot_bag_record_sqlite3_on_a_full_disk_stops_with_one_line_and_keeps_what_it_wrote(tmp_path):
+    """The real recorder on the live graph, its file size limited (prlimit: EFBIG, as a full disk's ENOSPC; CPython
+    ignores SIGXFSZ): it was a traceback. Now one error line, exit 2, and `bag reindex` recovers the messages
+    committed before the disk filled."""
+    from test.helpers.bag_live import PEER, TOPICS, wait_for
+    from test.helpers.ros_testing import process
+
+    if shutil.which("prlimit") is None:
+        pytest.skip("prlimit (util-linux) is not installed")
+    bag, log, counts = tmp_path / "bag", tmp_path / "record.log", tmp_path / "sent.json"
+    command = ["prlimit", f"--fsize={3_000_000}", "poulbot", "bag", "record", "-o", str(bag), "--storage", "sqlite3",
+               "--flush-interval", "0.2", *TOPICS]
+    with process(command, log) as recorder:
+        wait_for(lambda: "recording to" in log.read_text(), 30, "the recorder to start")
+        peer = [sys.executable, str(PEER), "--duration", "6", "--counts", str(counts),
+                "--image-size", "516x389"]
+        with process(peer, tmp_path / "peer.log"):
+            wait_for(lambda: recorder.poll() is not None, 60, f"the recorder to stop on the full disk ({log})")
+    text = log.read_text()
+    assert recorder.returncode == 2, text
+    assert "Traceback" not in text, text
+    # (The limit also refuses Fast DDS's shared-memory segments: its "[RTPS_... Error]" lines are the middleware's.)
+    errors = [line for line in text.splitlines() if "error" in line.lower() and "RTPS_" not in line]
+    assert len(errors) == 1, errors
+    assert re.search(r"poulbot bag record: error: \S+: the disk is full \(or the file size limit is reached\) while "
+                     r"writing bag_0\.db3: recording stopped; the messages written until then are kept .*"
+                     r"`poulbot bag reindex \S+`", errors[0]), errors[0]
+    lines = reindex(bag)
+    assert any(re.match(r"bag_0\.db3: recovered [1-9]\d* messages", line) for line in lines), lines
+    with open_bag(bag) as reader:
+        assert reader.message_count > 0
+        assert sum(1 for _ in reader.messages()) == reader.message_count
