@@ -242,6 +242,8 @@ def reindex(path: Path | str, typestore: BagTypestore | None = None) -> list[str
         if folder.is_dir() and staging.fullmatch(folder.name) and not any(folder.iterdir()):
             folder.rmdir()
     if not recovered:
+        if old is None and not report:
+            raise BagError(f"{path} holds no bag file (*.mcap, or DIR_N/DIR_N.db3 of a killed SQLITE3 recording)")
         if old is None:
             raise BagError("; ".join([line.split(": left out")[0] for line in report] +
                                      [f"{path} holds no readable bag file (*.mcap, *.db3, or DIR_N/DIR_N.db3 of a "
