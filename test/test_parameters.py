@@ -156,16 +156,6 @@ def test_a_table_built_at_start_up_refuses_unknown_names_too(tmp_path):
     assert "unknown parameter 'trails' (did you mean 'trials'?)" in result.stderr, result.stderr
 
 
-def _node_runner_checks_params_files() -> bool:
-    import inspect
-
-    from poulbot.tooling import node_runner
-
-    return "check_params_files_in_arguments" in inspect.getsource(node_runner)
-
-
-@pytest.mark.skipif(not _node_runner_checks_params_files(),
-                    reason="needs run_nodes to call ros_params.check_params_files_in_arguments before rclpy.init")
 @pytest.mark.parametrize("text,words", [
     ("/**:\n  ros__parameters:\n    chick_count: [3\n", ":4: not valid YAML"),
     ("/**:\n  chick_count: 3\n", ":2: 'chick_count' under node '/**' is not 'ros__parameters'"),

@@ -10,4 +10,7 @@
     write_timeout_s: 5.0
     send_buffer_bytes: 262144
     max_clients: 32
+    max_clients_per_address: 24  # unauthenticated connections one address may hold
+    idle_timeout_s: 60.0         # a connection that sent no valid sentence and was sent nothing is closed
+    auth_max_delay_s: 60.0       # the longest wait imposed on an address after wrong tokens
     service_timeout_s: 5.0

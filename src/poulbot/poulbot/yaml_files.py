@@ -1,20 +1,17 @@
-"""Reading the project's YAML files (launch files, scenarios, calibrations) with errors that name the file."""
+"""Reading the project's YAML files (scenarios, experiments, calibrations, ASEBA tables, corrections) with errors
+that name the file, within the bounds of `poulbot.safe_yaml` (size, aliases, depth, duplicate keys)."""
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-import yaml
+from poulbot.safe_yaml import SafeYamlError, read_yaml_file
 
 
 def read_yaml(path: str | Path, error_type: type[Exception], what: str) -> Any:
-    """The document in `path`; a missing file or bad YAML raises `error_type` saying which `what` file."""
-    path = Path(path)
+    """The document in `path`; a missing file, bad YAML or a file over the bounds raises `error_type` saying
+    which `what` file, and where in it."""
     try:
-        return yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise error_type(f"{path}: no such {what} file") from None
-    except IsADirectoryError:
-        raise error_type(f"{path}: is a folder, not a {what} file") from None
-    except yaml.YAMLError as error:
-        raise error_type(f"{path}: not valid YAML: {error}") from None
+        return read_yaml_file(path, what)[0]
+    except SafeYamlError as error:
+        raise error_type(str(error)) from None

@@ -82,7 +82,15 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
     # SIGUSR1 prints every thread's stack: `poulbot launch` asks for it before it kills a process that ignored
     # SIGINT and SIGTERM, so that the log says where the process was stuck.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=list(args) if args is not None else sys.argv)
+    from poulbot.tooling.ros_params import check_params_files_in_arguments
+
+    argv = list(args) if args is not None else list(sys.argv)
+    try:  # before rcl reads them: its parse error is a traceback that names neither the line nor the key
+        check_params_files_in_arguments(argv)
+    except ParameterError as error:
+        print(f"[FATAL] cannot start: {error}", file=sys.stderr, flush=True)
+        return EXIT_CONFIGURATION_ERROR
+    rclpy.init(args=argv)
     nodes = []
     code = EXIT_OK
     try:
