@@ -209,15 +209,28 @@ class Bag:
             yield connection, timestamp, data
 
     def _cdr_problem(self, connection, data) -> str | None:
-        """Why `data` is not valid CDR of the connection's type (None: it is). The installed definition when
-        there is one (its deserializers compiled once per type store), else the one the bag carries."""
-        if self._cdr is None:
-            from poulbot.bag.integrity import _CdrChecker
+        """Why `data` is not valid CDR of the connection's type (None: it is). With the installed definition
+        when the bag's type hash is that of the installed type (its deserializers compiled once per type
+        store); else (an older definition, a type not installed) with the bag's own, as AnyReader reads it."""
+        from poulbot.bag.integrity import _CdrChecker
 
+        if self._cdr is None:
             self._cdr = _CdrChecker(self.typestore)
-        definition = getattr(connection.msgdef, "data", "") or ""
-        self._cdr.learn(connection.msgtype, definition if isinstance(definition, str) else "")
-        return self._cdr.problem(data, connection.msgtype)
+            self._installed: dict[str, bool] = {}
+        msgtype = connection.msgtype
+        if msgtype not in self._installed:
+            try:
+                self._installed[msgtype] = bool(connection.digest) and \
+                    self._cdr.store.hash_rihs01(msgtype) == connection.digest
+            except Exception:  # noqa: BLE001 - not installed, or its definition unusable: use the bag's
+                self._installed[msgtype] = False
+        if self._installed[msgtype]:
+            return self._cdr.problem(data, msgtype)
+        try:
+            self._reader.deserialize(data, msgtype)
+        except Exception as error:  # noqa: BLE001 - any failure: not valid CDR of the bag's definition
+            return f"not valid CDR of {msgtype} ({type(error).__name__}: {error})"
+        return None
 
     def deserialize(self, data, msgtype: str):
         try:
