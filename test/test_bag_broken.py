@@ -235,3 +235,17 @@ def test_poulbot_bag_record_sqlite3_on_a_full_disk_stops_with_one_line_and_keeps
     with open_bag(bag) as reader:
         assert reader.message_count > 0
         assert sum(1 for _ in reader.messages()) == reader.message_count
+
+
+def test_play_of_a_bag_damaged_late_plays_up_to_the_damage_then_says_where(tmp_path):
+    bag = tmp_path / "late"
+    written = write_small_bag(bag, count=100, chunk_every=10)
+    mcap = bag / "late_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    where = data.find(written[85])  # in chunk 8 (messages 80-89)
+    data[where + len(written[85]) - 5] ^= 0x40
+    mcap.write_bytes(bytes(data))
+    played = run("bag", "play", str(bag), "--rate", "20")
+    one_clear_line(played, r"^poulbot bag play: error: \S+: damaged: late_0\.mcap: chunk 8 at byte \d+ \(messages from "
+                           r"1700000004\.400 s since the epoch, 4\.400 s into the bag\): fails its CRC")
+    assert "[play] published 80 messages before the damage" in played.stderr, played.stderr
