@@ -112,9 +112,15 @@ def test_list_and_type_show_the_graph_services(graph):
     assert lines == sorted(lines) and all(line.count(" [") == 1 for line in lines)
     typed = poulbot("service", "type", "/behavior/set_behavior", *SPIN)
     assert (typed.returncode, typed.stdout) == (0, "poulbot_msgs/srv/SetBehavior\n"), typed.stderr
-    found = poulbot("service", "find", "std_srvs/srv/SetBool", *SPIN)
-    assert found.returncode == 0 and {"/behavior/emergency_stop", "/behavior/pause"} <= set(found.stdout.split())
-    assert "/cli_service/trigger" not in found.stdout
+    wanted = {"/behavior/emergency_stop", "/behavior/pause", "/poulbot2/behavior/emergency_stop"}
+    deadline = time.monotonic() + 90
+    while True:  # as the listings above
+        found = poulbot("service", "find", "std_srvs/srv/SetBool", *SPIN)
+        assert found.returncode == 0, found.stderr
+        if wanted <= set(found.stdout.split()) or time.monotonic() > deadline:
+            break
+    assert wanted <= set(found.stdout.split()), found.stdout
+    assert "/cli_service/trigger" not in found.stdout and "/behavior/set_behavior" not in found.stdout
 
 
 def test_call_engages_and_releases_the_emergency_stop(graph):

@@ -197,6 +197,8 @@ def test_e_key_engages_the_emergency_stop_and_the_run_goes_on(tmp_path):
             launch.type(bytes(b for b in range(256) if b not in SIGNAL_KEYS and b not in b"eE"))
             pressed_at = time.monotonic()
             launch.type(b"e")
+            # Moving until the key: the zero that follows is the stop's.
+            assert [c for t, c in commands if t <= pressed_at][-1].linear.x > 0.05
             ros.spin_until(lambda: any(t > pressed_at and c.linear.x == 0.0 and c.angular.z == 0.0
                                        for t, c in commands), 10.0, "cmd_vel at zero")
             zero_at = next(t for t, c in commands if t > pressed_at and c.linear.x == 0.0 and c.angular.z == 0.0)

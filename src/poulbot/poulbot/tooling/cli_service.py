@@ -162,9 +162,10 @@ def cmd_type(args: argparse.Namespace) -> int:
 def cmd_find(args: argparse.Namespace) -> int:
     wanted = service_type_name(service_class(args.service_type))
     with graph_session(args.spin_time) as graph:
-        listing = graph.settle(lambda: tuple(name for name, types in
-                                             _services(graph, args.include_hidden_services).items()
-                                             if wanted in types))
+        # Settled on the whole graph, not on the matches: none yet is no sign that discovery is over.
+        services = graph.settle(lambda: tuple((name, tuple(types)) for name, types in
+                                              _services(graph, args.include_hidden_services).items()))
+    listing = [name for name, types in services if wanted in types]
     if args.count_services:
         print(len(listing))
     else:
