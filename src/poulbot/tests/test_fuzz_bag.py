@@ -5,6 +5,7 @@ exception but BagError escapes; every corruption is either detected (a BagError,
 reports) or harmless: every message handed out is valid CDR of its declared type."""
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -19,7 +20,10 @@ from poulbot.bag.reading import open_bag
 from poulbot.bag.typestore import BagTypestore
 from poulbot.bag.writer import BagError, SplitBagWriter
 
-pytestmark = pytest.mark.fuzz
+# The full run (POULBOT_FUZZ_EXAMPLES=10000): an example of the open path parses YAML and a message definition
+# (pure Python, about 0.06 s, up to 0.15 s on a loaded machine), so the test timeout follows the count.
+FUZZ_TIMEOUT_S = max(300.0, 0.3 * int(os.environ.get("POULBOT_FUZZ_EXAMPLES", "200")))
+pytestmark = [pytest.mark.fuzz, pytest.mark.timeout(FUZZ_TIMEOUT_S)]
 STORE = BagTypestore()  # one store: its CDR deserializers are compiled once for every example
 TYPE = "poulbot_msgs/msg/TrackedChickArray"
 
