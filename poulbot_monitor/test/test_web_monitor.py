@@ -146,6 +146,11 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
             ros.spin_until(lambda: published, 10.0, "tracking/chicks at the observer")
 
             def drawn_and_seen():
+                # Take every message waiting first: spin_until takes one per turn, and each turn waits for the
+                # browser, so the observer would fall seconds behind the page, which now draws current frames.
+                deadline = time.monotonic() + 0.5
+                while time.monotonic() < deadline:
+                    ros.executor.spin_once(timeout_sec=0.0)
                 frame = browser.evaluate("poulbotMonitor.drawn")
                 return frame if frame and frame["frame_number"] in published else None
 
