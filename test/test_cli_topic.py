@@ -271,17 +271,20 @@ def test_a_type_other_than_the_topics_is_refused(peers):
 
 
 def test_pub_refuses_bad_values_types_and_names_before_publishing():
-    field, value, unknown, name = poulbot_together(
+    field, value, unknown, name, empty = poulbot_together(
         ("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twist", "{linear: {w: 1}}"),
         ("topic", "pub", "--once", "cli/x", "std_msgs/msg/UInt8", "{data: 300}"),
         ("topic", "pub", "--once", "cli/x", "geometry_msgs/msg/Twistt"),
-        ("topic", "pub", "--once", "cli/9x", "std_msgs/msg/Empty"))
+        ("topic", "pub", "--once", "cli/9x", "std_msgs/msg/Empty"),
+        ("topic", "pub", "--once", "cli/x", "std_msgs/msg/Empty", "0"))
     assert field.returncode == 1
     assert "no field 'linear.w'" in field.stderr and "x, y, z" in field.stderr
     assert value.returncode == 1 and "'data'" in value.stderr and "300" in value.stderr
     assert unknown.returncode == 1 and "geometry_msgs/msg/Twistt" in unknown.stderr
     assert name.returncode == 1 and "Invalid topic name" in name.stderr and "'/cli/9x'" in name.stderr
-    assert "Traceback" not in field.stderr + value.stderr + unknown.stderr + name.stderr
+    # A message without fields given a value that is not a mapping (an IndexError before, found by fuzzing).
+    assert empty.returncode == 1 and "a YAML mapping of field names, e.g. '{}'" in empty.stderr
+    assert "Traceback" not in field.stderr + value.stderr + unknown.stderr + name.stderr + empty.stderr
 
 
 def test_pub_at_a_rate_stops_cleanly_on_ctrl_c():

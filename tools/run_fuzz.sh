@@ -7,4 +7,5 @@ cd "$(dirname "$0")/.."
 . ./env.sh
 export POULBOT_FUZZ_EXAMPLES="${POULBOT_FUZZ_EXAMPLES:-10000}"
 echo "fuzz: ${POULBOT_FUZZ_EXAMPLES} generated inputs per test"
-exec python -m pytest -m fuzz -p no:cacheprovider --hypothesis-show-statistics "$@"
+# A test of 10000 examples may take many minutes on a loaded machine: no per-test timeout unless a test sets one.
+exec python -m pytest -m fuzz -p no:cacheprovider --timeout=0 --hypothesis-show-statistics "$@"

@@ -220,10 +220,16 @@ def message_from_yaml(message_class, text: str, now=None):
         values = {}
     if not isinstance(values, dict):
         raise MessageYamlError(f"the values must be a YAML mapping of field names, e.g. "
-                               f"'{{{field_names(message_class)[0]}: ...}}'; got {text!r}")
+                               f"'{_example(message_class)}'; got {text!r}")
     message = _checked_instance(message_class)
     set_message_fields(message, values, now=now)
     return message
+
+
+def _example(message_class) -> str:
+    """'{first_field: ...}', or '{}' for a message without fields (std_msgs/Empty)."""
+    names = field_names(message_class)
+    return f"{{{names[0]}: ...}}" if names else "{}"
 
 
 def _checked_instance(message_class):
@@ -286,7 +292,7 @@ def _nested_message(slot, value, now, where: str):
         hint = " (or 'now')" if full_name == "builtin_interfaces/msg/Time" else (
             " (or 'auto')" if full_name == "std_msgs/msg/Header" else "")
         raise MessageYamlError(f"field '{where}' is a {full_name}: give a mapping of its fields{hint}, "
-                               f"e.g. {{{field_names(message_class)[0]}: ...}}; got {value!r}")
+                               f"e.g. {_example(message_class)}; got {value!r}")
     set_message_fields(message, value, now=now, path=f"{where}.")
     return message
 

@@ -1,6 +1,7 @@
 """How every PoulBot node runs as a process: init, build the node, spin, and stop cleanly on Ctrl-C or
 SIGTERM. A node that cannot start (a bad parameter, a missing file) says why and exits with code 2; one that
-fails while running exits with code 1, so that `poulbot launch` can report it."""
+fails while running exits with code 1, so that `poulbot launch` can report it. An exception in a callback does
+not stop the node (it is counted, see `guarded_executor_class`); a node that must end raises SystemExit(code)."""
 from __future__ import annotations
 
 import faulthandler
@@ -107,6 +108,8 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except SystemExit as wanted:  # a node ends the process on purpose (a file source at its end, unreadable)
+        code = wanted.code if isinstance(wanted.code, int) else EXIT_RUNTIME_ERROR
     except Exception:  # noqa: BLE001 - reported, then the process fails visibly
         # A signal shuts the context down while the executor may be between two waits: rclpy then raises
         # RCLError ("context is not valid") rather than ExternalShutdownException. Or the signal's
