@@ -25,26 +25,12 @@ from poulbot.robot.aseba_table import TableError, load_table  # noqa: E402
 from poulbot.robot.commands import (KIND_CALL, KIND_CMD_VEL, KIND_LEDS, CommandError, check_call,  # noqa: E402
                                     check_leds, check_twist)
 from test.helpers.ros_testing import ROOT  # noqa: E402
+from byte_mutations import edits as byte_edits, mutate  # noqa: E402
 
 pytestmark = pytest.mark.fuzz
 TABLE = load_table(ROOT / "poulbot_behavior" / "config" / "aseba_table.yaml")
 FROM_ROBOT, TO_ROBOT = TABLE.frame_rules("from_robot"), TABLE.frame_rules("to_robot")
 NODE = TABLE.node_id
-
-
-def mutate(data: bytes, edits) -> bytes:
-    out = bytearray(data)
-    for kind, position, value in edits:
-        i = position % (len(out) + 1)
-        if kind == "flip" and out:
-            out[i % len(out)] ^= 1 << (value % 8)
-        elif kind == "insert":
-            out[i:i] = bytes([value])
-        elif kind == "delete" and out:
-            del out[i % len(out)]
-        elif kind == "cut":
-            out = out[:i]
-    return bytes(out)
 
 
 unit = st.floats(0.0, 1.0)
@@ -73,8 +59,7 @@ def robot_traffic(seed: int, count: int) -> list[codec.Message]:
 
 
 traffic = st.builds(robot_traffic, st.integers(0, 2**32 - 1), st.integers(1, 15))
-edits = st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "cut"]), st.integers(0, 10_000),
-                           st.integers(0, 255)), max_size=4)
+edits = byte_edits(max_size=4)
 streams = st.one_of(
     st.binary(max_size=1000),
     st.tuples(traffic, st.lists(edits, min_size=15, max_size=15)).map(  # each frame mutated on its own

@@ -15,6 +15,7 @@ from hypothesis import given, strategies as st  # noqa: E402
 from poulbot.monitor.nmea import (CLIENT_COMMANDS, ERROR_CODES, MAX_LINE_BYTES, Rejected, Sentence,  # noqa: E402
                                   SentenceParser, parse_line, sentence)
 from poulbot.monitor.nmea_server import AuthLimiter, CommandHandler, Session  # noqa: E402
+from byte_mutations import edits as byte_edits, mutate  # noqa: E402
 
 pytestmark = pytest.mark.fuzz
 TOKEN = "right-token-21"
@@ -24,23 +25,7 @@ VALID = [sentence("SUBSCRIBE", "PARTICLE", "EVENT"), sentence("AUTH", TOKEN), se
          sentence("PARTICLE", 1, 10.0, 20.0, 0.5, 1.0, 2.0), b"$FRAMENUMBER,12\r\n", b"$STEP_START\n"]
 
 
-def mutate(data: bytes, edits) -> bytes:
-    out = bytearray(data)
-    for kind, position, value in edits:
-        i = position % (len(out) + 1)
-        if kind == "flip" and out:
-            out[i % len(out)] ^= 1 << (value % 8)
-        elif kind == "insert":
-            out[i:i] = bytes([value])
-        elif kind == "delete" and out:
-            del out[i % len(out)]
-        elif kind == "cut":
-            out = out[:i]
-    return bytes(out)
-
-
-edits = st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "cut"]), st.integers(0, 10_000),
-                           st.integers(0, 255)), max_size=6)
+edits = byte_edits(max_size=6)
 streams = st.one_of(
     st.binary(max_size=1200),
     st.lists(st.tuples(st.sampled_from(VALID), edits), max_size=8).map(
