@@ -108,10 +108,10 @@ def test_one_future_stamped_message_then_silence_stops_the_robot_within_0_7_s(tm
               f"after one +1 h vision/robots and tracking/group then silence; safety stop "
               f"'{status.safety_reason}' at {(stop_node_s - sent_node_s) * 1e3:.0f} ms on the node's clock")
         assert status.safety_reason in ("robot pose stale", "tracking stale")
-        if sim_time:  # the 0.5 s timeouts are sim seconds: a loaded machine slows the simulator, not the logic
-            assert stop_node_s - sent_node_s <= STOP_WITHIN_S
-        else:
-            assert zero_s - sent_s <= STOP_WITHIN_S
+        # Judged on the node's clock (the status it stamped when it stopped, against the last good stamp before
+        # the future one): under sim time the 0.5 s timeouts are sim seconds, and on the wall clock this leaves
+        # out how late this test's own loop takes the command on a loaded machine.
+        assert stop_node_s - sent_node_s <= STOP_WITHIN_S
 
         # And it stays stopped (the bug drove on for the 23 s watched): 40 more commands (2 s), all zero.
         stopped = next(i for i, (t, c) in enumerate(feed.commands) if t == zero_s)

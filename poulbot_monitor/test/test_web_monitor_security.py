@@ -128,15 +128,19 @@ def test_token_guesses_on_one_socket_are_slowed_down_and_the_emergency_stop_need
     from websockets.sync.client import connect
 
     port = _free_port()
-    guesses = 200  # within the node's queue of 256 waiting requests
+    guesses = 200
     with _monitor(tmp_path, port) as monitor:
         _wait_http(f"http://127.0.0.1:{port}/", monitor, 30.0, tmp_path / "monitor.log")
         with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=5) as page:
             started = time.monotonic()
+            replies = []
+            # One guess after another, each as soon as the last is answered: as fast as a guesser can go (a burst
+            # of 200 would overflow the client's queue of 64 messages, whose oldest are then dropped).
             for index in range(guesses):
                 page.send(json.dumps({"op": "pause", "request_id": index, "token": f"guess-{index:05d}"}))
-            replies = _replies(page, guesses, 60.0)
+                replies += _replies(page, 1, 30.0)
             elapsed_s = time.monotonic() - started
+            assert [r["request_id"] for r in replies] == list(range(guesses))
             # No token, and no behaviour node here: the emergency stop passes the gate and goes to the node.
             page.send(json.dumps({"op": "emergency_stop", "request_id": "stop"}))
             page.send(json.dumps({"op": "release_emergency_stop", "request_id": "release"}))

@@ -283,7 +283,7 @@ class CameraNode(Node):
                     publisher.wait_for_all_acked(Duration(seconds=1.0))
             self.get_logger().info("shutting down at the end of the source (shutdown_at_end)")
             self.finished = False
-            self.context.try_shutdown()
+            raise SystemExit(0)  # run_nodes closes the nodes and the executor while the context is still valid
 
     def close(self) -> None:
         self.stop.set()

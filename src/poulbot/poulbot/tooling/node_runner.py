@@ -93,6 +93,7 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
         return EXIT_CONFIGURATION_ERROR
     rclpy.init(args=argv)
     nodes = []
+    executor = None
     code = EXIT_OK
     try:
         try:
@@ -130,6 +131,11 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
         sys.stdout.flush()
         sys.stderr.flush()
         arm_exit_watchdog(TEARDOWN_LIMIT_S, code)
+        if executor is not None:  # now, while the context is valid: its garbage collection after it prints errors
+            try:
+                executor.shutdown(timeout_sec=0.0)
+            except Exception:  # noqa: BLE001 - shutting down anyway
+                pass
         for node in reversed(nodes):
             try:
                 node.destroy_node()
