@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import socket
 import statistics
 import subprocess
@@ -207,7 +208,14 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
             assert "needs the control token" in _press(browser, "start", "")
             assert "needs the control token" in _press(browser, "resume", "")
             ros.spin_until(lambda: statuses and statuses[-1].running, 10.0, "the behaviour still running")
-            assert _press(browser, "pause", TOKEN) == "paused"
+            # The wrong token above slows this address down (0.5 s): the right one is taken once that has passed.
+            answer = _press(browser, "pause", TOKEN)
+            backoff = re.search(r"refused unchecked: .* try again in ([0-9.]+) s", answer)
+            if backoff:
+                until = time.monotonic() + float(backoff.group(1)) + 0.05
+                ros.spin_until(lambda: time.monotonic() > until, 35.0, "the end of the token back-off")
+                answer = _press(browser, "pause", TOKEN)
+            assert answer == "paused", answer
             ros.spin_until(lambda: statuses and not statuses[-1].running, 10.0, "the behaviour paused")
             browser.wait_for("document.querySelector('[data-field=state]').textContent.includes('paused')", 10.0,
                              "the page showing the pause")
