@@ -23,7 +23,7 @@ def wall_ranges(pose: np.ndarray, bearings_rad: np.ndarray, arena: Arena, body_r
     x, y, heading = pose
     angles = heading + np.asarray(bearings_rad, dtype=float)
     dx, dy = np.cos(angles), np.sin(angles)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a far wall is +inf: the other one wins
         tx = np.where(dx > 1e-12, (arena.size_m - x) / dx, np.where(dx < -1e-12, -x / dx, np.inf))
         ty = np.where(dy > 1e-12, (arena.size_m - y) / dy, np.where(dy < -1e-12, -y / dy, np.inf))
     return np.maximum(np.minimum(tx, ty) - body_radius_m, 0.0)
