@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from headless_chromium import HeadlessChromium, chromium_available
-from test.helpers.ros_testing import process, ros_node
+from test.helpers.ros_testing import process, ros_node, wait_for
 
 pytestmark = pytest.mark.graph
 needs_chromium = pytest.mark.skipif(not chromium_available(), reason="/usr/bin/chromium is absent: install "
@@ -300,16 +300,6 @@ class _Spinning:
         self.thread.join(timeout=5)
 
 
-def _wait(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        time.sleep(0.02)
-    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
-
-
 def _stop_time_s(commands: list[tuple[float, float, float]], clicked_s: float, hold_s: float) -> float | None:
     """Seconds from the click to the first cmd_vel of the all-zero run that holds for hold_s after the click."""
     after = [c for c in commands if clicked_s <= c[0] <= clicked_s + hold_s]
@@ -378,14 +368,14 @@ def test_the_page_emergency_stop_stops_the_robot_within_0_2_s_and_its_release_ne
                     return recent and abs(recent[-1][1]) > 0.01
 
                 for press in range(ESTOP_PRESSES):
-                    _wait(moving, 40.0, f"the robot moving (press {press + 1}; logs in {tmp_path})")
+                    wait_for(moving, 40.0, f"the robot moving (press {press + 1}; logs in {tmp_path})")
                     clicked_ms = browser.evaluate("(() => { document.getElementById('emergency-stop').click();"
                                                   " return poulbotMonitor.estop.clickedMs; })()")
                     estop = browser.wait_for("(() => { const e = poulbotMonitor.estop;"
                                              " return e && e.answeredMs ? e : null; })()", 10.0,
                                              "the emergency stop's answer on the page")
                     clicked_s = clicked_ms / 1000.0
-                    _wait(lambda: received and received[-1][0] > clicked_s + 1.0, 10.0, "a second of commands")
+                    wait_for(lambda: received and received[-1][0] > clicked_s + 1.0, 10.0, "a second of commands")
                     stop_s = _stop_time_s(list(received), clicked_s, 1.0)
                     presses.append({"stop_s": stop_s, "confirm_s": (estop["answeredMs"] - clicked_ms) / 1000.0,
                                     "monitor_s": (estop["monitorAnsweredMs"] - clicked_ms) / 1000.0,
@@ -397,7 +387,7 @@ def test_the_page_emergency_stop_stops_the_robot_within_0_2_s_and_its_release_ne
                     if press == 0:  # releasing needs the token; without it the robot stays stopped
                         assert "needs the control token" in _press(browser, "release_emergency_stop", "")
                         refused_s = time.time()
-                        _wait(lambda: received and received[-1][0] > refused_s + 0.5, 10.0, "commands")
+                        wait_for(lambda: received and received[-1][0] > refused_s + 0.5, 10.0, "commands")
                         assert all(c[1] == 0.0 for c in received if c[0] > refused_s)
                     assert "released" in _press(browser, "release_emergency_stop", TOKEN)
             errors = browser.console_errors()

@@ -4,24 +4,13 @@ from __future__ import annotations
 import json
 import re
 import sys
-import time
 from pathlib import Path
 
-from test.helpers.ros_testing import HELPERS, process, ros_node
+from test.helpers.ros_testing import HELPERS, process, ros_node, wait_for  # noqa: F401 (wait_for: for the bag tests)
 
 PEER = HELPERS / "bag_graph_peer.py"
 TOPICS = ["/camera/image_raw", "/tracking/chicks", "/tracking/group", "/experiment/events"]
 WIDTH, HEIGHT = 516, 389
-
-
-def wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        time.sleep(0.05)
-    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
 
 
 def last_status(log: Path) -> dict[str, int]:

@@ -44,6 +44,17 @@ class RosTestNode:
         self.context.try_shutdown()
 
 
+def wait_for(predicate, timeout_s: float, what: str):
+    """Poll `predicate` (no ROS spinning) until it returns something true, or raise TimeoutError naming `what`."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        result = predicate()
+        if result:
+            return result
+        time.sleep(0.02)
+    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
 @contextmanager
 def ros_node(name: str):
     node = RosTestNode(name)

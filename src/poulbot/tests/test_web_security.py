@@ -14,6 +14,7 @@ import pytest
 from poulbot.monitor.web_control import (MAX_NESTING, ControlToken, RequestError, RequestGate, TokenBackoff,
                                          nesting_depth, parse_request)
 from poulbot.monitor.web_server import MonitorServer, host_name, served_names
+from test.helpers.ros_testing import wait_for
 
 SECRET = "correct-horse-battery"
 DEEP = "[" * 1000 + "]" * 1000  # issue 21: 2 KB that raised RecursionError in the parser
@@ -193,21 +194,11 @@ def test_an_oversized_message_closes_only_its_connection_and_is_counted(tmp_path
                 page.recv(timeout=5)
         with connect(f"ws://127.0.0.1:{server.port}/ws", open_timeout=5) as page:
             page.send(b"\xff binary")
-            _wait(lambda: received, 5.0, "the binary message relayed")
+            wait_for(lambda: received, 5.0, "the binary message relayed")
         assert received == [("127.0.0.1", b"\xff binary")]  # bytes as they came: the gate refuses non-UTF-8
-        _wait(lambda: server.refusals.counts.get("message too large") == 1, 5.0, "the oversized message counted")
+        wait_for(lambda: server.refusals.counts.get("message too large") == 1, 5.0, "the oversized message counted")
     finally:
         server.close()
-
-
-def _wait(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        time.sleep(0.02)
-    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
 
 
 def test_a_flood_of_idle_sockets_does_not_lock_a_new_page_out_and_they_time_out(tmp_path):
@@ -221,12 +212,12 @@ def test_a_flood_of_idle_sockets_does_not_lock_a_new_page_out_and_they_time_out(
     try:
         for _ in range(24):
             flood.append(socket.create_connection(("127.0.0.1", server.port), timeout=5))
-        _wait(lambda: server.refusals.counts.get("idle connection evicted", 0) >= 16, 5.0, "the flood evicted")
+        wait_for(lambda: server.refusals.counts.get("idle connection evicted", 0) >= 16, 5.0, "the flood evicted")
         with connect(f"ws://127.0.0.1:{server.port}/ws", open_timeout=5) as page:
             server.publish_frame('{"type": "frame", "sequence": 1}')
             assert json.loads(page.recv(timeout=5))["sequence"] == 1
             # The rest of the flood times out (no request within handshake_timeout_s); the page stays.
-            _wait(lambda: len(server._open) == 1, 5.0, "the idle ones closed")
+            wait_for(lambda: len(server._open) == 1, 5.0, "the idle ones closed")
             counts = server.refusals.counts
             assert counts["idle connection evicted"] + counts["no request in time"] == 24, counts  # each once
             server.publish_frame('{"type": "frame", "sequence": 2}')
@@ -245,7 +236,7 @@ def test_a_websocket_that_never_reads_is_closed_when_idle_but_one_that_showed_th
     server.start()
     stuck, kept = _stuck_websocket(server.port), _stuck_websocket(server.port)
     try:
-        _wait(lambda: len(server.client_stats()) == 2, 5.0, "both clients connected")
+        wait_for(lambda: len(server.client_stats()) == 2, 5.0, "both clients connected")
         server.authenticated(max(s.client_id for s in server.client_stats()))
         # Frames keep coming (the node pushes at least idle_rate_hz); neither client reads them.
         deadline = time.monotonic() + 10.0
@@ -253,7 +244,7 @@ def test_a_websocket_that_never_reads_is_closed_when_idle_but_one_that_showed_th
             server.publish_frame(json.dumps({"type": "frame", "pad": "x" * 50_000}))
             time.sleep(0.05)
         assert server.refusals.counts.get("idle connection closed") == 1, server.refusals.summary()
-        _wait(lambda: len(server.client_stats()) == 1, 5.0, "the idle client gone")
+        wait_for(lambda: len(server.client_stats()) == 1, 5.0, "the idle client gone")
         assert server.client_stats()[0].authenticated
     finally:
         stuck.close()
