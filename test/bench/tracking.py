@@ -27,7 +27,7 @@ def foreground_frames(chicks: int, count: int):
 
     from poulbot.sim.mujoco_arena import MujocoArena
     from poulbot.sim.scenario import load_scenario
-    from poulbot.tracking.sequences import observation
+    from poulbot.evaluation.sequences import observation
     from poulbot.vision.foreground import ForegroundDetector
     from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel
 

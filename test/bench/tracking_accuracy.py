@@ -33,7 +33,7 @@ RATE_MINUTES = 40
 
 
 def trackers(settings: dict, with_sklearn: bool):
-    from poulbot.tracking.accuracy import settings_trackers
+    from poulbot.evaluation.accuracy import settings_trackers
 
     chosen = settings_trackers(settings)
     if not with_sklearn:
@@ -43,7 +43,7 @@ def trackers(settings: dict, with_sklearn: bool):
 
 def run_table(sequences, settings: dict, with_sklearn: bool, chicks: int | None) -> tuple[dict, object]:
     """Every tracker on each of `sequences` (independent runs), scored over all of them together."""
-    from poulbot.tracking.accuracy import format_table, pooled, score, switch_contexts
+    from poulbot.evaluation.accuracy import format_table, pooled, score, switch_contexts
 
     results, seconds = {}, {}
     sequences = sequences if isinstance(sequences, list) else [sequences]
@@ -69,8 +69,8 @@ def run_table(sequences, settings: dict, with_sklearn: bool, chicks: int | None)
 def main() -> None:
     from threadpoolctl import threadpool_limits
 
-    from poulbot.tracking.accuracy import CHICK_SETTINGS, FISH_SETTINGS, switches_per_chick_per_10_min
-    from poulbot.tracking.sequences import ZEBRAFISH_FOLDER, simulated_sequence, zebrafish_sequence
+    from poulbot.evaluation.accuracy import CHICK_SETTINGS, FISH_SETTINGS, switches_per_chick_per_10_min
+    from poulbot.evaluation.sequences import ZEBRAFISH_FOLDER, simulated_sequence, zebrafish_sequence
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--smoke", action="store_true", help="a short run (CI): 5 chicks for 8 s, 40 fish frames")

@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from poulbot.behavior.random_walk import RandomWalk  # noqa: E402
 from poulbot.sim.mujoco_arena import MujocoArena  # noqa: E402
 from poulbot.sim.scenario import RobotSpec, Scenario  # noqa: E402
-from poulbot.tracking.sequences import blob_rows  # noqa: E402
+from poulbot.evaluation.sequences import blob_rows  # noqa: E402
 from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, ChickTracker, Correction  # noqa: E402
 from poulbot.vision.foreground import ForegroundDetector  # noqa: E402
 from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel  # noqa: E402

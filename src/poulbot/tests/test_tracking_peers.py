@@ -4,10 +4,10 @@ and the real zebrafish frames through our detector and tracker."""
 import numpy as np
 import pytest
 
-from poulbot.tracking.accuracy import FISH_SETTINGS, score, settings_trackers, without_ignored
+from poulbot.evaluation.accuracy import FISH_SETTINGS, score, settings_trackers, without_ignored
 from poulbot.tracking.particle_filter import ParticleFilterBank
-from poulbot.tracking.peers import BlobNearestNeighbourTracker, SklearnMixture, trackpy_tracks
-from poulbot.tracking.sequences import (ZEBRAFISH_FOLDER, Observation, Sequence, TruthFrame,
+from poulbot.evaluation.peers import BlobNearestNeighbourTracker, SklearnMixture, trackpy_tracks
+from poulbot.evaluation.sequences import (ZEBRAFISH_FOLDER, Observation, Sequence, TruthFrame,
                                         read_fasttrack_reference, zebrafish_sequence)
 from poulbot.tracking.tracker import CONFIRMED, ChickTracker, TrackerConfig
 from poulbot.tracking.vbgmm import VBGMM
@@ -254,7 +254,7 @@ def test_pooled_runs_score_as_one_run_with_no_identity_across_runs():
     """Two runs whose truth and track ids are the same numbers: pooled, a track of run 1 never counts as the
     same identity as run 2's, so a tracker perfect in each run is perfect over both, and one identity switch
     in one run is one switch in the pool; the pooled clock runs on a frame apart."""
-    from poulbot.tracking.accuracy import pooled
+    from poulbot.evaluation.accuracy import pooled
 
     def run(swap_at):
         positions = np.array([[0.0, 0.0], [1.0, 0.0]])
@@ -406,7 +406,7 @@ def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spa
 def test_switches_are_told_apart_by_where_they_happen():
     """One switch each while hidden by the robot, just out of hiding, beside the robot and far from all, and
     two between touching mates: each is counted in its own context, all of them in the score's total."""
-    from poulbot.tracking.accuracy import switch_contexts
+    from poulbot.evaluation.accuracy import switch_contexts
 
     robot = np.array([[1.0, 1.0]])
     positions = np.array([[1.13, 1.0], [2.0, 2.0], [2.06, 2.0], [0.5, 2.5], [1.0, 1.2]])

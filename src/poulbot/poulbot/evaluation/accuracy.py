@@ -7,9 +7,9 @@ from typing import Callable
 
 import numpy as np
 
-from poulbot.tracking.evaluation import TrackingEvaluation, TrackingScore
-from poulbot.tracking.peers import BlobNearestNeighbourTracker, FrameTracks, SklearnMixture, trackpy_tracks
-from poulbot.tracking.sequences import Sequence, TruthFrame
+from poulbot.evaluation.scoring import TrackingEvaluation, TrackingScore
+from poulbot.evaluation.peers import BlobNearestNeighbourTracker, FrameTracks, SklearnMixture, trackpy_tracks
+from poulbot.evaluation.sequences import Sequence, TruthFrame
 from poulbot.tracking.tracker import COASTING, CONFIRMED, ChickTracker, TrackerConfig
 
 TrackerRun = Callable[[Sequence], list[FrameTracks]]

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from poulbot.tracking.sequences import Observation
+from poulbot.evaluation.sequences import Observation
 
 FrameTracks = tuple[np.ndarray, np.ndarray]  # ids (K,), positions (K, 2)
 
