@@ -15,7 +15,7 @@ from poulbot_msgs.msg import Foreground, RobotDetectionArray
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
-from poulbot.sim.scenario import MARKER_COLOUR_SETS
+from poulbot.robot.body import MARKER_COLOUR_SETS, MARKER_HEIGHT_M
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
@@ -33,7 +33,7 @@ PARAMETERS = [
     ParamSpec("robot_ids", ["poulbot1"], "robots to look for, in order of their colour sets", read_only=True),
     ParamSpec("marker_colours", DEFAULT_COLOURS, "RGB 0..1 of each robot's front, rear-left and rear-right "
               "markers: 9 values per robot", read_only=True),
-    ParamSpec("marker_height_m", 0.165, "markers' height above the floor", range=(0.0, 1.0)),
+    ParamSpec("marker_height_m", MARKER_HEIGHT_M, "markers' height above the floor", range=(0.0, 1.0)),
     ParamSpec("chick_height_m", 0.04, "height of a chick's back, where its pixels are back-projected",
               range=(0.0, 0.3)),
     ParamSpec("downsample", 2, "foreground image downsampling factor", range=(1, 8)),
