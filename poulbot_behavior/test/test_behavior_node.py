@@ -9,6 +9,7 @@ import subprocess
 
 import pytest
 
+from poulbot.tooling.stamps import stamp_to_s
 from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
@@ -58,7 +59,7 @@ class FakePerception:
             group.centre.x, group.centre.y = self.centre
             group.header.stamp = stamp
             self.group_pub.publish(group)
-            self.last_group_s = stamp.sec + stamp.nanosec * 1e-9
+            self.last_group_s = stamp_to_s(stamp)
 
     def speed(self) -> float:
         return self.commands[-1].linear.x if self.commands else math.nan
@@ -149,7 +150,7 @@ def test_stale_tracking_stops_the_robot_within_0_2_s(tmp_path):
             return next((s for s in feed.statuses[first:] if s.safety_reason == "tracking stale"), None)
 
         status = ros.spin_until(stopped, 10.0, "the tracking-stale stop")
-        delay = status.header.stamp.sec + status.header.stamp.nanosec * 1e-9 - stale_from_s
+        delay = stamp_to_s(status.header.stamp) - stale_from_s
         print(f"stale tracking -> stop: {delay * 1e3:.0f} ms after the data became stale")
         assert 0.0 <= delay <= 0.2
         index = feed.statuses.index(status)

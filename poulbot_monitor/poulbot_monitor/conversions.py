@@ -11,10 +11,7 @@ from poulbot import geometry
 from poulbot.monitor.nmea import ROBOT_PARTICLE_ID_BASE, Particle, record_sentence
 from poulbot.monitor.web_control import ParameterInfo
 from poulbot.monitor.web_state import BehaviorView, ChickView, EventView, GroupView, rgb_hex
-
-
-def stamp_to_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+from poulbot.tooling.stamps import stamp_to_s  # noqa: F401 - the nodes take it from here too
 
 
 # --- web monitor: what the page shows ---------------------------------------------------------------------------

@@ -12,6 +12,7 @@ from rclpy.node import Node
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.stamps import stamp_to_s
 
 PARAMETERS = [
     ParamSpec("output_csv", "", "CSV file to write; empty = group.csv in the run folder ($POULBOT_RUN_DIR) or "
@@ -37,7 +38,7 @@ class GroupLoggerNode(Node):
         self.get_logger().info(f"writing {path}")
 
     def _on_group(self, message: GroupState) -> None:
-        stamp_s = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        stamp_s = stamp_to_s(message.header.stamp)
         robot_id = message.robot_ids[0] if message.robot_ids else ""
         distance = message.robot_group_distance_m[0] if len(message.robot_group_distance_m) else float("nan")
         self.writer.writerow([f"{stamp_s:.3f}", message.count, f"{message.centre.x:.4f}", f"{message.centre.y:.4f}",

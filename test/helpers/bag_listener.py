@@ -14,6 +14,7 @@ from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos  # noqa: E402
+from poulbot.tooling.stamps import stamp_to_ns  # noqa: E402
 from test.helpers.bag_readers import sequence_number  # noqa: E402
 
 
@@ -34,7 +35,7 @@ def main() -> None:
         def callback(message, info) -> None:
             received = info.get("received_timestamp", 0) or time.time_ns()
             if topic == "/clock":
-                value = message.clock.sec * 1_000_000_000 + message.clock.nanosec
+                value = stamp_to_ns(message.clock)
             else:
                 value = sequence_number(topic, message)
             output.write(f"{topic} {value} {received}\n")

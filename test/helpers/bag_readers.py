@@ -7,6 +7,8 @@ import io
 import sqlite3
 from pathlib import Path
 
+from poulbot.tooling.stamps import stamp_to_ns
+
 
 def mcap_messages(path: Path) -> tuple[list[tuple[str, int, object]], bool]:
     """(topic, log_time, decoded message) of every message in the file's complete records, and whether the
@@ -58,4 +60,4 @@ def sequence_number(topic: str, message) -> int:
 
 
 def stamp_ns(message) -> int:
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+    return stamp_to_ns(message.header.stamp)

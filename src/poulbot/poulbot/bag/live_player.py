@@ -13,6 +13,7 @@ from poulbot.bag.player import PlaybackClock, select_topics
 from poulbot.bag.qos_profiles import playback_qos, rclpy_profile
 from poulbot.bag.reading import open_bag
 from poulbot.bag.writer import BagError
+from poulbot.tooling.stamps import stamp_from_ns
 
 
 @dataclass
@@ -31,10 +32,9 @@ def _log(text: str) -> None:
 
 
 def _clock_message(nanoseconds: int):
-    from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
-    return Clock(clock=Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000))
+    return Clock(clock=stamp_from_ns(nanoseconds))
 
 
 def _message_classes(path, topics: list[str], connections) -> dict[str, type]:

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
+from poulbot.tooling.stamps import split_ns
+
 # Depth of the recorder's and player's queues: deep enough that a burst (a disk stall, a slow callback) is
 # absorbed instead of dropped; DDS allocates samples only as they are used.
 RECORD_DEPTH = 100
 
 
 def _time(nanoseconds: int) -> QosTime:
-    return QosTime(sec=nanoseconds // 1_000_000_000, nsec=nanoseconds % 1_000_000_000)
+    sec, nsec = split_ns(nanoseconds)
+    return QosTime(sec=sec, nsec=nsec)
 
 
 def offered_qos(profile) -> Qos:

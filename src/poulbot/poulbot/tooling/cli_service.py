@@ -20,6 +20,7 @@ import time
 
 from poulbot.tooling.message_yaml import MessageYamlError
 from poulbot.tooling.ros_graph import GraphError, absolute_name, add_spin_time_argument, graph_session, is_hidden
+from poulbot.tooling.stamps import stamp_from_ns
 
 DEFAULT_TIMEOUT_S = 10.0
 EMERGENCY_STOP_SUFFIX = "/behavior/emergency_stop"
@@ -175,10 +176,7 @@ def cmd_find(args: argparse.Namespace) -> int:
 
 
 def _system_time():
-    from builtin_interfaces.msg import Time
-
-    now_ns = time.time_ns()
-    return Time(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000)
+    return stamp_from_ns(time.time_ns())
 
 
 def cmd_call(args: argparse.Namespace) -> int:

@@ -28,6 +28,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from poulbot.tooling.stamps import NS_PER_S, stamp_to_s
+
 FUTURE_TOLERANCE_S = 0.2
 # Refusal kinds (also the keys of the counts in /diagnostics).
 NOT_A_TIME = "stamp not a time"
@@ -46,10 +48,10 @@ class Refusal:
 def stamp_seconds(stamp) -> float | Refusal:
     """Seconds of a builtin_interfaces/Time (or anything with sec and nanosec), or a Refusal when its nanoseconds
     are not within a second (a malformed stamp)."""
-    sec, nanosec = int(stamp.sec), int(stamp.nanosec)
-    if not 0 <= nanosec < 1_000_000_000:
+    nanosec = int(stamp.nanosec)
+    if not 0 <= nanosec < NS_PER_S:
         return Refusal(MALFORMED, f"nanosec {nanosec} is not within 0..999999999")
-    return sec + nanosec * 1e-9
+    return stamp_to_s(stamp)
 
 
 class StampedInput:

@@ -1,20 +1,11 @@
-"""Message helpers that every package's conversions share: stamps in integer nanoseconds, BGR images.
+"""Message helpers that every package's conversions share: stamps (from tooling/stamps.py), BGR images.
 Message types are imported inside the functions, so that the core library imports without ROS."""
 from __future__ import annotations
 
 import numpy as np
 
-
-def stamp_from_ns(time_ns: int):
-    """builtin_interfaces/Time of an integer count of nanoseconds (sim or wall time)."""
-    from builtin_interfaces.msg import Time
-
-    sec, nanosec = divmod(int(time_ns), 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
-
-
-def stamp_to_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+# The stamp conversions live in tooling/stamps.py; the packages' conversions import them from here too.
+from poulbot.tooling.stamps import stamp_from_ns, stamp_to_ns  # noqa: F401
 
 
 def image_message(bgr: np.ndarray, stamp, frame_id: str = "camera_optical_frame"):
