@@ -112,3 +112,26 @@ def test_a_recording_replays_through_the_video_source_with_recorded_stamps(tmp_p
     source = VideoFileSource(path)
     assert source.has_recorded_stamps
     assert [f.timestamp_ns for f in source] == STAMPS[:3]
+
+
+def _poulbot_imports(module: str) -> set[str]:
+    """Every poulbot module that `module`'s source imports, at the top or inside a function."""
+    import ast
+    import importlib.util
+
+    tree = ast.parse(open(importlib.util.find_spec(module).origin).read())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("poulbot"):
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names if alias.name.startswith("poulbot"))
+    return names
+
+
+def test_the_recorder_the_video_source_and_their_sidecar_import_one_way():
+    """The sidecar is what both need; the video source no longer imports the recorder (issue 25's circle)."""
+    recorder, source, sidecar = (f"poulbot.vision.{name}" for name in ("video_recorder", "camera_source", "sidecar"))
+    assert recorder not in _poulbot_imports(source)
+    assert {recorder, source} & _poulbot_imports(sidecar) == set()
+    assert sidecar in _poulbot_imports(source) and sidecar in _poulbot_imports(recorder)

@@ -7,8 +7,8 @@ Spec strings (`source_from_spec`):
 - a live camera through OpenCV: a device index (`"0"`), a device path (`/dev/video0`), a URL
   (`rtsp://...`, `http://...`), or a GStreamer pipeline (any string with ` ! `, or prefixed `gst:`);
 - a video file, anything OpenCV reads (`run.avi`, `run.mkv`, `run.mp4`): timestamps from its sidecar
-  (`run.timestamps.csv`, written by `poulbot.vision.video_recorder`) when there is one, else from the file's
-  frame rate, counted from 0;
+  (`run.timestamps.csv`, written by `poulbot.vision.video_recorder`, read by `poulbot.vision.sidecar`) when
+  there is one, else from the file's frame rate, counted from 0;
 - a folder of images (png, jpg, pgm, ppm, bmp, tif), read in natural name order (`f2` before `f10`); no timing.
 An explicit prefix (`device:`, `url:`, `gst:`, `video:`, `folder:`) decides for a path that does not exist yet;
 without one, a missing path with a video extension is a video file, and any other missing path a folder.
@@ -38,6 +38,8 @@ from typing import Callable, Iterator
 
 import cv2
 import numpy as np
+
+from poulbot.vision.sidecar import SidecarError, read_sidecar, sidecar_path
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".pgm", ".ppm", ".pnm", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_EXTENSIONS = (".avi", ".mkv", ".mp4", ".mov", ".m4v", ".mpg", ".mpeg", ".webm", ".nut", ".ogv", ".wmv")
@@ -292,8 +294,6 @@ class VideoFileSource(FrameSource):
 
     def __init__(self, path: str | Path, loop: bool = False, sidecar: str | Path | None = None):
         super().__init__(f"video file {path}")
-        from poulbot.vision.video_recorder import sidecar_path
-
         self.path, self.loop = Path(path), loop
         self.sidecar = Path(sidecar) if sidecar is not None else sidecar_path(self.path)
         self._capture = None
@@ -314,8 +314,6 @@ class VideoFileSource(FrameSource):
         return self._capture is not None
 
     def open(self) -> None:
-        from poulbot.vision.video_recorder import SidecarError, read_sidecar
-
         if not self.path.is_file():
             raise SourceError(f"{self.description} does not exist")
         capture = cv2.VideoCapture(str(self.path), cv2.CAP_ANY)

@@ -24,76 +24,23 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import cv2
 import numpy as np
 
+from poulbot.vision.camera_source import VideoFileSource
+# The sidecar's names are importable from here too (the recorder's callers use them with it).
+from poulbot.vision.sidecar import (SIDECAR_HEADER, SIDECAR_SUFFIX, Sidecar, SidecarError,  # noqa: F401
+                                    free_path, read_sidecar, sidecar_path)
+
 CODECS = {"HFYU": True, "FFV1": True, "MJPG": False}  # fourcc -> lossless
 CONTAINERS = (".avi", ".mkv")
-SIDECAR_SUFFIX = ".timestamps.csv"
-SIDECAR_HEADER = "frame,stamp_ns,wall_ns"
 
 
 class RecorderError(RuntimeError):
     """A recording that cannot be written (bad codec or container, unwritable path, frame size change)."""
-
-
-class SidecarError(ValueError):
-    """A sidecar file that is not a frame/timestamp table."""
-
-
-def sidecar_path(video_path: str | Path) -> Path:
-    """`run.avi` -> `run.timestamps.csv`."""
-    video_path = Path(video_path)
-    return video_path.with_name(video_path.stem + SIDECAR_SUFFIX)
-
-
-def free_path(path: str | Path) -> Path:
-    """`path` if neither it nor its sidecar exists, else the first free `stem_1.ext`, `stem_2.ext`, ..."""
-    path = Path(path)
-    candidate, number = path, 0
-    while candidate.exists() or sidecar_path(candidate).exists():
-        number += 1
-        candidate = path.with_name(f"{path.stem}_{number}{path.suffix}")
-    return candidate
-
-
-@dataclass(frozen=True)
-class Sidecar:
-    frame: np.ndarray  # int64 frame indices, 0, 1, 2, ...
-    stamp_ns: np.ndarray  # int64 image stamps
-    wall_ns: np.ndarray  # int64 system time when written
-
-    def __len__(self) -> int:
-        return len(self.frame)
-
-
-def read_sidecar(path: str | Path) -> Sidecar:
-    """The rows of a sidecar. A torn last row (a killed recording) is dropped; any other bad row is an error."""
-    path = Path(path)
-    lines = path.read_text().splitlines()
-    if not lines or lines[0].strip() != SIDECAR_HEADER:
-        raise SidecarError(f"{path}: the first line must be '{SIDECAR_HEADER}'")
-    rows = []
-    for number, line in enumerate(lines[1:], start=2):
-        if not line.strip():
-            continue
-        try:
-            values = [int(field) for field in line.split(",")]
-            if len(values) != 3:
-                raise ValueError(line)
-        except ValueError:
-            if number == len(lines):
-                break  # torn last row
-            raise SidecarError(f"{path}:{number}: expected three integers, got {line!r}") from None
-        rows.append(values)
-    table = np.array(rows, dtype=np.int64).reshape(-1, 3)
-    if not np.array_equal(table[:, 0], np.arange(len(table))):
-        raise SidecarError(f"{path}: frame indices must count 0, 1, 2, ...")
-    return Sidecar(table[:, 0], table[:, 1], table[:, 2])
 
 
 class VideoRecorder:
@@ -176,8 +123,6 @@ class VideoRecorder:
 def read_recording(path: str | Path) -> Iterator[tuple[np.ndarray, int]]:
     """(frame BGR uint8, stamp_ns) for each frame of a recording, paired by index with its sidecar, up to the
     shorter of the two."""
-    from poulbot.vision.camera_source import VideoFileSource
-
     path = Path(path)
     if not sidecar_path(path).is_file():
         raise SidecarError(f"{path} has no sidecar {sidecar_path(path).name}")
