@@ -1,26 +1,47 @@
-"""The chicks' foreground: which pixels are animal, where they are on the floor, and the connected blobs.
+"""The animals' foreground: which pixels are animal, where they are on the floor, and the connected blobs.
 
 Two modes. "colour" (the default): chicks are white-yellow on a black floor, so a pixel is foreground when it
 is bright, yellow ((R + G) / 2 - B above a threshold, which leaves out the grey robot body and walls) and not
 strongly coloured (colour subtraction below a threshold, which leaves out the robots' markers and lit LEDs).
 "background": for other animals and floors, a pixel is foreground when its grey level differs from a
-background image (the median of frames of the scene, `fit_background`) by more than a threshold, either way.
-The walls (pixels whose floor point at the chicks' height lies outside the arena) and each robot's footprint
-(its body from the floor to its top, as the camera sees it, from the robot detector's pose) are masked out.
+background model (poulbot.vision.background: a given image, the median of frames, or a slowly updated running
+model) by more than a threshold, in the animals' direction (`contrast`: dark, bright, either, or auto). With
+contrast "auto" or no threshold, `fit(frames)` (offline) or `partial_fit(frame)` (live, frame by frame)
+decides them from the data; the values chosen are `contrast_` and `threshold_` (`settings_of` writes them out).
+The walls (pixels whose floor point at the animals' height lies outside the arena), whatever lies outside the
+region of interest (`roi_px`, `roi_polygon_px`) and each robot's footprint (its body from the floor to its top,
+as the camera sees it, from the robot detector's pose) are masked out.
 
 The image is downsampled first (`downsample`, 2 by default: a chick still covers about 30 pixels), the
 foreground pixels are looked up in per-pixel arena maps computed once from the calibration at the feature
 height, and accumulated into square bins (`bin_size_m`, 1 cm by default): the tracker gets a few hundred to a
 few thousand weighted points per frame, not a million pixels. Weights are in full-resolution pixels.
+
+Blobs smaller than `min_blob_pixels` (full-resolution pixels), or than `min_blob_fraction` of one animal once
+the tracker has said how many pixels one animal covers (`set_animal_pixels`), are left out of the blobs; in
+background mode their pixels are left out of the points too (texture and specks are not animal).
+
+`foreground_from_settings` builds a detector from a plain dict with the detector node's parameter names
+(FOREGROUND_PARAMETERS), and `settings_of` gives that dict back with the automatic choices resolved.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from poulbot.arena import Arena
+from poulbot.tooling.ros_params import ParamSpec, did_you_mean
+from poulbot.vision.background import (CONTRASTS, ImageBackground, MedianBackground, RunningBackground, as_grey,
+                                       choose_contrast, evenly_spaced, otsu_threshold, signed_difference)
 from poulbot.vision.camera_geometry import CameraGeometry
+
+MODES = ("colour", "background")
+BACKGROUND_SOURCES = ("median", "file", "running")
+# Frames (of those given to fit) on which the automatic contrast and threshold are decided: a histogram's worth.
+AUTO_FRAMES = 20
 
 
 @dataclass
@@ -56,40 +77,107 @@ class ForegroundDetector:
     min_brightness: int = 100  # colour mode: max(R, G, B), 0..255
     min_yellowness: int = 30  # colour mode: (R + G) / 2 - B; a chick scores 60-90, grey surfaces about 0
     max_colourfulness: int = 150  # colour mode: max(R,G,B) - min(R,G,B): markers and LEDs are above, chicks below
-    background: np.ndarray | None = None  # background mode: BGR (or grey) image of the scene without animals
-    min_difference: int = 25  # background mode: grey-level difference from the background
+    background: np.ndarray | None = None  # background mode, source "file": BGR or grey scene without animals
+    min_difference: int | None = 25  # background mode: grey levels 0..255; None: chosen by fit (Otsu)
     bin_size_m: float = 0.01
     wall_margin_m: float = 0.0
     robot_mask_radius_m: float = 0.086  # footprint masked around each robot: its radius, 8.5 cm, and 1 mm
     robot_height_m: float = 0.166  # its top, with the markers
-    min_blob_pixels: int = 4  # at the downsampled resolution
+    min_blob_pixels: float = 16.0  # full-resolution pixels (4 downsampled pixels at downsample 2)
+    contrast: str = "either"  # background mode: "dark", "bright", "either" or "auto" (decided by fit)
+    background_source: str = "file"  # "file" (the given `background`), "median" or "running" (fit on frames)
+    background_frames: int = 50  # median and running sources: frames of the median
+    background_time_s: float = 120.0  # running source: time constant of its update
+    roi_px: Sequence[float] | None = None  # (x0, y0, x1, y1) full-resolution pixels, x1 and y1 excluded
+    roi_polygon_px: np.ndarray | None = None  # (K, 2) corners in full-resolution pixels
+    min_blob_fraction: float = 0.25  # of one animal's pixels (set_animal_pixels), when known
+    background_file: str = ""  # where `background` was read from (kept for settings_of)
 
     def __post_init__(self) -> None:
         import cv2
 
-        if self.downsample < 1:
-            raise ValueError(f"downsample must be >= 1, got {self.downsample}")
-        if self.mode not in ("colour", "background"):
-            raise ValueError(f"mode must be 'colour' or 'background', got {self.mode!r}")
-        if self.mode == "background" and self.background is None:
-            raise ValueError("background mode needs a background image (see fit_background)")
+        self._check_settings()
         small = self._scaled_geometry()
         self._map_x, self._map_y = small.floor_maps(self.feature_height_m)
-        self._arena_mask = (((self._map_x >= self.wall_margin_m) & (self._map_x <= self.arena.size_m - self.wall_margin_m)
-                             & (self._map_y >= self.wall_margin_m) & (self._map_y <= self.arena.size_m - self.wall_margin_m))
-                            .astype(np.uint8) * 255)
+        on_floor = ((self._map_x >= self.wall_margin_m) & (self._map_x <= self.arena.size_m - self.wall_margin_m)
+                    & (self._map_y >= self.wall_margin_m) & (self._map_y <= self.arena.size_m - self.wall_margin_m))
+        self._arena_mask = (on_floor & self._roi_mask(small.width_px, small.height_px)).astype(np.uint8) * 255
+        if not self._arena_mask.any():
+            raise ValueError("no pixel lies both on the arena's floor and inside the region of interest: check "
+                             "the calibration, the arena size and roi_px / roi_polygon_px")
         # Local area of a downsampled pixel on the floor (m^2), for blob areas.
         dx = np.gradient(self._map_x, axis=1)
         dy = np.gradient(self._map_y, axis=0)
         self._pixel_area_m2 = np.abs(dx * dy).astype(np.float32)
         self._small_geometry = small
-        # Work only inside the floor's bounding box (the walls' outer faces and beyond are never animals).
+        # Work only inside the bounding box of the floor and the region of interest.
         rows, cols = np.nonzero(self._arena_mask)
         self._roi = (slice(int(rows.min()), int(rows.max()) + 1), slice(int(cols.min()), int(cols.max()) + 1))
         self._bins_per_side = int(np.ceil(self.arena.size_m / self.bin_size_m))
-        if self.background is not None:
-            self._background_small = self._grey(self._shrink(self.background, self._roi))
         self._kernel = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        # Around the animals, where the running background is not updated: their faint edges lie below threshold.
+        self._margin_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        self.animal_pixels_: float | None = None
+        self.background_model = self._background_model()
+        self.contrast_: str | None = None if self.contrast == "auto" else self.contrast
+        self.threshold_: int | None = self.min_difference
+        self.contrast_tails_: tuple[float, float] | None = None  # (dark, bright) evidence of an automatic contrast
+        self._pending: list[np.ndarray] = []
+        self._last_time_s: float | None = None
+
+    def _check_settings(self) -> None:
+        if self.downsample < 1:
+            raise ValueError(f"downsample must be >= 1, got {self.downsample}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be 'colour' or 'background', got {self.mode!r}")
+        if self.contrast not in CONTRASTS:
+            raise ValueError(f"contrast must be one of {', '.join(CONTRASTS)}, got {self.contrast!r}")
+        if self.background_source not in BACKGROUND_SOURCES:
+            raise ValueError(f"background_source must be one of {', '.join(BACKGROUND_SOURCES)}, "
+                             f"got {self.background_source!r}")
+        if self.mode == "background" and self.background_source == "file" and self.background is None:
+            raise ValueError("background mode needs a background image (give `background`), or background_source "
+                             "'median' or 'running' and frames to fit")
+        if self.background is not None:
+            size = np.shape(self.background)[:2]
+            if size != (self.geometry.height_px, self.geometry.width_px):
+                raise ValueError(f"the background image is {size[1]}x{size[0]} px, the camera's frames are "
+                                 f"{self.geometry.width_px}x{self.geometry.height_px}: give an image of the "
+                                 f"empty scene from this camera")
+        if self.min_difference is not None and not 0 <= self.min_difference <= 255:
+            raise ValueError(f"the threshold (min_difference) must be 0..255 grey levels, got {self.min_difference}")
+        if not 0.0 <= self.min_blob_fraction <= 1.0:
+            raise ValueError(f"min_blob_fraction must be 0..1 (of one animal's pixels), got {self.min_blob_fraction}")
+        if not self.min_blob_pixels >= 0:
+            raise ValueError(f"min_blob_pixels must be >= 0 pixels, got {self.min_blob_pixels}")
+        if self.background_frames < 1:
+            raise ValueError(f"background_frames must be >= 1, got {self.background_frames}")
+
+    def _roi_mask(self, width: int, height: int) -> np.ndarray:
+        """(height, width) bool: the downsampled pixels whose centres lie in the rectangle and the polygon."""
+        import cv2
+
+        f, full_width, full_height = self.downsample, self.geometry.width_px, self.geometry.height_px
+        inside = np.ones((height, width), bool)
+        if self.roi_px is not None:
+            x0, y0, x1, y1 = check_rectangle(self.roi_px, full_width, full_height)
+            cols, rows = (np.arange(width) + 0.5) * f - 0.5, (np.arange(height) + 0.5) * f - 0.5
+            inside &= ((rows >= y0) & (rows < y1))[:, None] & ((cols >= x0) & (cols < x1))[None, :]
+        if self.roi_polygon_px is not None:
+            corners = check_polygon(self.roi_polygon_px, full_width, full_height)
+            polygon = np.zeros((height, width), np.uint8)
+            cv2.fillPoly(polygon, [np.round((corners + 0.5) / f - 0.5).astype(np.int32)], 1)
+            inside &= polygon > 0
+        return inside
+
+    def _background_model(self):
+        if self.background_source == "median":
+            return MedianBackground(self.background_frames)
+        if self.background_source == "running":
+            return RunningBackground(time_constant_s=self.background_time_s, frame_count=self.background_frames)
+        if self.background is None:
+            return None
+        return ImageBackground(as_grey(self._shrink(np.asarray(self.background), self._roi)))
 
     def _scaled_geometry(self) -> CameraGeometry:
         f = float(self.downsample)
@@ -117,9 +205,88 @@ class ForegroundDetector:
 
     @staticmethod
     def _grey(image: np.ndarray) -> np.ndarray:
-        import cv2
+        return as_grey(image)
 
-        return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    # --- the animal model and the fitted state -------------------------------------------------------------
+
+    def set_animal_pixels(self, pixels: float | None) -> None:
+        """One animal's foreground weight (full-resolution pixels), from the tracker's animal model; None: not
+        known (the minimum blob is then `min_blob_pixels`)."""
+        if pixels is not None and not (np.isfinite(pixels) and pixels > 0):
+            raise ValueError(f"an animal's pixel weight must be a number > 0, got {pixels}")
+        self.animal_pixels_ = None if pixels is None else float(pixels)
+
+    @property
+    def effective_min_blob_pixels(self) -> float:
+        """The smallest blob kept (full-resolution pixels): the floor, or a fraction of one animal if known."""
+        if self.animal_pixels_ is None:
+            return float(self.min_blob_pixels)
+        return max(float(self.min_blob_pixels), self.min_blob_fraction * self.animal_pixels_)
+
+    @property
+    def fitted(self) -> bool:
+        """Whether `detect` can run: always in colour mode; in background mode once the background is known and
+        the contrast and threshold are chosen."""
+        if self.mode != "background":
+            return True
+        return (self.background_model is not None and self.background_model.ready and self.contrast_ is not None
+                and self.threshold_ is not None)
+
+    @property
+    def frames_to_fit(self) -> int:
+        """How many frames `partial_fit` collects before the detector is fitted (0 if it needs none)."""
+        if self.fitted:
+            return 0
+        if self.background_source == "file":
+            return min(self.background_frames, AUTO_FRAMES)
+        return self.background_frames
+
+    def fit(self, frames: Sequence[np.ndarray]) -> "ForegroundDetector":
+        """Background mode: the background (sources median and running: the median of `frames`, sampled evenly
+        down to `background_frames`), then the automatic contrast and threshold from `frames` (BGR or grey, the
+        camera's size). Colour mode: nothing to fit."""
+        if self.mode != "background":
+            return self
+        if not len(frames):
+            raise ValueError("fit needs at least one frame")
+        greys = [self._small_grey(frame) for frame in evenly_spaced(frames, max(self.background_frames,
+                                                                                 AUTO_FRAMES))]
+        if self.background_source != "file":
+            self.background_model.fit(greys)
+        self._resolve_automatic(evenly_spaced(greys, AUTO_FRAMES))
+        self._pending = []
+        return self
+
+    def partial_fit(self, image: np.ndarray) -> bool:
+        """Live: one more frame towards `fit` (the first `frames_to_fit` frames are collected, then fitted);
+        True once fitted."""
+        if self.fitted:
+            return True
+        self._pending.append(self._small_grey(image))
+        if len(self._pending) >= self.frames_to_fit:
+            greys, self._pending = self._pending, []
+            if self.background_source != "file":
+                self.background_model.fit(greys)
+            self._resolve_automatic(evenly_spaced(greys, AUTO_FRAMES))
+        return self.fitted
+
+    def _resolve_automatic(self, greys: Sequence[np.ndarray]) -> None:
+        background, region = self.background_model.background_, self._arena_mask[self._roi]
+        if self.contrast == "auto":
+            self.contrast_, dark, bright = choose_contrast(greys, background, region)
+            self.contrast_tails_ = (dark, bright)
+        if self.min_difference is None:
+            self.threshold_ = otsu_threshold([signed_difference(g, background, self.contrast_) for g in greys],
+                                             region)
+
+    def _small_grey(self, image: np.ndarray) -> np.ndarray:
+        image = np.asarray(image)
+        if image.shape[:2] != (self.geometry.height_px, self.geometry.width_px):
+            raise ValueError(f"image of shape {image.shape}, expected ({self.geometry.height_px}, "
+                             f"{self.geometry.width_px}) as calibrated")
+        return as_grey(self._shrink(image, self._roi))
+
+    # --- detection -----------------------------------------------------------------------------------------
 
     def robot_footprint(self, robot_poses: np.ndarray) -> np.ndarray:
         """Downsampled mask (255 = robot) of the robots' bodies from the floor to their top."""
@@ -137,33 +304,76 @@ class ForegroundDetector:
             cv2.fillConvexPoly(mask, hull, 255)
         return mask
 
-    def detect(self, image: np.ndarray, robot_poses: np.ndarray | None = None) -> ForegroundResult:
-        """`image`: BGR uint8 (H, W, 3) at the calibrated size; `robot_poses`: (M, 3) to mask out."""
+    def detect(self, image: np.ndarray, robot_poses: np.ndarray | None = None,
+               time_s: float | None = None) -> ForegroundResult:
+        """`image`: BGR uint8 (H, W, 3) at the calibrated size; `robot_poses`: (M, 3) to mask out; `time_s`: the
+        frame's time, needed by the running background (its update follows the time between frames)."""
         import cv2
 
         if image.shape[:2] != (self.geometry.height_px, self.geometry.width_px) or image.ndim != 3:
             raise ValueError(f"image of shape {image.shape}, expected ({self.geometry.height_px}, "
                              f"{self.geometry.width_px}, 3) as calibrated")
-        roi_rows, roi_cols = self._roi
+        if not self.fitted:
+            raise ValueError(f"the background detector is not fitted yet: call fit(frames) (or partial_fit on "
+                             f"{self.frames_to_fit} frames) first")
         small = self._shrink(image, self._roi)
-        if self.mode == "background":
-            difference = cv2.absdiff(self._grey(small), self._background_small)
-            _, mask = cv2.threshold(difference, self.min_difference, 255, cv2.THRESH_BINARY)
-        else:
-            blue, green, red = cv2.split(small)
-            high = cv2.max(cv2.max(blue, green), red)
-            colourful = cv2.subtract(high, cv2.min(cv2.min(blue, green), red))
-            yellow = cv2.subtract(cv2.addWeighted(red, 0.5, green, 0.5, 0.0), blue)
-            _, bright = cv2.threshold(high, self.min_brightness, 255, cv2.THRESH_BINARY)
-            _, pale = cv2.threshold(colourful, self.max_colourfulness, 255, cv2.THRESH_BINARY_INV)
-            _, yellowish = cv2.threshold(yellow, self.min_yellowness, 255, cv2.THRESH_BINARY)
-            mask = cv2.bitwise_and(cv2.bitwise_and(bright, pale), yellowish)
-        mask = cv2.bitwise_and(mask, self._arena_mask[self._roi])
+        robots = None
         if robot_poses is not None and len(robot_poses):
-            mask = cv2.bitwise_and(mask, cv2.bitwise_not(self.robot_footprint(robot_poses)[self._roi]))
-        # Single pixels are noise, not chicks.
+            robots = self.robot_footprint(robot_poses)[self._roi]
+        if self.mode == "background":
+            grey = as_grey(small)
+            difference = signed_difference(grey, self.background_model.background_, self.contrast_)
+            _, mask = cv2.threshold(difference, self.threshold_, 255, cv2.THRESH_BINARY)
+        else:
+            mask = self._colour_mask(small)
+        mask = cv2.bitwise_and(mask, self._arena_mask[self._roi])
+        if robots is not None:
+            mask = cv2.bitwise_and(mask, cv2.bitwise_not(robots))
+        # Single pixels are noise, not animals.
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
+        if self.mode == "background":
+            mask = self._without_small_components(mask)
+            self._update_background(grey, mask, robots, time_s)
+        return self._result(mask)
 
+    def _colour_mask(self, small: np.ndarray) -> np.ndarray:
+        import cv2
+
+        blue, green, red = cv2.split(small)
+        high = cv2.max(cv2.max(blue, green), red)
+        colourful = cv2.subtract(high, cv2.min(cv2.min(blue, green), red))
+        yellow = cv2.subtract(cv2.addWeighted(red, 0.5, green, 0.5, 0.0), blue)
+        _, bright = cv2.threshold(high, self.min_brightness, 255, cv2.THRESH_BINARY)
+        _, pale = cv2.threshold(colourful, self.max_colourfulness, 255, cv2.THRESH_BINARY_INV)
+        _, yellowish = cv2.threshold(yellow, self.min_yellowness, 255, cv2.THRESH_BINARY)
+        return cv2.bitwise_and(cv2.bitwise_and(bright, pale), yellowish)
+
+    def _without_small_components(self, mask: np.ndarray) -> np.ndarray:
+        import cv2
+
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        keep = stats[:, cv2.CC_STAT_AREA] * self.downsample ** 2 >= self.effective_min_blob_pixels
+        keep[0] = False  # the background label
+        return keep[labels].astype(np.uint8) * 255
+
+    def _update_background(self, grey: np.ndarray, mask: np.ndarray, robots: np.ndarray | None,
+                           time_s: float | None) -> None:
+        """The running model learns from this frame where no animal (nor robot) is, a margin around them too."""
+        import cv2
+
+        if self.background_source != "running":
+            return
+        exclude = mask if robots is None else cv2.bitwise_or(mask, robots)
+        if time_s is None:
+            raise ValueError("the running background needs each frame's time: detect(image, time_s=...)")
+        dt_s = 0.0 if self._last_time_s is None else max(0.0, time_s - self._last_time_s)
+        self._last_time_s = time_s
+        self.background_model.update(grey, cv2.dilate(exclude, self._margin_kernel), dt_s)
+
+    def _result(self, mask: np.ndarray) -> ForegroundResult:
+        import cv2
+
+        roi_rows, roi_cols = self._roi
         points = cv2.findNonZero(mask)
         points = np.empty((0, 2), np.int64) if points is None else points.reshape(-1, 2)
         cols, rows = points[:, 0] + roi_cols.start, points[:, 1] + roi_rows.start
@@ -190,10 +400,11 @@ class ForegroundDetector:
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         blobs = []
         f = self.downsample
+        smallest = self.effective_min_blob_pixels
         for contour in contours:  # one iteration per blob (a few dozen at most)
             m = cv2.moments(contour)
             pixels = m["m00"]
-            if pixels < self.min_blob_pixels:
+            if pixels <= 0 or pixels * f * f < smallest:
                 continue
             u, v = m["m10"] / pixels + offset[0], m["m01"] / pixels + offset[1]
             row, col = min(int(round(v)), self._map_x.shape[0] - 1), min(int(round(u)), self._map_x.shape[1] - 1)
@@ -210,6 +421,191 @@ class ForegroundDetector:
                 orientation_rad=float(0.5 * np.arctan2(2 * covariance[1], covariance[0] - covariance[2])),
                 compactness=float(min(1.0, 4 * np.pi * pixels / max(perimeter, 1.0) ** 2))))
         return blobs
+
+
+def check_rectangle(roi_px: Sequence[float], width_px: int, height_px: int) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) of a region of interest inside a width x height image, or ValueError saying why not."""
+    values = [float(v) for v in roi_px]
+    if len(values) != 4:
+        raise ValueError(f"roi_px needs 4 values [x0, y0, x1, y1] (full-resolution pixels), got {list(roi_px)}")
+    x0, y0, x1, y1 = values
+    if not (0 <= x0 < x1 <= width_px and 0 <= y0 < y1 <= height_px):
+        raise ValueError(f"roi_px {[x0, y0, x1, y1]} is not a rectangle inside the {width_px}x{height_px} image: "
+                         f"give 0 <= x0 < x1 <= {width_px} and 0 <= y0 < y1 <= {height_px} (pixels)")
+    return x0, y0, x1, y1
+
+
+def check_polygon(corners_px, width_px: int, height_px: int) -> np.ndarray:
+    """(K, 2) corners of a polygonal region of interest inside the image, or ValueError saying why not."""
+    corners = np.asarray(corners_px, dtype=float)
+    if corners.ndim == 1 and corners.size % 2 == 0:
+        corners = corners.reshape(-1, 2)
+    if corners.ndim != 2 or corners.shape[1] != 2 or len(corners) < 3 or not np.all(np.isfinite(corners)):
+        raise ValueError(f"roi_polygon_px needs at least 3 corners x, y (full-resolution pixels), got "
+                         f"{np.asarray(corners_px).tolist()}")
+    if np.any(corners < 0) or np.any(corners[:, 0] > width_px) or np.any(corners[:, 1] > height_px):
+        raise ValueError(f"roi_polygon_px has corners outside the {width_px}x{height_px} image: "
+                         f"{corners.tolist()}")
+    return corners
+
+
+# The detector's settings, with the detector node's parameter names (the node declares these from this table).
+FOREGROUND_PARAMETERS = [
+    ParamSpec("foreground_mode", "colour", "colour: white-yellow chicks on a dark floor; background: whatever "
+              "differs from the background model", choices=MODES),
+    ParamSpec("chick_height_m", 0.04, "height of an animal's back, where its pixels are back-projected",
+              range=(0.0, 0.3)),
+    ParamSpec("downsample", 2, "foreground image downsampling factor", range=(1, 8)),
+    ParamSpec("bin_size_m", 0.01, "side of the square bins of foreground points, in the calibration's unit "
+              "(metres; pixels on a pixel camera, poulbot.vision.footage)", range=(0.0001, 1000.0)),
+    ParamSpec("min_brightness", 100, "colour mode: least max(R, G, B)", range=(0, 255)),
+    ParamSpec("min_yellowness", 30, "colour mode: least (R + G) / 2 - B", range=(0, 255)),
+    ParamSpec("max_colourfulness", 150, "colour mode: most max-min of RGB (markers and LEDs score above)",
+              range=(0, 255)),
+    ParamSpec("robot_mask_radius_m", 0.086, "radius of the robot footprint masked out of the foreground",
+              range=(0.0, 0.5)),
+    ParamSpec("contrast", "auto", "background mode: animals darker (dark) or lighter (bright) than the "
+              "background, either way (either), or decided from the first frames (auto)", choices=CONTRASTS),
+    ParamSpec("background_source", "median", "background mode: median of the first background_frames frames, "
+              "an image file (background_file), or running (a median, then updated slowly where no animal is)",
+              choices=BACKGROUND_SOURCES),
+    ParamSpec("background_file", "", "background_source file: image of the empty scene, the camera's size"),
+    ParamSpec("background_frames", 50, "median and running sources: frames of the median (the node collects "
+              "them before it publishes)", range=(1, 1000)),
+    ParamSpec("background_time_s", 120.0, "running source: time constant of the background's update, seconds",
+              range=(0.1, 86400.0)),
+    ParamSpec("threshold", 0, "background mode: least grey-level difference of an animal pixel, 1..255; 0 = "
+              "chosen from the first frames (Otsu)", range=(0, 255)),
+    ParamSpec("roi_px", [0, 0, 0, 0], "region of interest [x0, y0, x1, y1], full-resolution pixels, x1 and y1 "
+              "excluded; all zeros = the whole image", constraints="4 values, 0 <= x0 < x1 <= width, "
+              "0 <= y0 < y1 <= height"),
+    ParamSpec("roi_polygon_px", [0.0] * 6, "polygonal region of interest x, y, x, y, ... (at least 3 corners), "
+              "full-resolution pixels; all zeros = none"),
+    ParamSpec("min_blob_fraction", 0.25, "smallest blob, as a fraction of one animal's pixels once known "
+              "(animal_pixels)", range=(0.0, 1.0)),
+    ParamSpec("min_blob_pixels", 16, "smallest blob, full-resolution pixels (the floor, and the whole rule until "
+              "one animal's size is known)", range=(0, 10_000_000)),
+    ParamSpec("animal_pixels", 0.0, "one animal's foreground weight, full-resolution pixels, from the tracker's "
+              "animal model; 0 = not known yet", range=(0.0, 1e9)),
+]
+FOREGROUND_SETTING_NAMES = tuple(spec.name for spec in FOREGROUND_PARAMETERS)
+_SPECS = {spec.name: spec for spec in FOREGROUND_PARAMETERS}
+
+
+def _given(values: Sequence[float]) -> bool:
+    """A list setting where empty or all zeros means 'none'."""
+    return len(values) > 0 and any(float(v) != 0.0 for v in values)
+
+
+def _value_problem(spec: ParamSpec, value: Any) -> str | None:
+    kind = type(spec.default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if kind is list:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                           for v in value):
+            return f"setting '{spec.name}' must be a list of numbers (e.g. {spec.default}), got {value!r}"
+        return None
+    if not isinstance(value, kind) or isinstance(value, bool) != isinstance(spec.default, bool):
+        return f"setting '{spec.name}' must be a {kind.__name__} (e.g. {spec.default!r}), got {value!r}"
+    if spec.choices is not None and value not in spec.choices:
+        return f"setting '{spec.name}' = {value!r} is not one of {', '.join(spec.choices)}"
+    if spec.range is not None and not spec.range[0] <= value <= spec.range[1]:
+        return f"setting '{spec.name}' = {value!r} is outside {spec.range[0]}..{spec.range[1]}"
+    return None
+
+
+def settings_problem(settings: Mapping[str, Any], width_px: int | None = None,
+                     height_px: int | None = None) -> str | None:
+    """Why `settings` (foreground setting names, FOREGROUND_PARAMETERS) cannot build a detector for frames of
+    width x height (if given), or None. Checks names, types, choices, ranges, the region of interest and the
+    background file."""
+    for name, value in settings.items():
+        spec = _SPECS.get(name)
+        if spec is None:
+            return (f"unknown foreground setting '{name}'{did_you_mean(name, _SPECS)}; the settings: "
+                    f"{', '.join(FOREGROUND_SETTING_NAMES)}")
+        problem = _value_problem(spec, value)
+        if problem:
+            return problem
+    values = {**{spec.name: spec.default for spec in FOREGROUND_PARAMETERS}, **settings}
+    try:
+        if _given(values["roi_px"]) and width_px is not None:
+            check_rectangle(values["roi_px"], width_px, height_px)
+        elif _given(values["roi_px"]) and len(values["roi_px"]) != 4:
+            return f"roi_px needs 4 values [x0, y0, x1, y1], got {list(values['roi_px'])}"
+        if _given(values["roi_polygon_px"]):
+            check_polygon(values["roi_polygon_px"], width_px or np.inf, height_px or np.inf)
+        if values["foreground_mode"] == "background" and values["background_source"] == "file":
+            read_background_file(values["background_file"], width_px, height_px)
+    except ValueError as error:
+        return str(error)
+    return None
+
+
+def read_background_file(path: str, width_px: int | None = None, height_px: int | None = None) -> np.ndarray:
+    """The image of the empty scene (grey or BGR, 8-bit), checked against the frames' size if given."""
+    import cv2
+
+    if not path:
+        raise ValueError("background_source 'file' needs background_file: an image of the empty scene")
+    if not Path(path).is_file():
+        raise ValueError(f"background_file {path!r} does not exist")
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError(f"background_file {path!r} is not an image OpenCV can read")
+    if width_px is not None and image.shape[:2] != (height_px, width_px):
+        raise ValueError(f"background_file {path!r} is {image.shape[1]}x{image.shape[0]} px, the camera's frames "
+                         f"are {width_px}x{height_px}")
+    return image
+
+
+def foreground_from_settings(settings: Mapping[str, Any], geometry: CameraGeometry,
+                             arena: Arena | None = None) -> ForegroundDetector:
+    """A detector from a plain dict of foreground settings (FOREGROUND_PARAMETERS' names, the detector node's
+    parameters; the missing ones take their defaults), for frames seen through `geometry` on `arena`.
+    ValueError names a bad setting. Call `fit(frames)` (or `partial_fit`) when `fitted` is False."""
+    problem = settings_problem(settings, geometry.width_px, geometry.height_px)
+    if problem:
+        raise ValueError(problem)
+    v = {**{spec.name: spec.default for spec in FOREGROUND_PARAMETERS}, **settings}
+    background = None
+    if v["foreground_mode"] == "background" and v["background_source"] == "file":
+        background = read_background_file(v["background_file"], geometry.width_px, geometry.height_px)
+    detector = ForegroundDetector(
+        geometry, arena=arena if arena is not None else Arena(), feature_height_m=float(v["chick_height_m"]),
+        downsample=int(v["downsample"]), mode=v["foreground_mode"], min_brightness=int(v["min_brightness"]),
+        min_yellowness=int(v["min_yellowness"]), max_colourfulness=int(v["max_colourfulness"]),
+        background=background, min_difference=int(v["threshold"]) or None, bin_size_m=float(v["bin_size_m"]),
+        robot_mask_radius_m=float(v["robot_mask_radius_m"]), min_blob_pixels=float(v["min_blob_pixels"]),
+        contrast=v["contrast"], background_source=v["background_source"],
+        background_frames=int(v["background_frames"]), background_time_s=float(v["background_time_s"]),
+        roi_px=[float(x) for x in v["roi_px"]] if _given(v["roi_px"]) else None,
+        roi_polygon_px=np.asarray(v["roi_polygon_px"], float).reshape(-1, 2) if _given(v["roi_polygon_px"]) else None,
+        min_blob_fraction=float(v["min_blob_fraction"]), background_file=str(v["background_file"]))
+    if v["animal_pixels"] > 0:
+        detector.set_animal_pixels(float(v["animal_pixels"]))
+    return detector
+
+
+def settings_of(detector: ForegroundDetector) -> dict[str, Any]:
+    """The settings that rebuild `detector` with `foreground_from_settings`, the automatic contrast and
+    threshold resolved once fitted (a later run then skips those choices and makes the same ones)."""
+    polygon = [] if detector.roi_polygon_px is None else np.asarray(detector.roi_polygon_px, float).ravel().tolist()
+    return {
+        "foreground_mode": detector.mode, "chick_height_m": float(detector.feature_height_m),
+        "downsample": int(detector.downsample), "bin_size_m": float(detector.bin_size_m),
+        "min_brightness": int(detector.min_brightness), "min_yellowness": int(detector.min_yellowness),
+        "max_colourfulness": int(detector.max_colourfulness),
+        "robot_mask_radius_m": float(detector.robot_mask_radius_m),
+        "contrast": detector.contrast_ or detector.contrast, "background_source": detector.background_source,
+        "background_file": detector.background_file, "background_frames": int(detector.background_frames),
+        "background_time_s": float(detector.background_time_s), "threshold": int(detector.threshold_ or 0),
+        "roi_px": [int(round(x)) for x in detector.roi_px] if detector.roi_px is not None else [0, 0, 0, 0],
+        "roi_polygon_px": [float(x) for x in polygon] or [0.0] * 6,
+        "min_blob_fraction": float(detector.min_blob_fraction), "min_blob_pixels": int(round(detector.min_blob_pixels)),
+        "animal_pixels": float(detector.animal_pixels_ or 0.0),
+    }
 
 
 def fit_background(frames, downsample: int = 1) -> np.ndarray:
