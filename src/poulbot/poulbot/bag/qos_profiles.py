@@ -1,6 +1,6 @@
 """QoS in bags: the offered profiles stored in metadata (rosbags' Qos), and the rules that pick the recorder's
 and the player's profile from them. Enum values are rmw's, shared by rclpy and rosbags, so any object with
-rclpy QoSProfile's attributes converts without importing rclpy here."""
+rclpy QoSProfile's attributes converts without importing rclpy here (the way back is tooling.qos.bag_profile)."""
 from __future__ import annotations
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -44,13 +44,3 @@ def playback_qos(offered: list[Qos], depth: int = RECORD_DEPTH) -> Qos:
     """The player offers what the recorded publishers offered: reliable and transient local when they all
     did, so that reliable and late-joining subscribers of the original graph still connect."""
     return matching_qos(offered, depth)
-
-
-def rclpy_profile(qos: Qos):
-    """rclpy QoSProfile of a rosbags Qos (reliability, durability, history, depth: the policies that decide
-    matching and delivery)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    history = HistoryPolicy.KEEP_ALL if qos.history == QosHistory.KEEP_ALL else HistoryPolicy.KEEP_LAST
-    return QoSProfile(history=history, depth=max(1, qos.depth), reliability=ReliabilityPolicy(qos.reliability.value),
-                      durability=DurabilityPolicy(qos.durability.value))

@@ -68,7 +68,7 @@ def _default_bag_name() -> str:
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    from poulbot.bag.live_recorder import RecordOptions, record
+    from poulbot.tooling.bag_recorder import RecordOptions, record
     from poulbot.bag.recorder import TopicSelection
     from poulbot.bag.writer import BagError
 
@@ -100,7 +100,7 @@ def _failed(verb: str, bag: str, error: BaseException) -> int:
 
 
 def _cmd_play(args: argparse.Namespace) -> int:
-    from poulbot.bag.live_player import PlayOptions, play
+    from poulbot.tooling.bag_player import PlayOptions, play
 
     try:
         return play(PlayOptions(args.bag, args.rate, args.loop, args.topics, args.clock or 0.0, args.delay,

@@ -27,3 +27,14 @@ def event_qos(depth: int = 100):
 
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+
+
+def bag_profile(qos):
+    """rclpy QoSProfile of a rosbags Qos from a bag's metadata (reliability, durability, history, depth: the
+    policies that decide matching and delivery); rmw's enum values are the same on both sides."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    keep_all = qos.history.value == HistoryPolicy.KEEP_ALL.value
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST, depth=max(1, qos.depth),
+                      reliability=ReliabilityPolicy(qos.reliability.value),
+                      durability=DurabilityPolicy(qos.durability.value))

@@ -70,27 +70,17 @@ class Graph:
     """One rclpy context and node of the CLI's own, with spin-until-condition helpers."""
 
     def __init__(self, spin_time_s: float):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
+        from poulbot.tooling.ros_context import private_node
 
         self.spin_time_s = spin_time_s
-        self.context = rclpy.Context()
         # No rclpy signal handlers: Ctrl-C arrives as KeyboardInterrupt between two short spins, which the
         # verbs turn into a clean exit.
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"_poulbot_cli_{os.getpid()}", context=self.context,
-                                      start_parameter_services=False, enable_rosout=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self._ros = private_node(f"_poulbot_cli_{os.getpid()}", enable_rosout=False)
+        self.context, self.node, self.executor = self._ros.context, self._ros.node, self._ros.executor
         self._started = time.monotonic()
 
     def close(self) -> None:
-        try:
-            self.executor.shutdown(timeout_sec=1.0)
-            self.node.destroy_node()
-        finally:
-            self.context.try_shutdown()
+        self._ros.close()
 
     # -------------------------------------------------------------------------------------------------- waiting
 

@@ -9,10 +9,12 @@ import sys
 import time
 from dataclasses import dataclass
 
-from poulbot.bag.qos_profiles import matching_qos, offered_qos, rclpy_profile
+from poulbot.bag.qos_profiles import matching_qos, offered_qos
 from poulbot.bag.recorder import TopicSelection, status_line
 from poulbot.bag.typestore import UnknownTypeError
 from poulbot.bag.writer import BagError, SplitBagWriter
+from poulbot.tooling.qos import bag_profile
+from poulbot.tooling.ros_context import private_node
 
 DISCOVERY_PERIOD_S = 0.25
 FLUSH_CHECK_PERIOD_S = 0.1
@@ -81,7 +83,7 @@ class Recorder:
                          f"(the publisher's {msgtype} differs from the installed one)")
             qos = matching_qos(offered)
             self.subscriptions[topic] = self.node.create_subscription(
-                cls, topic, self._callback(record), rclpy_profile(qos), raw=True)
+                cls, topic, self._callback(record), bag_profile(qos), raw=True)
             _log(f"[record] subscribed to {topic} ({msgtype}, {qos.reliability.name.lower()}, "
                  f"{qos.durability.name.lower()})")
 
@@ -100,10 +102,6 @@ class Recorder:
 
 
 def record(options: RecordOptions) -> int:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
     writer = SplitBagWriter(options.output, options.storage, options.max_bag_duration_s, options.flush_interval_s)
     stop = {"requested": False}
 
@@ -111,23 +109,17 @@ def record(options: RecordOptions) -> int:
         stop["requested"] = True
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("poulbot_bag_recorder", context=context, start_parameter_services=False)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    recorder = Recorder(options, node, writer)
+    ros = private_node("poulbot_bag_recorder")
+    recorder = Recorder(options, ros.node, writer)
     failure = None
     try:
         try:
-            _spin(options, executor, node, writer, recorder, stop)
+            _spin(options, ros.executor, ros.node, writer, recorder, stop)
         except BagError as error:  # a full disk: the recording stops, what is on disk is kept
             failure = error
     finally:
         writer.close()
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
+        ros.close()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     recorder.status()

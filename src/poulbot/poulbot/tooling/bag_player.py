@@ -8,11 +8,13 @@ import sys
 import time
 from dataclasses import dataclass
 
-from poulbot.bag.live_recorder import message_class
 from poulbot.bag.player import PlaybackClock, select_topics
-from poulbot.bag.qos_profiles import playback_qos, rclpy_profile
+from poulbot.bag.qos_profiles import playback_qos
 from poulbot.bag.reading import open_bag
 from poulbot.bag.writer import BagError
+from poulbot.tooling.bag_recorder import message_class
+from poulbot.tooling.qos import bag_profile
+from poulbot.tooling.ros_context import private_node, wait_for_all_acked
 from poulbot.tooling.stamps import stamp_from_ns
 
 
@@ -66,25 +68,21 @@ def play(options: PlayOptions) -> int:
 
 
 def _play(options: PlayOptions, reader, path, topics, connections, classes) -> int:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
     stop = {"requested": False}
 
     def request_stop(signum, _frame):
         stop["requested"] = True
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("poulbot_bag_player", context=context, start_parameter_services=False)
+    ros = private_node("poulbot_bag_player", with_executor=False)
+    node = ros.node
     played = 0
     try:
         publishers = {}
         for topic in topics:
             conns = [c for c in connections if c.topic == topic]
             offered = [q for c in conns for q in getattr(c.ext, "offered_qos_profiles", [])]
-            publishers[topic] = node.create_publisher(classes[topic], topic, rclpy_profile(playback_qos(offered)))
+            publishers[topic] = node.create_publisher(classes[topic], topic, bag_profile(playback_qos(offered)))
         clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), "/clock", 10) \
             if options.clock_hz else None
         _wait_for_subscribers(publishers, options.wait_for_subscribers_s, stop)
@@ -123,8 +121,7 @@ def _play(options: PlayOptions, reader, path, topics, connections, classes) -> i
                 break
         _wait_for_acknowledgements(publishers.values())
     finally:
-        node.destroy_node()
-        context.try_shutdown()
+        ros.close()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     _log(f"[play] published {played} messages")
@@ -133,12 +130,7 @@ def _play(options: PlayOptions, reader, path, topics, connections, classes) -> i
 
 def _wait_for_acknowledgements(publishers, timeout_s: float = 3.0) -> None:
     """Reliable subscribers get the last messages too: they may still be in flight when playback ends."""
-    from rclpy.duration import Duration
-
-    deadline = time.monotonic() + timeout_s
-    for publisher in publishers:
-        remaining = max(0.0, deadline - time.monotonic())
-        publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
+    wait_for_all_acked(publishers, timeout_s)
 
 
 def _wait_for_subscribers(publishers: dict, timeout_s: float, stop: dict) -> None:
