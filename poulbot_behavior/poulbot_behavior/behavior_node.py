@@ -36,7 +36,7 @@ from poulbot.behavior.experiment import Experiment, ExperimentError
 from poulbot.behavior.inputs import InputRefused
 from poulbot.behavior.primitives import PRIMITIVES
 from poulbot.behavior.runner import ExperimentRunner
-from poulbot.behavior.types import Observation
+from poulbot.behavior.types import EventKind, Observation
 from poulbot.tooling.message_time import FUTURE_TOLERANCE_S, Refusal, StampedInput, stamp_seconds
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
@@ -298,7 +298,7 @@ class BehaviorNode(Node):
     def _on_emergency_stop(self, request, response):
         if request.data != self.emergency_stop:
             self.emergency_stop = bool(request.data)
-            self._publish_event("safety_stop" if request.data else "info",
+            self._publish_event(EventKind.SAFETY_STOP if request.data else EventKind.INFO,
                                 "emergency stop engaged" if request.data else "emergency stop released",
                                 {"by": "service"})
         if self.emergency_stop:  # zero cmd_vel now, not at the next tick (up to 1 / control_rate_hz later)
@@ -310,7 +310,8 @@ class BehaviorNode(Node):
     def _on_pause(self, request, response):
         if request.data != self.paused:
             self.paused = bool(request.data)
-            self._publish_event("pause" if request.data else "resume", "paused" if request.data else "resumed", {})
+            self._publish_event(EventKind.PAUSE if request.data else EventKind.RESUME,
+                                "paused" if request.data else "resumed", {})
         response.success, response.message = True, "paused" if request.data else "running"
         return response
 
@@ -466,12 +467,12 @@ class BehaviorNode(Node):
                              f"{o.robot_group_distance_m:.4f}", s.phase, s.active_primitive, s.trial,
                              f"{decision.linear_mps:.4f}", f"{decision.angular_radps:.4f}", s.safety_reason])
 
-    def _publish_event(self, kind: str, description: str, data: dict) -> None:
+    def _publish_event(self, kind: EventKind, description: str, data: dict) -> None:
         trial = int(data.get("trial", self.runner.trial))
         self.event_pub.publish(event_message(kind, description, data, self.get_clock().now().to_msg(),
                                              self.get_fully_qualified_name(), self.robot_id, self.session_id,
                                              self.runner.experiment.name, trial))
-        if kind != "call":
+        if kind != EventKind.CALL:
             self.get_logger().info(f"{self.robot_id}: {description}")
 
     def close(self) -> None:

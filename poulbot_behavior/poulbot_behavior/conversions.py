@@ -9,6 +9,7 @@ from poulbot_msgs.msg import (BehaviorStatus, ExperimentEvent, GroupState, LedPa
 from std_msgs.msg import ColorRGBA
 
 from poulbot.behavior import inputs
+from poulbot.behavior.types import EventKind
 
 
 def robot_pose(message: RobotDetectionArray, robot_id: str) -> np.ndarray | None:
@@ -84,21 +85,22 @@ def status_message(status, robot_id: str, stamp, input_stamp) -> BehaviorStatus:
     return message
 
 
-EVENT_TYPES = {"session_start": ExperimentEvent.TYPE_SESSION_START, "session_end": ExperimentEvent.TYPE_SESSION_END,
-               "trial_start": ExperimentEvent.TYPE_TRIAL_START, "trial_end": ExperimentEvent.TYPE_TRIAL_END,
-               "behavior_change": ExperimentEvent.TYPE_BEHAVIOR_CHANGE,
-               "threshold_crossed": ExperimentEvent.TYPE_THRESHOLD_CROSSED,
-               "safety_stop": ExperimentEvent.TYPE_SAFETY_STOP, "safety_clear": ExperimentEvent.TYPE_INFO,
-               "call": ExperimentEvent.TYPE_CALL, "info": ExperimentEvent.TYPE_INFO,
-               "pause": ExperimentEvent.TYPE_PAUSE, "resume": ExperimentEvent.TYPE_RESUME,
-               "error": ExperimentEvent.TYPE_ERROR}
+# Every kind the runner and the node emit (EventKind) -> ExperimentEvent type; safety_clear is an info event.
+EVENT_TYPES = {EventKind.SESSION_START: ExperimentEvent.TYPE_SESSION_START,
+               EventKind.SESSION_END: ExperimentEvent.TYPE_SESSION_END,
+               EventKind.TRIAL_START: ExperimentEvent.TYPE_TRIAL_START, EventKind.TRIAL_END: ExperimentEvent.TYPE_TRIAL_END,
+               EventKind.BEHAVIOR_CHANGE: ExperimentEvent.TYPE_BEHAVIOR_CHANGE,
+               EventKind.THRESHOLD_CROSSED: ExperimentEvent.TYPE_THRESHOLD_CROSSED,
+               EventKind.SAFETY_STOP: ExperimentEvent.TYPE_SAFETY_STOP, EventKind.SAFETY_CLEAR: ExperimentEvent.TYPE_INFO,
+               EventKind.CALL: ExperimentEvent.TYPE_CALL, EventKind.INFO: ExperimentEvent.TYPE_INFO,
+               EventKind.PAUSE: ExperimentEvent.TYPE_PAUSE, EventKind.RESUME: ExperimentEvent.TYPE_RESUME}
 
 
-def event_message(kind: str, description: str, data: dict, stamp, source: str, robot_id: str, session_id: str,
+def event_message(kind: EventKind, description: str, data: dict, stamp, source: str, robot_id: str, session_id: str,
                   experiment: str, trial: int) -> ExperimentEvent:
     message = ExperimentEvent(type=EVENT_TYPES[kind], source=source, session_id=session_id, experiment=experiment,
                               trial=int(trial), robot_id=robot_id, description=description,
-                              data=[KeyValue(key="kind", value=kind)]
+                              data=[KeyValue(key="kind", value=str(kind))]
                               + [KeyValue(key=str(k), value=str(v)) for k, v in data.items()])
     message.header.stamp = stamp
     return message

@@ -18,19 +18,18 @@ from poulbot.behavior.experiment import Experiment, ExperimentError, PrimitiveSp
 from poulbot.behavior.primitives import PRIMITIVES, Calling, Primitive, make_primitive
 from poulbot.behavior.proximity import non_wall_ranges, sector
 from poulbot.behavior.safety import CommandLimiter, LimiterParams, SafetyLayer, SafetyParams
-from poulbot.behavior.types import CallCommand, Command, LedCommand, Observation
+from poulbot.behavior.types import CallCommand, Command, EventKind, LedCommand, Observation
 
 # Parameters some flags and the safety layer read from `values` when present (else these defaults).
 FLAG_DEFAULTS = {"arrival_radius_m": 0.15, "group_near_m": 0.35, "avoid_distance_m": 0.10}
 FRONT_HALF_WIDTH_RAD = 1.2
-EVENT_KINDS = ("session_start", "session_end", "trial_start", "trial_end", "behavior_change", "threshold_crossed",
-               "safety_stop", "safety_clear", "call", "info")
+EVENT_KINDS = tuple(EventKind)  # every kind an Event can have (the node adds none of its own)
 LEDS_OFF = LedCommand("off", (0.0, 0.0, 0.0), 0.0, 0.0)
 
 
 @dataclass
 class Event:
-    kind: str
+    kind: EventKind
     description: str
     data: dict[str, str] = field(default_factory=dict)
 
@@ -160,7 +159,7 @@ class ExperimentRunner:
         self.active_layer, self.layer_clear_s = None, 0.0
         self.phase = "starting"
         total = self.trials_total
-        self._event("session_start", f"session start: {self.experiment.name}"
+        self._event(EventKind.SESSION_START, f"session start: {self.experiment.name}"
                     + (f", {total} trial(s)" if total else ""), experiment=self.experiment.name)
         self._start_trial_event()
         self._enter(self.experiment.initial)
@@ -174,12 +173,12 @@ class ExperimentRunner:
         if self.trial_open:
             self.trial_open = False
             self.trials_done += int(completed)
-            self._event("trial_end", f"trial {self.trial} " + ("done" if completed else "ended unfinished")
+            self._event(EventKind.TRIAL_END, f"trial {self.trial} " + ("done" if completed else "ended unfinished")
                         + f" ({reason})", trial=str(self.trial), reason=reason, completed=str(completed).lower(),
                         duration_s=f"{self.trial_elapsed_s:.2f}")
         self._leds = LEDS_OFF
         self.phase, self.state, self.primitives = "finished", None, []
-        self._event("session_end", f"session end: {reason}", reason=reason, trials_done=str(self.trials_done))
+        self._event(EventKind.SESSION_END, f"session end: {reason}", reason=reason, trials_done=str(self.trials_done))
 
     def jump(self, state: str) -> None:
         """Switch to a state of the experiment now (SetBehavior)."""
@@ -193,7 +192,7 @@ class ExperimentRunner:
     def _start_trial_event(self) -> None:
         self.trial_open = True
         goal = self.point("goal")
-        self._event("trial_start", f"trial {self.trial} start"
+        self._event(EventKind.TRIAL_START, f"trial {self.trial} start"
                     + (f"/{self.trials_total}" if self.trials_total else "")
                     + f", towards ({goal[0]:.2f}, {goal[1]:.2f})", trial=str(self.trial),
                     goal_x_m=f"{goal[0]:.3f}", goal_y_m=f"{goal[1]:.3f}")
@@ -211,7 +210,7 @@ class ExperimentRunner:
         self.state_elapsed_s = 0.0
         self.primitives = [(spec, self._make(spec)) for spec in self.state.do]
         doing = " + ".join(spec.name for spec in self.state.do)
-        self._event("behavior_change", f"{previous or 'start'} -> {name} ({doing})", **{
+        self._event(EventKind.BEHAVIOR_CHANGE, f"{previous or 'start'} -> {name} ({doing})", **{
             "from": previous, "to": name, "primitive": self._state_motion_name()})
 
     def _state_motion_name(self) -> str:
@@ -220,11 +219,10 @@ class ExperimentRunner:
 
     def note(self, description: str, **data: str) -> None:
         """An operator's note, kept in the record with the next decision's events."""
-        self._event("info", description, **data)
+        self._event(EventKind.INFO, description, **data)
 
-    def _event(self, kind: str, description: str, **data: str) -> None:
-        assert kind in EVENT_KINDS, kind
-        self._events.append(Event(kind, description, {k: str(v) for k, v in data.items()}))
+    def _event(self, kind: EventKind, description: str, **data: str) -> None:
+        self._events.append(Event(EventKind(kind), description, {k: str(v) for k, v in data.items()}))
 
     # --- the tick --------------------------------------------------------------------------------------------
     def measures(self, observation: Observation) -> tuple[dict[str, float], dict[str, bool]]:
@@ -268,9 +266,10 @@ class ExperimentRunner:
         reason = verdict.reason if verdict else ""
         if reason != self.safety_reason:
             if reason:
-                self._event("safety_stop", f"safety stop: {reason}", reason=reason)
+                self._event(EventKind.SAFETY_STOP, f"safety stop: {reason}", reason=reason)
             else:
-                self._event("safety_clear", f"safety stop cleared ({self.safety_reason})", reason=self.safety_reason)
+                self._event(EventKind.SAFETY_CLEAR, f"safety stop cleared ({self.safety_reason})",
+                            reason=self.safety_reason)
             self.safety_reason = reason
         status = Status(experiment=self.experiment.name, phase=self.phase, trial=self.trial,
                         trials_total=self.trials_total, robot_group_distance_m=observation.robot_group_distance_m,
@@ -295,7 +294,7 @@ class ExperimentRunner:
         measures, flags = self.measures(observation)
         crossed = {name for name in self.experiment.thresholds if flags[name]}
         for name in sorted(crossed - self.crossed):
-            self._event("threshold_crossed", f"threshold crossed: {name} "
+            self._event(EventKind.THRESHOLD_CROSSED, f"threshold crossed: {name} "
                         f"({self.experiment.thresholds[name].text})", threshold=name,
                         robot_group_distance_m=f"{measures['robot_group_distance_m']:.3f}",
                         group_dispersion_m=f"{measures['group_dispersion_m']:.3f}")
@@ -319,7 +318,7 @@ class ExperimentRunner:
             if answer.call is not None:
                 self._calls.append(answer.call)
                 if answer.call.play:
-                    self._event("call", f"call: {answer.call.sound_name}", sound=answer.call.sound_name,
+                    self._event(EventKind.CALL, f"call: {answer.call.sound_name}", sound=answer.call.sound_name,
                                 volume=f"{answer.call.volume:.2f}")
         if command is None:
             command, active = state_motion or Command.stop(), self._state_motion_name()
@@ -342,7 +341,7 @@ class ExperimentRunner:
             if transition.end_trial:
                 self.trials_done += 1
                 self.trial_open = False
-                self._event("trial_end", f"trial {self.trial} done in {self.trial_elapsed_s:.1f} s "
+                self._event(EventKind.TRIAL_END, f"trial {self.trial} done in {self.trial_elapsed_s:.1f} s "
                             f"({transition.when.text})", trial=str(self.trial),
                             duration_s=f"{self.trial_elapsed_s:.2f}", completed="true")
                 if self.trials_total and self.trial >= self.trials_total:
@@ -373,14 +372,14 @@ class ExperimentRunner:
             self.layer_clear_s = 0.0
         if chosen is None:
             if self.active_layer is not None:
-                self._event("behavior_change", f"layer {self.active_layer} releases", layer=self.active_layer,
+                self._event(EventKind.BEHAVIOR_CHANGE, f"layer {self.active_layer} releases", layer=self.active_layer,
                             active="false")
                 self.active_layer = None
             return None, None
         layer, primitive = chosen
         if self.active_layer != layer.primitive.name:
             primitive.reset()
-            self._event("behavior_change", f"layer {layer.primitive.name} takes over ({layer.when.text})",
+            self._event(EventKind.BEHAVIOR_CHANGE, f"layer {layer.primitive.name} takes over ({layer.when.text})",
                         layer=layer.primitive.name, active="true")
             self.active_layer = layer.primitive.name
         self._retune(layer.primitive, primitive)

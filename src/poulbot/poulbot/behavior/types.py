@@ -4,10 +4,35 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
 IR_SENSOR_COUNT = 24  # marXbot base: sensor 0 forward, counter-clockwise (poulbot_msgs/Proximity)
+
+
+class EventKind(str, Enum):
+    """Every kind of experiment event the runner and the behaviour node emit. The value is what goes on the
+    wire (the `kind` entry of poulbot_msgs/ExperimentEvent's data, and the log), so a member compares equal to
+    its string and prints as it."""
+
+    SESSION_START = "session_start"
+    SESSION_END = "session_end"
+    TRIAL_START = "trial_start"
+    TRIAL_END = "trial_end"
+    BEHAVIOR_CHANGE = "behavior_change"
+    THRESHOLD_CROSSED = "threshold_crossed"
+    SAFETY_STOP = "safety_stop"
+    SAFETY_CLEAR = "safety_clear"
+    CALL = "call"
+    INFO = "info"
+    PAUSE = "pause"  # the node's pause service
+    RESUME = "resume"
+
+    def __str__(self) -> str:  # Python 3.11+ would print "EventKind.PAUSE" for a str mix-in otherwise
+        return self.value
+
+    __format__ = str.__format__
 
 
 def _default_bearings() -> np.ndarray:
