@@ -5,6 +5,9 @@
     poulbot sim render SCENARIO [-o frame.png] [--time S]   write a PNG of a simulated camera frame
     poulbot calibrate --images DIR_OR_GLOB --board 9x6 --square-mm 30 --floor-points points.csv -o calibration.yaml
     poulbot calibrate --simulate SCENARIO -o calibration.yaml   calibrate the camera (error in mm on held-out points)
+    poulbot track VIDEO|FOLDER [--animals N] [--contrast dark|bright|auto] -o OUT/
+                                                            track a video or image folder: tracks.csv, settings.yaml,
+                                                            contact_sheet.png in OUT/
     poulbot track BAG [--corrections YAML] [-o tracks.csv]  re-track a recording, applying manual corrections
     poulbot topic|node|param|interface ...                  look at the running graph, as the ros2 CLI does
     poulbot service list|type|find|call ...                 list and call services (e.g. the emergency stop)
@@ -124,17 +127,45 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _is_bag(path: Path) -> bool:
+    """A recording (a bag folder or its .mcap/.db3 file), as opposed to footage (a video or image folder)."""
+    if path.suffix.lower() in (".mcap", ".db3"):
+        return True
+    return path.is_dir() and ((path / "metadata.yaml").is_file()
+                              or any(p.suffix.lower() in (".mcap", ".db3") for p in path.iterdir()))
+
+
 def _cmd_track(args: argparse.Namespace) -> int:
+    path = Path(args.input)
+    footage_only = {"--animals": args.animals, "--contrast": args.contrast, "--background": args.background,
+                    "--roi": args.roi, "--calibration": args.calibration, "--settings": args.settings,
+                    "--fps": args.fps, "--threshold": args.threshold}
+    if _is_bag(path):
+        given = [name for name, value in footage_only.items() if value is not None] + \
+            (["--overlay-video"] if args.overlay_video else [])
+        if given:
+            print(f"poulbot track: {', '.join(given)} apply to a video or an image folder; {path} is a bag "
+                  f"(re-tracked from its recorded foreground)", file=sys.stderr)
+            return 2
+        return _retrack_bag(args)
+    if args.corrections or args.recorded_corrections:
+        print(f"poulbot track: --corrections and --recorded-corrections apply to a bag; {path} is not one",
+              file=sys.stderr)
+        return 2
+    return _track_footage(args)
+
+
+def _retrack_bag(args: argparse.Namespace) -> int:
     from poulbot.bag.writer import BagError
     from poulbot.tracking.retrack import RetrackError, read_corrections, retrack, write_tracks_csv
 
     try:
         corrections = read_corrections(args.corrections) if args.corrections else []
-        result = retrack(args.bag, corrections, use_recorded_corrections=args.recorded_corrections)
+        result = retrack(args.input, corrections, use_recorded_corrections=args.recorded_corrections)
     except (RetrackError, BagError, OSError) as error:
         print(f"poulbot track: {error}", file=sys.stderr)
         return 2
-    path = write_tracks_csv(result.frames, args.output)
+    path = write_tracks_csv(result.frames, args.output or "tracks.csv")
     ids = {t.track_id for frame in result.frames for t in frame.tracks}
     print(f"re-tracked {len(result.frames)} frames: {len(ids)} tracks; {len(result.applied)} corrections applied")
     if result.skipped:
@@ -146,6 +177,120 @@ def _cmd_track(args: argparse.Namespace) -> int:
               f"{correction.from_s:.3f} s not applied: {reason}", file=sys.stderr)
     print(f"wrote {path}")
     return 1 if result.refused else 0
+
+
+def _footage_settings(args: argparse.Namespace, footage):
+    """The settings of a footage run: the --settings file's, then the options given on the command line."""
+    from poulbot.tracking.footage_tracking import FootageTrackingError, parse_roi
+    from poulbot.vision.background import CONTRASTS
+    from poulbot.tracking.settings_file import Settings, read_settings
+
+    settings = read_settings(args.settings) if args.settings else Settings({}, {})
+    detector = settings.detector
+    if args.contrast is not None:
+        if args.contrast not in CONTRASTS:
+            raise FootageTrackingError(f"--contrast {args.contrast!r}: give dark (animals darker than the "
+                                       f"background), bright (lighter than it), either, or auto")
+        detector["contrast"] = args.contrast
+    if args.background is not None:
+        detector["background_source"] = "median" if args.background == "median" else "file"
+        detector["background_file"] = "" if args.background == "median" else str(Path(args.background).resolve())
+    if args.roi is not None:
+        detector["roi_px"] = parse_roi(args.roi, footage.width_px, footage.height_px)
+    if args.calibration is not None:
+        detector["calibration_file"] = str(Path(args.calibration).resolve())
+    if args.threshold is not None:
+        if not 0 <= args.threshold <= 255:
+            raise FootageTrackingError(f"--threshold {args.threshold}: give grey levels 1..255, or 0 for automatic")
+        detector["threshold"] = args.threshold
+    if args.animals is not None and args.animals < 1:
+        raise FootageTrackingError(f"--animals {args.animals}: give the number of animals in view (at least 1)")
+    return settings
+
+
+SETTINGS_HEADER = """Settings of `poulbot track {input}`, every automatic value resolved.
+Reproduce the run: poulbot track {input} --settings {settings} -o OUT/
+Live nodes: poulbot run poulbot_vision detector --ros-args --params-file {settings}
+            poulbot run poulbot_tracking tracker --ros-args --params-file {settings}"""
+
+
+def _track_footage(args: argparse.Namespace) -> int:
+    from poulbot.tracking.footage_output import write_tracks_csv
+    from poulbot.tracking.footage_tracking import FootageTracking, FootageTrackingError
+    from poulbot.tracking.settings_file import SettingsFileError, write_settings
+    from poulbot.vision.camera_info_yaml import CalibrationFileError
+    from poulbot.vision.footage import FootageError, open_footage
+
+    out = Path(args.output or f"{Path(args.input).stem}_tracks")
+    try:
+        footage = open_footage(args.input, args.fps)
+        out.mkdir(parents=True, exist_ok=True)
+        tracking = FootageTracking(footage, _footage_settings(args, footage), out, animals=args.animals)
+        resolved = tracking.prepare()
+        run = _run_with_outputs(tracking, footage, out, args.overlay_video)
+    except (FootageError, FootageTrackingError, SettingsFileError, CalibrationFileError, OSError) as error:
+        print(f"poulbot track: {error}", file=sys.stderr)
+        return 2
+    settings_path = out / "settings.yaml"
+    write_settings(settings_path, run.settings, SETTINGS_HEADER.format(input=args.input, settings=settings_path))
+    tracks_path = write_tracks_csv(run, out / "tracks.csv")
+    d, animal = resolved.detector, run.animal
+    print(f"{footage.kind} {footage.path}: {footage.width_px}x{footage.height_px} px at {footage.fps:g} frames/s; "
+          f"{d['contrast']} animals, threshold {d['threshold']}; one animal ~{animal.weight_px:.0f} px, "
+          f"at most {animal.most_animals} seen at once")
+    print(f"{len(run.frames)} frames: {len(run.track_ids())} confirmed tracks "
+          f"({'metres from ' + d['calibration_file'] if run.calibrated else 'pixels: no calibration'})")
+    print(f"wrote {tracks_path}, {settings_path}, {out / 'contact_sheet.png'}"
+          + (f", {args.overlay_video}" if args.overlay_video else ""))
+    return 0
+
+
+def _run_with_outputs(tracking, footage, out: Path, overlay_video: str | None):
+    """Track with the progress bar, the contact sheet and the overlay video fed frame by frame."""
+    from poulbot.tracking.footage_output import ContactSheet, OverlayVideo, Progress, TrackDrawing, \
+        sheet_frame_indices
+
+    drawing = TrackDrawing(trail_frames=max(2, int(round(footage.fps))))  # a second of trail
+    sheet = ContactSheet(sheet_frame_indices(footage.frame_count))
+    video = OverlayVideo(overlay_video, footage.fps, footage.width_px, footage.height_px) if overlay_video else None
+    progress = Progress(footage.frame_count)
+
+    def on_frame(index, image, tracked):
+        drawn = drawing.draw(image, tracked)
+        sheet.add(drawn, tracked)
+        if video is not None:
+            video.add(drawn)
+        progress.update()
+
+    try:
+        run = tracking.run(on_frame)
+    finally:
+        progress.close()
+        if video is not None:
+            video.close()
+    sheet.write(out / "contact_sheet.png")
+    return run
+
+
+TRACK_DESCRIPTION = """Track a video file or a folder of images (the animals against their background), or
+re-track a recording.
+
+A video or an image folder: `poulbot track VIDEO|FOLDER [--animals N] [--contrast dark|bright|auto]
+[--background median|FILE] [--threshold GREY] [--roi x0,y0,x1,y1] [--calibration FILE] [--settings FILE]
+[--fps F] [--overlay-video FILE] -o OUT/` writes into OUT/:
+  tracks.csv         frame, time_s, id, x_px, y_px (x_m, y_m with --calibration), status (tentative, confirmed,
+                     coasting, lost)
+  settings.yaml      every detector and tracker setting used, automatic ones resolved (contrast, threshold,
+                     background image, the tracker's sizes from the animal's): give it back with --settings to
+                     reproduce the run, or to the live nodes (`--ros-args --params-file settings.yaml`)
+  contact_sheet.png  12 frames spread over the clip with the tracks drawn (ids, one-second trails)
+  background.png     the median background (unless --background FILE); pixel_camera.yaml without --calibration
+Without a calibration the tracker works in pixels. Errors (exit code 2): a file that cannot be read, a video
+without frames, a folder without images or with images of different sizes, --animals far above what the clip
+shows, an unknown contrast, a region outside the image.
+
+A bag:
+"""
 
 
 def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -230,13 +375,36 @@ def build_parser() -> argparse.ArgumentParser:
     from poulbot.tooling import cli_analyze, cli_bag, cli_ros
     from poulbot.tracking import retrack as retrack_module
 
-    track = verbs.add_parser("track", help="re-track a recording offline, applying manual corrections",
-                             description=retrack_module.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    track.add_argument("bag", help="the recording's bag folder (with vision/foreground and vision/robots)")
-    track.add_argument("--corrections", default=None, metavar="YAML", help="corrections to apply (format above)")
-    track.add_argument("--recorded-corrections", action="store_true",
-                       help="also apply the corrections recorded in the bag's experiment/events")
-    track.add_argument("-o", "--output", default="tracks.csv", help="CSV of the corrected tracks to write")
+    track = verbs.add_parser("track", help="track a video or an image folder, or re-track a recording (bag)",
+                             description=TRACK_DESCRIPTION + retrack_module.__doc__,
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+    track.add_argument("input", metavar="VIDEO|FOLDER|BAG",
+                       help="a video file or a folder of images to track; or a recording's bag folder (.mcap) with "
+                            "vision/foreground and vision/robots to re-track")
+    footage = track.add_argument_group("a video or an image folder")
+    footage.add_argument("--animals", type=int, default=None, metavar="N", help="the number of animals in view")
+    footage.add_argument("--contrast", default=None, metavar="dark|bright|auto",
+                         help="animals darker or brighter than the background (default auto: found from the clip)")
+    footage.add_argument("--background", default=None, metavar="median|FILE",
+                         help="the background: the median of frames spread over the clip (default), or an image")
+    footage.add_argument("--threshold", type=int, default=None, metavar="GREY",
+                         help="grey levels from the background that are foreground (default: Otsu's, from the clip)")
+    footage.add_argument("--roi", default=None, metavar="x0,y0,x1,y1",
+                         help="track only inside this rectangle of pixels (x1, y1 excluded)")
+    footage.add_argument("--calibration", default=None, metavar="FILE",
+                         help="camera_info YAML with arena_to_camera (`poulbot calibrate`): positions in metres too")
+    footage.add_argument("--settings", default=None, metavar="FILE",
+                         help="a settings.yaml a run wrote: reproduce it (options given here override it)")
+    footage.add_argument("--fps", type=float, default=None, help="frame rate (required for an image folder)")
+    footage.add_argument("--overlay-video", default=None, metavar="FILE",
+                         help="also write the clip with the tracks drawn (.avi: MJPG, .mp4: mp4v)")
+    bag = track.add_argument_group("a bag")
+    bag.add_argument("--corrections", default=None, metavar="YAML", help="corrections to apply (format above)")
+    bag.add_argument("--recorded-corrections", action="store_true",
+                     help="also apply the corrections recorded in the bag's experiment/events")
+    track.add_argument("-o", "--output", default=None, metavar="OUT",
+                       help="footage: the folder to write into (default INPUT-NAME_tracks); a bag: the CSV of the "
+                            "corrected tracks (default tracks.csv)")
     track.set_defaults(handler=_cmd_track)
 
     cli_ros.add_verbs(verbs)

@@ -1,0 +1,180 @@
+"""What `poulbot track VIDEO` writes: the tracks as CSV, a contact sheet (frames spread over the clip with the
+tracks drawn: ids labelled, short trails), optionally the whole clip with the tracks drawn as a video, and a
+progress bar on stderr.
+
+tracks.csv: one row per track per frame, `frame, time_s, id, x_px, y_px[, x_m, y_m], status`; x_m and y_m
+(arena metres) only when the footage is calibrated; status is tentative (not yet confirmed), confirmed,
+coasting (unseen, predicted) or lost (the last row of a track, the frame it is given up).
+"""
+from __future__ import annotations
+
+import csv
+import sys
+import time
+from collections import defaultdict, deque
+from pathlib import Path
+
+import numpy as np
+
+from poulbot.tracking.footage_tracking import FootageRun, TrackedFrame
+
+CSV_COLUMNS = ("frame", "time_s", "id", "x_px", "y_px", "x_m", "y_m", "status")
+SHEET_FRAMES = 12
+SHEET_COLUMNS = 4
+SHEET_TILE_WIDTH_PX = 480  # each frame of the sheet is scaled to this width
+
+
+def write_tracks_csv(run: FootageRun, path: str | Path) -> Path:
+    """tracks.csv of a footage run (columns above; x_m, y_m only when calibrated)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    columns = [c for c in CSV_COLUMNS if run.calibrated or c not in ("x_m", "y_m")]
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        for frame in run.frames:
+            for t in frame.tracks:
+                row = [frame.frame, f"{frame.time_s:.6f}", t.track_id, f"{t.x_px:.2f}", f"{t.y_px:.2f}"]
+                if run.calibrated:
+                    row += [f"{t.x_m:.5f}", f"{t.y_m:.5f}"]
+                writer.writerow(row + [t.status])
+    return path
+
+
+def track_colour(track_id: int) -> tuple[int, int, int]:
+    """A BGR colour per id, far apart for consecutive ids (golden-angle hues)."""
+    import cv2
+
+    hue = int((track_id * 137.508) % 180)
+    return tuple(int(v) for v in cv2.cvtColor(np.uint8([[[hue, 220, 255]]]), cv2.COLOR_HSV2BGR)[0, 0])
+
+
+class TrackDrawing:
+    """Draws each frame's tracks with a trail of their last `trail_frames` positions; fed every frame in order."""
+
+    def __init__(self, trail_frames: int):
+        self.trails: dict[int, deque] = defaultdict(lambda: deque(maxlen=max(1, trail_frames)))
+
+    def draw(self, image: np.ndarray, tracked: TrackedFrame) -> np.ndarray:
+        import cv2
+
+        shown = image.copy()
+        scale = max(1.0, image.shape[1] / 640)
+        present = {t.track_id for t in tracked.tracks if t.status != "lost"}
+        for track_id in list(self.trails):
+            if track_id not in present:
+                del self.trails[track_id]
+        for t in tracked.tracks:
+            if t.status == "lost":
+                continue
+            trail = self.trails[t.track_id]
+            trail.append((t.x_px, t.y_px))
+            colour = track_colour(t.track_id)
+            points = np.round(np.array(trail)).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(shown, [points], False, colour, max(1, int(scale)), cv2.LINE_AA)
+            centre = (int(round(t.x_px)), int(round(t.y_px)))
+            thickness = -1 if t.status == "confirmed" else max(1, int(scale))  # hollow: tentative or coasting
+            cv2.circle(shown, centre, int(4 * scale), colour, thickness, cv2.LINE_AA)
+            cv2.putText(shown, str(t.track_id), (centre[0] + int(5 * scale), centre[1] - int(5 * scale)),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, colour, max(1, int(scale)), cv2.LINE_AA)
+        return shown
+
+
+def sheet_frame_indices(frame_count: int, frames: int = SHEET_FRAMES) -> list[int]:
+    """`frames` indices spread evenly from the first frame to the last."""
+    return sorted({int(round(v)) for v in np.linspace(0, max(frame_count - 1, 0), min(frames, max(frame_count, 1)))})
+
+
+class ContactSheet:
+    """Keeps the drawn frames at `indices` (fed every frame) and writes them as one grid image, each labelled
+    with its frame number, time and track count."""
+
+    def __init__(self, indices: list[int]):
+        self.indices = set(indices)
+        self.tiles: list[np.ndarray] = []
+        self.last: tuple[np.ndarray, TrackedFrame] | None = None
+
+    def add(self, drawn: np.ndarray, tracked: TrackedFrame) -> None:
+        self.last = (drawn, tracked)
+        if tracked.frame in self.indices:
+            self.tiles.append(self._tile(drawn, tracked))
+            self.indices.discard(tracked.frame)
+
+    @staticmethod
+    def _tile(drawn: np.ndarray, tracked: TrackedFrame) -> np.ndarray:
+        import cv2
+
+        height = int(round(drawn.shape[0] * SHEET_TILE_WIDTH_PX / drawn.shape[1]))
+        tile = cv2.resize(drawn, (SHEET_TILE_WIDTH_PX, height), interpolation=cv2.INTER_AREA)
+        confirmed = sum(1 for t in tracked.tracks if t.status == "confirmed")
+        label = f"frame {tracked.frame}  {tracked.time_s:.2f} s  {confirmed} confirmed"
+        cv2.rectangle(tile, (0, 0), (SHEET_TILE_WIDTH_PX, 22), (0, 0, 0), -1)
+        cv2.putText(tile, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        return tile
+
+    def write(self, path: str | Path) -> Path:
+        import cv2
+
+        if self.indices and self.last is not None and not self.tiles:
+            self.tiles.append(self._tile(*self.last))  # a video shorter than its container said
+        if not self.tiles:
+            raise ValueError("no frame was tracked: nothing to put on the contact sheet")
+        columns = min(SHEET_COLUMNS, len(self.tiles))
+        blank = np.zeros_like(self.tiles[0])
+        rows = [self.tiles[i:i + columns] for i in range(0, len(self.tiles), columns)]
+        rows[-1] = rows[-1] + [blank] * (columns - len(rows[-1]))
+        sheet = np.vstack([np.hstack(row) for row in rows])
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not cv2.imwrite(str(path), sheet):
+            raise OSError(f"cannot write {path}")
+        return path
+
+
+class OverlayVideo:
+    """The frames with their tracks drawn, as a video (MJPG in .avi, mp4v in .mp4)."""
+
+    def __init__(self, path: str | Path, fps: float, width_px: int, height_px: int):
+        import cv2
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fourcc = cv2.VideoWriter_fourcc(*("mp4v" if self.path.suffix.lower() == ".mp4" else "MJPG"))
+        self.writer = cv2.VideoWriter(str(self.path), fourcc, float(fps), (int(width_px), int(height_px)))
+        if not self.writer.isOpened():
+            raise OSError(f"cannot write the overlay video {self.path} (no encoder for it here: try a .avi name)")
+
+    def add(self, drawn: np.ndarray) -> None:
+        self.writer.write(drawn)
+
+    def close(self) -> None:
+        self.writer.release()
+
+
+class Progress:
+    """Frames done / total, rate and time left on `stream`: a live bar (tqdm) on a terminal; elsewhere (a log,
+    a pipe) silent until one final line."""
+
+    def __init__(self, total: int, description: str = "tracking", stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.total, self.done, self.started = total, 0, time.monotonic()
+        self.bar = None
+        if getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=description, unit="frame", file=self.stream, dynamic_ncols=True)
+
+    def update(self, frames: int = 1) -> None:
+        self.done += frames
+        if self.bar is not None:
+            if self.done > self.bar.total:  # a container that stated too few frames
+                self.bar.total = self.done
+            self.bar.update(frames)
+
+    def close(self) -> str:
+        if self.bar is not None:
+            self.bar.close()
+        elapsed = time.monotonic() - self.started
+        line = (f"tracked {self.done} frames in {elapsed:.1f} s ({self.done / max(elapsed, 1e-9):.1f} frames/s)")
+        print(line, file=self.stream)
+        return line
