@@ -279,6 +279,22 @@ class ForegroundDetector:
             self.threshold_ = otsu_threshold([signed_difference(g, background, self.contrast_) for g in greys],
                                              region)
 
+    def background_image(self) -> np.ndarray:
+        """The background model now, as a full-resolution grey image (0 outside the region worked on), e.g. to
+        be written as a `background_file`."""
+        import cv2
+
+        if self.background_model is None or not self.background_model.ready:
+            raise ValueError("no background yet: fit the detector first")
+        rows, cols = self._roi
+        f = self.downsample
+        image = np.zeros((self.geometry.height_px, self.geometry.width_px), np.uint8)
+        region = self.background_model.background_
+        if f > 1:
+            region = cv2.resize(region, (region.shape[1] * f, region.shape[0] * f), interpolation=cv2.INTER_LINEAR)
+        image[rows.start * f:rows.stop * f, cols.start * f:cols.stop * f] = region
+        return image
+
     def _small_grey(self, image: np.ndarray) -> np.ndarray:
         image = np.asarray(image)
         if image.shape[:2] != (self.geometry.height_px, self.geometry.width_px):
