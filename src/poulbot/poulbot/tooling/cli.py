@@ -128,8 +128,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _is_bag(path: Path) -> bool:
-    """A recording (a bag folder or its .mcap/.db3 file), as opposed to footage (a video or image folder)."""
-    if path.suffix.lower() in (".mcap", ".db3"):
+    """A recording (a bag folder or its .mcap/.db3 file), as opposed to footage (a video or image folder); a
+    missing path is taken as a bag unless it is named as a video."""
+    from poulbot.vision.camera_source import VIDEO_EXTENSIONS
+
+    if path.suffix.lower() in (".mcap", ".db3") or (not path.exists() and path.suffix.lower() not in VIDEO_EXTENSIONS):
         return True
     return path.is_dir() and ((path / "metadata.yaml").is_file()
                               or any(p.suffix.lower() in (".mcap", ".db3") for p in path.iterdir()))
