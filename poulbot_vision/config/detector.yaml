@@ -1,4 +1,5 @@
-# Parameters of poulbot_vision's detector node (ROS params-file format).
+# Parameters of poulbot_vision's detector node (ROS params-file format), at their defaults. The foreground
+# settings (from foreground_mode on) are the same names as in `poulbot track`'s settings file.
 /**:
   ros__parameters:
     calibration_file: ""          # required: camera_info YAML with arena_to_camera (poulbot calibrate)
@@ -8,14 +9,28 @@
                      1.0, 0.0, 1.0, 0.0, 0.9, 0.9, 1.0, 0.45, 0.0,
                      0.55, 0.0, 1.0, 0.6, 1.0, 0.0, 1.0, 0.0, 0.45]
     marker_height_m: 0.165
-    chick_height_m: 0.04
-    downsample: 2
-    bin_size_m: 0.01
     min_marker_colourfulness: 110
     hue_tolerance_deg: 28.0
     max_fit_residual_m: 0.012
-    min_brightness: 100
-    min_yellowness: 30
-    max_colourfulness: 150
-    robot_mask_radius_m: 0.086
     publish_debug_image: false
+    # Foreground.
+    foreground_mode: colour       # colour (white-yellow chicks) or background (whatever differs from it)
+    arena_size_m: 3.0             # the floor's side, in the calibration's unit (pixels on a pixel camera)
+    chick_height_m: 0.04
+    downsample: 2
+    bin_size_m: 0.01
+    min_brightness: 100           # colour mode
+    min_yellowness: 30            # colour mode
+    max_colourfulness: 150        # colour mode
+    robot_mask_radius_m: 0.086
+    contrast: auto                # background mode: dark, bright, either or auto
+    background_source: median     # median (of the first frames), file, or running (updated where no animal is)
+    background_file: ""           # background_source file: image of the empty scene
+    background_frames: 50         # frames collected for the median before vision/foreground is published
+    background_time_s: 120.0      # running background's time constant
+    threshold: 0                  # grey levels; 0 = Otsu's, from the first frames
+    roi_px: [0, 0, 0, 0]          # [x0, y0, x1, y1] pixels; all zeros = the whole image
+    roi_polygon_px: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # x, y, ... (3 corners or more); all zeros = none
+    min_blob_fraction: 0.25       # of one animal's pixels (animal_pixels), once known
+    min_blob_pixels: 16           # the floor, full-resolution pixels
+    animal_pixels: 0.0            # one animal's pixels, from the tracker's animal model; 0 = not known

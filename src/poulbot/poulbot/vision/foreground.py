@@ -26,6 +26,7 @@ background mode their pixels are left out of the points too (texture and specks 
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -231,6 +232,11 @@ class ForegroundDetector:
             return True
         return (self.background_model is not None and self.background_model.ready and self.contrast_ is not None
                 and self.threshold_ is not None)
+
+    @property
+    def frames_collected(self) -> int:
+        """Frames `partial_fit` holds towards the fit (0 once fitted)."""
+        return 0 if self.fitted else len(self._pending)
 
     @property
     def frames_to_fit(self) -> int:
@@ -469,6 +475,8 @@ def check_polygon(corners_px, width_px: int, height_px: int) -> np.ndarray:
 FOREGROUND_PARAMETERS = [
     ParamSpec("foreground_mode", "colour", "colour: white-yellow chicks on a dark floor; background: whatever "
               "differs from the background model", choices=MODES),
+    ParamSpec("arena_size_m", 3.0, "side of the square arena floor, in the calibration's unit (on a pixel "
+              "camera: pixels, at least the image's larger side)", range=(0.001, 1e7)),
     ParamSpec("chick_height_m", 0.04, "height of an animal's back, where its pixels are back-projected",
               range=(0.0, 0.3)),
     ParamSpec("downsample", 2, "foreground image downsampling factor", range=(1, 8)),
@@ -514,15 +522,23 @@ def _given(values: Sequence[float]) -> bool:
 
 
 def _value_problem(spec: ParamSpec, value: Any) -> str | None:
+    """Why `value` does not suit `spec` (its type, choices and range), or None. Numbers of numpy or rclpy's
+    arrays are taken as the plain Python values they stand for."""
     kind = type(spec.default)
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
     if kind is list:
-        if not isinstance(value, (list, tuple)) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                           for v in value):
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__") or not all(
+                isinstance(v, numbers.Real) and not isinstance(v, bool) for v in value):
             return f"setting '{spec.name}' must be a list of numbers (e.g. {spec.default}), got {value!r}"
         return None
-    if not isinstance(value, kind) or isinstance(value, bool) != isinstance(spec.default, bool):
+    if kind is bool:
+        ok = isinstance(value, (bool, np.bool_))
+    elif kind is int:
+        ok = isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+    elif kind is float:
+        ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    else:
+        ok = isinstance(value, kind)
+    if not ok:
         return f"setting '{spec.name}' must be a {kind.__name__} (e.g. {spec.default!r}), got {value!r}"
     if spec.choices is not None and value not in spec.choices:
         return f"setting '{spec.name}' = {value!r} is not one of {', '.join(spec.choices)}"
@@ -579,8 +595,8 @@ def read_background_file(path: str, width_px: int | None = None, height_px: int 
 def foreground_from_settings(settings: Mapping[str, Any], geometry: CameraGeometry,
                              arena: Arena | None = None) -> ForegroundDetector:
     """A detector from a plain dict of foreground settings (FOREGROUND_PARAMETERS' names, the detector node's
-    parameters; the missing ones take their defaults), for frames seen through `geometry` on `arena`.
-    ValueError names a bad setting. Call `fit(frames)` (or `partial_fit`) when `fitted` is False."""
+    parameters; the missing ones take their defaults), for frames seen through `geometry` on `arena` (if not
+    given: a square of side `arena_size_m`). ValueError names a bad setting. Call `fit(frames)` (or `partial_fit`) when `fitted` is False."""
     problem = settings_problem(settings, geometry.width_px, geometry.height_px)
     if problem:
         raise ValueError(problem)
@@ -589,7 +605,7 @@ def foreground_from_settings(settings: Mapping[str, Any], geometry: CameraGeomet
     if v["foreground_mode"] == "background" and v["background_source"] == "file":
         background = read_background_file(v["background_file"], geometry.width_px, geometry.height_px)
     detector = ForegroundDetector(
-        geometry, arena=arena if arena is not None else Arena(), feature_height_m=float(v["chick_height_m"]),
+        geometry, arena=arena if arena is not None else Arena(size_m=float(v["arena_size_m"])), feature_height_m=float(v["chick_height_m"]),
         downsample=int(v["downsample"]), mode=v["foreground_mode"], min_brightness=int(v["min_brightness"]),
         min_yellowness=int(v["min_yellowness"]), max_colourfulness=int(v["max_colourfulness"]),
         background=background, min_difference=int(v["threshold"]) or None, bin_size_m=float(v["bin_size_m"]),
@@ -609,7 +625,8 @@ def settings_of(detector: ForegroundDetector) -> dict[str, Any]:
     threshold resolved once fitted (a later run then skips those choices and makes the same ones)."""
     polygon = [] if detector.roi_polygon_px is None else np.asarray(detector.roi_polygon_px, float).ravel().tolist()
     return {
-        "foreground_mode": detector.mode, "chick_height_m": float(detector.feature_height_m),
+        "foreground_mode": detector.mode, "arena_size_m": float(detector.arena.size_m),
+        "chick_height_m": float(detector.feature_height_m),
         "downsample": int(detector.downsample), "bin_size_m": float(detector.bin_size_m),
         "min_brightness": int(detector.min_brightness), "min_yellowness": int(detector.min_yellowness),
         "max_colourfulness": int(detector.max_colourfulness),
