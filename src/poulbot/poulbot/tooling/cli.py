@@ -235,14 +235,22 @@ def _track_footage(args: argparse.Namespace) -> int:
         print(f"poulbot track: {error}", file=sys.stderr)
         return 2
     settings_path = out / "settings.yaml"
-    write_settings(settings_path, run.settings, SETTINGS_HEADER.format(input=args.input, settings=settings_path))
+    header = SETTINGS_HEADER.format(input=args.input, settings=settings_path)
+    unit = "m" if run.calibrated else "px"
+    if run.learnt_weight_px is not None:
+        header += (f"\nThe tracker learnt one animal: {run.learnt_weight_px:.0f} px of foreground, "
+                   f"{run.learnt_length:.4g} {unit} long (animal_weight and animal_length_m at 0: learnt again "
+                   f"on every run; set them to fix the size)")
+    write_settings(settings_path, run.settings, header)
     tracks_path = write_tracks_csv(run, out / "tracks.csv")
     d, animal = resolved.detector, run.animal
     print(f"{footage.kind} {footage.path}: {footage.width_px}x{footage.height_px} px at {footage.fps:g} frames/s; "
           f"{d['contrast']} animals, threshold {d['threshold']}; one animal ~{animal.weight_px:.0f} px, "
           f"at most {animal.most_animals} seen at once")
+    learnt = (f"; the tracker learnt one animal as {run.learnt_weight_px:.0f} px, {run.learnt_length:.4g} {unit} long"
+              if run.learnt_weight_px is not None else "")
     print(f"{len(run.frames)} frames: {len(run.track_ids())} confirmed tracks "
-          f"({'metres from ' + d['calibration_file'] if run.calibrated else 'pixels: no calibration'})")
+          f"({'metres from ' + d['calibration_file'] if run.calibrated else 'pixels: no calibration'}){learnt}")
     print(f"wrote {tracks_path}, {settings_path}, {out / 'contact_sheet.png'}"
           + (f", {args.overlay_video}" if args.overlay_video else ""))
     return 0
@@ -334,6 +342,33 @@ def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exit with status 1 if the held-out mean error is above this")
 
 
+def _add_track_arguments(track: argparse.ArgumentParser) -> None:
+    footage = track.add_argument_group("a video or an image folder")
+    footage.add_argument("--animals", type=int, default=None, metavar="N", help="the number of animals in view")
+    footage.add_argument("--contrast", default=None, metavar="dark|bright|auto",
+                         help="animals darker or brighter than the background (default auto: found from the clip)")
+    footage.add_argument("--background", default=None, metavar="median|FILE",
+                         help="the background: the median of frames spread over the clip (default), or an image")
+    footage.add_argument("--threshold", type=int, default=None, metavar="GREY",
+                         help="grey levels from the background that are foreground (default: Otsu's, from the clip)")
+    footage.add_argument("--roi", default=None, metavar="x0,y0,x1,y1",
+                         help="track only inside this rectangle of pixels (x1, y1 excluded)")
+    footage.add_argument("--calibration", default=None, metavar="FILE",
+                         help="camera_info YAML with arena_to_camera (`poulbot calibrate`): positions in metres too")
+    footage.add_argument("--settings", default=None, metavar="FILE",
+                         help="a settings.yaml a run wrote: reproduce it (options given here override it)")
+    footage.add_argument("--fps", type=float, default=None, help="frame rate (required for an image folder)")
+    footage.add_argument("--overlay-video", default=None, metavar="FILE",
+                         help="also write the clip with the tracks drawn (.avi: MJPG, .mp4: mp4v)")
+    bag = track.add_argument_group("a bag")
+    bag.add_argument("--corrections", default=None, metavar="YAML", help="corrections to apply (format above)")
+    bag.add_argument("--recorded-corrections", action="store_true",
+                     help="also apply the corrections recorded in the bag's experiment/events")
+    track.add_argument("-o", "--output", default=None, metavar="OUT",
+                       help="footage: the folder to write into (default INPUT-NAME_tracks); a bag: the CSV of the "
+                            "corrected tracks (default tracks.csv)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="poulbot", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -384,30 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("input", metavar="VIDEO|FOLDER|BAG",
                        help="a video file or a folder of images to track; or a recording's bag folder (.mcap) with "
                             "vision/foreground and vision/robots to re-track")
-    footage = track.add_argument_group("a video or an image folder")
-    footage.add_argument("--animals", type=int, default=None, metavar="N", help="the number of animals in view")
-    footage.add_argument("--contrast", default=None, metavar="dark|bright|auto",
-                         help="animals darker or brighter than the background (default auto: found from the clip)")
-    footage.add_argument("--background", default=None, metavar="median|FILE",
-                         help="the background: the median of frames spread over the clip (default), or an image")
-    footage.add_argument("--threshold", type=int, default=None, metavar="GREY",
-                         help="grey levels from the background that are foreground (default: Otsu's, from the clip)")
-    footage.add_argument("--roi", default=None, metavar="x0,y0,x1,y1",
-                         help="track only inside this rectangle of pixels (x1, y1 excluded)")
-    footage.add_argument("--calibration", default=None, metavar="FILE",
-                         help="camera_info YAML with arena_to_camera (`poulbot calibrate`): positions in metres too")
-    footage.add_argument("--settings", default=None, metavar="FILE",
-                         help="a settings.yaml a run wrote: reproduce it (options given here override it)")
-    footage.add_argument("--fps", type=float, default=None, help="frame rate (required for an image folder)")
-    footage.add_argument("--overlay-video", default=None, metavar="FILE",
-                         help="also write the clip with the tracks drawn (.avi: MJPG, .mp4: mp4v)")
-    bag = track.add_argument_group("a bag")
-    bag.add_argument("--corrections", default=None, metavar="YAML", help="corrections to apply (format above)")
-    bag.add_argument("--recorded-corrections", action="store_true",
-                     help="also apply the corrections recorded in the bag's experiment/events")
-    track.add_argument("-o", "--output", default=None, metavar="OUT",
-                       help="footage: the folder to write into (default INPUT-NAME_tracks); a bag: the CSV of the "
-                            "corrected tracks (default tracks.csv)")
+    _add_track_arguments(track)
     track.set_defaults(handler=_cmd_track)
 
     cli_ros.add_verbs(verbs)

@@ -97,6 +97,10 @@ class FootageRun:
     animal: AnimalEstimate | None
     calibrated: bool
     frame_rate_hz: float
+    # One animal as the tracker learnt it by the end (weight in pixels, body length in the camera's unit), when
+    # it exposes its animal model; it is learnt again from the footage on every run.
+    learnt_weight_px: float | None = None
+    learnt_length: float | None = None
 
     def track_ids(self, statuses=("confirmed", "coasting")) -> set[int]:
         return {t.track_id for f in self.frames for t in f.tracks if t.status in statuses}
@@ -359,7 +363,9 @@ class FootageTracking:
             if on_frame is not None:
                 on_frame(index, image, tracked)
         settings = Settings(dict(self.detector_settings), dict(self.tracker_settings))
-        return FootageRun(frames, settings, self.animal, self.calibrated, self.footage.fps)
+        model = getattr(tracker, "animal", None)
+        learnt = (model.weight_, model.length_) if model is not None and model.ready else (None, None)
+        return FootageRun(frames, settings, self.animal, self.calibrated, self.footage.fps, *learnt)
 
     def _points(self, tracks, height: float) -> list[TrackPoint]:
         if not tracks:
