@@ -220,14 +220,134 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
         check.damage("the file", "does not start with the MCAP magic bytes: not an MCAP file")
         check.complete = False
         return check
-    cdr = cdr or _CdrChecker(typestore)
-    schemas: dict[int, tuple[str, str, bytes]] = {}
-    channels: dict[int, tuple[int, str, str, bytes]] = {}
-    chunk_records: dict[int, tuple] = {}  # offset -> (record length, start, end, compression, sizes)
-    counts: dict[int, int] = {}
-    pos, number, data_end = len(MCAP_MAGIC), 0, None
+    walk = _McapWalk(data, check, cdr or _CdrChecker(typestore))
+    pos = walk.data_section()
+    if walk.data_end is None:
+        check.complete = False
+        if not check.damages:
+            check.damage("the file", "is cut short: no data end, summary or footer (its recorder was killed?)")
+        return check
+    _check_summary(data, pos, check, walk.schemas, walk.channels, walk.chunk_records, walk.counts)
+    return check
 
-    def message(record: _Bytes, where: str, chunk_span: tuple[int, int] | None) -> None:
+
+class _McapWalk:
+    """One walk over an MCAP file's data section: what it defines (schemas, channels), its chunks and its
+    messages per channel, for the summary to be compared with; every problem goes to `check`."""
+
+    def __init__(self, data: bytes, check: FileCheck, cdr: _CdrChecker):
+        self.data, self.check, self.cdr = data, check, cdr
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.channels: dict[int, tuple[int, str, str, bytes]] = {}
+        self.chunk_records: dict[int, tuple] = {}  # offset -> (record length, start, end, compression, sizes)
+        self.counts: dict[int, int] = {}
+        self.chunk_number = 0
+        self.data_end: int | None = None
+        self.indexed = _indexed_chunks(data)
+
+    def data_section(self) -> int:
+        """Walk the records after the magic bytes up to the data end (or the first one that cannot be framed);
+        returns the offset where the walk stopped (the summary's start after a data end)."""
+        pos = len(MCAP_MAGIC)
+        while pos < len(self.data):
+            framed = self._frame(pos)
+            if framed is None:
+                break
+            op, body_start, next_pos = framed
+            where = f"record at byte {pos}"
+            try:
+                if op == OP_CHUNK:
+                    where = f"chunk {self.chunk_number} at byte {pos}"
+                    self._chunk(pos, body_start, next_pos, where)
+                elif op == OP_DATA_END:
+                    self._data_end(pos, body_start, next_pos)
+                    return next_pos
+                elif op == OP_FOOTER or op not in KNOWN_OPCODES:
+                    self.check.damage(where, f"an unexpected record (opcode {op:#04x}) in the data section")
+                    break
+                else:
+                    self._record(op, _Bytes(self.data, body_start, next_pos), where, None)
+            except (_Cut, UnicodeDecodeError, struct.error) as error:
+                self.check.damage(where, f"malformed ({error}): its bytes changed after it was written",
+                                  self.indexed.get(pos, (None, None))[1])
+            pos = next_pos
+        return pos
+
+    def _frame(self, pos: int) -> tuple[int, int, int] | None:
+        """(opcode, body start, next record's offset) of the record at `pos`, or None (the damage noted) when its
+        length runs past the file."""
+        head = _Bytes(self.data, pos)
+        try:
+            op, length = head.u8(), head.u64()
+            if length > head.left():
+                raise _Cut(f"its length field says {length} bytes, {head.left()} are left")
+        except _Cut as cut:
+            if pos in self.indexed:  # the summary knows this chunk: its header was damaged, the file goes on
+                number_then, start = self.indexed[pos]
+                self.check.damage(f"chunk {number_then} at byte {pos}", f"malformed ({cut}): its bytes changed "
+                                                                         f"after it was written", start)
+            else:
+                self.check.damage(f"record at byte {pos}", f"runs past the end of the file ({cut}): the file is "
+                                                           f"cut short there, or that length was damaged")
+                self.check.complete = False
+            return None
+        return op, head.pos, head.pos + length
+
+    def _record(self, op: int, record: _Bytes, where: str, chunk_span: tuple[int, int] | None) -> None:
+        """A record outside a chunk (chunk_span None) or inside one."""
+        if op == OP_MESSAGE:
+            self._message(record, where, chunk_span)
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            self._definition(op, record, where)
+        elif chunk_span is None:
+            _parse_other(op, record)
+        elif op not in KNOWN_OPCODES:
+            self.check.damage(where, f"an unknown record (opcode {op:#04x}) inside it", chunk_span[0])
+
+    def _chunk(self, pos: int, body_start: int, next_pos: int, where: str) -> None:
+        """A chunk: its header, decompressed size and CRC, then the records inside it."""
+        check = self.check
+        self.chunk_number += 1
+        check.chunks += 1
+        chunk = _Bytes(self.data, body_start, next_pos)
+        start, end, size, crc = chunk.u64(), chunk.u64(), chunk.u64(), chunk.u32()
+        compression = chunk.string()
+        compressed = chunk.blob64()
+        self.chunk_records[pos] = (next_pos - pos, start, end, compression, len(compressed), size)
+        try:
+            raw = _decompress(compression, compressed, size)
+        except Exception as error:  # noqa: BLE001 - zstd/lz4 raise their own kinds
+            check.damage(where, f"cannot be decompressed ({error})", start)
+            return
+        if len(raw) != size:
+            check.damage(where, f"holds {len(raw)} bytes, its header says {size}", start)
+        elif crc and zlib.crc32(raw) != crc:
+            check.chunks_with_crc += 1
+            check.damage(where, f"fails its CRC (stored {crc:08x}, computed {zlib.crc32(raw):08x}): "
+                                f"its bytes changed after it was written", start)
+        else:
+            check.chunks_with_crc += 1 if crc else 0
+            self._chunk_contents(raw, where, (start, end))
+
+    def _chunk_contents(self, raw: bytes, where: str, span: tuple[int, int]) -> None:
+        inner = _Bytes(raw)
+        while inner.left():
+            record_op, record = inner.u8(), _Bytes(raw, 0)
+            record_length = inner.u64()
+            record.pos = inner.pos
+            record.end = inner.pos + record_length
+            inner.take(record_length)
+            self._record(record_op, record, where, span)
+
+    def _data_end(self, pos: int, body_start: int, next_pos: int) -> None:
+        self.data_end = pos
+        crc = _Bytes(self.data, body_start, next_pos).u32()
+        if crc and zlib.crc32(self.data[:pos]) != crc:
+            self.check.damage("data section", "fails its CRC: its bytes changed after it was written")
+
+    def _message(self, record: _Bytes, where: str, chunk_span: tuple[int, int] | None) -> None:
+        """A message: its channel and schema known, its time inside its chunk's, its payload valid CDR."""
+        check, channels = self.check, self.channels
         channel_id, _sequence, log_time, _publish = record.u16(), record.u32(), record.u64(), record.u64()
         payload = record.take(record.left())
         check.messages += 1
@@ -235,111 +355,29 @@ def check_mcap(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> Fi
         if channel_id not in channels:
             check.damage(where, f"a message on channel {channel_id}, which no channel record defines", log_time)
             return
-        counts[channel_id] = counts.get(channel_id, 0) + 1
+        self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
         if chunk_span is not None and not chunk_span[0] <= log_time <= chunk_span[1]:
             check.damage(where, "a message time outside its chunk's time range", log_time)
-        schema = schemas.get(channels[channel_id][0])
+        schema = self.schemas.get(channels[channel_id][0])
         if schema is None:
             check.damage(where, f"channel {channels[channel_id][1]} names schema {channels[channel_id][0]}, "
                                 f"which no schema record defines", log_time)
             return
-        why = cdr.problem(payload, schema[0])
+        why = self.cdr.problem(payload, schema[0])
         if why:
             check.damage(where, f"message on {channels[channel_id][1]}: {why}", log_time)
 
-    def definition(op: int, record: _Bytes, where: str) -> None:
+    def _definition(self, op: int, record: _Bytes, where: str) -> None:
+        """A schema or channel record: defined once (or again identically); a schema teaches the CDR checker."""
         if op == OP_SCHEMA:
             schema_id, value = _parse_schema(record)
-            if schemas.setdefault(schema_id, value) != value:
-                check.damage(where, f"schema {schema_id} defined twice, differently")
-            cdr.learn(value[0], value[2].decode("utf-8", "replace"))
+            if self.schemas.setdefault(schema_id, value) != value:
+                self.check.damage(where, f"schema {schema_id} defined twice, differently")
+            self.cdr.learn(value[0], value[2].decode("utf-8", "replace"))
         else:
             channel_id, value = _parse_channel(record)
-            if channels.setdefault(channel_id, value) != value:
-                check.damage(where, f"channel {channel_id} defined twice, differently")
-
-    indexed = _indexed_chunks(data)
-    while pos < len(data):
-        head = _Bytes(data, pos)
-        try:
-            op, length = head.u8(), head.u64()
-            if length > head.left():
-                raise _Cut(f"its length field says {length} bytes, {head.left()} are left")
-        except _Cut as cut:
-            if pos in indexed:  # the summary knows this chunk: its header was damaged, the file goes on
-                number_then, start = indexed[pos]
-                check.damage(f"chunk {number_then} at byte {pos}", f"malformed ({cut}): its bytes changed after it "
-                                                                    f"was written", start)
-            else:
-                check.damage(f"record at byte {pos}", f"runs past the end of the file ({cut}): the file is cut "
-                                                      f"short there, or that length was damaged")
-                check.complete = False
-            break
-        body_start, next_pos = head.pos, head.pos + length
-        where = f"record at byte {pos}"
-        try:
-            if op == OP_CHUNK:
-                where = f"chunk {number} at byte {pos}"
-                number += 1
-                check.chunks += 1
-                chunk = _Bytes(data, body_start, next_pos)
-                start, end, size, crc = chunk.u64(), chunk.u64(), chunk.u64(), chunk.u32()
-                compression = chunk.string()
-                compressed = chunk.blob64()
-                chunk_records[pos] = (length + 9, start, end, compression, len(compressed), size)
-                try:
-                    raw = _decompress(compression, compressed, size)
-                except Exception as error:  # noqa: BLE001 - zstd/lz4 raise their own kinds
-                    check.damage(where, f"cannot be decompressed ({error})", start)
-                    raw = None
-                if raw is not None and len(raw) != size:
-                    check.damage(where, f"holds {len(raw)} bytes, its header says {size}", start)
-                elif raw is not None and crc and zlib.crc32(raw) != crc:
-                    check.chunks_with_crc += 1
-                    check.damage(where, f"fails its CRC (stored {crc:08x}, computed {zlib.crc32(raw):08x}): "
-                                        f"its bytes changed after it was written", start)
-                elif raw is not None:
-                    check.chunks_with_crc += 1 if crc else 0
-                    inner = _Bytes(raw)
-                    while inner.left():
-                        record_op, record = inner.u8(), _Bytes(raw, 0)
-                        record_length = inner.u64()
-                        record.pos = inner.pos
-                        record.end = inner.pos + record_length
-                        inner.take(record_length)
-                        if record_op == OP_MESSAGE:
-                            message(record, where, (start, end))
-                        elif record_op in (OP_SCHEMA, OP_CHANNEL):
-                            definition(record_op, record, where)
-                        elif record_op not in KNOWN_OPCODES:
-                            check.damage(where, f"an unknown record (opcode {record_op:#04x}) inside it", start)
-            elif op == OP_MESSAGE:
-                message(_Bytes(data, body_start, next_pos), where, None)
-            elif op in (OP_SCHEMA, OP_CHANNEL):
-                definition(op, _Bytes(data, body_start, next_pos), where)
-            elif op == OP_DATA_END:
-                data_end = pos
-                crc = _Bytes(data, body_start, next_pos).u32()
-                if crc and zlib.crc32(data[:pos]) != crc:
-                    check.damage("data section", "fails its CRC: its bytes changed after it was written")
-                pos = next_pos
-                break
-            elif op == OP_FOOTER or op not in KNOWN_OPCODES:
-                check.damage(where, f"an unexpected record (opcode {op:#04x}) in the data section")
-                break
-            else:
-                _parse_other(op, _Bytes(data, body_start, next_pos))
-        except (_Cut, UnicodeDecodeError, struct.error) as error:
-            check.damage(where, f"malformed ({error}): its bytes changed after it was written",
-                         indexed.get(pos, (None, None))[1])
-        pos = next_pos
-    if data_end is None:
-        check.complete = False
-        if not check.damages:
-            check.damage("the file", "is cut short: no data end, summary or footer (its recorder was killed?)")
-        return check
-    _check_summary(data, pos, check, schemas, channels, chunk_records, counts)
-    return check
+            if self.channels.setdefault(channel_id, value) != value:
+                self.check.damage(where, f"channel {channel_id} defined twice, differently")
 
 
 def _indexed_chunks(data: bytes) -> dict[int, tuple[int, int]]:
@@ -368,10 +406,42 @@ def _indexed_chunks(data: bytes) -> dict[int, tuple[int, int]]:
     return {offset: (number, start) for number, (offset, start) in enumerate(sorted(found))}
 
 
+@dataclass
+class _Summary:
+    """What an MCAP summary section says: its schemas, channels, chunk indexes, statistics and footer."""
+
+    start: int
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    chunks: dict = field(default_factory=dict)  # offset -> as _McapWalk.chunk_records
+    statistics: tuple[int, dict[int, int]] | None = None  # (message count, per channel)
+    footer: tuple[int, int, int, int] | None = None  # (its offset, summary start, offsets start, summary CRC)
+    end: int = 0  # just after the footer
+
+
 def _check_summary(data: bytes, pos: int, check: FileCheck, schemas, channels, chunk_records, counts) -> None:
     """The summary section and footer against what the data section holds."""
-    summary_start = pos
-    seen_schemas, seen_channels, seen_chunks, statistics, footer = {}, {}, {}, None, None
+    summary = _read_summary(data, pos, check)
+    if summary is None:
+        return
+    if summary.footer is None:
+        check.complete = False
+        check.damage("summary", "no footer: the file is cut short")
+        return
+    if data[summary.end:] != MCAP_MAGIC:
+        check.damage("end of file", "the closing MCAP magic bytes are missing or damaged")
+    footer_pos, footer_summary_start, _offsets_start, summary_crc = summary.footer
+    if footer_summary_start not in (0, summary.start):
+        check.damage("footer", f"says the summary starts at byte {footer_summary_start}, it starts at "
+                               f"{summary.start}")
+    if summary_crc and zlib.crc32(data[summary.start:footer_pos + 1 + 8 + 8 + 8]) != summary_crc:
+        check.damage("summary", "fails its CRC: its bytes changed after it was written")
+    _compare_summary(summary, check, schemas, channels, chunk_records, counts)
+
+
+def _read_summary(data: bytes, pos: int, check: FileCheck) -> _Summary | None:
+    """The records from `pos` up to the footer; None (the damage noted) at the first malformed one."""
+    summary = _Summary(start=pos)
     while pos < len(data):
         head = _Bytes(data, pos)
         try:
@@ -379,70 +449,80 @@ def _check_summary(data: bytes, pos: int, check: FileCheck, schemas, channels, c
             if length > head.left():
                 raise _Cut("runs past the end of the file")
             record = _Bytes(data, head.pos, head.pos + length)
-            if op == OP_SCHEMA:
-                key, value = _parse_schema(record)
-                seen_schemas[key] = value
-            elif op == OP_CHANNEL:
-                key, value = _parse_channel(record)
-                seen_channels[key] = value
-            elif op == OP_CHUNK_INDEX:
-                start, end, offset, chunk_length = record.u64(), record.u64(), record.u64(), record.u64()
-                size = record.u32()
-                if size % 10 or size > record.left():
-                    raise _Cut(f"a chunk index's message index offsets of {size} bytes")
-                record.take(size)
-                record.u64()  # message index length
-                compression, compressed, uncompressed = record.string(), record.u64(), record.u64()
-                if record.left():
-                    raise _Cut(f"{record.left()} bytes left over at the end of a chunk index")
-                seen_chunks[offset] = (chunk_length, start, end, compression, compressed, uncompressed)
-            elif op == OP_STATISTICS:
-                message_count = record.u64()
-                record.u16(), record.u32(), record.u32(), record.u32(), record.u32(), record.u64(), record.u64()
-                size = record.u32()
-                per_channel = _Bytes(record.data, record.pos, record.pos + size)
-                if size > record.left():
-                    raise _Cut("its channel counts run past the record")
-                channel_counts = {}
-                while per_channel.left():
-                    channel_id = per_channel.u16()  # before the count: an assignment evaluates its value first
-                    channel_counts[channel_id] = per_channel.u64()
-                statistics = (message_count, channel_counts)
-            elif op == OP_FOOTER:
-                footer = (pos, record.u64(), record.u64(), record.u32())
-                pos = head.pos + length
-                break
-            elif op not in KNOWN_OPCODES:
-                raise _Cut(f"unknown opcode {op:#04x}")
-            else:
-                _parse_other(op, record)
+            if op == OP_FOOTER:
+                summary.footer = (pos, record.u64(), record.u64(), record.u32())
+                summary.end = head.pos + length
+                return summary
+            _summary_record(op, record, summary)
         except (_Cut, UnicodeDecodeError, struct.error) as error:
             check.damage(f"summary record at byte {pos}", f"malformed ({error})")
-            return
+            return None
         pos = head.pos + length
-    if footer is None:
-        check.complete = False
-        check.damage("summary", "no footer: the file is cut short")
-        return
-    if data[pos:] != MCAP_MAGIC:
-        check.damage("end of file", "the closing MCAP magic bytes are missing or damaged")
-    footer_pos, footer_summary_start, _offsets_start, summary_crc = footer
-    if footer_summary_start not in (0, summary_start):
-        check.damage("footer", f"says the summary starts at byte {footer_summary_start}, it starts at {summary_start}")
-    if summary_crc and zlib.crc32(data[summary_start:footer_pos + 1 + 8 + 8 + 8]) != summary_crc:
-        check.damage("summary", "fails its CRC: its bytes changed after it was written")
-    for kind, seen, actual in (("schema", seen_schemas, schemas), ("channel", seen_channels, channels)):
+    summary.end = pos
+    return summary
+
+
+def _summary_record(op: int, record: _Bytes, summary: _Summary) -> None:
+    if op == OP_SCHEMA:
+        key, value = _parse_schema(record)
+        summary.schemas[key] = value
+    elif op == OP_CHANNEL:
+        key, value = _parse_channel(record)
+        summary.channels[key] = value
+    elif op == OP_CHUNK_INDEX:
+        offset, entry = _parse_chunk_index(record)
+        summary.chunks[offset] = entry
+    elif op == OP_STATISTICS:
+        summary.statistics = _parse_statistics(record)
+    elif op not in KNOWN_OPCODES:
+        raise _Cut(f"unknown opcode {op:#04x}")
+    else:
+        _parse_other(op, record)
+
+
+def _parse_chunk_index(record: _Bytes) -> tuple[int, tuple]:
+    """(chunk offset, (record length, start, end, compression, compressed size, uncompressed size))."""
+    start, end, offset, chunk_length = record.u64(), record.u64(), record.u64(), record.u64()
+    size = record.u32()
+    if size % 10 or size > record.left():
+        raise _Cut(f"a chunk index's message index offsets of {size} bytes")
+    record.take(size)
+    record.u64()  # message index length
+    compression, compressed, uncompressed = record.string(), record.u64(), record.u64()
+    if record.left():
+        raise _Cut(f"{record.left()} bytes left over at the end of a chunk index")
+    return offset, (chunk_length, start, end, compression, compressed, uncompressed)
+
+
+def _parse_statistics(record: _Bytes) -> tuple[int, dict[int, int]]:
+    """(message count, {channel id: message count})."""
+    message_count = record.u64()
+    record.u16(), record.u32(), record.u32(), record.u32(), record.u32(), record.u64(), record.u64()
+    size = record.u32()
+    per_channel = _Bytes(record.data, record.pos, record.pos + size)
+    if size > record.left():
+        raise _Cut("its channel counts run past the record")
+    channel_counts = {}
+    while per_channel.left():
+        channel_id = per_channel.u16()  # before the count: an assignment evaluates its value first
+        channel_counts[channel_id] = per_channel.u64()
+    return message_count, channel_counts
+
+
+def _compare_summary(summary: _Summary, check: FileCheck, schemas, channels, chunk_records, counts) -> None:
+    """The summary's definitions, chunk indexes and statistics against the data section's."""
+    for kind, seen, actual in (("schema", summary.schemas, schemas), ("channel", summary.channels, channels)):
         for key, value in seen.items():
             if actual.get(key, value) != value:
                 check.damage("summary", f"{kind} {key} differs from the one in the data section")
             elif key not in actual:
                 check.damage("summary", f"{kind} {key} is not in the data section")
-    if seen_chunks != chunk_records:
-        wrong = sorted(set(seen_chunks.items()) ^ set(chunk_records.items()))
+    if summary.chunks != chunk_records:
+        wrong = sorted(set(summary.chunks.items()) ^ set(chunk_records.items()))
         check.damage("summary", f"its chunk index does not match the chunks in the file (first difference at byte "
                                 f"{wrong[0][0]})", wrong[0][1][1])
-    if statistics is not None:
-        message_count, channel_counts = statistics
+    if summary.statistics is not None:
+        message_count, channel_counts = summary.statistics
         if message_count != check.messages or {k: v for k, v in channel_counts.items() if v} != counts:
             check.damage("summary", f"its statistics count {message_count} messages, the file holds "
                                     f"{check.messages}")

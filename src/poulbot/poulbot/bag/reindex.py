@@ -14,6 +14,7 @@ import re
 import shutil
 import sqlite3
 import struct
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -163,94 +164,131 @@ def _aside(file: Path, why: str) -> Path:
 def reindex(path: Path | str, typestore: BagTypestore | None = None) -> list[str]:
     """Recover the files metadata.yaml does not list, and rebuild it when it is damaged or lists a file that is
     missing or broken; returns one line per recovered, missing or set-aside file."""
-    from poulbot.bag.reading import read_metadata
-
     path = Path(path)
     if not path.is_dir():
         raise BagError(f"no bag folder at {path}: give the folder that `poulbot bag record -o` wrote")
-    store = typestore or BagTypestore()
-    metadata_path = path / "metadata.yaml"
-    report = []
-    set_aside: list[tuple[Path, Path]] = []  # done only once a new metadata.yaml is written
-    old = None
-    if metadata_path.exists():
-        try:
-            old = read_metadata(path)
-        except BagError as error:
-            aside = _aside(metadata_path, "damaged")
-            set_aside.append((metadata_path, aside))
-            report.append(f"metadata.yaml: damaged ({str(error).split(': ', 1)[-1].split(': the file')[0]}): "
-                          f"rebuilt from the bag's files; the old one is {aside.name}")
-    listed = set(old["relative_file_paths"]) if old else set()
-    broken = False
-    for name in sorted(listed):
-        file = path / Path(name).name
-        entry = next((f for f in (old or {}).get("files") or [] if isinstance(f, dict) and f.get("path") == name), {})
-        held = f" (it held {entry['message_count']} messages)" if isinstance(entry.get("message_count"), int) else ""
-        if not file.is_file():
-            report.append(f"{file.name}: listed in metadata.yaml but missing{held}: left out; restore it from a copy "
-                          f"and reindex again to get it back")
-            broken = True
-            continue
-        why = _problem(file)
-        if why in ("empty", "not an MCAP file", "not an SQLite database"):
-            set_aside.append((file, _aside(file, why)))
-            report.append(f"{file.name}: {why}{held}: left out, set aside as {_aside(file, why).name}")
-            broken = True
-        elif file.suffix != {"mcap": ".mcap", "sqlite3": ".db3"}[old["storage_identifier"]]:
-            report.append(f"{file.name}: metadata.yaml says storage {old['storage_identifier']}: rebuilt")
-            broken = True
-        elif why == "cut short":
-            broken = True  # recovered below, as the file of a killed recording
-    if broken:
-        old, listed = None, set()  # metadata.yaml is rebuilt from the files that remain
-    recovered = []
-    for file in sorted(path.glob("*.mcap"), key=lambda p: _file_index(p.name)):
-        if file.name not in listed:
-            why = _problem(file)
-            if why and why != "cut short":
-                if (file, _aside(file, why)) not in set_aside:
-                    set_aside.append((file, _aside(file, why)))
-                    report.append(f"{file.name}: {why}: left out, set aside as {_aside(file, why).name}")
+    job = _Reindex(path, typestore or BagTypestore())
+    job.read_old_metadata()
+    if job.check_listed_files():
+        job.old, job.listed = None, set()  # metadata.yaml is rebuilt from the files that remain
+    job.recover_mcap_files()
+    job.recover_sqlite3_files()
+    job.remove_empty_staging_folders()
+    return job.finish()
+
+
+@dataclass
+class _Reindex:
+    """One reindex of the bag folder `path`: what the old metadata.yaml said, the report so far, the files to
+    set aside (moved only once a new metadata.yaml is written) and the metadata of each recovered file."""
+
+    path: Path
+    store: BagTypestore
+    report: list[str] = field(default_factory=list)
+    set_aside: list[tuple[Path, Path]] = field(default_factory=list)
+    old: dict | None = None
+    listed: set[str] = field(default_factory=set)
+    recovered: list[dict] = field(default_factory=list)
+
+    def read_old_metadata(self) -> None:
+        """The old metadata.yaml, if there is one; a damaged one is set aside and rebuilt."""
+        from poulbot.bag.reading import read_metadata
+
+        metadata_path = self.path / "metadata.yaml"
+        if metadata_path.exists():
+            try:
+                self.old = read_metadata(self.path)
+            except BagError as error:
+                aside = _aside(metadata_path, "damaged")
+                self.set_aside.append((metadata_path, aside))
+                self.report.append(f"metadata.yaml: damaged ({str(error).split(': ', 1)[-1].split(': the file')[0]}"
+                                   f"): rebuilt from the bag's files; the old one is {aside.name}")
+        self.listed = set(self.old["relative_file_paths"]) if self.old else set()
+
+    def check_listed_files(self) -> bool:
+        """Whether a file the old metadata lists is missing, broken, of another storage or cut short (then the
+        metadata is rebuilt from the files that remain)."""
+        broken = False
+        for name in sorted(self.listed):
+            file = self.path / Path(name).name
+            entry = next((f for f in (self.old or {}).get("files") or []
+                          if isinstance(f, dict) and f.get("path") == name), {})
+            held = f" (it held {entry['message_count']} messages)" if isinstance(entry.get("message_count"), int) \
+                else ""
+            if not file.is_file():
+                self.report.append(f"{file.name}: listed in metadata.yaml but missing{held}: left out; restore it "
+                                   f"from a copy and reindex again to get it back")
+                broken = True
                 continue
-            info, count = _recover_mcap(file, store)
-            recovered.append(info)
-            report.append(f"{file.name}: recovered {count} messages")
-    databases = [(d / f"{d.name}.db3", path / f"{d.name}.db3") for d in path.iterdir()
-                 if d.is_dir() and (d / f"{d.name}.db3").exists()]
-    databases += [(f, f) for f in path.glob("*.db3")]
-    for database, final in sorted(databases, key=lambda pair: _file_index(pair[1].name)):
-        if final.name in listed:
-            continue
-        why = _problem(database)
-        if why and why != "cut short":
-            if (database, _aside(database, why)) not in set_aside:
-                set_aside.append((database, _aside(database, why)))
-                report.append(f"{database.name}: {why}: left out, set aside as {_aside(database, why).name}")
-            continue
-        try:
-            info, count = _recover_sqlite3(database, store, final)
-        except sqlite3.DatabaseError as error:
-            set_aside.append((database, _aside(database, "damaged")))
-            report.append(f"{database.name}: SQLite cannot read it ({error}): left out, set aside as "
-                          f"{_aside(database, 'damaged').name}")
-            continue
-        recovered.append(info)
-        report.append(f"{final.name}: recovered {count} messages")
-    staging = re.compile(re.escape(path.name) + r"_\d+")
-    for folder in path.iterdir():  # a killed MCAP recording's staging folder, empty
-        if folder.is_dir() and staging.fullmatch(folder.name) and not any(folder.iterdir()):
-            folder.rmdir()
-    if not recovered:
-        if old is None and not report:
-            raise BagError(f"{path} holds no bag file (*.mcap, or DIR_N/DIR_N.db3 of a killed SQLITE3 recording)")
-        if old is None:
-            raise BagError("; ".join([line.split(": left out")[0] for line in report] +
-                                     [f"{path} holds no readable bag file (*.mcap, *.db3, or DIR_N/DIR_N.db3 of a "
-                                      f"killed SQLITE3 recording): nothing was changed; restore the bag from a copy"]))
-        return report + [f"nothing to do: metadata.yaml lists every file of {path}, and each is there"]
-    files = ([old] if old else []) + recovered
-    for file, aside in set_aside:
-        os.replace(file, aside)
-    write_metadata(path, merge_file_metadata(files))
-    return report
+            why = _problem(file)
+            if why in ("empty", "not an MCAP file", "not an SQLite database"):
+                self.set_aside.append((file, _aside(file, why)))
+                self.report.append(f"{file.name}: {why}{held}: left out, set aside as {_aside(file, why).name}")
+                broken = True
+            elif file.suffix != {"mcap": ".mcap", "sqlite3": ".db3"}[self.old["storage_identifier"]]:
+                self.report.append(f"{file.name}: metadata.yaml says storage {self.old['storage_identifier']}: "
+                                   f"rebuilt")
+                broken = True
+            elif why == "cut short":
+                broken = True  # recovered below, as the file of a killed recording
+        return broken
+
+    def _unreadable(self, file: Path) -> bool:
+        """A file that is no bag file at all (not merely cut short) is set aside once and left out."""
+        why = _problem(file)
+        if not why or why == "cut short":
+            return False
+        if (file, _aside(file, why)) not in self.set_aside:
+            self.set_aside.append((file, _aside(file, why)))
+            self.report.append(f"{file.name}: {why}: left out, set aside as {_aside(file, why).name}")
+        return True
+
+    def recover_mcap_files(self) -> None:
+        for file in sorted(self.path.glob("*.mcap"), key=lambda p: _file_index(p.name)):
+            if file.name in self.listed or self._unreadable(file):
+                continue
+            info, count = _recover_mcap(file, self.store)
+            self.recovered.append(info)
+            self.report.append(f"{file.name}: recovered {count} messages")
+
+    def recover_sqlite3_files(self) -> None:
+        """Closed databases metadata.yaml does not list, and a killed recording's DIR_N/DIR_N.db3."""
+        databases = [(d / f"{d.name}.db3", self.path / f"{d.name}.db3") for d in self.path.iterdir()
+                     if d.is_dir() and (d / f"{d.name}.db3").exists()]
+        databases += [(f, f) for f in self.path.glob("*.db3")]
+        for database, final in sorted(databases, key=lambda pair: _file_index(pair[1].name)):
+            if final.name in self.listed or self._unreadable(database):
+                continue
+            try:
+                info, count = _recover_sqlite3(database, self.store, final)
+            except sqlite3.DatabaseError as error:
+                self.set_aside.append((database, _aside(database, "damaged")))
+                self.report.append(f"{database.name}: SQLite cannot read it ({error}): left out, set aside as "
+                                   f"{_aside(database, 'damaged').name}")
+                continue
+            self.recovered.append(info)
+            self.report.append(f"{final.name}: recovered {count} messages")
+
+    def remove_empty_staging_folders(self) -> None:
+        staging = re.compile(re.escape(self.path.name) + r"_\d+")
+        for folder in self.path.iterdir():  # a killed MCAP recording's staging folder, empty
+            if folder.is_dir() and staging.fullmatch(folder.name) and not any(folder.iterdir()):
+                folder.rmdir()
+
+    def finish(self) -> list[str]:
+        """Set the broken files aside and write the new metadata.yaml, or say why there is nothing to do."""
+        path, report, old = self.path, self.report, self.old
+        if not self.recovered:
+            if old is None and not report:
+                raise BagError(f"{path} holds no bag file (*.mcap, or DIR_N/DIR_N.db3 of a killed SQLITE3 recording)")
+            if old is None:
+                raise BagError("; ".join([line.split(": left out")[0] for line in report] +
+                                         [f"{path} holds no readable bag file (*.mcap, *.db3, or DIR_N/DIR_N.db3 of "
+                                          f"a killed SQLITE3 recording): nothing was changed; restore the bag from a "
+                                          f"copy"]))
+            return report + [f"nothing to do: metadata.yaml lists every file of {path}, and each is there"]
+        files = ([old] if old else []) + self.recovered
+        for file, aside in self.set_aside:
+            os.replace(file, aside)
+        write_metadata(path, merge_file_metadata(files))
+        return report
