@@ -33,8 +33,8 @@ from poulbot.robot import aseba_codec as codec
 from poulbot.robot.commands import KIND_CALL, KIND_LEDS, CommandError, check_call, check_leds, check_twist
 from poulbot.robot.aseba_link import AsebaLink, Backoff, LinkState, check_port_url
 from poulbot.robot.aseba_table import TableError, check_bridge_events, load_table
-from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, cap_wheels, twist_to_wheels, wheels_to_twist
-from poulbot.sim.diff_drive import DiffDriveLimits
+from poulbot.robot.body import IR_RANGE_M, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, WHEEL_BASE_M
+from poulbot.robot.wheels import cap_wheels, twist_to_wheels, wheels_to_twist
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
@@ -43,7 +43,6 @@ from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
 from poulbot_behavior.conversions import (bridge_battery_message, bridge_proximity_message, bridge_state_message,
                                           led_ring_values)
 
-_LIMITS = DiffDriveLimits()  # the robot's limits, shared with the simulator
 PARAMETERS = [
     ParamSpec("robot_id", "poulbot1", "namespace of the robot's topics", read_only=True),
     ParamSpec("port_url", "/dev/rfcomm0", "pyserial URL of the robot: a serial device (Bluetooth: /dev/rfcommN) or "
@@ -59,14 +58,14 @@ PARAMETERS = [
               "port error; a dead Bluetooth link may give none)", range=(0.0, 60.0), read_only=True),
     ParamSpec("cmd_timeout_s", 0.5, "the robot is stopped when no cmd_vel arrived for this long",
               range=(0.05, 5.0)),
-    ParamSpec("max_linear_mps", _LIMITS.max_linear_mps, "cap on the commanded linear speed", range=(0.0, 0.5)),
-    ParamSpec("max_angular_radps", _LIMITS.max_angular_radps, "cap on the commanded angular speed",
+    ParamSpec("max_linear_mps", MAX_LINEAR_MPS, "cap on the commanded linear speed", range=(0.0, 0.5)),
+    ParamSpec("max_angular_radps", MAX_ANGULAR_RADPS, "cap on the commanded angular speed",
               range=(0.0, 10.0)),
-    ParamSpec("max_wheel_mps", _LIMITS.max_linear_mps, "cap on each treel's speed (both scaled together, so the "
+    ParamSpec("max_wheel_mps", MAX_LINEAR_MPS, "cap on each treel's speed (both scaled together, so the "
               "path's curvature is kept); also written to the robot's speed_limit variable", range=(0.0, 0.5)),
-    ParamSpec("wheel_base_m", MARXBOT_WHEEL_BASE_M, "distance between the treels", range=(0.05, 0.5),
+    ParamSpec("wheel_base_m", WHEEL_BASE_M, "distance between the treels", range=(0.05, 0.5),
               read_only=True),
-    ParamSpec("ir_range_max_m", 0.25, "IR readings at or beyond this distance mean nothing in range",
+    ParamSpec("ir_range_max_m", IR_RANGE_M, "IR readings at or beyond this distance mean nothing in range",
               range=(0.01, 2.0), read_only=True),
     ParamSpec("state_rate_hz", 10.0, "rate of `state`", range=(1.0, 50.0), read_only=True),
 ]

@@ -11,6 +11,7 @@ from poulbot.behavior.primitives import (Calling, ColourPattern, Fetch, GoalFoll
 from poulbot.behavior.proximity import wall_ranges
 from poulbot.behavior.safety import CommandLimiter, LimiterParams, SafetyLayer, SafetyParams
 from poulbot.behavior.types import IR_SENSOR_COUNT, Observation
+from poulbot.robot.body import ROBOT_RADIUS_M
 from poulbot.sim.diff_drive import DiffDriveBase
 
 DT = 0.05
@@ -19,7 +20,7 @@ IR_RANGE_M = 0.25
 
 
 def _ir_from_walls(pose):
-    ranges = wall_ranges(pose, BEARINGS, Arena(), 0.085)
+    ranges = wall_ranges(pose, BEARINGS, Arena(), ROBOT_RADIUS_M)
     return np.where(ranges < IR_RANGE_M, ranges, np.inf)
 
 
@@ -68,14 +69,14 @@ def test_obstacle_avoidance_turns_away_from_the_side_of_the_obstacle_and_slows(b
 
 def test_wall_following_keeps_its_distance_along_the_wall_from_the_ir_ranges():
     # Wall on the left: the robot drives along the west wall (x = 0) heading south, 12 cm off the bumper.
-    base = DiffDriveBase(pose=np.array([0.085 + 0.12, 2.5, -math.pi / 2]))
+    base = DiffDriveBase(pose=np.array([ROBOT_RADIUS_M + 0.12, 2.5, -math.pi / 2]))
     follow = WallFollowing(WallFollowing.Params(side=-1, distance_m=0.06, speed_mps=0.08))
     gaps = []
     for _ in range(int(20 / DT)):
         command = follow.step(Observation(pose=base.pose.copy(), ir_ranges_m=_ir_from_walls(base.pose)), DT)
         base.command(command.linear_mps, command.angular_radps)
         base.step(DT)
-        gaps.append(base.pose[0] - 0.085)
+        gaps.append(base.pose[0] - ROBOT_RADIUS_M)
     gaps = np.array(gaps[len(gaps) // 2:])
     assert np.all(np.abs(gaps - 0.06) < 0.015), (gaps.min(), gaps.max())
     assert base.pose[1] < 2.5 - 0.08 * 20 * 0.7  # it went along the wall, not round in circles
@@ -177,9 +178,9 @@ def test_safety_stops_advancing_for_a_chick_in_front_but_not_for_a_wall():
     assert safety.check(_observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(0.0, 0.05)), dt_s=1.0).reason == ""
     assert safety.check(_observe([1.5, 1.5, 0.0], ir_ranges_m=_ir_with(math.pi, 0.01)), dt_s=1.0).reason == ""  # behind
     # Against the east wall, facing it: the same short reading is the wall, expected from the pose.
-    at_wall = np.array([3.0 - 0.085 - 0.02, 1.5, 0.0])
+    at_wall = np.array([3.0 - ROBOT_RADIUS_M - 0.02, 1.5, 0.0])
     assert safety.check(_observe(at_wall, ir_ranges_m=_ir_from_walls(at_wall)), dt_s=1.0).reason == ""
-    off_wall = np.array([3.0 - 0.085 - 0.2, 1.5, 0.0])
+    off_wall = np.array([3.0 - ROBOT_RADIUS_M - 0.2, 1.5, 0.0])
     assert safety.check(_observe(off_wall, ir_ranges_m=_ir_with(0.0, 0.02)), dt_s=1.0).reason == "chick in front"
     # Between the stop and the slow-down distances the forward speed is scaled down in proportion.
     assert safety.speed_factor(_observe(off_wall, ir_ranges_m=_ir_with(0.3, 0.04))) == pytest.approx(0.5)

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from poulbot.sim.diff_drive import DiffDriveBase, DiffDriveLimits
+from poulbot.robot.body import ROBOT_RADIUS_M, DiffDriveLimits
+from poulbot.sim.diff_drive import DiffDriveBase
 
 DT = 0.02
 
@@ -162,10 +163,10 @@ def test_short_timeout_is_honoured():
 
 
 @pytest.mark.parametrize("heading,expected_xy", [
-    (0.0, (3.0 - 0.085, 1.5)),
-    (np.pi, (0.085, 1.5)),
-    (np.pi / 2, (1.5, 3.0 - 0.085)),
-    (-np.pi / 2, (1.5, 0.085)),
+    (0.0, (3.0 - ROBOT_RADIUS_M, 1.5)),
+    (np.pi, (ROBOT_RADIUS_M, 1.5)),
+    (np.pi / 2, (1.5, 3.0 - ROBOT_RADIUS_M)),
+    (-np.pi / 2, (1.5, ROBOT_RADIUS_M)),
 ])
 def test_walls_stop_the_body(heading, expected_xy):
     base = DiffDriveBase(pose=np.array([1.5, 1.5, heading]))

@@ -4,6 +4,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from poulbot.arena import Arena
+from poulbot.robot.body import ROBOT_RADIUS_M
 from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.kinematic_arena import (
     AVOIDING,
@@ -85,7 +86,7 @@ def test_imprinted_chicks_gather_at_a_still_robot(seed):
     assert np.all(distances < 0.4), distances
     # They stop at their comfort distance, at the bumper at the closest, rather than on top of the robot
     # (robot radius 8.5 cm + chick body radius 3 cm).
-    assert np.all(distances > 0.085 + 0.03 - 0.005), distances
+    assert np.all(distances > ROBOT_RADIUS_M + 0.03 - 0.005), distances
     np.testing.assert_array_equal(sim.robot.pose[:2], robot_xy)
 
 

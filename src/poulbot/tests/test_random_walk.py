@@ -4,6 +4,7 @@ import pytest
 
 from poulbot.arena import Arena
 from poulbot.behavior.random_walk import RandomWalk
+from poulbot.robot.body import ROBOT_RADIUS_M
 from poulbot.sim.diff_drive import DiffDriveBase
 
 DT = 0.05
@@ -88,7 +89,7 @@ def test_head_on_towards_a_wall_it_turns_away_before_touching_it():
     base = DiffDriveBase(pose=np.array([0.4, 1.5, np.pi]))
     base.velocity = np.array([walk.speed_mps, 0.0])
     poses = _drive(walk, base, 5.0)
-    assert poses[:, 0].min() > 0.085 + 0.05  # stopped well before the bumper
+    assert poses[:, 0].min() > ROBOT_RADIUS_M + 0.05  # stopped well before the bumper
     # It turned until facing the centre (within 45 degrees); random turns may follow, away or not.
     assert min(abs(_bearing_error(p)) for p in poses) < np.pi / 4
     turning = np.diff(np.unwrap(poses[:60, 2]))
@@ -112,6 +113,6 @@ def test_integrated_robot_body_never_touches_a_wall():
     arena = Arena()
     walk = RandomWalk(seed=0, arena=arena)
     base = DiffDriveBase(pose=np.array([1.5, 1.5, 0.0]))
-    radius = 0.085
+    radius = ROBOT_RADIUS_M
     poses = _drive(walk, base, 180.0, radius_m=radius)
     assert arena.wall_distance(poses[:, :2]).min() > radius + 1e-6

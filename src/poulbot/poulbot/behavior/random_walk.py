@@ -9,6 +9,7 @@ import numpy as np
 
 from poulbot.arena import Arena
 from poulbot.behavior.types import Command, Observation
+from poulbot.robot.body import ROBOT_RADIUS_M
 
 
 @dataclass
@@ -17,7 +18,7 @@ class RandomWalk:
     turn_rate_radps: float = 1.0
     mean_run_s: float = 4.0  # mean time between random turns
     wall_margin_m: float = 0.35  # travel left before the body would touch a wall, below which it turns
-    body_radius_m: float = 0.085  # marXbot: about 17 cm across
+    body_radius_m: float = ROBOT_RADIUS_M
     seed: int = 0
     arena: Arena = field(default_factory=Arena)
 

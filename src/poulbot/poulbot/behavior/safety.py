@@ -12,6 +12,7 @@ import numpy as np
 from poulbot.arena import Arena
 from poulbot.behavior.proximity import non_wall_ranges, sector
 from poulbot.behavior.types import Observation
+from poulbot.robot.body import ROBOT_RADIUS_M
 
 
 @dataclass
@@ -27,7 +28,7 @@ class SafetyParams:
     chick_slow_distance_m: float = 0.02
     front_half_width_rad: float = 0.8
     wall_tolerance_m: float = 0.03      # an IR reading this close to the wall's expected range is the wall
-    body_radius_m: float = 0.085
+    body_radius_m: float = ROBOT_RADIUS_M
     hold_s: float = 0.5                 # a stop lasts at least this long after its cause last held, so that a
                                         # cause at its threshold does not stutter the motors (and the record)
     arena: Arena = field(default_factory=Arena)

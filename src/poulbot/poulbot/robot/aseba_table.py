@@ -18,6 +18,7 @@ from typing import Any, Mapping, Sequence
 
 from poulbot.robot.aseba_codec import FIRST_SYSTEM_TYPE, HOST_SOURCE, MAX_PAYLOAD_BYTES, Message, user_event
 from poulbot.robot.aseba_stream import HOST_TO_NODE, NODE_TO_HOST, FrameRules, WordRange
+from poulbot.robot.body import IR_SENSOR_COUNT, LEDS_PER_RING
 from poulbot.yaml_files import read_yaml
 
 INT16_MIN, INT16_MAX = -0x8000, 0x7FFF
@@ -282,7 +283,8 @@ def check_bridge_events(table: AsebaTable) -> None:
         expected_direction = "from_robot" if name in ("battery", "proximity", "robot_state") else "to_robot"
         if spec.direction != expected_direction:
             raise TableError(f"{table.source}: event {name} must be {expected_direction}, is {spec.direction}")
-    if table.event("proximity").word_count != 24:
-        raise TableError(f"{table.source}: proximity must carry 24 values (one per IR sensor)")
-    if table.event("set_leds").arguments[2].count != 72:
-        raise TableError(f"{table.source}: set_leds.rgb must carry 72 values (24 LEDs x r, g, b of one ring)")
+    if table.event("proximity").word_count != IR_SENSOR_COUNT:
+        raise TableError(f"{table.source}: proximity must carry {IR_SENSOR_COUNT} values (one per IR sensor)")
+    if table.event("set_leds").arguments[2].count != 3 * LEDS_PER_RING:
+        raise TableError(f"{table.source}: set_leds.rgb must carry {3 * LEDS_PER_RING} values ({LEDS_PER_RING} LEDs x "
+                         "r, g, b of one ring)")

@@ -14,12 +14,13 @@ ROBOT_RADIUS_M = 0.085  # the bumper: about 17 cm across
 ROBOT_BODY_HEIGHT_M = 0.16  # the body up to the top board
 MARKER_HEIGHT_M = 0.165  # the colour markers' top surface above the floor
 ROBOT_TOP_HEIGHT_M = 0.166  # the highest point the camera sees (markers included): the shadow it casts
-# Distance between the two treels' contact lines; measure it on the robot and set the bridge's `wheel_base_m`
-# if it differs.
+# Distance between the two treels' contact lines (the simulators drive the body twist and have none); measure
+# it on the robot and set the bridge's `wheel_base_m` if it differs.
 WHEEL_BASE_M = 0.12
 
 # Markers: front, rear-left, rear-right in base_link (an asymmetric triangle, which gives the heading), and the
-# colour set of each robot in turn (RGB 0..1, chosen far apart in hue).
+# colour set of each robot in turn (RGB 0..1): saturated hues far from the chicks' white-yellow and from each
+# other, so that colour subtraction separates them.
 MARKER_OFFSETS_M = np.array([[0.045, 0.0], [-0.035, 0.035], [-0.035, -0.035]])
 MARKER_OFFSETS_M.setflags(write=False)
 MARKER_COLOUR_SETS: tuple[tuple[tuple[float, float, float], ...], ...] = (
@@ -28,10 +29,13 @@ MARKER_COLOUR_SETS: tuple[tuple[tuple[float, float, float], ...], ...] = (
     ((0.55, 0.0, 1.0), (0.6, 1.0, 0.0), (1.0, 0.0, 0.45)),
 )
 
-# Infrared rangefinders round the base.
+# Infrared rangefinders round the base (sensor 0 forward, counter-clockwise: poulbot_msgs/Proximity).
 IR_SENSOR_COUNT = 24
 IR_HEIGHT_M = 0.03
 IR_RANGE_M = 0.25  # readings at or beyond this mean nothing in range
+
+# LED rings round the top of the body (poulbot_msgs/LedPattern).
+LED_RING_COUNT, LEDS_PER_RING = 3, 24
 
 # Drive limits.
 MAX_LINEAR_MPS = 0.3  # about 30 cm/s

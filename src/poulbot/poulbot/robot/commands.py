@@ -19,13 +19,15 @@ import math
 import operator
 from typing import Any
 
+from poulbot.robot.body import LED_RING_COUNT, LEDS_PER_RING
+
 # Longest blink period and call duration: what the reference table's int16 millisecond words carry.
 BLINK_PERIOD_MAX_S = 32.767
 CALL_DURATION_MAX_S = 32.767
 CALL_FREQUENCY_MAX_HZ = 20_000.0  # beyond what a chick hears (and the robot's speaker plays)
 CALL_RATE_MAX_HZ = 100.0
 CALL_REPETITIONS_MAX = 32_767  # the table's int16 word; 0 = until stopped
-LED_COUNT = 72  # 3 rings of 24
+LED_COUNT = LED_RING_COUNT * LEDS_PER_RING
 ACTION_PLAY, ACTION_STOP = 0, 1  # SoundCall's constants
 
 KIND_CMD_VEL = "cmd_vel not finite"

@@ -3,9 +3,7 @@ from __future__ import annotations
 
 import math
 
-# Distance between the marXbot's two treels' contact lines. The simulator's DiffDriveBase drives the body twist
-# directly and has no wheel base; measure this on the robot and set the bridge's `wheel_base_m` if it differs.
-MARXBOT_WHEEL_BASE_M = 0.12
+from poulbot.robot.body import WHEEL_BASE_M as MARXBOT_WHEEL_BASE_M  # noqa: F401  (re-exported)
 
 
 def twist_to_wheels(linear_mps: float, angular_radps: float, wheel_base_m: float) -> tuple[float, float]:

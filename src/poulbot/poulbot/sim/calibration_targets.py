@@ -13,7 +13,7 @@ renderer settings as MujocoArena (build_mjcf's model with the calibration bodies
 the calibration can be compared with `scenario.camera.geometry()`, the truth.
 
 A top-level `calibration:` mapping in a scenario YAML (beside `scenario:`) may override SimulationConfig's
-fields, e.g.  calibration: {views: 12, board: 9x6, square_mm: 100, grid: 9, post_heights_m: [0.04, 0.165]}.
+fields, e.g.  calibration: {views: 12, board: 9x6, square_mm: 100, grid: 9, post_heights_m: [0.04, 0.25]}.
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from poulbot.robot.body import MARKER_HEIGHT_M
 from poulbot.sim.scenario import Scenario
 from poulbot.vision.calibration import BoardSpec, CalibrationError, FloorPoints
 
@@ -41,7 +42,7 @@ class SimulationConfig:
     grid: int = 9  # grid x grid floor discs, spread over the arena
     grid_margin_m: float = 0.15
     disc_radius_m: float = 0.025
-    post_heights_m: tuple[float, ...] = (0.04, 0.1, 0.165, 0.25)
+    post_heights_m: tuple[float, ...] = (0.04, 0.1, MARKER_HEIGHT_M, 0.25)  # the robot's markers among them
     posts_per_height: int = 6
     holdout: float = 0.3  # fraction of the surveyed targets held out for the error report
     board_height_m: tuple[float, float] = (0.3, 1.1)  # board centre above the floor
@@ -421,7 +422,7 @@ def compare_with_truth(result, data: SimulatedCalibrationData) -> str:
              f"{np.array2string(truth.centre_m, precision=4)} m",
              f"calibrated - truth: fx {k[0, 0] - k0[0, 0]:+.2f} fy {k[1, 1] - k0[1, 1]:+.2f} "
              f"cx {k[0, 2] - k0[0, 2]:+.2f} cy {k[1, 2] - k0[1, 2]:+.2f} px, camera centre {centre_mm:.1f} mm off"]
-    for height in (0.0, 0.165):
+    for height in (0.0, MARKER_HEIGHT_M):
         grid = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, height)])
         mapped = found.back_project(truth.project(grid), height)
         error = np.linalg.norm(mapped - grid[:, :2], axis=1) * 1000

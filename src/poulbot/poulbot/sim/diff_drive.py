@@ -6,14 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from poulbot.robot.body import ROBOT_RADIUS_M, DiffDriveLimits
 
-@dataclass
-class DiffDriveLimits:
-    max_linear_mps: float = 0.3  # marXbot: about 30 cm/s
-    max_angular_radps: float = 3.0
-    max_linear_accel_mps2: float = 0.5
-    max_angular_accel_radps2: float = 6.0
-    command_timeout_s: float = 0.5
+__all__ = ["DiffDriveBase", "DiffDriveLimits"]  # the limits live with the robot's body; re-exported here
 
 
 @dataclass
@@ -47,7 +42,7 @@ class DiffDriveBase:
         self.velocity = self.velocity + np.clip(target - self.velocity, -max_change, max_change)
         return self.velocity
 
-    def step(self, dt_s: float, arena_size_m: float = 3.0, radius_m: float = 0.085) -> None:
+    def step(self, dt_s: float, arena_size_m: float = 3.0, radius_m: float = ROBOT_RADIUS_M) -> None:
         self.shape(dt_s)
         heading = self.pose[2] + self.velocity[1] * dt_s
         xy = self.pose[:2] + self.velocity[0] * dt_s * np.array([np.cos(heading), np.sin(heading)])

@@ -8,7 +8,7 @@ between robots, chicks and walls are physical while the simulation stays fast. E
   the heading), a colour set per robot;
 - three rings of 24 LEDs round the top of the body, coloured from `<robot>/leds`, visible to the camera;
 - 24 infrared rangefinders round the base, 3 cm above the floor, reading up to `ir_range_m`;
-- a differential-drive command path with the real robot's limits (poulbot.sim.diff_drive);
+- a differential-drive command path with the real robot's limits (poulbot.robot.body, poulbot.sim.diff_drive);
 - a battery (poulbot.sim.battery).
 Chicks are white-yellow capsule bodies with a head. Their behaviour is poulbot.sim.chick_model, which sees
 each robot's position, whether it calls, and whether it shows the imprinting pattern.
@@ -23,6 +23,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from poulbot.robot.body import (  # noqa: F401  (IR_RANGE_M, ROBOT_RADIUS_M re-exported for the sim node, tests)
+    IR_HEIGHT_M,
+    IR_RANGE_M,
+    IR_SENSOR_COUNT,
+    LED_RING_COUNT,
+    LEDS_PER_RING,
+    MARKER_HEIGHT_M,
+    MARKER_OFFSETS_M,
+    ROBOT_BODY_HEIGHT_M,
+    ROBOT_RADIUS_M,
+)
 from poulbot.sim.battery import Battery
 from poulbot.sim.camera_model import ImageEffects
 from poulbot.sim.chick_model import ChickModel, RobotCues
@@ -30,15 +41,7 @@ from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.ground_truth import GroundTruth
 from poulbot.sim.scenario import Scenario
 
-ROBOT_RADIUS_M = 0.085
-ROBOT_HEIGHT_M = 0.16  # top board with the markers
-MARKER_HEIGHT_M = 0.165
-MARKER_OFFSETS_M = np.array([[0.045, 0.0], [-0.035, 0.035], [-0.035, -0.035]])  # in base_link
-LED_RINGS, LEDS_PER_RING = 3, 24
 LED_RING_HEIGHTS_M = (0.155, 0.13, 0.105)
-IR_SENSORS = 24
-IR_HEIGHT_M = 0.03
-IR_RANGE_M = 0.25
 # The rays start inside the bumper (the sensor's own body is ignored by MuJoCo's rangefinder), so that a body
 # pressed against a wall cannot put the ray's origin inside the wall; ranges are then counted from the surface.
 IR_SITE_RADIUS_M = 0.07
@@ -88,10 +91,10 @@ def build_mjcf(scenario: Scenario) -> str:
       <joint name="{name}_x" type="slide" axis="1 0 0" damping="0.5"/>
       <joint name="{name}_y" type="slide" axis="0 1 0" damping="0.5"/>
       <joint name="{name}_yaw" type="hinge" axis="0 0 1" damping="0.05" ref="0"/>
-      <geom name="{name}_bumper" type="cylinder" size="{ROBOT_RADIUS_M} {ROBOT_HEIGHT_M / 2 - 0.0025}"
-            pos="0 0 {ROBOT_HEIGHT_M / 2 + 0.0025}" mass="1.6" rgba="0.85 0.85 0.88 1"/>
+      <geom name="{name}_bumper" type="cylinder" size="{ROBOT_RADIUS_M} {ROBOT_BODY_HEIGHT_M / 2 - 0.0025}"
+            pos="0 0 {ROBOT_BODY_HEIGHT_M / 2 + 0.0025}" mass="1.6" rgba="0.85 0.85 0.88 1"/>
       <geom name="{name}_top" class="deco" type="cylinder" size="{ROBOT_RADIUS_M - 0.004} 0.002"
-            pos="0 0 {ROBOT_HEIGHT_M + 0.001}" rgba="0.12 0.12 0.14 1"/>
+            pos="0 0 {ROBOT_BODY_HEIGHT_M + 0.001}" rgba="0.12 0.12 0.14 1"/>
 """]
         for index, ((mx, my), colour) in enumerate(zip(MARKER_OFFSETS_M, robot.marker_colours)):
             body.append(f'      <geom name="{name}_marker{index}" class="deco" type="cylinder" size="0.018 0.002" '
@@ -103,8 +106,8 @@ def build_mjcf(scenario: Scenario) -> str:
                 body.append(f'      <geom name="{name}_led{ring}_{led}" class="deco" type="box" '
                             f'size="0.004 0.009 0.006" pos="{px:.6g} {py:.6g} {height}" '
                             f'euler="0 0 {angle:.6g}" rgba="0.1 0.1 0.1 1"/>\n')
-        for sensor in range(IR_SENSORS):
-            angle = 2 * np.pi * sensor / IR_SENSORS
+        for sensor in range(IR_SENSOR_COUNT):
+            angle = 2 * np.pi * sensor / IR_SENSOR_COUNT
             c, s = np.cos(angle), np.sin(angle)
             body.append(f'      <site name="{name}_ir{sensor}" pos="{IR_SITE_RADIUS_M * c:.6g} '
                         f'{IR_SITE_RADIUS_M * s:.6g} {IR_HEIGHT_M}" zaxis="{c:.6g} {s:.6g} 0" size="0.002" group="4"/>\n')
@@ -154,7 +157,7 @@ class SimRobot:
     drive: DiffDriveBase
     battery: Battery = field(default_factory=Battery)
     sound: RobotSound = field(default_factory=RobotSound)
-    led_rgb: np.ndarray = field(default_factory=lambda: np.zeros((LED_RINGS * LEDS_PER_RING, 3)))
+    led_rgb: np.ndarray = field(default_factory=lambda: np.zeros((LED_RING_COUNT * LEDS_PER_RING, 3)))
     led_intensity: float = 0.0
     pattern_name: str = ""
 
@@ -193,10 +196,10 @@ class MujocoArena:
         self.chick_names = [f"chick_{i:02d}" for i in range(scenario.chick_count)]
         self._robot_qpos, self._robot_qvel, self._robot_ctrl = addresses(robot_names)
         self._chick_qpos, self._chick_qvel, self._chick_ctrl = addresses(self.chick_names)
-        self._led_geoms = np.array([[names(geom, f"{n}_led{ring}_{led}") for ring in range(LED_RINGS)
+        self._led_geoms = np.array([[names(geom, f"{n}_led{ring}_{led}") for ring in range(LED_RING_COUNT)
                                      for led in range(LEDS_PER_RING)] for n in robot_names], dtype=int)
         self._ir_sensors = np.array([[self.model.sensor_adr[names(mujoco.mjtObj.mjOBJ_SENSOR, f"{n}_ir{k}")]
-                                      for k in range(IR_SENSORS)] for n in robot_names], dtype=int)
+                                      for k in range(IR_SENSOR_COUNT)] for n in robot_names], dtype=int)
 
         self.robots: dict[str, SimRobot] = {}
         for index, spec in enumerate(scenario.robots):
@@ -238,7 +241,7 @@ class MujocoArena:
     def set_leds(self, robot_id: str, rgb: np.ndarray, intensity: float, pattern_name: str = "") -> None:
         """`rgb`: (72, 3) in 0..1, ring after ring; `intensity` 0..1 scales them."""
         robot = self.robots[robot_id]
-        robot.led_rgb = np.clip(np.asarray(rgb, dtype=float).reshape(LED_RINGS * LEDS_PER_RING, 3), 0, 1)
+        robot.led_rgb = np.clip(np.asarray(rgb, dtype=float).reshape(LED_RING_COUNT * LEDS_PER_RING, 3), 0, 1)
         robot.led_intensity = float(np.clip(intensity, 0.0, 1.0))
         robot.pattern_name = pattern_name
         index = list(self.robots).index(robot_id)
@@ -288,8 +291,8 @@ class MujocoArena:
             return np.ones(len(chicks), dtype=bool)
         camera = self.scenario.camera.position_m
         # Along the ray from the chick's back to the camera, the part below the robots' top is where a robot
-        # can hide it: from height CHICK_FEATURE_HEIGHT_M up to ROBOT_HEIGHT_M.
-        rise = (ROBOT_HEIGHT_M - CHICK_FEATURE_HEIGHT_M) / (camera[2] - CHICK_FEATURE_HEIGHT_M)
+        # can hide it: from height CHICK_FEATURE_HEIGHT_M up to ROBOT_BODY_HEIGHT_M.
+        rise = (ROBOT_BODY_HEIGHT_M - CHICK_FEATURE_HEIGHT_M) / (camera[2] - CHICK_FEATURE_HEIGHT_M)
         start = chicks
         end = chicks + (camera[:2] - chicks) * rise
         robots = self.robot_poses()[:, :2]

@@ -28,19 +28,11 @@ from typing import Any
 import numpy as np
 
 from poulbot.arena import Arena
+from poulbot.chicks import CLASS_CODES_BY_NAME
+from poulbot.robot.body import MARKER_COLOUR_SETS, ROBOT_RADIUS_M, DiffDriveLimits
 from poulbot.sim.camera_model import CameraConfig
-from poulbot.sim.chick_model import AVOIDING, IMPRINTED, NON_IMPRINTED, ChickPopulation
-from poulbot.sim.diff_drive import DiffDriveLimits
+from poulbot.sim.chick_model import ChickPopulation
 from poulbot.yaml_files import read_yaml
-
-# Marker colour sets (RGB 0..1), one per robot index: front, rear-left, rear-right. Saturated hues far from
-# the chicks' white-yellow and from each other, so that colour subtraction separates them.
-MARKER_COLOUR_SETS = (
-    ((1.0, 0.0, 0.0), (0.0, 0.85, 0.0), (0.0, 0.2, 1.0)),
-    ((1.0, 0.0, 1.0), (0.0, 0.9, 0.9), (1.0, 0.45, 0.0)),
-    ((0.55, 0.0, 1.0), (0.6, 1.0, 0.0), (1.0, 0.0, 0.45)),
-)
-CLASS_CODES = {"imprinted": IMPRINTED, "non_imprinted": NON_IMPRINTED, "avoiding": AVOIDING}
 
 
 class ScenarioError(ValueError):
@@ -89,9 +81,9 @@ class Scenario:
             raise ScenarioError(f"scenario {self.name}: camera period 1/{self.camera.rate_hz:g} s must be a whole "
                                 f"number of physics steps of {self.time_step_s:g} s")
         for robot in self.robots:
-            if not self.arena.contains(np.array(robot.start_m), margin_m=0.085)[0]:
+            if not self.arena.contains(np.array(robot.start_m), margin_m=ROBOT_RADIUS_M)[0]:
                 raise ScenarioError(f"scenario {self.name}: robot {robot.robot_id} starts at {robot.start_m}, "
-                                    f"outside the arena (0..{self.arena.size_m} m, 0.085 m from the walls)")
+                                    f"outside the arena (0..{self.arena.size_m} m, {ROBOT_RADIUS_M} m from the walls)")
 
     @property
     def steps_per_control(self) -> int:
@@ -157,10 +149,10 @@ def scenario_from_dict(document: dict, where: str = "scenario") -> Scenario:
     classes = chicks.get("classes")
     if classes is not None:
         try:
-            classes = [CLASS_CODES[c] for c in classes]
+            classes = [CLASS_CODES_BY_NAME[c] for c in classes]
         except KeyError as error:
             raise ScenarioError(f"{where}: chicks.classes: unknown class {error}; "
-                                f"known: {', '.join(CLASS_CODES)}") from None
+                                f"known: {', '.join(CLASS_CODES_BY_NAME)}") from None
     release = chicks.get("release") or {}
     physics = raw.get("physics") or {}
     bad_physics = set(physics) - {"time_step_s", "control_rate_hz"}
