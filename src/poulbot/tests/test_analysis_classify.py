@@ -7,8 +7,8 @@ import pytest
 
 from poulbot.analysis import classify
 from poulbot.analysis.features import FeatureTable, recording_features
-from poulbot.analysis.simulate_series import individual_series
-from poulbot.sim.chick_model import CLASS_CODES
+from poulbot.chicks import CLASS_CODES
+from poulbot.sim.recordings import individual_series
 
 SEEDS = (1, 2, 3)
 CHICKS = 20

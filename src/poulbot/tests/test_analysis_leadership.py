@@ -8,7 +8,7 @@ import pytest
 
 from poulbot.analysis.leadership import (cross_correlation, group_centre_and_dispersion, leadership,
                                          plot_diagonal, state_episodes)
-from poulbot.analysis.simulate_series import group_test, write_bag
+from poulbot.sim.recordings import group_test, write_bag
 from poulbot.analysis.trajectories import RecordedEvent, Trajectories, load_recording
 
 

@@ -52,8 +52,8 @@ def _same(a: Trajectories, b: Trajectories):
 
 
 def test_bag_csv_and_parquet_give_back_the_simulated_recording(tmp_path):
-    from poulbot.analysis.simulate_series import individual_test, write_bag
-    from poulbot.sim.chick_model import AVOIDING
+    from poulbot.chicks import AVOIDING
+    from poulbot.sim.recordings import individual_test, write_bag
 
     simulated = individual_test(AVOIDING, seed=5, duration_s=6.0, dt_s=0.25)
     simulated.chick_xy[3:5] = np.nan                                  # lost for two frames

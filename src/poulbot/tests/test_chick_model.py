@@ -15,17 +15,9 @@ from numpy.testing import assert_array_equal
 
 from poulbot.arena import Arena
 from poulbot.behavior.random_walk import RandomWalk
+from poulbot.chicks import AVOIDING, CLASS_CODES, CLASS_CODES_BY_NAME, CLASS_NAMES, IMPRINTED, NON_IMPRINTED
 from poulbot.sim import kinematic_arena
-from poulbot.sim.chick_model import (
-    ACTIVITIES,
-    AVOIDING,
-    IMPRINTED,
-    NON_IMPRINTED,
-    ChickModel,
-    ChickPopulation,
-    PerClass,
-    RobotCues,
-)
+from poulbot.sim.chick_model import ACTIVITIES, ChickModel, ChickPopulation, PerClass, RobotCues
 from poulbot.sim.diff_drive import DiffDriveBase
 
 ARENA = Arena()
@@ -83,6 +75,8 @@ def test_class_codes_are_those_of_the_ground_truth_message():
     assert (IMPRINTED, NON_IMPRINTED, AVOIDING) == (int(codes["IMPRINTED"]), int(codes["NON_IMPRINTED"]),
                                                     int(codes["AVOIDING"]))
     assert kinematic_arena.IMPRINTED is IMPRINTED and kinematic_arena.ChickPopulation is ChickPopulation
+    assert set(CLASS_NAMES) == set(CLASS_CODES) and codes.get("NONE") == "0"  # 0 (robots) names no class
+    assert all(CLASS_CODES_BY_NAME[CLASS_NAMES[code]] == code for code in CLASS_CODES)
 
 
 def test_class_fractions_follow_the_population():

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from poulbot.analysis.features import FeatureTable
-from poulbot.sim.chick_model import AVOIDING, CLASS_CODES, CLASS_NAMES, IMPRINTED, NON_IMPRINTED
+from poulbot.chicks import AVOIDING, CLASS_CODES, CLASS_NAMES, IMPRINTED, NON_IMPRINTED
 
 FEATURES = ("d_m", "v_m", "delta_m_rad")
 MODEL_FORMAT = "poulbot-lda-1"

@@ -23,7 +23,7 @@ import numpy as np
 
 from poulbot.analysis.trajectories import Trajectories
 from poulbot.arena import Arena
-from poulbot.sim.chick_model import CLASS_NAMES
+from poulbot.chicks import CLASS_NAMES
 
 FEATURE_COLUMNS = ("tracked_s", "time_active_s", "active_fraction", "d_m", "v_m", "delta_m_rad",
                    "time_near_walls_s", "near_walls_fraction", "mean_wall_distance_m")

@@ -31,7 +31,7 @@ from poulbot.analysis import classify
 from poulbot.analysis.features import FeatureSettings, FeatureTable, recording_features
 from poulbot.analysis.leadership import Leadership, leadership, plot_diagonal
 from poulbot.analysis.trajectories import RecordingError, Trajectories, load_recording
-from poulbot.sim.chick_model import CLASS_CODES, CLASS_NAMES
+from poulbot.chicks import CLASS_CODES, CLASS_NAMES
 
 GROUP_STATES = {"waiting", "fetching", "leading"}
 MIN_TRACKED_S = 1.0  # a track shorter than this is a flicker, not a chick

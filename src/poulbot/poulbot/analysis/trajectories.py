@@ -27,13 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from poulbot.sim.chick_model import CLASS_NAMES
+from poulbot.chicks import CLASS_CODES_BY_NAME, CLASS_NAMES
 
 EVENT_KINDS = {0: "info", 1: "session_start", 2: "session_end", 3: "trial_start", 4: "trial_end",
                5: "behavior_change", 6: "threshold_crossed", 7: "operator_note", 8: "track_correction",
                9: "pause", 10: "resume", 11: "link_lost", 12: "link_restored", 13: "safety_stop", 14: "warning",
                15: "error", 16: "call"}  # poulbot_msgs/ExperimentEvent TYPE_*
-CLASS_CODES_BY_NAME = {name: code for code, name in CLASS_NAMES.items()}
 ROBOT_MAX_AGE_S = 0.5   # a robot detection older than this at a chick frame is not used (robot unknown there)
 TRUTH_MAX_GAP_S = 0.25  # a ground-truth sample farther than this in time from a frame does not label it
 LONG_COLUMNS = ("time_s", "agent", "id", "x_m", "y_m", "heading_rad", "class")

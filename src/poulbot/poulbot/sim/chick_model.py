@@ -37,10 +37,9 @@ from typing import NamedTuple, Union
 import numpy as np
 
 from poulbot.arena import Arena
+from poulbot.chicks import AVOIDING, CLASS_CODES, CLASS_NAMES, IMPRINTED, NON_IMPRINTED  # noqa: F401  (re-exported)
+from poulbot.robot.body import ROBOT_RADIUS_M
 
-IMPRINTED, NON_IMPRINTED, AVOIDING = 1, 2, 3  # = poulbot_msgs/GroundTruthAgent CLASS_IMPRINTED, ..., CLASS_AVOIDING
-CLASS_CODES = (IMPRINTED, NON_IMPRINTED, AVOIDING)
-CLASS_NAMES = {IMPRINTED: "imprinted", NON_IMPRINTED: "non_imprinted", AVOIDING: "avoiding"}
 ACTIVITIES = ("following", "exploring", "sleeping", "fleeing", "grouping", "resting")
 _FOLLOWING, _EXPLORING, _SLEEPING, _FLEEING, _GROUPING, _RESTING = range(len(ACTIVITIES))
 
@@ -90,8 +89,8 @@ class ChickPopulation:
     # Body radius (m): a chick of 35-50 g (hatch weight ~2/3 of a ~60 g egg) is about 8-10 cm long and
     # 5-6 cm across, so ~3 cm as a disc seen from the overhead camera.
     body_radius_m: float = 0.03
-    # Robot body radius (m) as the chicks must respect it: marXbot base ~17 cm across (diff_drive, random_walk).
-    robot_radius_m: float = 0.085
+    # Robot body radius (m) as the chicks must respect it.
+    robot_radius_m: float = ROBOT_RADIUS_M
     # Centre-to-centre distance (m) below which two chicks push apart: a little less than one body across
     # (6 cm): chicks of a settled group touch and huddle, which the tracker must cope with.
     personal_distance_m: float = 0.055
@@ -248,6 +247,36 @@ def _cap(vectors: np.ndarray, limits: np.ndarray) -> np.ndarray:
     return vectors * np.minimum(1.0, limits / np.maximum(speed, 1e-12))[..., None]
 
 
+class _Step(NamedTuple):
+    """One update's inputs, shaped, with its random numbers."""
+
+    dt: float
+    pos: np.ndarray            # (N, 2) chick positions
+    vel: np.ndarray            # (N, 2) chick velocities
+    robots: RobotCues
+    m: int                     # robots in the arena
+    imp: np.ndarray            # (N,) bool, one mask per class
+    non: np.ndarray
+    avo: np.ndarray
+    uniform: np.ndarray        # (N, 4) in [0, 1)
+    normal: np.ndarray         # (N, 4) standard normal
+
+
+class _Perception(NamedTuple):
+    """What the chicks see of the robots in one update; with no robot, infinite distances and nothing else."""
+
+    d_near: np.ndarray                       # (N,) distance to the nearest robot
+    d_chosen: np.ndarray                     # (N,) distance to the robot it would follow
+    direction: np.ndarray | None = None      # (N, M, 2) unit vectors chick -> robot
+    distance: np.ndarray | None = None       # (N, M)
+    dir_chosen: np.ndarray | None = None     # (N, 2) towards the robot it would follow
+    s_chosen: np.ndarray | None = None       # (N,) that robot's salience
+    v_chosen: np.ndarray | None = None       # (N, 2) its velocity
+    still_chosen: np.ndarray | None = None   # (N,) bool: it stands still
+    calling_chosen: np.ndarray | None = None  # (N,) bool: it calls
+    s_near: np.ndarray | None = None         # (N,) the nearest robot's salience
+
+
 class ChickModel:
     """The chicks' behaviour: `update` returns every chick's desired velocity and advances its internal states."""
 
@@ -347,85 +376,102 @@ class ChickModel:
                robots: RobotCues) -> np.ndarray:
         """Desired velocity (N, 2) of every chick for the next dt_s; advances internal states (sleep bouts,
         exploration targets, heading noise)."""
+        step = self._step_inputs(dt_s, positions_m, velocities_mps, robots)
+        self._advance_noise(step)
+        seen = self._perceive(step)
+        self._update_sleep(step, seen)
+        explorer, to_target, target_distance = self._update_targets(step)
+        drive, moving, explore, urgency = self._class_drives(step, seen, explorer, to_target, target_distance)
+        cohesion, repulsion = self._mates(step)
+        if step.m:
+            moving |= self._keep_off_robots(step, seen, repulsion)
+        desired = self._desired(step, drive + cohesion + repulsion)
+        self._record_activities(step, moving, urgency, cohesion, explore)
+        self.time_s += step.dt
+        return desired
+
+    def _step_inputs(self, dt_s: float, positions_m, velocities_mps, robots: RobotCues | None) -> _Step:
+        """The step's inputs checked and shaped, and its random numbers: a fixed count whatever the state, so
+        that the streams are reproducible."""
         dt = float(dt_s)
         if not dt >= 0.0:
             raise ValueError(f"dt_s must be >= 0, got {dt_s!r}")
-        n, p, size = self.count, self.population, self.arena.size_m
+        n, c = self.count, self.classes
         pos = np.asarray(positions_m, dtype=float).reshape(n, 2)
         vel = np.asarray(velocities_mps, dtype=float).reshape(n, 2)
         if robots is None:
             robots = RobotCues.none()
-        rpos, rvel = robots.positions_m, robots.velocities_mps
-        m = len(rpos)
-        c = self.classes
-        imp, non, avo = c == IMPRINTED, c == NON_IMPRINTED, c == AVOIDING
-        v_pref, v_top, comfort = self.preferred_speed_mps, self.max_speed_mps, self.comfort_distance_m
-        contact = p.robot_radius_m + p.body_radius_m
+        return _Step(dt, pos, vel, robots, len(robots.positions_m), c == IMPRINTED, c == NON_IMPRINTED,
+                     c == AVOIDING, self.rng.random((n, 4)), self.rng.standard_normal((n, 4)))
 
-        # Random numbers of this step, fixed in number whatever the state (reproducible streams).
-        uniform = self.rng.random((n, 4))
-        normal = self.rng.standard_normal((n, 4))
-
-        # Heading noise: exact Ornstein-Uhlenbeck steps.
-        a = np.exp(-dt / _NOISE_TIME_S)
+    def _advance_noise(self, step: _Step) -> None:
+        """Heading noise and drift: exact Ornstein-Uhlenbeck steps."""
+        a = np.exp(-step.dt / _NOISE_TIME_S)
         b = np.sqrt(max(0.0, 1.0 - a * a))
-        self._heading_noise = a * self._heading_noise + b * p.heading_noise_rad * normal[:, 0]
-        self._drift = a * self._drift + b * normal[:, 1:3]
+        self._heading_noise = a * self._heading_noise + b * self.population.heading_noise_rad * step.normal[:, 0]
+        self._drift = a * self._drift + b * step.normal[:, 1:3]
 
-        # ---------------------------------------------------------- perception of the robots
-        if m:
-            offset = rpos[None, :, :] - pos[:, None, :]                                 # (N, M, 2) chick -> robot
-            direction, distance = _unit(offset)
-            # A chick exactly on a robot's centre still needs a way out: a fixed direction per chick.
-            spread = 2.0 * np.pi * ((0.618034 * np.arange(n)) % 1.0)
-            direction = np.where((distance > 1e-9)[..., None], direction,
-                                 np.stack([np.cos(spread), np.sin(spread)], axis=1)[:, None, :])
-            salience = (1.0 + self.call_boost[:, None] * robots.calling[None, :]
-                        + self.pattern_boost[:, None] * robots.pattern_intensity[None, :])  # (N, M)
-            nearest = np.argmin(distance, axis=1)
-            d_near = distance[np.arange(n), nearest]
-            chosen = np.argmin(distance / salience, axis=1)   # an imprinted chick's robot: near and conspicuous
-            d_chosen = distance[np.arange(n), chosen]
-            dir_chosen = direction[np.arange(n), chosen]
-            s_chosen = salience[np.arange(n), chosen]
-            v_chosen = rvel[chosen]
-            still_chosen = np.linalg.norm(v_chosen, axis=1) < _STILL_MPS
-            calling_chosen = robots.calling[chosen]
-            s_near = salience[np.arange(n), nearest]
-        else:
-            d_near = d_chosen = np.full(n, np.inf)
+    def _perceive(self, step: _Step) -> _Perception:
+        """Each chick's view of the robots: the nearest one, and the one it would follow (near and conspicuous:
+        its call and pattern raise its salience)."""
+        n, robots = self.count, step.robots
+        if not step.m:
+            return _Perception(np.full(n, np.inf), np.full(n, np.inf))
+        offset = robots.positions_m[None, :, :] - step.pos[:, None, :]                # (N, M, 2) chick -> robot
+        direction, distance = _unit(offset)
+        # A chick exactly on a robot's centre still needs a way out: a fixed direction per chick.
+        spread = 2.0 * np.pi * ((0.618034 * np.arange(n)) % 1.0)
+        direction = np.where((distance > 1e-9)[..., None], direction,
+                             np.stack([np.cos(spread), np.sin(spread)], axis=1)[:, None, :])
+        salience = (1.0 + self.call_boost[:, None] * robots.calling[None, :]
+                    + self.pattern_boost[:, None] * robots.pattern_intensity[None, :])  # (N, M)
+        rows = np.arange(n)
+        nearest = np.argmin(distance, axis=1)
+        chosen = np.argmin(distance / salience, axis=1)
+        v_chosen = robots.velocities_mps[chosen]
+        return _Perception(distance[rows, nearest], distance[rows, chosen], direction, distance,
+                           direction[rows, chosen], salience[rows, chosen], v_chosen,
+                           np.linalg.norm(v_chosen, axis=1) < _STILL_MPS, robots.calling[chosen],
+                           salience[rows, nearest])
 
-        # ---------------------------------------------------------- sleep
-        self.sleep_left_s -= dt
-        self.target_left_s -= dt
+    def _update_sleep(self, step: _Step, seen: _Perception) -> None:
+        """Sleep bouts: wake the chicks whose bout is over or whom a robot disturbs, and put resting chicks to
+        sleep at their rate where nothing disturbs them."""
+        imp, non, avo, comfort = step.imp, step.non, step.avo, self.comfort_distance_m
+        self.sleep_left_s -= step.dt
         new_sleepers = self.sleeping & ~self._asleep_before           # put to sleep from outside: give a bout
-        bout = self.sleep_bout_s * np.exp(0.5 * np.clip(normal[:, 3], -2.0, 2.0) - 0.125)
+        bout = self.sleep_bout_s * np.exp(0.5 * np.clip(step.normal[:, 3], -2.0, 2.0) - 0.125)
         self.sleep_left_s[new_sleepers] = bout[new_sleepers]
         woken = self.sleeping & (self.sleep_left_s <= 0.0)
-        if m:
-            woken |= self.sleeping & non & (d_near < comfort)
-            woken |= self.sleeping & imp & ((d_chosen > 2.0 * comfort) | ~still_chosen | calling_chosen)
+        if step.m:
+            woken |= self.sleeping & non & (seen.d_near < comfort)
+            woken |= self.sleeping & imp & ((seen.d_chosen > 2.0 * comfort) | ~seen.still_chosen
+                                            | seen.calling_chosen)
             woken |= self.sleeping & avo
-            may_sleep = (non & (d_near >= comfort)) | (imp & (d_chosen <= 2.0 * comfort) & still_chosen
-                                                        & ~calling_chosen)
+            may_sleep = (non & (seen.d_near >= comfort)) | (imp & (seen.d_chosen <= 2.0 * comfort)
+                                                            & seen.still_chosen & ~seen.calling_chosen)
         else:
-            may_sleep = np.ones(n, dtype=bool)
+            may_sleep = np.ones(self.count, dtype=bool)
         self.sleeping &= ~woken
         onset = (~self.sleeping & may_sleep & self._resting
-                 & (uniform[:, 0] < -np.expm1(-self.sleep_probability_per_s * dt)))
+                 & (step.uniform[:, 0] < -np.expm1(-self.sleep_probability_per_s * step.dt)))
         self.sleeping |= onset
         self.sleep_left_s[onset] = bout[onset]
 
-        # ---------------------------------------------------------- exploration targets
-        explorer = non | (imp & (m == 0))
-        if m:
+    def _update_targets(self, step: _Step) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exploration targets, renewed at each chick's interval: which chicks explore (N,), the unit direction
+        (N, 2) and the distance (N,) to their targets."""
+        p, pos, imp, non, uniform = self.population, step.pos, step.imp, step.non, step.uniform
+        self.target_left_s -= step.dt
+        explorer = non | (imp & (step.m == 0))
+        if step.m:
             self.target_left_s[imp] = 0.0    # following: a fresh target as soon as the robots are gone
             self.target_m[imp] = pos[imp]
         renew = explorer & (self.target_left_s <= 0.0)
         # Non-imprinted chicks explore around their release point; imprinted ones with no robot around the
         # centre of their nearby mates (themselves included): the group explores together.
         centre = pos
-        if n > 1 and m == 0 and np.any(imp):
+        if self.count > 1 and step.m == 0 and np.any(imp):
             near_weight = np.exp(-np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2) / p.social_range_m)
             centre = near_weight @ pos / near_weight.sum(axis=1, keepdims=True)
         centre = np.where(non[:, None], self.home_m, centre)
@@ -440,45 +486,58 @@ class ChickModel:
         # they push it out of the slow-down disc, it walks back.
         self._target_reached = ((self._target_reached & ~renew & (target_distance < _TARGET_SLOWDOWN_M))
                                 | (target_distance < _TARGET_REACHED_M))
+        return explorer, to_target, target_distance
 
-        # ---------------------------------------------------------- class drives (N, 2), heading noise applies
+    def _class_drives(self, step: _Step, seen: _Perception, explorer: np.ndarray, to_target: np.ndarray,
+                      target_distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each chick's drive by class, turned by its heading noise (N, 2); whether it moves (N,); the exploring
+        part of the drive (N, 2); the avoiders' urgency (N,)."""
+        n, v_pref, v_top = self.count, self.preferred_speed_mps, self.max_speed_mps
         drive = np.zeros((n, 2))
         moving = np.zeros(n, dtype=bool)
         walking = explorer & ~self._target_reached
         explore = (v_pref * np.clip(target_distance / _TARGET_SLOWDOWN_M, 0.3, 1.0) * walking)[:, None] * to_target
         drive[explorer] = explore[explorer]
         moving |= walking
-
-        if m:
-            # Imprinted: approach to the comfort distance, faster when far (distress) and when the robot calls or
-            # shows its pattern; back off when closer; trail the robot's own velocity when near it.
-            gap = d_chosen - comfort
-            # (twice as steep inside the comfort distance: mates beyond the robot must not squeeze it onto it)
-            approach = v_pref * s_chosen * (np.clip(gap / _APPROACH_RAMP_M, 0.0, 1.0)
-                                            + np.clip(2.0 * gap / _APPROACH_RAMP_M, -1.0, 0.0)
-                                            + np.clip(gap / _DISTRESS_RAMP_M, 0.0, 1.0))
-            near = np.clip(2.0 - d_chosen / comfort, 0.0, 1.0)
-            follow = approach[:, None] * dir_chosen + p.follow_velocity_matching * near[:, None] * v_chosen
-            drive[imp] = follow[imp]
-            moving |= imp & ((np.abs(approach) > 0.25 * v_pref) | ~still_chosen)
-
+        if step.m:
+            follow, following = self._follow_drive(seen)
+            drive[step.imp] = follow[step.imp]
+            moving |= step.imp & following
         urgency = np.zeros(n)
-        if np.any(avo):
-            idx = np.flatnonzero(avo)
-            step, urg, go, lane = self._avoider_heading(idx, pos, vel, rpos)
+        if np.any(step.avo):
+            idx = np.flatnonzero(step.avo)
+            heading, urg, go, lane = self._avoider_heading(idx, step.pos, step.vel, step.robots.positions_m)
             urgency[idx] = urg
-            s_flee = s_near[idx] if m else np.ones(len(idx))
-            speed = (v_pref[idx] * s_flee + (v_top[idx] - v_pref[idx]) * urg) if m else 0.5 * v_pref[idx]
-            drive[idx] = step * (speed * go)[:, None]
+            s_flee = seen.s_near[idx] if step.m else np.ones(len(idx))
+            speed = (v_pref[idx] * s_flee + (v_top[idx] - v_pref[idx]) * urg) if step.m else 0.5 * v_pref[idx]
+            drive[idx] = heading * (speed * go)[:, None]
             moving[idx] = go
-
         cos, sin = np.cos(self._heading_noise), np.sin(self._heading_noise)
         drive = np.column_stack([cos * drive[:, 0] - sin * drive[:, 1], sin * drive[:, 0] + cos * drive[:, 1]])
         drive += 0.1 * v_pref[:, None] * self._drift
-        if np.any(avo):
+        if np.any(step.avo):
             drive[idx] += lane
+        return drive, moving, explore, urgency
 
-        # ---------------------------------------------------------- social and physical terms
+    def _follow_drive(self, seen: _Perception) -> tuple[np.ndarray, np.ndarray]:
+        """The imprinted drive (N, 2), and whether it moves the chick (N,): approach to the comfort distance,
+        faster when far (distress) and when the robot calls or shows its pattern; back off when closer; trail
+        the robot's own velocity when near it."""
+        v_pref, comfort = self.preferred_speed_mps, self.comfort_distance_m
+        gap = seen.d_chosen - comfort
+        # (twice as steep inside the comfort distance: mates beyond the robot must not squeeze it onto it)
+        approach = v_pref * seen.s_chosen * (np.clip(gap / _APPROACH_RAMP_M, 0.0, 1.0)
+                                             + np.clip(2.0 * gap / _APPROACH_RAMP_M, -1.0, 0.0)
+                                             + np.clip(gap / _DISTRESS_RAMP_M, 0.0, 1.0))
+        near = np.clip(2.0 - seen.d_chosen / comfort, 0.0, 1.0)
+        follow = (approach[:, None] * seen.dir_chosen
+                  + self.population.follow_velocity_matching * near[:, None] * seen.v_chosen)
+        return follow, (np.abs(approach) > 0.25 * v_pref) | ~seen.still_chosen
+
+    def _mates(self, step: _Step) -> tuple[np.ndarray, np.ndarray]:
+        """Cohesion towards mates, weighted by proximity but not within the personal distance, and repulsion
+        inside it (N, 2) each."""
+        n, p, pos = self.count, self.population, step.pos
         cohesion = np.zeros((n, 2))
         repulsion = np.zeros((n, 2))
         if n > 1:
@@ -493,36 +552,48 @@ class ChickModel:
             weight = (np.exp(-dist / p.social_range_m) + _FAR_MATE_WEIGHT) * off_diagonal
             pull = np.clip((dist - p.personal_distance_m) / 0.2, 0.0, 1.0) * weight
             cohesion = (pull[..., None] * unit).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-12)[:, None]
-            cohesion *= (self.cohesion_gain * v_pref)[:, None]
+            cohesion *= (self.cohesion_gain * self.preferred_speed_mps)[:, None]
             if p.personal_distance_m > 0:
                 push = np.clip(2.0 * (p.personal_distance_m - dist) / p.personal_distance_m, 0.0, 1.0)
-                repulsion = -((push * off_diagonal)[..., None] * unit).sum(axis=1) * v_top[:, None]
+                repulsion = -((push * off_diagonal)[..., None] * unit).sum(axis=1) * self.max_speed_mps[:, None]
+        return cohesion, repulsion
 
-        if m:
-            # Nobody climbs on a robot; non-imprinted chicks step aside from one closer than their comfort distance.
-            bump = np.clip((contact + _ROBOT_CLEARANCE_M - distance) / _ROBOT_CLEARANCE_M, 0.0, 1.0)
-            repulsion -= (bump[..., None] * direction).sum(axis=1) * v_top[:, None]
-            aside = np.clip((comfort[:, None] - distance) / (comfort[:, None] - contact), 0.0, 1.0) * non[:, None]
-            repulsion -= (aside[..., None] * direction).sum(axis=1) * v_top[:, None]
-            moving |= non & (aside.max(axis=1) > 0)
+    def _keep_off_robots(self, step: _Step, seen: _Perception, repulsion: np.ndarray) -> np.ndarray:
+        """Nobody climbs on a robot; non-imprinted chicks step aside from one closer than their comfort
+        distance. Subtracts both pushes from `repulsion` in place; returns which chicks step aside (N,)."""
+        p, v_top, comfort = self.population, self.max_speed_mps, self.comfort_distance_m
+        contact = p.robot_radius_m + p.body_radius_m
+        bump = np.clip((contact + _ROBOT_CLEARANCE_M - seen.distance) / _ROBOT_CLEARANCE_M, 0.0, 1.0)
+        repulsion -= (bump[..., None] * seen.direction).sum(axis=1) * v_top[:, None]
+        aside = (np.clip((comfort[:, None] - seen.distance) / (comfort[:, None] - contact), 0.0, 1.0)
+                 * step.non[:, None])
+        repulsion -= (aside[..., None] * seen.direction).sum(axis=1) * v_top[:, None]
+        return step.non & (aside.max(axis=1) > 0)
 
-        # Soft walls: pushed inwards inside the lane; towards a wall, no faster than _WALL_BRAKING_PER_S times the
-        # gap left to the body (a chick slows down before a wall, whatever its velocity lag), never outwards once
-        # it touches, and back inwards if it is found beyond.
-        low, high = pos, size - pos                                                      # (N, 2) each
-        margin, radius = _WALL_LANE_M, p.body_radius_m
+    def _desired(self, step: _Step, wanted: np.ndarray) -> np.ndarray:
+        """The wanted velocity (N, 2) with the soft walls added, capped at each chick's top speed, zero asleep.
+
+        Soft walls: pushed inwards inside the lane; towards a wall, no faster than _WALL_BRAKING_PER_S times the
+        gap left to the body (a chick slows down before a wall, whatever its velocity lag), never outwards once
+        it touches, and back inwards if it is found beyond."""
+        v_top = self.max_speed_mps
+        low, high = step.pos, self.arena.size_m - step.pos                               # (N, 2) each
+        margin, radius = _WALL_LANE_M, self.population.body_radius_m
         wall = (np.clip((margin - low) / (margin - radius), 0.0, 1.0)
                 - np.clip((margin - high) / (margin - radius), 0.0, 1.0)) * v_top[:, None]
-
-        desired = drive + cohesion + repulsion + wall
+        desired = wanted + wall
         desired = np.clip(desired, -_WALL_BRAKING_PER_S * (low - radius), _WALL_BRAKING_PER_S * (high - radius))
         desired = _cap(desired, v_top)
         desired[self.sleeping] = 0.0
+        return desired
 
-        # ---------------------------------------------------------- activities, resting state
-        activity = np.full(n, _RESTING)
+    def _record_activities(self, step: _Step, moving: np.ndarray, urgency: np.ndarray, cohesion: np.ndarray,
+                           explore: np.ndarray) -> None:
+        """What each chick is doing (for `activities`), and which ones rest (they may fall asleep next)."""
+        imp, non, avo, v_pref = step.imp, step.non, step.avo, self.preferred_speed_mps
+        activity = np.full(self.count, _RESTING)
         social = np.linalg.norm(cohesion, axis=1) > np.maximum(np.linalg.norm(explore, axis=1), 0.3 * v_pref)
-        if m:
+        if step.m:
             activity[imp & moving] = _FOLLOWING
             activity[avo & (moving | (urgency > 0))] = _FLEEING
         else:
@@ -533,8 +604,6 @@ class ChickModel:
         self._activity = activity
         self._resting = ~moving & ~social
         self._asleep_before = self.sleeping.copy()
-        self.time_s += dt
-        return desired
 
     def _avoider_heading(self, idx: np.ndarray, pos: np.ndarray, vel: np.ndarray, rpos: np.ndarray):
         """For the avoiders `idx`: unit heading (A, 2), urgency 0..1 (A,), whether to move at all (A,) and a

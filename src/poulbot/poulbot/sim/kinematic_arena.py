@@ -14,16 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from poulbot.arena import Arena
-from poulbot.sim.chick_model import (  # noqa: F401  (re-exported: the arena's public names)
-    AVOIDING,
-    CLASS_NAMES,
-    IMPRINTED,
-    NON_IMPRINTED,
-    ChickModel,
-    ChickPopulation,
-    PerClass,
-    RobotCues,
-)
+from poulbot.chicks import AVOIDING, CLASS_NAMES, IMPRINTED, NON_IMPRINTED  # noqa: F401  (re-exported)
+from poulbot.sim.chick_model import ChickModel, ChickPopulation, PerClass, RobotCues  # noqa: F401  (re-exported)
 from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.ground_truth import GroundTruth
 
