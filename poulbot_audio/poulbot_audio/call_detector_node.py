@@ -18,7 +18,7 @@ from poulbot.audio.frames import BlockChecker
 from poulbot.audio.fusion import CallFusion
 from poulbot.audio.localisation import SrpPhatLocaliser
 from poulbot.audio.pipeline import CallPipeline
-from poulbot.audio.simulation import CALL_TYPE_NAMES, SPEED_OF_SOUND_MPS
+from poulbot.audio.calls import CALL_TYPE_NAMES, SPEED_OF_SOUND_MPS
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterTable

@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from poulbot.audio.frames import AudioBlock, Framer
 from poulbot.audio.recording import AudioRecorder, read_recording
-from poulbot.audio.simulation import microphone_ring
+from poulbot.audio.calls import microphone_ring
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable

@@ -13,8 +13,8 @@ from poulbot_msgs.msg import AudioFrame, ChickCall, GroundTruthAgentArray, Sound
 from rclpy.node import Node
 
 from poulbot.audio.frames import AudioBlock
-from poulbot.audio.simulation import (ArrayRenderer, CallPolicy, microphone_ring, room_impulse_responses,
-                                      synthesise_call)
+from poulbot.audio.calls import microphone_ring
+from poulbot.audio.simulation import ArrayRenderer, CallPolicy, room_impulse_responses, synthesise_call
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterTable

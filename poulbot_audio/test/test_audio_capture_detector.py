@@ -10,7 +10,8 @@ import soundfile
 from poulbot_msgs.msg import ChickCall, TrackedChick, TrackedChickArray
 
 from poulbot.audio.detection import detect_calls
-from poulbot.audio.simulation import CallPolicy, microphone_ring, simulate_recording
+from poulbot.audio.calls import microphone_ring
+from poulbot.audio.simulation import CallPolicy, simulate_recording
 from poulbot.tooling.qos import state_qos
 from test.helpers.ros_testing import process, ros_node
 
@@ -131,7 +132,8 @@ def test_the_detector_drops_and_reports_bad_frames_and_still_hears_the_good_ones
     from poulbot_msgs.msg import AudioFrame
 
     from poulbot.audio.frames import AudioBlock
-    from poulbot.audio.simulation import DISTRESS, ArrayRenderer, synthesise_call
+    from poulbot.audio.calls import DISTRESS
+    from poulbot.audio.simulation import ArrayRenderer, synthesise_call
     from poulbot_audio.conversions import audio_frame_message
 
     renderer = ArrayRenderer(MICS, FS, noise_rms=0.003, seed=5)

@@ -5,8 +5,9 @@ import pytest
 
 from poulbot.audio.detection import DetectorConfig, classify, detect_calls
 from poulbot.audio.evaluation import score_detections
-from poulbot.audio.simulation import (DISTRESS, PLEASURE, ArrayRenderer, CallPolicy, microphone_ring,
-                                      room_impulse_responses, simulate_recording, synthesise_call)
+from poulbot.audio.calls import DISTRESS, PLEASURE, microphone_ring
+from poulbot.audio.simulation import (ArrayRenderer, CallPolicy, room_impulse_responses, simulate_recording,
+                                      synthesise_call)
 
 FS = 48000
 MICS = microphone_ring(8)

@@ -11,7 +11,8 @@ import pytest
 from poulbot.audio.detection import CallDetector
 from poulbot.audio.frames import AudioBlock, AudioHistory, AudioInputError, BlockChecker, Framer
 from poulbot.audio.recording import AudioRecorder, read_recording
-from poulbot.audio.simulation import DISTRESS, ArrayRenderer, microphone_ring, synthesise_call
+from poulbot.audio.calls import DISTRESS, microphone_ring
+from poulbot.audio.simulation import ArrayRenderer, synthesise_call
 
 FS = 48000
 

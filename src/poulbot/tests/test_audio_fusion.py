@@ -5,8 +5,8 @@ import pytest
 
 from poulbot.audio.fusion import NO_TRACK, CallFusion, TrackEstimate
 from poulbot.audio.localisation import SrpPhatLocaliser
-from poulbot.audio.simulation import (DISTRESS, PLEASURE, ArrayRenderer, microphone_ring, room_impulse_responses,
-                                      synthesise_call)
+from poulbot.audio.calls import DISTRESS, PLEASURE, microphone_ring
+from poulbot.audio.simulation import ArrayRenderer, room_impulse_responses, synthesise_call
 
 FS = 48000
 

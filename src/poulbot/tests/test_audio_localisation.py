@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from poulbot.audio.localisation import SrpPhatLocaliser, pyroomacoustics_srp_phat
-from poulbot.audio.simulation import (DISTRESS, PLEASURE, ArrayRenderer, microphone_ring,
-                                      room_impulse_responses, synthesise_call)
+from poulbot.audio.calls import DISTRESS, PLEASURE, microphone_ring
+from poulbot.audio.simulation import ArrayRenderer, room_impulse_responses, synthesise_call
 
 FS = 48000
 BAND_FRACTION = (5000.0 - 2500.0) / (FS / 2)

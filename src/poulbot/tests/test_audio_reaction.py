@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from poulbot.audio.simulation import DISTRESS, PLEASURE, CallPolicy
+from poulbot.audio.calls import DISTRESS, PLEASURE
+from poulbot.audio.simulation import CallPolicy
 from poulbot.behavior.experiment import Experiment
 from poulbot.behavior.primitives import DistressReaction, DistressReactionParams
 from poulbot.behavior.runner import ExperimentRunner

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from poulbot.audio.simulation import DISTRESS, PLEASURE
+from poulbot.audio.calls import DISTRESS, PLEASURE
 
 UNKNOWN = 0
 

@@ -26,7 +26,7 @@ import numpy as np
 import scipy.fft
 
 from poulbot.arena import Arena
-from poulbot.audio.simulation import SPEED_OF_SOUND_MPS
+from poulbot.audio.calls import SPEED_OF_SOUND_MPS
 
 
 @dataclass

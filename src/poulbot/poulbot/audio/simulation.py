@@ -28,28 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from poulbot.arena import Arena
-
-SPEED_OF_SOUND_MPS = 343.0   # dry air at 20 C; a brooding arena at 30 C has 349 m/s (give both sides the same)
-DISTRESS, PLEASURE = 1, 2    # = poulbot_msgs/ChickCall TYPE_DISTRESS, TYPE_PLEASURE
-CALL_TYPE_NAMES = {0: "unknown", DISTRESS: "distress", PLEASURE: "pleasure"}
-
-
-def microphone_ring(count: int = 8, arena: Arena | None = None, height_m: float = 0.3,
-                    inset_m: float = 0.02) -> np.ndarray:
-    """(count, 3) microphone positions spread evenly along the arena's walls, starting at corner A: with 8,
-    the four corners and the four mid-walls; with 4, the corners. `inset_m` from the walls, at `height_m`."""
-    arena = arena or Arena()
-    if count < 3:
-        raise ValueError("localisation on the floor needs at least 3 microphones")
-    side = arena.size_m - 2 * inset_m
-    along = np.arange(count) * 4.0 * side / count
-    points = []
-    for s in along:
-        wall, t = divmod(s, side)
-        wall = int(wall) % 4
-        xy = [(t, 0.0), (side, t), (side - t, side), (0.0, side - t)][wall]
-        points.append((xy[0] + inset_m, xy[1] + inset_m, height_m))
-    return np.array(points)
+from poulbot.audio.calls import DISTRESS, PLEASURE, SPEED_OF_SOUND_MPS
+from poulbot.audio.calls import microphone_ring  # noqa: F401  (re-exported: the simulated array's default layout)
 
 
 @dataclass(frozen=True)
