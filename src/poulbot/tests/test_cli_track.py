@@ -86,6 +86,14 @@ def test_the_settings_reproduce_the_run_exactly(dots_run, dots_video, tmp_path):
     assert (tmp_path / "tracks.csv").read_bytes() == (out / "tracks.csv").read_bytes()
 
 
+def test_a_background_image_given_is_used_as_the_median_was(dots_run, dots_video, tmp_path):
+    _, out = dots_run
+    assert track(dots_video, "--animals", 3, "--contrast", "bright", "--background", out / "background.png",
+                 "-o", tmp_path) == 0
+    assert (tmp_path / "tracks.csv").read_bytes() == (out / "tracks.csv").read_bytes()
+    assert not (tmp_path / "background.png").exists()
+
+
 def test_with_a_calibration_positions_are_in_metres_too(dots_video, tmp_path):
     calibration = write_calibration(tmp_path / "camera.yaml", pixel_camera(160, 128, unit_per_px=0.005))
     assert track(dots_video, "--animals", 3, "--calibration", calibration, "-o", tmp_path / "out") == 0
@@ -101,6 +109,25 @@ def test_progress_ends_with_one_line_when_not_on_a_terminal(dots_video, tmp_path
     err = capsys.readouterr().err
     assert f"tracked {FRAMES} frames in" in err and "frames/s" in err
     assert err.count("\n") == 1  # no bar redrawn into a log
+
+
+def test_on_a_terminal_the_bar_shows_frames_done_of_all_then_the_final_line():
+    import io
+
+    from poulbot.tracking.footage_output import Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    progress = Progress(8, stream=terminal)
+    for _ in range(8):
+        progress.update()
+    line = progress.close()
+    text = terminal.getvalue()
+    assert "8/8" in text and "frame/s" in text and text.rstrip().endswith(line)
+    assert line.startswith("tracked 8 frames in")
 
 
 def test_an_overlay_video_is_written_on_request(dots_video, tmp_path):
@@ -136,6 +163,7 @@ def _mixed_sizes(tmp_path: Path) -> Path:
     ("roi not numbers", "give four whole numbers"),
     ("bag options", "--corrections and --recorded-corrections apply to a bag"),
     ("settings typo", "'threshhold' is not a setting of the detector (did you mean 'threshold'?)"),
+    ("background size", "is 80x64 px, the camera's frames are 160x128"),
 ])
 def test_errors_exit_with_2_and_say_what_is_wrong(case, words, dots_video, tmp_path, capsys):
     arguments = {
@@ -149,6 +177,7 @@ def test_errors_exit_with_2_and_say_what_is_wrong(case, words, dots_video, tmp_p
         "roi not numbers": [dots_video, "--roi", "a,b,c,d"],
         "bag options": [dots_video, "--corrections", tmp_path / "c.yaml"],
         "settings typo": [dots_video, "--settings", tmp_path / "s.yaml"],
+        "background size": [dots_video, "--background", tmp_path / "mixed" / "frame2.png"],
     }[case]
     (tmp_path / "clip.mp4").write_bytes(b"not a video at all" * 50)
     cv2.VideoWriter(str(tmp_path / "empty.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48)).release()

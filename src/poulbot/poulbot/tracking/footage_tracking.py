@@ -285,15 +285,20 @@ class FootageTracking:
             self.geometry, self.calibrated = pixel_camera(self.footage.width_px, self.footage.height_px), False
             path = write_calibration(self.output_dir / "pixel_camera.yaml", self.geometry, PIXEL_CAMERA_NAME)
             d["calibration_file"] = str(path.resolve())
+        if not self.calibrated and "arena_size_m" in d and "arena_size_m" not in self.settings.detector:
+            d["arena_size_m"] = float(max(self.footage.width_px, self.footage.height_px))  # the whole image
         if d["bin_size_m"] == 0:
             centre = np.array([[self.footage.width_px / 2, self.footage.height_px / 2]])
             ends = self.geometry.back_project(np.vstack([centre, centre + (d["downsample"], 0)]), d["chick_height_m"])
             d["bin_size_m"] = float(np.linalg.norm(ends[1] - ends[0]))
 
     def _arena(self):
-        """The calibrated arena, or a square floor holding the whole image on a pixel camera."""
+        """The arena floor: `arena_size_m` when the detector has that setting (resolved by `_resolve_camera`),
+        else the calibrated arena, or a square holding the whole image on a pixel camera."""
         from poulbot.arena import Arena
 
+        if "arena_size_m" in self.detector_settings:
+            return Arena(size_m=float(self.detector_settings["arena_size_m"]))
         return Arena() if self.calibrated else Arena(size_m=float(max(self.footage.width_px, self.footage.height_px)))
 
     def _sample_frames(self) -> np.ndarray:
