@@ -124,7 +124,13 @@ class DetectorNode(Node):
         structural = {k: v for k, v in settings.items() if k not in LIVE_SETTINGS | {"threshold"}}
         structural["threshold"] = settings["threshold"] == 0
         if self._built_from != structural:
-            self.foreground = foreground_from_settings(settings, self.geometry)
+            try:
+                self.foreground = foreground_from_settings(settings, self.geometry)
+            except ValueError as error:  # checked when set; a background file removed since then
+                if self.foreground is None:
+                    raise ParameterError(str(error)) from None
+                self.get_logger().error(f"foreground settings not applied, the previous ones go on: {error}")
+                return
             self._built_from = structural
             if not self.foreground.fitted:
                 self.get_logger().info(

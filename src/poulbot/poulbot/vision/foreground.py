@@ -204,10 +204,6 @@ class ForegroundDetector:
             return region
         return cv2.resize(region, (cols.stop - cols.start, rows.stop - rows.start), interpolation=cv2.INTER_AREA)
 
-    @staticmethod
-    def _grey(image: np.ndarray) -> np.ndarray:
-        return as_grey(image)
-
     # --- the animal model and the fitted state -------------------------------------------------------------
 
     def set_animal_pixels(self, pixels: float | None) -> None:
