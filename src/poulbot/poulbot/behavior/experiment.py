@@ -159,6 +159,7 @@ class _Parser:
         return value
 
     def experiment(self, document) -> Experiment:
+        """The whole document, section by section; the first problem found is an ExperimentError."""
         document = self.mapping(document, "top level")
         unknown = set(document) - {"experiment", "parameters", "points", "thresholds", "primitives", "layers",
                                    "initial", "states"}
@@ -166,6 +167,27 @@ class _Parser:
             self.fail("top level", f"unknown keys {sorted(unknown)}")
         header = self.mapping(document.get("experiment"), "experiment")
         name = str(header.get("name") or Path(self.source).stem)
+        settings = self.settings_section(header)
+        self.parameters, self.extras = self.parameter_section(self.mapping(document.get("parameters"), "parameters"))
+        for key, value in settings.items():
+            self.check_value(value, f"experiment.{key}")
+        self.points = self.points_section(self.mapping(document.get("points"), "points"), settings)
+        self.thresholds = {}
+        for threshold, text in self.mapping(document.get("thresholds"), "thresholds").items():
+            self.thresholds[str(threshold)] = self.condition(text, f"thresholds.{threshold}")
+        self.configured = {}
+        for configured, body in self.mapping(document.get("primitives"), "primitives").items():
+            self.configured[str(configured)] = self.primitive(body, f"primitives.{configured}", str(configured))
+        layers = [self.layer(layer, f"layers[{index}]") for index, layer in enumerate(document.get("layers") or [])]
+        states = self.states_section(self.mapping(document.get("states"), "states"))
+        initial = str(document.get("initial") or next(iter(states)))
+        if initial not in states:
+            self.fail("initial", f"unknown state '{initial}' (states: {', '.join(states)})")
+        return Experiment(name, str(header.get("description", "")), settings, self.parameters, self.extras,
+                          self.points, self.thresholds, layers, initial, states, self.source)
+
+    def settings_section(self, header: dict) -> dict:
+        """SETTINGS with the experiment header's values (its name and description aside)."""
         settings = dict(SETTINGS)
         for key, value in header.items():
             if key in ("name", "description"):
@@ -174,41 +196,39 @@ class _Parser:
                 self.fail("experiment", f"unknown setting '{key}' (settings: name, description, "
                                         f"{', '.join(SETTINGS)})")
             settings[key] = value
-        self.parameters, self.extras = self.parameter_section(self.mapping(document.get("parameters"), "parameters"))
-        for key, value in settings.items():
-            self.check_value(value, f"experiment.{key}")
-        self.points = {}
-        for point, xy in self.mapping(document.get("points"), "points").items():
+        return settings
+
+    def points_section(self, section: dict, settings: dict) -> dict[str, tuple[float, float]]:
+        """The named points ([x, y] in metres); the start and goal settings must name one."""
+        points = {}
+        for point, xy in section.items():
             if (not isinstance(xy, (list, tuple)) or len(xy) != 2
                     or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in xy)):
                 self.fail(f"points.{point}", f"expected [x, y] in metres, got {xy!r}")
-            self.points[str(point)] = (float(xy[0]), float(xy[1]))
+            points[str(point)] = (float(xy[0]), float(xy[1]))
         for key in ("start", "goal"):
-            if not isinstance(settings[key], str) or settings[key] not in set(self.points) | {"corner_a", "corner_b",
-                                                                                             "centre"}:
+            if not isinstance(settings[key], str) or settings[key] not in set(points) | {"corner_a", "corner_b",
+                                                                                        "centre"}:
                 self.fail(f"experiment.{key}", f"'{settings[key]}' is not a point (corner_a, corner_b, centre, "
                                                f"or one under points:)")
-        self.thresholds = {}
-        for threshold, text in self.mapping(document.get("thresholds"), "thresholds").items():
-            self.thresholds[str(threshold)] = self.condition(text, f"thresholds.{threshold}")
-        self.configured = {}
-        for configured, body in self.mapping(document.get("primitives"), "primitives").items():
-            self.configured[str(configured)] = self.primitive(body, f"primitives.{configured}", str(configured))
-        layers = []
-        for index, layer in enumerate(document.get("layers") or []):
-            where = f"layers[{index}]"
-            layer = dict(self.mapping(layer, where))
-            if "when" not in layer:
-                self.fail(where, "needs 'when:' (the condition under which the layer drives)")
-            when = self.condition(layer.pop("when"), f"{where}.when")
-            hold_s = layer.pop("hold_s", 0.5)
-            if not isinstance(hold_s, (int, float)) or hold_s < 0:
-                self.fail(f"{where}.hold_s", f"expected seconds >= 0, got {hold_s!r}")
-            spec = self.primitive(layer, where)
-            if PRIMITIVES[spec.primitive].kind != "motion":
-                self.fail(where, f"'{spec.primitive}' does not move the robot: a layer must")
-            layers.append(LayerSpec(spec, when, float(hold_s)))
-        states_doc = self.mapping(document.get("states"), "states")
+        return points
+
+    def layer(self, layer, where: str) -> LayerSpec:
+        """One priority layer: a motion primitive, the condition under which it drives, and its hold time."""
+        layer = dict(self.mapping(layer, where))
+        if "when" not in layer:
+            self.fail(where, "needs 'when:' (the condition under which the layer drives)")
+        when = self.condition(layer.pop("when"), f"{where}.when")
+        hold_s = layer.pop("hold_s", 0.5)
+        if not isinstance(hold_s, (int, float)) or hold_s < 0:
+            self.fail(f"{where}.hold_s", f"expected seconds >= 0, got {hold_s!r}")
+        spec = self.primitive(layer, where)
+        if PRIMITIVES[spec.primitive].kind != "motion":
+            self.fail(where, f"'{spec.primitive}' does not move the robot: a layer must")
+        return LayerSpec(spec, when, float(hold_s))
+
+    def states_section(self, states_doc: dict) -> dict:
+        """The states (at least one), each transition going to one of them."""
         if not states_doc:
             self.fail("states", "an experiment needs at least one state")
         states = {}
@@ -219,11 +239,7 @@ class _Parser:
                 if transition.to not in states:
                     self.fail(f"states.{state.name}.transitions[{index}]",
                               f"goes to unknown state '{transition.to}' (states: {', '.join(states)})")
-        initial = str(document.get("initial") or next(iter(states)))
-        if initial not in states:
-            self.fail("initial", f"unknown state '{initial}' (states: {', '.join(states)})")
-        return Experiment(name, str(header.get("description", "")), settings, self.parameters, self.extras,
-                          self.points, self.thresholds, layers, initial, states, self.source)
+        return states
 
     def parameter_section(self, section: dict):
         values, extras = {}, {}

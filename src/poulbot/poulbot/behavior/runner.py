@@ -261,9 +261,37 @@ class ExperimentRunner:
 
     def step(self, observation: Observation, dt_s: float, emergency_stop: bool = False,
              paused: bool = False) -> Decision:
+        """One control tick: the safety verdict, the session's clocks, thresholds and transitions, then the
+        layers' or the state's command under the speed and acceleration caps."""
         self._apply_safety_values()
         verdict = self.safety.check(observation, emergency_stop, dt_s) if self.running or emergency_stop else None
         reason = verdict.reason if verdict else ""
+        self._safety_events(reason)
+        status = Status(experiment=self.experiment.name, phase=self.phase, trial=self.trial,
+                        trials_total=self.trials_total, robot_group_distance_m=observation.robot_group_distance_m,
+                        group_dispersion_m=observation.group_dispersion_m, running=self.running and not paused,
+                        safety_stop=bool(reason), safety_reason=reason)
+        if not self.running or paused or (verdict and verdict.halt):
+            return self._decision(*self.limiter.stop(), status)
+        self.session_elapsed_s += dt_s
+        self.trial_elapsed_s += dt_s
+        self.state_elapsed_s += dt_s
+        if self._duration_reached():
+            status.phase, status.running = self.phase, False
+            return self._decision(*self.limiter.stop(), status)
+        measures, flags = self.measures(observation)
+        crossed = self._threshold_events(measures, flags)
+        self._transitions(measures, flags)
+        if not self.running:  # the last trial ended
+            status.phase, status.running, status.trial = self.phase, False, self.trial
+            return self._decision(*self.limiter.stop(), status)
+        command, active = self._command(observation, flags, dt_s)
+        status.phase, status.trial, status.active_primitive = self.phase, self.trial, active
+        status.phase_elapsed_s, status.thresholds_crossed = self.state_elapsed_s, sorted(crossed)
+        return self._decision(*self._capped(command, verdict, observation, dt_s), status)
+
+    def _safety_events(self, reason: str) -> None:
+        """A safety stop that starts or clears is an event."""
         if reason != self.safety_reason:
             if reason:
                 self._event(EventKind.SAFETY_STOP, f"safety stop: {reason}", reason=reason)
@@ -271,27 +299,19 @@ class ExperimentRunner:
                 self._event(EventKind.SAFETY_CLEAR, f"safety stop cleared ({self.safety_reason})",
                             reason=self.safety_reason)
             self.safety_reason = reason
-        status = Status(experiment=self.experiment.name, phase=self.phase, trial=self.trial,
-                        trials_total=self.trials_total, robot_group_distance_m=observation.robot_group_distance_m,
-                        group_dispersion_m=observation.group_dispersion_m, running=self.running and not paused,
-                        safety_stop=bool(reason), safety_reason=reason)
-        if not self.running or paused or (verdict and verdict.halt):
-            linear, angular = self.limiter.stop()
-            return self._decision(linear, angular, status)
 
-        self.session_elapsed_s += dt_s
-        self.trial_elapsed_s += dt_s
-        self.state_elapsed_s += dt_s
+    def _duration_reached(self) -> bool:
+        """The session's duration (duration_s > 0) is over: the session stops."""
         duration = float(self.setting("duration_s"))
-        if duration > 0 and self.session_elapsed_s >= duration:
-            # A timed experiment whose states never end a trial (the individual test) completes its trial here.
-            timed = not any(t.end_trial for state in self.experiment.states.values() for t in state.transitions)
-            self.stop(f"duration of {duration:g} s reached", completed=timed)
-            linear, angular = self.limiter.stop()
-            status.phase, status.running = self.phase, False
-            return self._decision(linear, angular, status)
+        if not (duration > 0 and self.session_elapsed_s >= duration):
+            return False
+        # A timed experiment whose states never end a trial (the individual test) completes its trial here.
+        timed = not any(t.end_trial for state in self.experiment.states.values() for t in state.transitions)
+        self.stop(f"duration of {duration:g} s reached", completed=timed)
+        return True
 
-        measures, flags = self.measures(observation)
+    def _threshold_events(self, measures: dict[str, float], flags: dict[str, bool]) -> set[str]:
+        """The thresholds that hold now; each one that did not at the last tick is an event."""
         crossed = {name for name in self.experiment.thresholds if flags[name]}
         for name in sorted(crossed - self.crossed):
             self._event(EventKind.THRESHOLD_CROSSED, f"threshold crossed: {name} "
@@ -299,12 +319,11 @@ class ExperimentRunner:
                         robot_group_distance_m=f"{measures['robot_group_distance_m']:.3f}",
                         group_dispersion_m=f"{measures['group_dispersion_m']:.3f}")
         self.crossed = crossed
-        self._transitions(measures, flags)
-        if not self.running:  # the last trial ended
-            linear, angular = self.limiter.stop()
-            status.phase, status.running, status.trial = self.phase, False, self.trial
-            return self._decision(linear, angular, status)
+        return crossed
 
+    def _command(self, observation: Observation, flags: dict[str, bool], dt_s: float) -> tuple[Command, str]:
+        """(command, the primitive that gave it): a priority layer's if one drives, else the state's motion.
+        Every primitive of the state steps either way (its LEDs and calls go out)."""
         for spec, primitive in self.primitives:
             self._retune(spec, primitive)
         command, active = self._layer_command(observation, flags, dt_s)
@@ -322,17 +341,17 @@ class ExperimentRunner:
                                 volume=f"{answer.call.volume:.2f}")
         if command is None:
             command, active = state_motion or Command.stop(), self._state_motion_name()
-        status.phase, status.trial, status.active_primitive = self.phase, self.trial, active
-        status.phase_elapsed_s, status.thresholds_crossed = self.state_elapsed_s, sorted(crossed)
+        return command, active
+
+    def _capped(self, command: Command, verdict, observation: Observation, dt_s: float) -> tuple[float, float]:
+        """(linear, angular) of the command under the safety verdict and the speed and acceleration caps."""
         if verdict and verdict.no_advance:
-            linear, angular = self.limiter.stop(keep_angular_radps=command.angular_radps, dt_s=dt_s)
-        else:
-            # Near a chick ahead the forward speed is scaled down; slowing for it is braking, not rate-limited.
-            if command.linear_mps > 0:
-                command.linear_mps *= self.safety.speed_factor(observation)
-                self.limiter.velocity[0] = min(self.limiter.velocity[0], command.linear_mps)
-            linear, angular = self.limiter.limit(command.linear_mps, command.angular_radps or 0.0, dt_s)
-        return self._decision(linear, angular, status)
+            return self.limiter.stop(keep_angular_radps=command.angular_radps, dt_s=dt_s)
+        # Near a chick ahead the forward speed is scaled down; slowing for it is braking, not rate-limited.
+        if command.linear_mps > 0:
+            command.linear_mps *= self.safety.speed_factor(observation)
+            self.limiter.velocity[0] = min(self.limiter.velocity[0], command.linear_mps)
+        return self.limiter.limit(command.linear_mps, command.angular_radps or 0.0, dt_s)
 
     def _transitions(self, measures: dict[str, float], flags: dict[str, bool]) -> None:
         for transition in self.state.transitions:

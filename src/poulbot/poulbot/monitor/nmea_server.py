@@ -495,24 +495,11 @@ class NmeaServer:
             f"closed to make room ({why}); send SUBSCRIBE after connecting to keep the slot")))
 
     async def _on_connect(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        """One client's connection: admitted if there is room, then its commands read until it closes."""
         peer = writer.get_extra_info("peername")
         address = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) else str(peer)
         host = str(peer[0]) if isinstance(peer, tuple) else str(peer)
-        sock = writer.get_extra_info("socket")
-        try:
-            if sock is not None:
-                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.send_buffer_bytes)
-        except OSError:  # reset before we got to it
-            writer.transport.abort()
-            return
-        writer.transport.set_write_buffer_limits(high=65536)
-        refusal = self._make_room(host)
-        if refusal:
-            self._stats.refused_full += 1
-            self._refuse("server_full", refusal)
-            writer.write(record_sentence("ERROR", code="server_full", command="", message=refusal))
-            self._close_transport(writer)
+        if not self._prepare_socket(writer) or self._refused_for_room(host, writer):
             return
         self._tasks.add(asyncio.current_task())
         client = _Client(reader, writer, address, host, self.max_line_bytes)
@@ -520,38 +507,14 @@ class NmeaServer:
         self._stats.accepted += 1
         self._log(f"client {address} connected ({len(self._clients)} now)")
         writing = asyncio.ensure_future(self._write_loop(client))
-        loop = asyncio.get_running_loop()
-
-        def post(data: bytes) -> None:  # a control command's answer, from any thread
-            def send() -> None:
-                if not client.stats.closed:
-                    client.enqueue(data, 1, self.queue_sentences)
-            try:
-                loop.call_soon_threadsafe(send)
-            except RuntimeError:  # the server stopped meanwhile
-                pass
-
+        post = self._poster(client, asyncio.get_running_loop())
         try:
             while not client.stats.closed:
                 data = await reader.read(4096)
                 if not data:
                     break
-                for item in client.parser.feed_items(data):
-                    outcome = self.commands.handle(client.session, item, post)
-                    for reply in outcome.replies:
-                        client.enqueue(reply, 1, self.queue_sentences)
-                    client.stats.authenticated = client.session.authenticated
-                    client.stats.subscription = (tuple(sorted(client.session.names)) if client.session.names
-                                                 else None)
-                    if not outcome.refused:
-                        client.stats.proven = True
-                        client.last_activity_s = time.monotonic()
-                        if item.name.upper() == "ESTOP":  # who stopped (or released) the robot, for the record
-                            self._log(f"client {address}: ${item.name},{','.join(item.fields) or 'true'} "
-                                      "(emergency stop) passed to the behaviour node")
-                    if outcome.close:
-                        self._close(client, outcome.close)
-                        break  # the rest of what it sent is not read
+                if self._handle_items(client, data, post):
+                    break  # the rest of what it sent is not read
         except (ConnectionError, OSError):
             pass
         except Exception as error:  # noqa: BLE001 - one connection's bug must not stop the server
@@ -561,6 +524,64 @@ class NmeaServer:
             self._close(client, client.stats.closed or "client closed the connection")
             writing.cancel()
             self._tasks.discard(asyncio.current_task())
+
+    def _prepare_socket(self, writer: asyncio.StreamWriter) -> bool:
+        """No Nagle delay, the send buffer and write limits set; False (the connection dropped) if the client
+        reset it before that."""
+        sock = writer.get_extra_info("socket")
+        try:
+            if sock is not None:
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.send_buffer_bytes)
+        except OSError:  # reset before we got to it
+            writer.transport.abort()
+            return False
+        writer.transport.set_write_buffer_limits(high=65536)
+        return True
+
+    def _refused_for_room(self, host: str, writer: asyncio.StreamWriter) -> bool:
+        """A full server (no unproven connection to evict) answers with an ERROR sentence and closes."""
+        refusal = self._make_room(host)
+        if not refusal:
+            return False
+        self._stats.refused_full += 1
+        self._refuse("server_full", refusal)
+        writer.write(record_sentence("ERROR", code="server_full", command="", message=refusal))
+        self._close_transport(writer)
+        return True
+
+    def _poster(self, client: _Client, loop: asyncio.AbstractEventLoop):
+        """post(data): queue a control command's answer for the client, from any thread."""
+        def post(data: bytes) -> None:
+            def send() -> None:
+                if not client.stats.closed:
+                    client.enqueue(data, 1, self.queue_sentences)
+            try:
+                loop.call_soon_threadsafe(send)
+            except RuntimeError:  # the server stopped meanwhile
+                pass
+
+        return post
+
+    def _handle_items(self, client: _Client, data: bytes, post) -> bool:
+        """Each complete command in `data`, answered; True when one of them closed the connection."""
+        for item in client.parser.feed_items(data):
+            outcome = self.commands.handle(client.session, item, post)
+            for reply in outcome.replies:
+                client.enqueue(reply, 1, self.queue_sentences)
+            client.stats.authenticated = client.session.authenticated
+            client.stats.subscription = (tuple(sorted(client.session.names)) if client.session.names
+                                         else None)
+            if not outcome.refused:
+                client.stats.proven = True
+                client.last_activity_s = time.monotonic()
+                if item.name.upper() == "ESTOP":  # who stopped (or released) the robot, for the record
+                    self._log(f"client {client.stats.address}: ${item.name},{','.join(item.fields) or 'true'} "
+                              "(emergency stop) passed to the behaviour node")
+            if outcome.close:
+                self._close(client, outcome.close)
+                return True
+        return False
 
     async def _write_loop(self, client: _Client) -> None:
         writer = client.writer

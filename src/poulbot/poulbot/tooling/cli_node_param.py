@@ -286,6 +286,18 @@ def cmd_param_load(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------------- parsers
 
 def add_verbs(verbs, run) -> None:
+    """`node` and `param`; `run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling."""
+    _add_node_verbs(verbs, run)
+    param = verbs.add_parser("param", help="a node's parameters (like `ros2 param`)",
+                             description="Read and change nodes' parameters through their parameter services.")
+    param_verbs = param.add_subparsers(dest="param_verb", metavar="VERB")
+    param_verbs.required = True
+    _add_param_list_and_get(param_verbs, run)
+    _add_param_set_describe_dump_load(param_verbs, run)
+
+
+def _add_node_verbs(verbs, run) -> None:
+    """`node list` and `node info`."""
     node = verbs.add_parser("node", help="the nodes in the graph (like `ros2 node`)",
                             description="List nodes and show their topics and services.")
     node_verbs = node.add_subparsers(dest="node_verb", metavar="VERB")
@@ -305,11 +317,9 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(node_info)
     node_info.set_defaults(handler=run(cmd_node_info, "node info"))
 
-    param = verbs.add_parser("param", help="a node's parameters (like `ros2 param`)",
-                             description="Read and change nodes' parameters through their parameter services.")
-    param_verbs = param.add_subparsers(dest="param_verb", metavar="VERB")
-    param_verbs.required = True
 
+def _add_param_list_and_get(param_verbs, run) -> None:
+    """`param list` and `param get`."""
     listing = param_verbs.add_parser("list", help="parameter names of a node (or of every node)")
     listing.add_argument("node_name", nargs="?", default=None, metavar="NODE", help="default: every node")
     listing.add_argument("--param-type", action="store_true", help="also show each parameter's type")
@@ -326,6 +336,9 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(get)
     get.set_defaults(handler=run(cmd_param_get, "param get"))
 
+
+def _add_param_set_describe_dump_load(param_verbs, run) -> None:
+    """`param set`, `param describe`, `param dump` and `param load`."""
     set_ = param_verbs.add_parser("set", help="change a parameter while the node runs",
                                   description="Set NAME to VALUE (read as YAML: 1.5, 3, true, [1, 2], text). The "
                                               "node may refuse (out of range, read-only, a rule between parameters): "

@@ -279,7 +279,12 @@ def add_verbs(verbs, run) -> None:
                                          "(see --spin-time).")
     sub = topic.add_subparsers(dest="topic_verb", metavar="VERB")
     sub.required = True
+    for add_verb in (_add_list, _add_echo, _add_hz, _add_info, _add_pub):
+        add_verb(sub, run)
 
+
+def _add_list(sub, run) -> None:
+    """`topic list`: the topics of the graph, once discovery has settled."""
     listing = sub.add_parser("list", help="the topics in the graph", description="Print the topics of the graph, "
                              "once discovery has settled (the graph unchanged for a moment, at most --spin-time).")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each topic's type")
@@ -289,6 +294,9 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(listing)
     listing.set_defaults(handler=run(cmd_list, "topic list"))
 
+
+def _add_echo(sub, run) -> None:
+    """`topic echo`: print the messages of a topic."""
     raw = argparse.RawDescriptionHelpFormatter
     echo = sub.add_parser("echo", help="print the messages of a topic", formatter_class=raw,
                           description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the "
@@ -316,6 +324,9 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(echo)
     echo.set_defaults(handler=run(cmd_echo, "topic echo"))
 
+
+def _add_hz(sub, run) -> None:
+    """`topic hz`: the rate of a topic."""
     hz = sub.add_parser("hz", help="print the rate of a topic",
                         description="Print the average rate of TOPIC every second (receive times, over the last "
                                     "--window messages), until Ctrl-C.")
@@ -326,6 +337,9 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(hz)
     hz.set_defaults(handler=run(cmd_hz, "topic hz"))
 
+
+def _add_info(sub, run) -> None:
+    """`topic info`: the type and endpoints of a topic."""
     info = sub.add_parser("info", help="type and endpoints of a topic",
                           description="Print the type of TOPIC and how many publishers and subscriptions it has; "
                                       "with -v, each endpoint's node, type hash, GID and QoS.")
@@ -334,6 +348,10 @@ def add_verbs(verbs, run) -> None:
     add_spin_time_argument(info)
     info.set_defaults(handler=run(cmd_info, "topic info"))
 
+
+def _add_pub(sub, run) -> None:
+    """`topic pub`: publish messages on a topic."""
+    raw = argparse.RawDescriptionHelpFormatter
     pub = sub.add_parser("pub", help="publish messages on a topic", formatter_class=raw,
                          description="Publish a message given in YAML, at --rate Hz until Ctrl-C, or --once, or "
                                      "--times N.\nA Header given as 'auto' and a Time given as 'now' are stamped "

@@ -76,15 +76,12 @@ def _callback_name(entity) -> str:
 def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | None = None) -> int:
     """Build the nodes (each factory returns an rclpy Node) and spin them in one executor until shutdown."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
 
-    from poulbot.tooling.ros_params import ParameterError
+    from poulbot.tooling.ros_params import ParameterError, check_params_files_in_arguments
 
     # SIGUSR1 prints every thread's stack: `poulbot launch` asks for it before it kills a process that ignored
     # SIGINT and SIGTERM, so that the log says where the process was stuck.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    from poulbot.tooling.ros_params import check_params_files_in_arguments
-
     argv = list(args) if args is not None else list(sys.argv)
     try:  # before rcl reads them: its parse error is a traceback that names neither the line nor the key
         check_params_files_in_arguments(argv)
@@ -92,35 +89,60 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
         print(f"[FATAL] cannot start: {error}", file=sys.stderr, flush=True)
         return EXIT_CONFIGURATION_ERROR
     rclpy.init(args=argv)
-    nodes = []
-    executor = None
-    code = EXIT_OK
+    run = _NodeRun()
     try:
-        try:
-            for factory in factories:
-                nodes.append(factory())
-        except (ParameterError, FileNotFoundError, ValueError) as error:
-            print(f"[FATAL] cannot start: {error}", file=sys.stderr, flush=True)
-            code = EXIT_CONFIGURATION_ERROR
-        else:
-            executor = guarded_executor_class()()
-            for node in nodes:
-                executor.add_node(node)
-            executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SystemExit as wanted:  # a node ends the process on purpose (a file source at its end, unreadable)
-        code = wanted.code if isinstance(wanted.code, int) else EXIT_RUNTIME_ERROR
-    except Exception:  # noqa: BLE001 - reported, then the process fails visibly
-        # A signal shuts the context down while the executor may be between two waits: rclpy then raises
-        # RCLError ("context is not valid") rather than ExternalShutdownException. Or the signal's
-        # KeyboardInterrupt lands inside pybind11's conversion of a message just taken, which reports it as a
-        # RuntimeError, a moment before rclpy's signal thread shuts the context down. Both are requested stops.
-        if not _context_shuts_down(rclpy, STOP_SETTLE_S):
-            traceback.print_exc()
-            code = EXIT_RUNTIME_ERROR
+        run.spin(factories)
     finally:
-        for node in reversed(nodes):
+        run.tear_down()
+    return run.code
+
+
+class _NodeRun:
+    """The nodes of one process, their executor and the exit code the run ends with."""
+
+    def __init__(self):
+        self.nodes: list = []
+        self.executor = None
+        self.code = EXIT_OK
+
+    def spin(self, factories: Sequence[Callable[[], object]]) -> None:
+        """Build the nodes and spin them; a stop asked for (Ctrl-C, SIGTERM, SystemExit) ends it quietly, a
+        configuration error or an unexpected exception with its exit code."""
+        import rclpy
+        from rclpy.executors import ExternalShutdownException
+
+        from poulbot.tooling.ros_params import ParameterError
+
+        try:
+            try:
+                for factory in factories:
+                    self.nodes.append(factory())
+            except (ParameterError, FileNotFoundError, ValueError) as error:
+                print(f"[FATAL] cannot start: {error}", file=sys.stderr, flush=True)
+                self.code = EXIT_CONFIGURATION_ERROR
+            else:
+                self.executor = guarded_executor_class()()
+                for node in self.nodes:
+                    self.executor.add_node(node)
+                self.executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except SystemExit as wanted:  # a node ends the process on purpose (a file source at its end, unreadable)
+            self.code = wanted.code if isinstance(wanted.code, int) else EXIT_RUNTIME_ERROR
+        except Exception:  # noqa: BLE001 - reported, then the process fails visibly
+            # A signal shuts the context down while the executor may be between two waits: rclpy then raises
+            # RCLError ("context is not valid") rather than ExternalShutdownException. Or the signal's
+            # KeyboardInterrupt lands inside pybind11's conversion of a message just taken, which reports it as a
+            # RuntimeError, a moment before rclpy's signal thread shuts the context down. Both are requested stops.
+            if not _context_shuts_down(rclpy, STOP_SETTLE_S):
+                traceback.print_exc()
+                self.code = EXIT_RUNTIME_ERROR
+
+    def tear_down(self) -> None:
+        """Close the nodes (they save what they hold), then the middleware under the exit watchdog."""
+        import rclpy
+
+        for node in reversed(self.nodes):
             close = getattr(node, "close", None)
             try:
                 if callable(close):
@@ -130,19 +152,18 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Sequence[str] | N
         # Everything is saved; what is left is the middleware's teardown, which now and then blocks for good.
         sys.stdout.flush()
         sys.stderr.flush()
-        arm_exit_watchdog(TEARDOWN_LIMIT_S, code)
-        if executor is not None:  # now, while the context is valid: its garbage collection after it prints errors
+        arm_exit_watchdog(TEARDOWN_LIMIT_S, self.code)
+        if self.executor is not None:  # now, while the context is valid: its garbage collection after it prints errors
             try:
-                executor.shutdown(timeout_sec=0.0)
+                self.executor.shutdown(timeout_sec=0.0)
             except Exception:  # noqa: BLE001 - shutting down anyway
                 pass
-        for node in reversed(nodes):
+        for node in reversed(self.nodes):
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - shutting down anyway
                 traceback.print_exc()
         rclpy.try_shutdown()
-    return code
 
 
 def main_for(node_class) -> Callable[[], None]:
