@@ -86,6 +86,18 @@ def test_the_settings_reproduce_the_run_exactly(dots_run, dots_video, tmp_path):
     assert (tmp_path / "tracks.csv").read_bytes() == (out / "tracks.csv").read_bytes()
 
 
+def test_options_given_beside_the_settings_override_them(dots_run, dots_video, tmp_path):
+    import yaml
+
+    _, out = dots_run
+    assert track(dots_video, "--settings", out / "settings.yaml", "--threshold", 90, "--roi", "0,0,100,128",
+                 "-o", tmp_path) == 0
+    detector = yaml.safe_load((tmp_path / "settings.yaml").read_text())["detector"]["ros__parameters"]
+    assert detector["threshold"] == 90 and detector["roi_px"] == [0, 0, 100, 128]
+    seen = [r for r in rows_of(tmp_path / "tracks.csv") if r["status"] in ("tentative", "confirmed")]
+    assert seen and all(float(r["x_px"]) < 100 for r in seen)  # nothing seen outside (a coasting track may drift)
+
+
 def test_a_background_image_given_is_used_as_the_median_was(dots_run, dots_video, tmp_path):
     _, out = dots_run
     assert track(dots_video, "--animals", 3, "--contrast", "bright", "--background", out / "background.png",
