@@ -349,10 +349,10 @@ class ForegroundDetector:
             mask = cv2.bitwise_and(mask, cv2.bitwise_not(robots))
         # Single pixels are noise, not animals.
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
+        contours = self._contours(mask)
         if self.mode == "background":
-            mask = self._without_small_components(mask)
             self._update_background(grey, mask, robots, time_s)
-        return self._result(mask)
+        return self._result(mask, contours)
 
     def _colour_mask(self, small: np.ndarray) -> np.ndarray:
         import cv2
@@ -365,14 +365,6 @@ class ForegroundDetector:
         _, pale = cv2.threshold(colourful, self.max_colourfulness, 255, cv2.THRESH_BINARY_INV)
         _, yellowish = cv2.threshold(yellow, self.min_yellowness, 255, cv2.THRESH_BINARY)
         return cv2.bitwise_and(cv2.bitwise_and(bright, pale), yellowish)
-
-    def _without_small_components(self, mask: np.ndarray) -> np.ndarray:
-        import cv2
-
-        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        keep = stats[:, cv2.CC_STAT_AREA] * self.downsample ** 2 >= self.effective_min_blob_pixels
-        keep[0] = False  # the background label
-        return keep[labels].astype(np.uint8) * 255
 
     def _update_background(self, grey: np.ndarray, mask: np.ndarray, robots: np.ndarray | None,
                            time_s: float | None) -> None:
@@ -388,7 +380,22 @@ class ForegroundDetector:
         self._last_time_s = time_s
         self.background_model.update(grey, cv2.dilate(exclude, self._margin_kernel), dt_s)
 
-    def _result(self, mask: np.ndarray) -> ForegroundResult:
+    def _contours(self, mask: np.ndarray) -> list[tuple[np.ndarray, dict]]:
+        """The outer contours of the blobs large enough to keep, with their moments. In background mode the
+        smaller ones are erased from `mask` too (specks and texture are not animal weight for the tracker); in
+        colour mode their pixels stay (the simulator's chicks were measured so)."""
+        import cv2
+
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        scale, smallest = self.downsample ** 2, self.effective_min_blob_pixels
+        moments = [cv2.moments(contour) for contour in contours]
+        kept = [(c, m) for c, m in zip(contours, moments) if m["m00"] > 0 and m["m00"] * scale >= smallest]
+        if self.mode == "background" and len(kept) < len(contours):
+            small = [c for c, m in zip(contours, moments) if not (m["m00"] > 0 and m["m00"] * scale >= smallest)]
+            cv2.drawContours(mask, small, -1, 0, thickness=cv2.FILLED)
+        return kept
+
+    def _result(self, mask: np.ndarray, contours: list[tuple[np.ndarray, dict]]) -> ForegroundResult:
         import cv2
 
         roi_rows, roi_cols = self._roi
@@ -403,30 +410,27 @@ class ForegroundDetector:
         cells, counts = np.unique(cell_x * self._bins_per_side + cell_y, return_counts=True)
         bin_x = ((cells // self._bins_per_side) + 0.5) * self.bin_size_m
         bin_y = ((cells % self._bins_per_side) + 0.5) * self.bin_size_m
-        blobs = self._blobs(mask, (roi_cols.start, roi_rows.start))
+        blobs = self._blobs(contours, (roi_cols.start, roi_rows.start))
         full_mask = np.zeros(self._map_x.shape, np.uint8)
         full_mask[self._roi] = mask
         return ForegroundResult(x_m=bin_x.astype(np.float32), y_m=bin_y.astype(np.float32),
                                 weight=(counts * scale).astype(np.float32), pixel_count=int(len(rows) * scale),
                                 blobs=blobs, mask=full_mask)
 
-    def _blobs(self, mask: np.ndarray, offset: tuple[int, int]) -> list[Blob]:
+    def _blobs(self, contours: list[tuple[np.ndarray, dict]], offset: tuple[int, int]) -> list[Blob]:
         """Connected regions from their outer contours: image moments give the centroid, area and shape, mapped
         to the floor through the local scale of the calibration at the centroid."""
         import cv2
 
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        blobs = []
+        if not contours:
+            return []
         f = self.downsample
-        smallest = self.effective_min_blob_pixels
-        for contour in contours:  # one iteration per blob (a few dozen at most)
-            m = cv2.moments(contour)
+        centres = np.array([[m["m10"] / m["m00"] + offset[0], m["m01"] / m["m00"] + offset[1]] for _, m in contours])
+        floor = self._small_geometry.back_project(centres, self.feature_height_m)  # all blobs in one call
+        blobs = []
+        for (contour, m), (u, v), (x_m, y_m) in zip(contours, centres, floor):  # a few dozen blobs at most
             pixels = m["m00"]
-            if pixels <= 0 or pixels * f * f < smallest:
-                continue
-            u, v = m["m10"] / pixels + offset[0], m["m01"] / pixels + offset[1]
             row, col = min(int(round(v)), self._map_x.shape[0] - 1), min(int(round(u)), self._map_x.shape[1] - 1)
-            x_m, y_m = self._small_geometry.back_project(np.array([[u, v]]), self.feature_height_m)[0]
             # Local linear map pixel -> floor (image down is arena -y for a camera looking down).
             step = np.sqrt(self._pixel_area_m2[row, col])
             cov_uu, cov_uv, cov_vv = m["mu20"] / pixels, m["mu11"] / pixels, m["mu02"] / pixels
