@@ -270,6 +270,19 @@ def _chick_table(report: Report, limit: int = 300) -> str:
 
 
 def _html(report: Report) -> str:
+    """The report's index page: what was analysed and skipped, then the individual and the group tests."""
+    parts = _html_head(report) + _html_recordings(report)
+    if any(r.kind == "individual" for r in report.results):
+        parts += _html_individual(report)
+    for r in report.results:
+        if r.leadership is not None:
+            parts += _html_group_test(r)
+    parts.append("</body></html>\n")
+    return "\n".join(parts)
+
+
+def _html_head(report: Report) -> list[str]:
+    """Page head and style, the counts, and the skipped recordings with why."""
     e = html.escape
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>PoulBot analysis</title><style>",
              "body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
@@ -283,8 +296,14 @@ def _html(report: Report) -> str:
         parts.append("<h2 class='bad'>Skipped</h2><ul>")
         parts += [f"<li class='bad'><b>{e(name)}</b>: {e(why)}</li>" for name, why in report.skipped]
         parts.append("</ul>")
-    parts.append("<h2>Recordings</h2><table><tr><th>name</th><th>kind</th><th>chicks</th><th>duration (s)</th>"
-                 "<th>corrections applied</th><th>files</th></tr>")
+    return parts
+
+
+def _html_recordings(report: Report) -> list[str]:
+    """The table of the analysed recordings, with links to their files."""
+    e = html.escape
+    parts = ["<h2>Recordings</h2><table><tr><th>name</th><th>kind</th><th>chicks</th><th>duration (s)</th>"
+             "<th>corrections applied</th><th>files</th></tr>"]
     for r in report.results:
         parts.append(f"<tr><td class='l'>{e(r.name)}</td><td class='l'>{r.kind}</td><td>{r.chicks}</td>"
                      f"<td>{r.duration_s:.1f}</td><td>{r.corrections_applied}</td><td class='l'>"
@@ -292,48 +311,52 @@ def _html(report: Report) -> str:
                      f"<a href='recordings/{e(r.name)}/trajectories.parquet'>.parquet</a> "
                      f"<a href='recordings/{e(r.name)}/features.csv'>features.csv</a></td></tr>")
     parts.append("</table>")
-    individual = [r for r in report.results if r.kind == "individual"]
-    if individual:
-        parts.append("<h2>Individual test</h2><p>Per-chick features (time active above "
-                     f"{report.summary['settings']['active_speed_mps']} m/s for at least "
-                     f"{report.summary['settings']['min_active_s']} s; near walls = within "
-                     f"{report.summary['settings']['near_wall_m']} m): <a href='features.csv'>features.csv</a>.</p>")
-        if report.model is not None:
-            parts.append(f"<p>Fisher's linear discriminant on (d_m, v_m, &delta;_m), trained on "
-                         f"{e(', '.join(report.model.trained_on[:5]))}"
-                         f"{' ...' if len(report.model.trained_on) > 5 else ''}"
-                         f" (training accuracy {report.model.training_accuracy:.1%}); "
-                         "<a href='model.json'>model.json</a>.</p>")
-        if report.scores is not None:
-            s = report.scores
-            parts.append(f"<p><b>Accuracy {s.accuracy:.1%}</b> on {s.count} chicks of known class.</p>"
-                         "<table><tr><th>true \\ predicted</th>"
-                         + "".join(f"<th>{CLASS_NAMES[c]}</th>" for c in CLASS_CODES) + "</tr>")
-            for code, row in zip(CLASS_CODES, s.confusion):
-                parts.append(f"<tr><th>{CLASS_NAMES[code]}</th>" + "".join(f"<td>{int(v)}</td>" for v in row)
-                             + "</tr>")
-            parts.append("</table>")
-        parts.append("<img src='fig7_dm_vm.png' alt='d_m against v_m'>")
-        parts.append(_chick_table(report))
-    for r in report.results:
-        if r.leadership is None:
-            continue
-        s = r.leadership.summary()
-        parts.append(f"<h2>Group test: {e(r.name)}</h2><img src='recordings/{e(r.name)}/fig8_diagonal.png' "
-                     "alt='positions on the A-B diagonal'><table>"
-                     f"<tr><th class='l'>correlation robot / group centre on the diagonal (zero lag)</th>"
-                     f"<td>{_fmt(s['correlation_zero_lag'])}</td></tr>"
-                     f"<tr><th class='l'>following lag (group behind robot, s)</th><td>{_fmt(s['following_lag_s'], 1)}"
-                     f"</td></tr><tr><th class='l'>velocity correlation at that lag</th>"
-                     f"<td>{_fmt(s['velocity_correlation_at_lag'])}</td></tr>"
-                     f"<tr><th class='l'>group dispersion mean / max (m)</th><td>{_fmt(s['dispersion_mean_m'])} / "
-                     f"{_fmt(s['dispersion_max_m'])}</td></tr><tr><th class='l'>mean robot-group distance (m)</th>"
-                     f"<td>{_fmt(s['robot_group_distance_mean_m'])}</td></tr>")
-        for state, entry in sorted(s["episodes"].items()):
-            parts.append(f"<tr><th class='l'>{e(state)}: episodes, total time (s)</th><td>{entry['count']}, "
-                         f"{entry['total_s']:.1f}</td></tr>")
-        parts.append(f"</table><p><a href='recordings/{e(r.name)}/leadership.csv'>series</a>, "
-                     f"<a href='recordings/{e(r.name)}/episodes.csv'>episodes</a>, "
-                     f"<a href='recordings/{e(r.name)}/leadership.json'>numbers</a></p>")
-    parts.append("</body></html>\n")
-    return "\n".join(parts)
+    return parts
+
+
+def _html_individual(report: Report) -> list[str]:
+    """The individual test: feature settings, the classifier and its confusion table, Fig. 7, the chicks."""
+    e, settings = html.escape, report.summary["settings"]
+    parts = ["<h2>Individual test</h2><p>Per-chick features (time active above "
+             f"{settings['active_speed_mps']} m/s for at least {settings['min_active_s']} s; near walls = within "
+             f"{settings['near_wall_m']} m): <a href='features.csv'>features.csv</a>.</p>"]
+    if report.model is not None:
+        parts.append(f"<p>Fisher's linear discriminant on (d_m, v_m, &delta;_m), trained on "
+                     f"{e(', '.join(report.model.trained_on[:5]))}"
+                     f"{' ...' if len(report.model.trained_on) > 5 else ''}"
+                     f" (training accuracy {report.model.training_accuracy:.1%}); "
+                     "<a href='model.json'>model.json</a>.</p>")
+    if report.scores is not None:
+        s = report.scores
+        parts.append(f"<p><b>Accuracy {s.accuracy:.1%}</b> on {s.count} chicks of known class.</p>"
+                     "<table><tr><th>true \\ predicted</th>"
+                     + "".join(f"<th>{CLASS_NAMES[c]}</th>" for c in CLASS_CODES) + "</tr>")
+        for code, row in zip(CLASS_CODES, s.confusion):
+            parts.append(f"<tr><th>{CLASS_NAMES[code]}</th>" + "".join(f"<td>{int(v)}</td>" for v in row)
+                         + "</tr>")
+        parts.append("</table>")
+    parts.append("<img src='fig7_dm_vm.png' alt='d_m against v_m'>")
+    parts.append(_chick_table(report))
+    return parts
+
+
+def _html_group_test(r: RecordingResult) -> list[str]:
+    """One group test: Fig. 8 and the leadership numbers (correlation, lag, dispersion, episodes)."""
+    e, s = html.escape, r.leadership.summary()
+    parts = [f"<h2>Group test: {e(r.name)}</h2><img src='recordings/{e(r.name)}/fig8_diagonal.png' "
+             "alt='positions on the A-B diagonal'><table>"
+             f"<tr><th class='l'>correlation robot / group centre on the diagonal (zero lag)</th>"
+             f"<td>{_fmt(s['correlation_zero_lag'])}</td></tr>"
+             f"<tr><th class='l'>following lag (group behind robot, s)</th><td>{_fmt(s['following_lag_s'], 1)}"
+             f"</td></tr><tr><th class='l'>velocity correlation at that lag</th>"
+             f"<td>{_fmt(s['velocity_correlation_at_lag'])}</td></tr>"
+             f"<tr><th class='l'>group dispersion mean / max (m)</th><td>{_fmt(s['dispersion_mean_m'])} / "
+             f"{_fmt(s['dispersion_max_m'])}</td></tr><tr><th class='l'>mean robot-group distance (m)</th>"
+             f"<td>{_fmt(s['robot_group_distance_mean_m'])}</td></tr>"]
+    for state, entry in sorted(s["episodes"].items()):
+        parts.append(f"<tr><th class='l'>{e(state)}: episodes, total time (s)</th><td>{entry['count']}, "
+                     f"{entry['total_s']:.1f}</td></tr>")
+    parts.append(f"</table><p><a href='recordings/{e(r.name)}/leadership.csv'>series</a>, "
+                 f"<a href='recordings/{e(r.name)}/episodes.csv'>episodes</a>, "
+                 f"<a href='recordings/{e(r.name)}/leadership.json'>numbers</a></p>")
+    return parts

@@ -285,71 +285,53 @@ def _matching(connections, suffix: str):
     return [c for c in connections if c.topic == "/" + suffix or c.topic.endswith("/" + suffix)]
 
 
-def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) -> Trajectories:
-    from tqdm import tqdm
+@dataclass
+class _BagContents:
+    """What load_bag gathers from a bag's messages, in the order read."""
 
-    from poulbot.bag.reading import open_bag
+    times: list = field(default_factory=list)          # tracked frames: stamp, ids, (K, 2) positions
+    frame_ids: list = field(default_factory=list)
+    frame_xy: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    robots: dict = field(default_factory=dict)         # robot id -> (stamps, (x, y, yaw) poses)
+    truth_t: list = field(default_factory=list)        # simulator's chicks: stamp, (K, 2) positions, classes
+    truth_xy: list = field(default_factory=list)
+    truth_class: list = field(default_factory=list)
+
+    def add(self, what: str, message) -> None:
+        """One message of the topic `what` (chicks, robots, events or truth)."""
+        if what == "chicks":
+            self.times.append(_stamp(message.header))
+            self.frame_ids.append(np.array([c.id for c in message.chicks], dtype=np.int64))
+            self.frame_xy.append(np.array([(c.pose.pose.position.x, c.pose.pose.position.y)
+                                           for c in message.chicks], dtype=float).reshape(-1, 2))
+        elif what == "robots":
+            for r in message.robots:
+                if r.status == 0:  # STATUS_OK: a partial detection has no pose
+                    entry = self.robots.setdefault(r.robot_id, ([], []))
+                    entry[0].append(_stamp(message.header))
+                    entry[1].append((r.pose.pose.position.x, r.pose.pose.position.y,
+                                     _yaw(r.pose.pose.orientation)))
+        elif what == "events":
+            self.events.append(RecordedEvent(_stamp(message.header), EVENT_KINDS.get(message.type, "info"),
+                                             message.description, {kv.key: kv.value for kv in message.data}))
+        else:
+            chick_agents = [a for a in message.agents if a.kind == 0]
+            self.truth_t.append(_stamp(message.header))
+            self.truth_xy.append(np.array([(a.x_m, a.y_m) for a in chick_agents], dtype=float).reshape(-1, 2))
+            self.truth_class.append(np.array([a.behavioral_class for a in chick_agents], dtype=int))
+
+
+def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) -> Trajectories:
+    """A bag's trajectories: its recorded tracks with their correction events applied, or (`retrack`, or no
+    tracks recorded) the tracker run again on its foreground; classes from the simulator's truth if recorded."""
     from poulbot.bag.writer import BagError
 
     path = Path(path)
-    try:
-        checked = open_bag(path)  # a broken bag: a BagError saying what is wrong and what to do
-    except BagError as error:
-        raise RecordingError(str(error)) from None
-    times, frame_ids, frame_xy, events = [], [], [], []
-    robots: dict[str, tuple[list, list]] = {}
-    truth_t, truth_xy, truth_class = [], [], []
-    try:
-        with checked as reader:
-            chicks = _matching(reader.connections, "tracking/chicks")
-            foreground = _matching(reader.connections, "vision/foreground")
-            wanted = {"chicks": chicks, "robots": _matching(reader.connections, "vision/robots"),
-                      "events": _matching(reader.connections, "experiment/events"),
-                      "truth": _matching(reader.connections, "sim/ground_truth")}
-            if not chicks and not foreground:
-                raise RecordingError(f"{path}: neither tracking/chicks nor vision/foreground; the bag has "
-                                     f"{', '.join(sorted({c.topic for c in reader.connections})) or 'no topic'}")
-            use_tracks = bool(chicks) and not retrack
-            if not use_tracks:
-                wanted["chicks"] = []
-            topic_of = {c.id: name for name, cs in wanted.items() for c in cs}
-            chosen = [c for cs in wanted.values() for c in cs]
-            bar = tqdm(total=sum(c.msgcount for c in chosen), unit="msg", leave=False, disable=not progress,
-                       desc=path.name[-24:])
-            for connection, _, raw in reader.messages(connections=chosen):
-                bar.update(1)
-                message = reader.deserialize(raw, connection.msgtype)
-                what = topic_of[connection.id]
-                if what == "chicks":
-                    times.append(_stamp(message.header))
-                    frame_ids.append(np.array([c.id for c in message.chicks], dtype=np.int64))
-                    frame_xy.append(np.array([(c.pose.pose.position.x, c.pose.pose.position.y)
-                                              for c in message.chicks], dtype=float).reshape(-1, 2))
-                elif what == "robots":
-                    for r in message.robots:
-                        if r.status == 0:  # STATUS_OK: a partial detection has no pose
-                            entry = robots.setdefault(r.robot_id, ([], []))
-                            entry[0].append(_stamp(message.header))
-                            entry[1].append((r.pose.pose.position.x, r.pose.pose.position.y,
-                                             _yaw(r.pose.pose.orientation)))
-                elif what == "events":
-                    events.append(RecordedEvent(_stamp(message.header), EVENT_KINDS.get(message.type, "info"),
-                                                message.description, {kv.key: kv.value for kv in message.data}))
-                else:
-                    chick_agents = [a for a in message.agents if a.kind == 0]
-                    truth_t.append(_stamp(message.header))
-                    truth_xy.append(np.array([(a.x_m, a.y_m) for a in chick_agents], dtype=float).reshape(-1, 2))
-                    truth_class.append(np.array([a.behavioral_class for a in chick_agents], dtype=int))
-            bar.close()
-    except RecordingError:
-        raise
-    except BagError as error:
-        raise RecordingError(str(error)) from None
-    except Exception as error:  # rosbags' and mcap's many errors for a damaged file all mean the same here
-        raise RecordingError(f"{path}: cannot read the bag ({type(error).__name__}: {error}); if its recorder "
-                             f"was killed, `poulbot bag reindex {path}` recovers what it wrote") from None
+    contents, use_tracks = _read_bag(path, retrack, progress)
+    times, frame_ids, frame_xy = contents.times, contents.frame_ids, contents.frame_xy
     if use_tracks:
-        used = apply_correction_events(np.asarray(times), frame_ids, frame_xy, events)
+        used = apply_correction_events(np.asarray(times), frame_ids, frame_xy, contents.events)
     else:
         from poulbot.tracking.retrack import RetrackError
         from poulbot.tracking.retrack import retrack as run_retrack
@@ -364,9 +346,59 @@ def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) ->
         used = len(result.applied) - len(result.refused)
     if not times:
         raise RecordingError(f"{path}: no tracked frame in the bag")
-    samples = {rid: (np.array(t), np.array(p)) for rid, (t, p) in robots.items()}
-    classes = _classes_from_truth(np.asarray(times), frame_ids, frame_xy, truth_t, truth_xy, truth_class)
-    return from_frames(times, frame_ids, frame_xy, samples, events, classes, str(path), used)
+    samples = {rid: (np.array(t), np.array(p)) for rid, (t, p) in contents.robots.items()}
+    classes = _classes_from_truth(np.asarray(times), frame_ids, frame_xy, contents.truth_t, contents.truth_xy,
+                                  contents.truth_class)
+    return from_frames(times, frame_ids, frame_xy, samples, contents.events, classes, str(path), used)
+
+
+def _read_bag(path: Path, retrack: bool, progress: bool) -> tuple[_BagContents, bool]:
+    """The bag's messages that load_bag uses, and whether to use its recorded tracks (else retrack); every
+    failure to read it as a RecordingError saying what to do."""
+    from tqdm import tqdm
+
+    from poulbot.bag.reading import open_bag
+    from poulbot.bag.writer import BagError
+
+    try:
+        checked = open_bag(path)  # a broken bag: a BagError saying what is wrong and what to do
+    except BagError as error:
+        raise RecordingError(str(error)) from None
+    contents = _BagContents()
+    try:
+        with checked as reader:
+            chosen, topic_of, use_tracks = _bag_topics(path, reader.connections, retrack)
+            bar = tqdm(total=sum(c.msgcount for c in chosen), unit="msg", leave=False, disable=not progress,
+                       desc=path.name[-24:])
+            for connection, _, raw in reader.messages(connections=chosen):
+                bar.update(1)
+                contents.add(topic_of[connection.id], reader.deserialize(raw, connection.msgtype))
+            bar.close()
+    except RecordingError:
+        raise
+    except BagError as error:
+        raise RecordingError(str(error)) from None
+    except Exception as error:  # rosbags' and mcap's many errors for a damaged file all mean the same here
+        raise RecordingError(f"{path}: cannot read the bag ({type(error).__name__}: {error}); if its recorder "
+                             f"was killed, `poulbot bag reindex {path}` recovers what it wrote") from None
+    return contents, use_tracks
+
+
+def _bag_topics(path: Path, connections, retrack: bool) -> tuple[list, dict, bool]:
+    """The connections to read, each one's topic kind by id, and whether the recorded tracks are used."""
+    chicks = _matching(connections, "tracking/chicks")
+    foreground = _matching(connections, "vision/foreground")
+    wanted = {"chicks": chicks, "robots": _matching(connections, "vision/robots"),
+              "events": _matching(connections, "experiment/events"),
+              "truth": _matching(connections, "sim/ground_truth")}
+    if not chicks and not foreground:
+        raise RecordingError(f"{path}: neither tracking/chicks nor vision/foreground; the bag has "
+                             f"{', '.join(sorted({c.topic for c in connections})) or 'no topic'}")
+    use_tracks = bool(chicks) and not retrack
+    if not use_tracks:
+        wanted["chicks"] = []
+    topic_of = {c.id: name for name, cs in wanted.items() for c in cs}
+    return [c for cs in wanted.values() for c in cs], topic_of, use_tracks
 
 
 def _classes_from_truth(times, frame_ids, frame_xy, truth_t, truth_xy, truth_class) -> dict[str, int]:

@@ -117,9 +117,10 @@ class ChickPopulation:
     top_speed_spread: ClassValue = 0.15
     # Distance to a robot's centre (m) that shapes the response to it. Imprinted: the following distance it
     # settles at, a few cm from the bumper (the closest ones touch it): imprinted chicks press close to the
-    # imprinting object without climbing on it, and so get hidden behind it as the overhead camera sees it. Non-imprinted: closer than this the robot makes it step aside. Avoiding: flight
-    # distance, inside which it runs at full speed. Estimates (the paper reports the mean chick-robot distance d_m
-    # per class only graphically).
+    # imprinting object without climbing on it, and so get hidden behind it as the overhead camera sees it.
+    # Non-imprinted: closer than this the robot makes it step aside. Avoiding: flight distance, inside which it
+    # runs at full speed. Estimates (the paper reports the mean chick-robot distance d_m per class only
+    # graphically).
     comfort_distance_m: ClassValue = PerClass(0.15, 0.25, 0.8)
     comfort_distance_spread: ClassValue = 0.15  # the closest followers stop at the bumper
     # Weight of the pull towards mates, as a fraction of the chick's cruising speed. Chicks isolated from their

@@ -39,7 +39,7 @@ from poulbot.sim.camera_model import ImageEffects
 from poulbot.sim.chick_model import ChickModel, RobotCues
 from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.ground_truth import GroundTruth
-from poulbot.sim.scenario import Scenario
+from poulbot.sim.scenario import RobotSpec, Scenario
 
 LED_RING_HEIGHTS_M = (0.155, 0.13, 0.105)
 # The rays start inside the bumper (the sensor's own body is ignored by MuJoCo's rangefinder), so that a body
@@ -58,10 +58,29 @@ def _fmt(values) -> str:
 
 def build_mjcf(scenario: Scenario) -> str:
     """The MJCF model of a scenario's arena."""
+    parts, actuators, sensors = [_mjcf_world(scenario)], [], []
+    for robot in scenario.robots:
+        body, robot_actuators, robot_sensors = _mjcf_robot(robot)
+        parts.append(body)
+        actuators += robot_actuators
+        sensors += robot_sensors
+    for index in range(scenario.chick_count):
+        body, chick_actuators = _mjcf_chick(f"chick_{index:02d}")
+        parts.append(body)
+        actuators += chick_actuators
+    parts.append("  </worldbody>\n  <actuator>\n" + "".join(actuators) + "  </actuator>\n")
+    if sensors:
+        parts.append("  <sensor>\n" + "".join(sensors) + "  </sensor>\n")
+    parts.append("</mujoco>\n")
+    return "".join(parts)
+
+
+def _mjcf_world(scenario: Scenario) -> str:
+    """The model's head up to the bodies: options, rendering, defaults, light, floor, walls and the camera."""
     size, wall_h = scenario.arena.size_m, scenario.arena.wall_height_m
     cam = scenario.camera
     t = 0.05  # wall thickness
-    parts = [f"""<mujoco model="poulbot_arena_{scenario.name}">
+    return f"""<mujoco model="poulbot_arena_{scenario.name}">
   <compiler angle="radian"/>
   <option timestep="{scenario.time_step_s:.6g}" gravity="0 0 -9.81" integrator="implicitfast"/>
   <visual>
@@ -82,12 +101,14 @@ def build_mjcf(scenario: Scenario) -> str:
     <geom name="wall_west" type="box" pos="{-t} {size / 2} {wall_h / 2}" size="{t} {size / 2} {wall_h / 2}" rgba="0.5 0.5 0.5 1"/>
     <geom name="wall_east" type="box" pos="{size + t} {size / 2} {wall_h / 2}" size="{t} {size / 2} {wall_h / 2}" rgba="0.5 0.5 0.5 1"/>
     <camera name="overhead" pos="{_fmt(cam.position_m)}" xyaxes="1 0 0 0 1 0" fovy="{cam.fovy_deg:.6g}"/>
-"""]
-    actuators, sensors = [], []
-    for robot in scenario.robots:
-        name = robot.robot_id
-        x, y = robot.start_m
-        body = [f"""    <body name="{name}" pos="{x:.6g} {y:.6g} 0">
+"""
+
+
+def _mjcf_robot(robot: RobotSpec) -> tuple[str, list[str], list[str]]:
+    """A robot's body (bumper, top board, markers, LEDs, IR sites), its three actuators and its IR sensors."""
+    name = robot.robot_id
+    x, y = robot.start_m
+    body = [f"""    <body name="{name}" pos="{x:.6g} {y:.6g} 0">
       <joint name="{name}_x" type="slide" axis="1 0 0" damping="0.5"/>
       <joint name="{name}_y" type="slide" axis="0 1 0" damping="0.5"/>
       <joint name="{name}_yaw" type="hinge" axis="0 0 1" damping="0.05" ref="0"/>
@@ -96,31 +117,49 @@ def build_mjcf(scenario: Scenario) -> str:
       <geom name="{name}_top" class="deco" type="cylinder" size="{ROBOT_RADIUS_M - 0.004} 0.002"
             pos="0 0 {ROBOT_BODY_HEIGHT_M + 0.001}" rgba="0.12 0.12 0.14 1"/>
 """]
-        for index, ((mx, my), colour) in enumerate(zip(MARKER_OFFSETS_M, robot.marker_colours)):
-            body.append(f'      <geom name="{name}_marker{index}" class="deco" type="cylinder" size="0.018 0.002" '
-                        f'pos="{mx:.6g} {my:.6g} {MARKER_HEIGHT_M - 0.002:.6g}" rgba="{_fmt(colour)} 1"/>\n')
-        for ring, height in enumerate(LED_RING_HEIGHTS_M):
-            for led in range(LEDS_PER_RING):
-                angle = 2 * np.pi * led / LEDS_PER_RING
-                px, py = (ROBOT_RADIUS_M + 0.002) * np.cos(angle), (ROBOT_RADIUS_M + 0.002) * np.sin(angle)
-                body.append(f'      <geom name="{name}_led{ring}_{led}" class="deco" type="box" '
-                            f'size="0.004 0.009 0.006" pos="{px:.6g} {py:.6g} {height}" '
-                            f'euler="0 0 {angle:.6g}" rgba="0.1 0.1 0.1 1"/>\n')
-        for sensor in range(IR_SENSOR_COUNT):
-            angle = 2 * np.pi * sensor / IR_SENSOR_COUNT
-            c, s = np.cos(angle), np.sin(angle)
-            body.append(f'      <site name="{name}_ir{sensor}" pos="{IR_SITE_RADIUS_M * c:.6g} '
-                        f'{IR_SITE_RADIUS_M * s:.6g} {IR_HEIGHT_M}" zaxis="{c:.6g} {s:.6g} 0" size="0.002" group="4"/>\n')
-            sensors.append(f'    <rangefinder name="{name}_ir{sensor}" site="{name}_ir{sensor}" cutoff="{IR_RANGE_M + ROBOT_RADIUS_M}"/>\n')
-        body.append("    </body>\n")
-        parts.append("".join(body))
-        actuators += [f'    <velocity name="{name}_vx" joint="{name}_x" kv="200" ctrlrange="-1 1" forcerange="-60 60"/>\n',
-                      f'    <velocity name="{name}_vy" joint="{name}_y" kv="200" ctrlrange="-1 1" forcerange="-60 60"/>\n',
-                      f'    <velocity name="{name}_wz" joint="{name}_yaw" kv="2" ctrlrange="-10 10" forcerange="-5 5"/>\n']
-    for index in range(scenario.chick_count):
-        name = f"chick_{index:02d}"
-        hl, r = CHICK_BODY_HALF_LENGTH_M, CHICK_BODY_RADIUS_M
-        parts.append(f"""    <body name="{name}" pos="0 0 0">
+    for index, ((mx, my), colour) in enumerate(zip(MARKER_OFFSETS_M, robot.marker_colours)):
+        body.append(f'      <geom name="{name}_marker{index}" class="deco" type="cylinder" size="0.018 0.002" '
+                    f'pos="{mx:.6g} {my:.6g} {MARKER_HEIGHT_M - 0.002:.6g}" rgba="{_fmt(colour)} 1"/>\n')
+    body += _mjcf_leds(name)
+    sites, sensors = _mjcf_infrared(name)
+    body += sites
+    body.append("    </body>\n")
+    actuators = [f'    <velocity name="{name}_vx" joint="{name}_x" kv="200" ctrlrange="-1 1" forcerange="-60 60"/>\n',
+                 f'    <velocity name="{name}_vy" joint="{name}_y" kv="200" ctrlrange="-1 1" forcerange="-60 60"/>\n',
+                 f'    <velocity name="{name}_wz" joint="{name}_yaw" kv="2" ctrlrange="-10 10" forcerange="-5 5"/>\n']
+    return "".join(body), actuators, sensors
+
+
+def _mjcf_leds(name: str) -> list[str]:
+    """The robot's LED rings: dark boxes round the top of the body, coloured at run time."""
+    leds = []
+    for ring, height in enumerate(LED_RING_HEIGHTS_M):
+        for led in range(LEDS_PER_RING):
+            angle = 2 * np.pi * led / LEDS_PER_RING
+            px, py = (ROBOT_RADIUS_M + 0.002) * np.cos(angle), (ROBOT_RADIUS_M + 0.002) * np.sin(angle)
+            leds.append(f'      <geom name="{name}_led{ring}_{led}" class="deco" type="box" '
+                        f'size="0.004 0.009 0.006" pos="{px:.6g} {py:.6g} {height}" '
+                        f'euler="0 0 {angle:.6g}" rgba="0.1 0.1 0.1 1"/>\n')
+    return leds
+
+
+def _mjcf_infrared(name: str) -> tuple[list[str], list[str]]:
+    """The robot's IR ring: a site per sensor (inside the bumper, see IR_SITE_RADIUS_M) and its rangefinder."""
+    sites, sensors = [], []
+    for sensor in range(IR_SENSOR_COUNT):
+        angle = 2 * np.pi * sensor / IR_SENSOR_COUNT
+        c, s = np.cos(angle), np.sin(angle)
+        sites.append(f'      <site name="{name}_ir{sensor}" pos="{IR_SITE_RADIUS_M * c:.6g} '
+                     f'{IR_SITE_RADIUS_M * s:.6g} {IR_HEIGHT_M}" zaxis="{c:.6g} {s:.6g} 0" size="0.002" group="4"/>\n')
+        sensors.append(f'    <rangefinder name="{name}_ir{sensor}" site="{name}_ir{sensor}" '
+                       f'cutoff="{IR_RANGE_M + ROBOT_RADIUS_M}"/>\n')
+    return sites, sensors
+
+
+def _mjcf_chick(name: str) -> tuple[str, list[str]]:
+    """A chick's body (a capsule and a head) on planar joints, and its three actuators."""
+    hl, r = CHICK_BODY_HALF_LENGTH_M, CHICK_BODY_RADIUS_M
+    body = f"""    <body name="{name}" pos="0 0 0">
       <joint name="{name}_x" type="slide" axis="1 0 0" damping="0.05"/>
       <joint name="{name}_y" type="slide" axis="0 1 0" damping="0.05"/>
       <joint name="{name}_yaw" type="hinge" axis="0 0 1" damping="0.0005"/>
@@ -129,15 +168,12 @@ def build_mjcf(scenario: Scenario) -> str:
       <geom name="{name}_head" class="deco" type="sphere" size="0.016" pos="{hl + 0.012} 0 {CHICK_HEIGHT_M - 0.016}"
             rgba="{_fmt(CHICK_COLOUR)} 1"/>
     </body>
-""")
-        actuators += [f'    <velocity name="{name}_vx" joint="{name}_x" kv="3" ctrlrange="-1 1" forcerange="-0.6 0.6"/>\n',
-                      f'    <velocity name="{name}_vy" joint="{name}_y" kv="3" ctrlrange="-1 1" forcerange="-0.6 0.6"/>\n',
-                      f'    <velocity name="{name}_wz" joint="{name}_yaw" kv="0.002" ctrlrange="-15 15" forcerange="-0.05 0.05"/>\n']
-    parts.append("  </worldbody>\n  <actuator>\n" + "".join(actuators) + "  </actuator>\n")
-    if sensors:
-        parts.append("  <sensor>\n" + "".join(sensors) + "  </sensor>\n")
-    parts.append("</mujoco>\n")
-    return "".join(parts)
+"""
+    actuators = [f'    <velocity name="{name}_vx" joint="{name}_x" kv="3" ctrlrange="-1 1" forcerange="-0.6 0.6"/>\n',
+                 f'    <velocity name="{name}_vy" joint="{name}_y" kv="3" ctrlrange="-1 1" forcerange="-0.6 0.6"/>\n',
+                 f'    <velocity name="{name}_wz" joint="{name}_yaw" kv="0.002" ctrlrange="-15 15" '
+                 'forcerange="-0.05 0.05"/>\n']
+    return body, actuators
 
 
 @dataclass

@@ -139,6 +139,12 @@ def group_test(seed: int = 1, chick_count: int = 8, imprinted_fraction: float = 
 EVENT_TYPES = {kind: code for code, kind in EVENT_KINDS.items()}  # poulbot_msgs/ExperimentEvent TYPE_*
 
 
+TOPIC_TYPES = {"tracking/chicks": "poulbot_msgs/msg/TrackedChickArray",
+               "vision/robots": "poulbot_msgs/msg/RobotDetectionArray",
+               "experiment/events": "poulbot_msgs/msg/ExperimentEvent",
+               "sim/ground_truth": "poulbot_msgs/msg/GroundTruthAgentArray"}
+
+
 def write_bag(trajectories: Trajectories, folder: str | Path, stamp_offset_s: float = 1.7e9,
               with_truth: bool = True) -> Path:
     """The recording as a bag (MCAP) with the graph's message types; stamps = recording time + offset."""
@@ -146,77 +152,98 @@ def write_bag(trajectories: Trajectories, folder: str | Path, stamp_offset_s: fl
     from poulbot.bag.writer import SplitBagWriter
 
     store = BagTypestore()
-    names = {"tracking/chicks": "poulbot_msgs/msg/TrackedChickArray",
-             "vision/robots": "poulbot_msgs/msg/RobotDetectionArray",
-             "experiment/events": "poulbot_msgs/msg/ExperimentEvent",
-             "sim/ground_truth": "poulbot_msgs/msg/GroundTruthAgentArray"}
-    for msgtype in names.values():
+    for msgtype in TOPIC_TYPES.values():
         store.ensure(msgtype)
-    T = store.store.types
+    make = _RecordingMessages(store.store.types, trajectories, stamp_offset_s)
     writer = SplitBagWriter(folder, typestore=store)
-    records = {topic: writer.add_topic("/" + topic, msgtype, []) for topic, msgtype in names.items()
+    records = {topic: writer.add_topic("/" + topic, msgtype, []) for topic, msgtype in TOPIC_TYPES.items()
                if with_truth or topic != "sim/ground_truth"}
 
-    def header(t):
-        ns = int(round((t + stamp_offset_s) * 1e9))
+    def write(topic, ns, message):
+        writer.write(records[topic], ns, store.store.serialize_cdr(message, TOPIC_TYPES[topic]))
+
+    pending = sorted(trajectories.events, key=lambda e: e.time_s)
+    try:
+        for k, t in enumerate(trajectories.time_s):
+            while pending and pending[0].time_s <= t:
+                event = pending.pop(0)
+                h, ns = make.header(event.time_s)
+                write("experiment/events", ns, make.event(h, event))
+            h, ns = make.header(t)
+            tracked = np.flatnonzero(np.all(np.isfinite(trajectories.chick_xy[k]), axis=1))
+            write("tracking/chicks", ns, make.chicks(h, k, t, tracked))
+            write("vision/robots", ns, make.robots(h, k))
+            if with_truth:
+                write("sim/ground_truth", ns, make.truth(h, k, tracked))
+    finally:
+        writer.close()
+    return Path(folder)
+
+
+class _RecordingMessages:
+    """The graph's messages for the frames of one recording, from a bag typestore's types `T`: ideal perception
+    (every tracked chick seen, robots from their recorded poses)."""
+
+    def __init__(self, T, trajectories: Trajectories, stamp_offset_s: float):
+        self.T, self.trajectories, self.stamp_offset_s = T, trajectories, stamp_offset_s
+        self.classes = [trajectories.chick_classes.get(i, 0) for i in trajectories.chick_ids]
+        vector = T["geometry_msgs/msg/Vector3"]
+        self.zero_twist = T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=vector(x=0.0, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0)),
+            covariance=np.zeros(36))
+
+    def header(self, t: float):
+        """The header stamped at recording time `t` plus the offset, and that stamp in nanoseconds."""
+        T, ns = self.T, int(round((t + self.stamp_offset_s) * 1e9))
         return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
                                         frame_id="arena"), ns
 
-    def pose(x, y, yaw=0.0):
+    def pose(self, x, y, yaw=0.0):
+        T = self.T
         return T["geometry_msgs/msg/PoseWithCovariance"](
             pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
                                              orientation=T["geometry_msgs/msg/Quaternion"](
                                                  x=0.0, y=0.0, z=float(np.sin(yaw / 2)), w=float(np.cos(yaw / 2)))),
             covariance=np.zeros(36))
 
-    def write(topic, ns, message):
-        writer.write(records[topic], ns, store.store.serialize_cdr(message, names[topic]))
+    def event(self, h, event: RecordedEvent):
+        T = self.T
+        return T["poulbot_msgs/msg/ExperimentEvent"](
+            header=h, type=EVENT_TYPES.get(event.kind, 0), source="/simulate_series", session_id="",
+            experiment="", trial=0, robot_id="poulbot1", description=event.description,
+            data=[T["diagnostic_msgs/msg/KeyValue"](key=str(a), value=str(b)) for a, b in event.data.items()])
 
-    zero_twist = T["geometry_msgs/msg/TwistWithCovariance"](
-        twist=T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                                           angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)),
-        covariance=np.zeros(36))
-    point = T["geometry_msgs/msg/Point"]
-    pending = sorted(trajectories.events, key=lambda e: e.time_s)
-    classes = [trajectories.chick_classes.get(i, 0) for i in trajectories.chick_ids]
-    try:
-        for k, t in enumerate(trajectories.time_s):
-            while pending and pending[0].time_s <= t:
-                event = pending.pop(0)
-                h, ns = header(event.time_s)
-                write("experiment/events", ns, T["poulbot_msgs/msg/ExperimentEvent"](
-                    header=h, type=EVENT_TYPES.get(event.kind, 0), source="/simulate_series", session_id="",
-                    experiment="", trial=0, robot_id="poulbot1", description=event.description,
-                    data=[T["diagnostic_msgs/msg/KeyValue"](key=str(a), value=str(b)) for a, b in event.data.items()]))
-            h, ns = header(t)
-            tracked = np.flatnonzero(np.all(np.isfinite(trajectories.chick_xy[k]), axis=1))
-            chicks = [T["poulbot_msgs/msg/TrackedChick"](
-                id=int(trajectories.chick_ids[j]), status=1, pose=pose(*trajectories.chick_xy[k, j]),
-                velocity=zero_twist, age_s=float(t), time_since_seen_s=0.0, confidence=1.0, u_px=float("nan"),
-                v_px=float("nan"), area_m2=0.003, calling=False) for j in tracked]
-            write("tracking/chicks", ns, T["poulbot_msgs/msg/TrackedChickArray"](header=h, frame_number=k,
-                                                                                 chicks=chicks))
-            robots = []
-            for j, rid in enumerate(trajectories.robot_ids):
-                x, y = trajectories.robot_xy[k, j]
-                known = bool(np.isfinite(x) and np.isfinite(y))
-                robots.append(T["poulbot_msgs/msg/RobotDetection"](
-                    robot_id=rid, status=0 if known else 2,
-                    pose=pose(x if known else 0.0, y if known else 0.0,
-                              float(np.nan_to_num(trajectories.robot_heading[k, j]))),
-                    fit_residual_m=0.0, markers_seen=3 if known else 0, marker_visible=np.array([known] * 3),
-                    marker_positions=[point(x=0.0, y=0.0, z=0.0)] * 3, u_px=0.0, v_px=0.0))
-            write("vision/robots", ns, T["poulbot_msgs/msg/RobotDetectionArray"](header=h, frame_number=k,
-                                                                                 robots=robots))
-            if with_truth:
-                agents = [T["poulbot_msgs/msg/GroundTruthAgent"](
-                    name=f"chick_{j:02d}", id=j, kind=0, behavioral_class=int(classes[j]),
-                    x_m=float(trajectories.chick_xy[k, j, 0]), y_m=float(trajectories.chick_xy[k, j, 1]),
-                    heading_rad=0.0, vx_mps=0.0, vy_mps=0.0, activity="", visible=True, calling=False)
-                    for j in tracked]
-                write("sim/ground_truth", ns, T["poulbot_msgs/msg/GroundTruthAgentArray"](header=h, step=k,
-                                                                                          agents=agents))
-    finally:
-        writer.close()
-    return Path(folder)
+    def chicks(self, h, k: int, t: float, tracked: np.ndarray):
+        """Frame `k`'s tracks: the `tracked` chicks, confirmed, where they are."""
+        T, tr = self.T, self.trajectories
+        chicks = [T["poulbot_msgs/msg/TrackedChick"](
+            id=int(tr.chick_ids[j]), status=1, pose=self.pose(*tr.chick_xy[k, j]),
+            velocity=self.zero_twist, age_s=float(t), time_since_seen_s=0.0, confidence=1.0, u_px=float("nan"),
+            v_px=float("nan"), area_m2=0.003, calling=False) for j in tracked]
+        return T["poulbot_msgs/msg/TrackedChickArray"](header=h, frame_number=k, chicks=chicks)
+
+    def robots(self, h, k: int):
+        """Frame `k`'s robot detections: found where the pose is known, not found elsewhere."""
+        T, tr = self.T, self.trajectories
+        point = T["geometry_msgs/msg/Point"]
+        robots = []
+        for j, rid in enumerate(tr.robot_ids):
+            x, y = tr.robot_xy[k, j]
+            known = bool(np.isfinite(x) and np.isfinite(y))
+            robots.append(T["poulbot_msgs/msg/RobotDetection"](
+                robot_id=rid, status=0 if known else 2,
+                pose=self.pose(x if known else 0.0, y if known else 0.0, float(np.nan_to_num(tr.robot_heading[k, j]))),
+                fit_residual_m=0.0, markers_seen=3 if known else 0, marker_visible=np.array([known] * 3),
+                marker_positions=[point(x=0.0, y=0.0, z=0.0)] * 3, u_px=0.0, v_px=0.0))
+        return T["poulbot_msgs/msg/RobotDetectionArray"](header=h, frame_number=k, robots=robots)
+
+    def truth(self, h, k: int, tracked: np.ndarray):
+        """Frame `k`'s ground truth: the `tracked` chicks with their classes."""
+        T, tr = self.T, self.trajectories
+        agents = [T["poulbot_msgs/msg/GroundTruthAgent"](
+            name=f"chick_{j:02d}", id=j, kind=0, behavioral_class=int(self.classes[j]),
+            x_m=float(tr.chick_xy[k, j, 0]), y_m=float(tr.chick_xy[k, j, 1]),
+            heading_rad=0.0, vx_mps=0.0, vy_mps=0.0, activity="", visible=True, calling=False)
+            for j in tracked]
+        return T["poulbot_msgs/msg/GroundTruthAgentArray"](header=h, step=k, agents=agents)
 

@@ -110,6 +110,7 @@ def _build(cls, raw: Any, where: str, **extra):
 
 
 def scenario_from_dict(document: dict, where: str = "scenario") -> Scenario:
+    """The scenario of a parsed YAML document; ScenarioError naming `where` and the key for anything unusable."""
     if not isinstance(document, dict) or "scenario" not in document:
         raise ScenarioError(f"{where}: expected a mapping with a top-level 'scenario' key")
     raw = dict(document["scenario"] or {})
@@ -117,42 +118,9 @@ def scenario_from_dict(document: dict, where: str = "scenario") -> Scenario:
     unknown = set(raw) - known
     if unknown:
         raise ScenarioError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
-    robots = []
-    for index, entry in enumerate(raw.get("robots") or [{"id": "poulbot1"}]):
-        if not isinstance(entry, dict) or "id" not in entry:
-            raise ScenarioError(f"{where}: robots[{index}] needs an 'id'")
-        extra = set(entry) - {"id", "x_m", "y_m", "heading_rad", "markers"}
-        if extra:
-            raise ScenarioError(f"{where}: robots[{index}]: unknown keys {sorted(extra)}")
-        markers = entry.get("markers") or MARKER_COLOUR_SETS[index % len(MARKER_COLOUR_SETS)]
-        if len(markers) != 3 or any(len(c) != 3 for c in markers):
-            raise ScenarioError(f"{where}: robots[{index}].markers must be three RGB triples in 0..1")
-        robots.append(RobotSpec(str(entry["id"]), (float(entry.get("x_m", 0.3)), float(entry.get("y_m", 0.3))),
-                                float(entry.get("heading_rad", np.pi / 4)),
-                                tuple(tuple(float(v) for v in c) for c in markers)))
+    robots = _robots_from(raw.get("robots") or [{"id": "poulbot1"}], where)
     chicks = dict(raw.get("chicks") or {})
-    extra = set(chicks) - {"count", "mix", "classes", "release", "imprinting_pattern", "population"}
-    if extra:
-        raise ScenarioError(f"{where}: chicks: unknown keys {sorted(extra)}")
-    population_raw = dict(chicks.get("population") or {})
-    mix = chicks.get("mix") or {}
-    bad_mix = set(mix) - {"imprinted", "avoiding", "non_imprinted"}
-    if bad_mix:
-        raise ScenarioError(f"{where}: chicks.mix: unknown classes {sorted(bad_mix)}; "
-                            f"known: imprinted, non_imprinted, avoiding")
-    if "imprinted" in mix:
-        population_raw["imprinted_fraction"] = float(mix["imprinted"])
-    if "avoiding" in mix:
-        population_raw["avoiding_fraction"] = float(mix["avoiding"])
-    if "non_imprinted" in mix and "imprinted" in mix and "avoiding" not in mix:
-        population_raw["avoiding_fraction"] = max(0.0, 1.0 - float(mix["imprinted"]) - float(mix["non_imprinted"]))
-    classes = chicks.get("classes")
-    if classes is not None:
-        try:
-            classes = [CLASS_CODES_BY_NAME[c] for c in classes]
-        except KeyError as error:
-            raise ScenarioError(f"{where}: chicks.classes: unknown class {error}; "
-                                f"known: {', '.join(CLASS_CODES_BY_NAME)}") from None
+    population_raw, classes = _chicks_from(chicks, where)
     release = chicks.get("release") or {}
     physics = raw.get("physics") or {}
     bad_physics = set(physics) - {"time_step_s", "control_rate_hz"}
@@ -171,6 +139,53 @@ def scenario_from_dict(document: dict, where: str = "scenario") -> Scenario:
         control_rate_hz=float(physics.get("control_rate_hz", 50.0)),
         limits=_build(DiffDriveLimits, raw.get("limits"), f"{where}: limits"),
     )
+
+
+def _robots_from(entries: list, where: str) -> list[RobotSpec]:
+    """The `robots:` list: an id each, a start pose, and a colour set (by default the next of
+    MARKER_COLOUR_SETS)."""
+    robots = []
+    for index, entry in enumerate(entries):
+        if not isinstance(entry, dict) or "id" not in entry:
+            raise ScenarioError(f"{where}: robots[{index}] needs an 'id'")
+        extra = set(entry) - {"id", "x_m", "y_m", "heading_rad", "markers"}
+        if extra:
+            raise ScenarioError(f"{where}: robots[{index}]: unknown keys {sorted(extra)}")
+        markers = entry.get("markers") or MARKER_COLOUR_SETS[index % len(MARKER_COLOUR_SETS)]
+        if len(markers) != 3 or any(len(c) != 3 for c in markers):
+            raise ScenarioError(f"{where}: robots[{index}].markers must be three RGB triples in 0..1")
+        robots.append(RobotSpec(str(entry["id"]), (float(entry.get("x_m", 0.3)), float(entry.get("y_m", 0.3))),
+                                float(entry.get("heading_rad", np.pi / 4)),
+                                tuple(tuple(float(v) for v in c) for c in markers)))
+    return robots
+
+
+def _chicks_from(chicks: dict, where: str) -> tuple[dict, list[int] | None]:
+    """The `chicks:` mapping's population fields (a `mix` of class fractions folded in) and its explicit
+    classes, as codes (None if not given)."""
+    extra = set(chicks) - {"count", "mix", "classes", "release", "imprinting_pattern", "population"}
+    if extra:
+        raise ScenarioError(f"{where}: chicks: unknown keys {sorted(extra)}")
+    population_raw = dict(chicks.get("population") or {})
+    mix = chicks.get("mix") or {}
+    bad_mix = set(mix) - set(CLASS_CODES_BY_NAME)
+    if bad_mix:
+        raise ScenarioError(f"{where}: chicks.mix: unknown classes {sorted(bad_mix)}; "
+                            f"known: {', '.join(CLASS_CODES_BY_NAME)}")
+    if "imprinted" in mix:
+        population_raw["imprinted_fraction"] = float(mix["imprinted"])
+    if "avoiding" in mix:
+        population_raw["avoiding_fraction"] = float(mix["avoiding"])
+    if "non_imprinted" in mix and "imprinted" in mix and "avoiding" not in mix:
+        population_raw["avoiding_fraction"] = max(0.0, 1.0 - float(mix["imprinted"]) - float(mix["non_imprinted"]))
+    classes = chicks.get("classes")
+    if classes is not None:
+        try:
+            classes = [CLASS_CODES_BY_NAME[c] for c in classes]
+        except KeyError as error:
+            raise ScenarioError(f"{where}: chicks.classes: unknown class {error}; "
+                                f"known: {', '.join(CLASS_CODES_BY_NAME)}") from None
+    return population_raw, classes
 
 
 def load_scenario(path: str | Path) -> Scenario:
