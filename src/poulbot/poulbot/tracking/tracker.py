@@ -1,111 +1,142 @@
-"""The chick tracker: one particle filter per chick predicts where it will be; the predictions seed a
+"""The animal tracker: one particle filter per animal predicts where it will be; the predictions seed a
 variational Bayesian Gaussian mixture over the frame's foreground points; the mixture corrects the positions
 and prunes the components that no data supports; the components go to the tracks by a Hungarian assignment on
 their distance from the predictions; the corrections reweight the filters, or restart a filter whose sighting
 is outside its cloud (DESIGN.md, after the paper's section V).
 
-Around that loop, the life of a track:
-- birth: foreground far from every prediction (a chick enters the view, or the first frame) seeds a new
-  component; a component that survives starts a tentative track, confirmed after `confirm_frames` frames;
-- a component holding more than one chick's weight gets extra seeds and the frame is fitted again, so a
-  dense group can split again;
-- a chick pressed against a robot is partly under the detector's robot mask: the masked part of its predicted
-  body is imputed (added as pseudo-foreground), and a component there splits at the weight chicks show there;
-- a chick hidden by the robot (its prediction near a robot, its component pruned) keeps its identity for
-  `hidden_timeout_s`; its filter moves with the robot (chicks pressed against it follow it) and is held in
-  the robot's shadow; elsewhere an unseen chick coasts for `coast_timeout_s`, then is lost (kept in the
-  record, no longer predicted);
-- a confidence per track: how much of a chick's usual foreground its component holds, decaying while it
-  coasts.
+Sizes. What one animal looks like (its foreground weight, its body length and spread) is learnt from the
+footage by an AnimalModel (animal_model.py), in whatever unit the points come in (m, or px uncalibrated), and
+every size the tracker uses is a fraction or multiple of it: the mixture's prior and merge radius, the split and
+birth thresholds, the gates, the particle filters' noise, the imputation grid. TrackerConfig holds those
+fractions (`*_lengths`: in body lengths; `*_fraction`: of one animal's weight). `animal_length_m` and
+`animal_weight` given (> 0) win over what is learnt. The robots' dimensions are the robot's, in metres.
+
+Around that loop, the life of a track (`update`'s phases):
+- fit: the mixture over the foreground (and, beside a robot, the masked part of each predicted animal, imputed
+  as pseudo-foreground); a component holding more animals than the tracks that entered it (its weight against
+  their own weights) gets extra seeds and the frame is fitted again, so a dense group splits again;
+- assignment: components to tracks (Hungarian, within `max_jump_lengths`); the rest are births;
+- hidden tracks: an animal hidden by a robot keeps its identity for `hidden_timeout_s`; its filter moves with
+  the robot and is held in the robot's shadow; elsewhere an unseen animal coasts for `coast_timeout_s`, then is
+  lost (kept in the record, no longer predicted);
+- life cycle: tentative tracks are confirmed after `confirm_frames` frames; confidence is how much of its own
+  usual foreground its component holds, decaying while it coasts;
+- births: a new animal near an unseen track's last position is that animal (reacquired); with the number of
+  animals known (`animals`), never more than that many tracks, and a lost track found again keeps its identity.
 Manual corrections (move a track, swap two identities, delete one) apply from a given time on.
 """
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from enum import Enum, IntEnum
 
 import numpy as np
 
+from poulbot.robot.body import ROBOT_RADIUS_M, ROBOT_TOP_HEIGHT_M
+from poulbot.tracking.animal_model import AnimalModel
 from poulbot.tracking.occlusion import RobotOcclusion
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.vbgmm import VBGMM
 
-TENTATIVE, CONFIRMED, COASTING, LOST = 0, 1, 2, 3  # poulbot_msgs/TrackedChick STATUS_*
 
-# The grid on which a masked chick's hidden part is imputed, for a 2 cm prior sigma (scaled with it), and each
-# node's share of the chick: the Gaussian's density times the node's cell (the shares sum to ~1).
-_IMPUTE_GRID = np.stack(np.meshgrid(np.arange(-3, 4) * 0.02, np.arange(-3, 4) * 0.02), axis=-1).reshape(-1, 2)
-_IMPUTE_DENSITY = np.exp(-0.5 * np.sum(_IMPUTE_GRID ** 2, axis=1) / 0.02 ** 2) / (2 * np.pi * 0.02 ** 2) * 0.02 ** 2
+class TrackStatus(IntEnum):
+    """A track's status; the values are poulbot_msgs/TrackedChick's STATUS_*."""
+    TENTATIVE = 0
+    CONFIRMED = 1
+    COASTING = 2
+    LOST = 3
+
+
+TENTATIVE, CONFIRMED, COASTING, LOST = TrackStatus  # the names other code imports
+
+
+class CorrectionAction(str, Enum):
+    """A manual correction: move a track, swap two identities, delete a track."""
+    MOVE = "move"
+    SWAP = "swap"
+    DELETE = "delete"
+
+
+# The grid on which a masked animal's hidden part is imputed, in prior sigmas (+-3), and each node's share of the
+# animal: the Gaussian's density times the node's cell (the shares sum to ~1).
+_IMPUTE_GRID = np.stack(np.meshgrid(np.arange(-3, 4), np.arange(-3, 4)), axis=-1).reshape(-1, 2).astype(float)
+_IMPUTE_DENSITY = np.exp(-0.5 * np.sum(_IMPUTE_GRID ** 2, axis=1)) / (2 * np.pi)
 
 
 @dataclass
 class TrackerConfig:
-    chick_sigma_m: float = 0.02  # a chick's spread as a Gaussian on the floor (its prior)
-    birth_distance_m: float = 0.06  # foreground farther than this from every prediction seeds a new chick
-    birth_min_fraction: float = 0.3  # a new chick's component must hold this much of a usual chick's weight
-    split_margin: float = 0.6  # a blob holding (predicted chicks + this) chicks' weight gets another seed
+    # The animals. Sizes are in the unit the points come in (m, or px without a calibration).
+    animals: int = 0  # how many animals are in view; 0 = unknown (births as they come)
+    animal_length_m: float = 0.0  # one animal's body length if known (wins over the learnt one); 0 = learn it
+    animal_weight: float = 0.0  # one animal's foreground weight (pixels) if known; 0 = learn it
+    animal_memory_s: float = 30.0  # the animal model follows the last this long (animals grow, lights change)
+    # The mixture's prior, relative to one animal: a little wider than its body, worth most of its pixels, so
+    # that a component stays one animal in size whatever the data do (vbgmm.py explains the trade-off).
+    prior_sigma_scale: float = 1.15  # the prior's spread, in the animal's sigmas (sqrt(major x minor))
+    prior_strength: float = 0.7  # nu0, in animals' weights
+    prune_fraction: float = 0.005  # a component holding less than this fraction of an animal is dropped
+    merge_radius_lengths: float = 0.66  # components closer than this may be merged (duplicates on one animal)
+    birth_distance_lengths: float = 0.66  # foreground farther than this from every prediction seeds a new animal
+    birth_min_fraction: float = 0.3  # a new animal's component must hold this much of an animal's weight
+    split_margin: float = 0.6  # a component holding its tracks' weight + (1 + this) animals' gets another seed
     confirm_frames: int = 3
     coast_timeout_s: float = 3.0
     hidden_timeout_s: float = 30.0  # while the prediction is under or beside a robot
-    robot_radius_m: float = 0.085
-    hidden_margin_m: float = 0.08  # a prediction this close to a robot's body (or its shadow) may be hidden by it
-    max_jump_m: float = 0.15  # a correction farther than this from the prediction is not taken as this chick
-    reacquire_distance_m: float = 0.2  # a new chick this close to an unseen track's last position is that chick
-    # Where the camera is (x, y, z in the arena frame), so that a chick hidden by a robot is looked for in the
-    # robot's shadow (None: not used); the heights of a chick's back and of the robot's top.
+    max_jump_lengths: float = 1.65  # a correction farther than this from the prediction is not that animal
+    reacquire_distance_lengths: float = 2.2  # a new animal this close to an unseen track's last position is it
+    # The particle filters' size-dependent noise (their alpha, the velocity's memory, is the bank's own, in 1/s):
+    # the stationary speed spread, the sharpness of the weights (per body length), and a new filter's spread.
+    filter_speed_lengths_per_s: float = 2.2
+    filter_gamma_per_length: float = 27.0
+    filter_initial_sigma_lengths: float = 0.11
+    filter_initial_speed_lengths_per_s: float = 0.55
+    # Where the camera is (x, y, z in the arena frame, m), so that an animal hidden by a robot is looked for in
+    # the robot's shadow (None: not used); the height of the animals' backs and the robot's size.
     camera_position_m: tuple[float, float, float] | None = None
-    chick_height_m: float = 0.04
-    robot_height_m: float = 0.166
-    # A chick unseen beside a robot follows it: imprinted chicks press close to the robot and stay in its shadow
-    # as it moves (on the simulator, over 3-10 s hidden, the robot's displacement since the chick vanished
-    # predicts the chick's within a median 3.6 cm; the chick's own last velocity, 29 cm). Its particles take
-    # `hidden_follow_fraction` of the robot's velocity: a chick beside a moving robot trails it (on the simulator,
-    # the chicks in view within 16.5 cm of a robot moving faster than 3 cm/s keep a mean 0.86, median 0.89 of its
-    # velocity along it), and as the robot draws ahead its body pushes the lagging particles round the bumper, as
-    # it pushes the chick. With 10 chicks, 40 development minutes x 3 filter seeds: 128 switches at 1.0, 117 at
-    # 0.9, 110 at 0.85, 112 at 0.8, 136 at 0.75; on 40 held-out minutes x 3: 140 at 1.0, 119 at 0.85, 109 at 0.8;
-    # on 40 fresh minutes (seeds 81-120, not used for any choice) x 3: 103 at 0.8. Below 0.8 it soon gets worse:
-    # measure it on real chicks the same way (their velocity projected on the robot's, over its speed squared)
-    # rather than guess low. The particles get `hidden_speed_sigma_mps` of their own speed, plus the chick's
-    # motion relative to the robot over the last `hidden_relative_window_s` it was seen, fading with time
-    # constant `hidden_relative_time_s` (0: not used): chicks lag or close in on the robot for a while after it
-    # hides them (at 1-2 s hidden, the robot's displacement alone misses by a median 2.1 cm, with the relative
-    # motion fading over 1 s, 1.3 cm).
-    # Off by default: with 10 chicks, 2.5 s gave 247 switches against 264 over 40 development minutes x 6 filter
-    # seeds, but 150 against 140 over 40 held-out minutes x 3 (5 s: 181 against 128 on development minutes).
+    animal_height_m: float = 0.04
+    robot_radius_m: float = ROBOT_RADIUS_M
+    robot_height_m: float = ROBOT_TOP_HEIGHT_M
+    hidden_margin_lengths: float = 0.88  # a prediction this close to a robot's body (or shadow) may be hidden
+    # An animal unseen beside a robot follows it (imprinted chicks press close to the robot and stay in its
+    # shadow as it moves), trailing it at `hidden_follow_fraction` of its velocity (measured on the simulator;
+    # measure it on real chicks before changing it: bench output, DESIGN.md), with a little speed of its own
+    # and, optionally, its motion relative to the robot before it was hidden, fading (0: not used).
     hidden_follow_robot: bool = True
     hidden_follow_fraction: float = 0.8
-    hidden_speed_sigma_mps: float = 0.01
+    hidden_speed_lengths_per_s: float = 0.11
     hidden_relative_window_s: float = 1.0
     hidden_relative_time_s: float = 0.0
     robot_velocity_time_s: float = 0.3  # the robots' velocities are smoothed over about this time
-    # A chick pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked part
-    # of each chick predicted there is added to the frame as pseudo-foreground, worth `impute_fraction` of a
-    # whole chick's weight spread over its prior Gaussian, so that the mixture neither hands the visible sliver to
-    # a neighbour (nor merges the two) nor pulls its centre off the robot. A component with less than
-    # `min_real_fraction` of a chick's weight in real foreground is not a sighting (a chick wholly hidden).
+    # An animal pressed against a robot is partly under the robot's mask (needs camera_position_m): the masked
+    # part of each animal predicted there is added as pseudo-foreground worth `impute_fraction` of an animal, so
+    # that the mixture neither hands its visible sliver to a neighbour nor pulls its centre off the robot; a
+    # component with less than `min_real_fraction` of an animal in real foreground is not a sighting.
     impute_masked: bool = True
     impute_fraction: float = 0.7
     min_real_fraction: float = 0.1
-    # Rounds of imputation: the first centres the masked part on the predictions, each further one on the
-    # components just fitted, and fits again (see `update`).
-    impute_rounds: int = 3
-    # Two chicks cannot overlap: an unseen chick beside a robot keeps this far from every other track (a
-    # chick's width; 0: not applied). Without it, hidden tracks pile onto one another or onto a visible mate,
-    # and come out of the shadow swapped.
-    hidden_spacing_m: float = 0.06
-    resolve_crossings: bool = False  # exchange identities after a contact when the motion says so (see below)
-    contact_distance_m: float = 0.04  # two tracks this close are in contact
-    separate_distance_m: float = 0.06  # ... and apart again beyond this
+    impute_rounds: int = 3  # the first centred on the predictions, each further one on the components just fitted
+    # Two animals cannot overlap: an unseen animal beside a robot keeps this far from every other track (0: not
+    # applied); without it hidden tracks pile up and come out of the shadow swapped.
+    hidden_spacing_lengths: float = 0.66
+    resolve_crossings: bool = False  # exchange identities after a contact when the motion says so
+    contact_distance_lengths: float = 0.44  # two tracks this close are in contact
+    separate_distance_lengths: float = 0.66  # ... and apart again beyond this
     crossing_margin: float = 0.5  # the crossed assignment must fit the motion this much better
     max_contact_s: float = 1.0  # a longer contact is forgotten (the velocities before it no longer tell)
     confidence_time_s: float = 2.0  # confidence decays with this time constant while coasting
+
+    @property
+    def chick_sigma_m(self) -> float:
+        """A prior spread for callers that build a VBGMM before any frame (the tracker resizes it from the
+        animal model): from `animal_length_m` when given (a round animal), else a chick's 2 cm."""
+        return self.animal_length_m / 4.0 * self.prior_sigma_scale if self.animal_length_m > 0 else 0.02
 
 
 @dataclass
 class Track:
     track_id: int
-    status: int
+    status: TrackStatus
     born_s: float
     last_seen_s: float
     frames_seen: int = 0
@@ -116,15 +147,41 @@ class Track:
     area_m2: float = 0.0
     confidence: float = 0.0
     hidden: bool = False
+    own_weight: float = 0.0  # this animal's usual foreground weight, learnt while it is alone in its component
+    deleted: bool = False  # ended by a manual correction (never reacquired)
 
 
 @dataclass
 class Correction:
-    action: str  # "move", "swap", "delete"
+    action: str  # a CorrectionAction ("move", "swap", "delete")
     from_s: float
     track_id: int
     other_track_id: int = -1
     position: tuple[float, float] = (np.nan, np.nan)
+
+
+@dataclass
+class _Frame:
+    """One frame's working state between `update`'s phases (rows: the active tracks in filter order)."""
+    time_s: float
+    dt_s: float
+    robots: np.ndarray
+    active: list
+    predicted: np.ndarray
+    observed: np.ndarray = None
+    corrected: np.ndarray = None
+    component_weight: np.ndarray = None
+    component_cov: np.ndarray = None
+    alone: np.ndarray = None  # the row's component holds no other track
+    births: list = field(default_factory=list)  # (mean, weight, covariance)
+
+    def __post_init__(self):
+        k = len(self.active)
+        self.observed = np.zeros(k, dtype=bool)
+        self.corrected = self.predicted.copy()
+        self.component_weight = np.zeros(k)
+        self.component_cov = np.zeros((k, 2, 2))
+        self.alone = np.zeros(k, dtype=bool)
 
 
 class TrackerInputError(ValueError):
@@ -151,18 +208,24 @@ def check_frame(time_s: float, last_time_s: float | None, points: np.ndarray, we
 
 class ChickTracker:
     """Configure with a TrackerConfig and the estimators; `update` takes one frame's foreground and the
-    robots' positions and returns the tracks; `correct` applies a manual correction."""
+    robots' positions and returns the tracks; `correct` applies a manual correction. The animal model is
+    `animal` (learnt from the frames unless the config gives the sizes)."""
 
     def __init__(self, config: TrackerConfig | None = None, mixture: VBGMM | None = None,
                  filters: ParticleFilterBank | None = None):
         # `is None`, not `or`: an empty filter bank has len 0, so it is falsy.
-        self.config = config if config is not None else TrackerConfig()
-        self.mixture = mixture if mixture is not None else VBGMM(chick_sigma_m=self.config.chick_sigma_m)
+        self.config = cfg = config if config is not None else TrackerConfig()
+        if cfg.animals < 0:
+            raise ValueError(f"animals must be 0 (unknown) or a count, got {cfg.animals}")
+        self.mixture = mixture if mixture is not None else VBGMM(chick_sigma_m=cfg.chick_sigma_m)
         self.filters = filters if filters is not None else ParticleFilterBank()
+        self.animal = AnimalModel(cfg.animals, weight=cfg.animal_weight, length=cfg.animal_length_m,
+                                  memory_s=cfg.animal_memory_s)
+        self.length_m = 0.0  # one animal's body length and prior spread, as the tracker uses them this frame
+        self.sigma_m = 0.0
         self.tracks: dict[int, Track] = {}  # every track ever made, lost ones included
         self.next_id = 0
         self.time_s: float | None = None
-        self.typical_weight: float | None = None  # a lone chick's foreground weight, learnt as it goes
         self.corrections: list[Correction] = []
         self.refused_corrections: list[tuple[Correction, str]] = []
         self._previous_state: dict[int, tuple] = {}
@@ -173,10 +236,39 @@ class ChickTracker:
         # Per track, (time, position relative to the nearest robot) while seen, over `hidden_relative_window_s`.
         self._relative: dict[int, deque] = {}
         self._occlusion = None
-        if self.config.camera_position_m is not None:
+        if cfg.camera_position_m is not None:
             # The detector masks 1 mm beyond the robot's radius.
-            self._occlusion = RobotOcclusion(tuple(self.config.camera_position_m), self.config.robot_radius_m + 0.001,
-                                             self.config.robot_height_m, self.config.chick_height_m)
+            self._occlusion = RobotOcclusion(tuple(cfg.camera_position_m), cfg.robot_radius_m + 0.001,
+                                             cfg.robot_height_m, cfg.animal_height_m)
+        if self.animal.ready:
+            self._resize()
+
+    @property
+    def typical_weight(self) -> float | None:
+        """One animal's foreground weight (the animal model's)."""
+        return self.animal.weight_
+
+    # -- sizes -----------------------------------------------------------------------------------------------
+    def _learn(self, time_s: float, points: np.ndarray, weights: np.ndarray, blobs: np.ndarray) -> None:
+        """The animal model takes the frame; every size the tracker uses follows it."""
+        if self.animal.update(time_s, points, weights, blobs) and self.animal.ready:
+            self._resize()
+
+    def _resize(self) -> None:
+        """Set the sizes from the animal model: the tracker's own, the mixture's prior, the filters' noise."""
+        cfg, animal = self.config, self.animal
+        self.length_m = animal.length_
+        self.sigma_m = animal.sigma_ * cfg.prior_sigma_scale
+        weight = animal.weight_
+        if hasattr(self.mixture, "resize"):
+            self.mixture.resize(self.sigma_m, nu0=max(cfg.prior_strength * weight, 1.01),
+                                prune_nk=cfg.prune_fraction * weight,
+                                merge_radius_m=cfg.merge_radius_lengths * self.length_m)
+        bank, length = self.filters, self.length_m
+        bank.beta_mps = cfg.filter_speed_lengths_per_s * length
+        bank.gamma_per_m = cfg.filter_gamma_per_length / length
+        bank.initial_position_sigma_m = cfg.filter_initial_sigma_lengths * length
+        bank.initial_speed_sigma_mps = cfg.filter_initial_speed_lengths_per_s * length
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def active(self) -> list[Track]:
@@ -184,43 +276,43 @@ class ChickTracker:
         return [self.tracks[int(i)] for i in self.filters.ids]
 
     def _near_robot(self, positions: np.ndarray, robots: np.ndarray) -> np.ndarray:
-        """(K,) which `positions` are within `hidden_margin_m` of a robot's body or, the camera's position
+        """(K,) which `positions` are within `hidden_margin_lengths` of a robot's body or, the camera's position
         known, of its shadow (which reaches ~10 cm past the body on the side away from the camera)."""
         if len(robots) == 0 or len(positions) == 0:
             return np.zeros(len(positions), dtype=bool)
+        margin = self.config.hidden_margin_lengths * self.length_m
         distance = np.linalg.norm(positions[:, None, :] - robots[None, :, :], axis=2)
-        near = np.any(distance < self.config.robot_radius_m + self.config.hidden_margin_m, axis=1)
+        near = np.any(distance < self.config.robot_radius_m + margin, axis=1)
         if self._occlusion is not None:
             _, _, top, top_radius = self._occlusion.discs(robots)
             to_top = np.linalg.norm(positions[:, None, :] - top[None, :, :], axis=2) - top_radius[None, :]
-            near |= np.any(to_top < self.config.hidden_margin_m, axis=1)
+            near |= np.any(to_top < margin, axis=1)
         return near
 
     def _birth_seeds(self, predicted: np.ndarray, blobs: np.ndarray) -> np.ndarray:
-        """(B, 2) extra initial means: the centre of each blob with no prediction in it (a chick comes into
+        """(B, 2) extra initial means: the centre of each blob with no prediction in it (an animal comes into
         view, or the first frame)."""
         if len(blobs) == 0:
             return np.zeros((0, 2))
         if len(predicted) == 0:
             return blobs[:, :2].copy()
-        radius = np.maximum(2.0 * blobs[:, 3], self.config.birth_distance_m)
+        radius = np.maximum(2.0 * blobs[:, 3], self.config.birth_distance_lengths * self.length_m)
         distance = np.linalg.norm(blobs[:, None, :2] - predicted[None, :, :], axis=2)
         return blobs[~np.any(distance < radius[:, None], axis=1), :2].copy()
 
     def _into_robot_shadows(self, rows: np.ndarray, robots: np.ndarray) -> None:
-        """Negative information: an unseen chick beside a robot is where the robot hides the floor from the
-        camera. That is the robot's top disc projected from the camera onto the chicks' height (a disc a
-        little bigger than the robot, pushed away from the camera), less the robot's own body, which the chick
+        """Negative information: an unseen animal beside a robot is where the robot hides the floor from the
+        camera. That is the robot's top disc projected from the camera onto the animals' height (a disc a
+        little bigger than the robot, pushed away from the camera), less the robot's own body, which the animal
         cannot be in. The filters' particles that fall outside it are moved to its nearest point."""
         if len(rows) == 0:
             return
-        cfg = self.config
         cloud = self.filters.particles[rows, :, :2]  # (h, P, 2)
         nearest = np.linalg.norm(cloud.mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
         robot = robots[nearest][:, None, :]  # (h, 1, 2)
         _, _, shadow, shadow_radius = self._occlusion.discs(robots[nearest])  # the top rings
         shadow, shadow_radius = shadow[:, None, :], shadow_radius[:, None, None]
-        body = cfg.robot_radius_m + 1.5 * cfg.chick_sigma_m  # a chick's centre keeps this far from the robot's
+        body = self.config.robot_radius_m + 1.5 * self.sigma_m  # an animal's centre keeps this far from the robot's
         for _ in range(2):  # out of the body, then into the shadow (twice: each step may undo the other a little)
             offset = cloud - robot
             distance = np.linalg.norm(offset, axis=2, keepdims=True)
@@ -232,10 +324,10 @@ class ChickTracker:
         self.filters.particles[rows, :, :2] = cloud
 
     def _keep_apart(self, rows: np.ndarray, observed: np.ndarray) -> None:
-        """The clouds of the unseen chicks `rows` move out of overlap with every other track: each by the
-        missing part of `hidden_spacing_m`, along the line between the two clouds' means. Two unseen tracks
-        share the move; a seen one stays where its sighting put it."""
-        gap = self.config.hidden_spacing_m
+        """The clouds of the unseen animals `rows` move out of overlap with every other track: each by the
+        missing part of `hidden_spacing_lengths`, along the line between the two clouds' means. Two unseen
+        tracks share the move; a seen one stays where its sighting put it."""
+        gap = self.config.hidden_spacing_lengths * self.length_m
         means = self.filters.particles[:, :, :2].mean(axis=1)  # (T, 2)
         offset = means[rows][:, None, :] - means[None, :, :]  # (h, T, 2)
         distance = np.linalg.norm(offset, axis=2)
@@ -263,10 +355,10 @@ class ChickTracker:
     def _follow_robots(self, rows: np.ndarray, robots: np.ndarray, velocities: np.ndarray) -> None:
         """The particles of the unseen chicks `rows` beside a robot take `hidden_follow_fraction` of the nearest
         robot's velocity, plus the chick's fading velocity relative to the robot (`_relative_velocity`), each
-        with a little of its own (`hidden_speed_sigma_mps`), for the next prediction."""
+        with a little of its own (`hidden_speed_lengths_per_s`), for the next prediction."""
         cloud = self.filters.particles[rows]
         nearest = np.linalg.norm(cloud[:, :, :2].mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
-        own = self.config.hidden_speed_sigma_mps * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)
+        own = self.config.hidden_speed_lengths_per_s * self.length_m * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)
         cloud[:, :, 2:] = (self.config.hidden_follow_fraction * velocities[nearest]
                            + self._relative_velocity(rows))[:, None, :] + own
         self.filters.particles[rows] = cloud
@@ -307,16 +399,15 @@ class ChickTracker:
                 history.popleft()
 
     def _masked_parts(self, predicted: np.ndarray, robots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pseudo-foreground (points (N, 2), weights (N,)) for the parts of the chicks predicted beside a robot
-        that its mask hides: a 7 x 7 grid at 2 cm (+-3 prior sigmas) around each prediction, the hidden nodes
-        weighted by the chick's prior Gaussian."""
+        """Pseudo-foreground (points (N, 2), weights (N,)) for the parts of the animals predicted beside a robot
+        that its mask hides: a 7 x 7 grid (+-3 prior sigmas) around each prediction, the hidden nodes weighted
+        by the animal's prior Gaussian."""
         cfg = self.config
-        # Beyond this no part of a chick can be under the mask.
-        reach = cfg.robot_radius_m * 1.3 + 3.0 * cfg.chick_sigma_m
+        reach = cfg.robot_radius_m * 1.3 + 3.0 * self.sigma_m  # beyond this no part of an animal is under the mask
         near = np.linalg.norm(predicted[:, None, :] - robots[None, :, :], axis=2).min(axis=1) < reach
         if not near.any():
             return np.zeros((0, 2)), np.zeros(0)
-        points = self._chick_nodes(predicted[near])
+        points = self._animal_nodes(predicted[near])
         hidden = self._occlusion.hidden(points, robots)
         weights = cfg.impute_fraction * self.typical_weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
         return points[hidden], weights[hidden]
@@ -324,60 +415,114 @@ class ChickTracker:
     def _owners(self, predicted: np.ndarray, real: np.ndarray) -> np.ndarray:
         """For each kept component (`real`: which of them are sightings), the row of the track it corrects
         (-1: none). Each track takes at most one component and each component at most one track, the pairs
-        chosen to minimise the total distance from the predictions (Hungarian method), within `max_jump_m`.
-        Not simply the track whose prediction seeded the component: a component grown from a split seed can
-        end on a chick whose own track's component slid off it, and is then that track's sighting, not a
-        newcomer's."""
-        cfg = self.config
+        chosen to minimise the total distance from the predictions (Hungarian method), within
+        `max_jump_lengths`. Not simply the track whose prediction seeded the component: a component grown from
+        a split seed can end on an animal whose own track's component slid off it, and is then that track's
+        sighting, not a newcomer's."""
         owner = np.full(len(self.mixture.kept_), -1)
         if len(predicted) == 0 or len(owner) == 0:
             return owner
         from scipy.optimize import linear_sum_assignment
 
         distance = np.linalg.norm(predicted[:, None, :] - self.mixture.means_[None, :, :], axis=2)
-        allowed = (distance <= cfg.max_jump_m) & real[None, :]
+        allowed = (distance <= self.config.max_jump_lengths * self.length_m) & real[None, :]
         rows, cols = linear_sum_assignment(np.where(allowed, distance, 1e6))
         chosen = allowed[rows, cols]
         owner[cols[chosen]] = rows[chosen]
         return owner
 
     def _masked_fraction(self, centres: np.ndarray, robots: np.ndarray) -> np.ndarray:
-        """(K,) the fraction of a chick (its prior Gaussian) at each of `centres` (K, 2) that a robot's mask hides."""
+        """(K,) the fraction of an animal (its prior Gaussian) at each of `centres` (K, 2) a robot's mask hides."""
         if self._occlusion is None or len(robots) == 0 or len(centres) == 0:
             return np.zeros(len(centres))
-        return self._occlusion.hidden(self._chick_nodes(centres), robots) @ _IMPUTE_DENSITY
+        return self._occlusion.hidden(self._animal_nodes(centres), robots) @ _IMPUTE_DENSITY
 
-    def _chick_nodes(self, centres: np.ndarray) -> np.ndarray:
-        """(K, 49, 2) the imputation grid around each of `centres` (K, 2), scaled to the prior's sigma."""
-        return centres[:, None, :] + _IMPUTE_GRID[None] * (self.config.chick_sigma_m / 0.02)
+    def _animal_nodes(self, centres: np.ndarray) -> np.ndarray:
+        """(K, 49, 2) the imputation grid around each of `centres` (K, 2), in prior sigmas."""
+        return centres[:, None, :] + _IMPUTE_GRID[None] * self.sigma_m
 
-    def _split_seeds(self, robots: np.ndarray) -> np.ndarray:
-        """(S, 2) extra initial means where the last fit holds more than one chick in one component: chicks
-        touch but do not pile up (seen from above), so a component's weight counts its chicks; each whole
-        chick's weight beyond the first (less `split_margin`) is one more seed, along the component's long
-        axis, so a dense group splits again. Beside a robot a chick weighs less, by the part of it the robot
+    # -- splits ----------------------------------------------------------------------------------------------
+    def _component_members(self, active: list[Track]) -> tuple[np.ndarray, np.ndarray]:
+        """Per component of the last fit: how many tracks' predictions (the first seeds) ended in it, and the
+        sum of those tracks' own weights (one animal's weight for a track that has none yet)."""
+        kept, into = np.asarray(self.mixture.kept_), np.asarray(self.mixture.merged_into_)[:len(active)]
+        members, weight = np.zeros(len(kept)), np.zeros(len(kept))
+        inside = into >= 0
+        if inside.any():
+            column = np.searchsorted(kept, into[inside])
+            own = np.array([t.own_weight or self.typical_weight for t in active])[inside]
+            np.add.at(members, column, 1.0)
+            np.add.at(weight, column, own)
+        return members, weight
+
+    def _extra_animals(self, frame: _Frame) -> np.ndarray:
+        """(K',) how many more animals than its tracks each component of the last fit holds: its weight beyond
+        its tracks' own weights (one animal's for a component no track entered), in animals, less
+        `split_margin` (so unequal animals are not split for their size); with the number of animals known and
+        some without a track, those go to the components with the most weight unexplained (at least half an
+        animal each). Beside a robot an animal weighs less, by the part of it the robot
         masks that is not imputed."""
-        typical = self.typical_weight
-        if typical is None or len(self.mixture.nk_) == 0:
-            return np.zeros((0, 2))
-        cfg = self.config
+        cfg, typical = self.config, self.typical_weight
         unseen = 1.0 - (cfg.impute_fraction if cfg.impute_masked else 0.0)
-        typical = typical * (1.0 - unseen * self._masked_fraction(self.mixture.means_, robots))
-        extra = np.floor(self.mixture.nk_ / typical - self.config.split_margin).astype(int)
+        shown = 1.0 - unseen * self._masked_fraction(self.mixture.means_, frame.robots)
+        members, member_weight = self._component_members(frame.active)
+        known = np.where(members > 0, member_weight, typical) * shown
+        surplus = (self.mixture.nk_ - known) / (typical * shown)  # unexplained weight, in animals
+        extra = np.maximum(np.floor(surplus + 1.0 - cfg.split_margin), 0.0)
+        if cfg.animals and len(frame.active) < cfg.animals:  # animals without a track yet (a clump at start)
+            accounted = len(frame.active) + int(np.count_nonzero(members == 0)) + int(extra.sum())
+            while accounted < cfg.animals:
+                j = int(np.argmax(surplus - extra))
+                if surplus[j] - extra[j] < 0.5:
+                    break
+                extra[j] += 1
+                accounted += 1
+        return extra.astype(int)
+
+    def _split_seeds(self, frame: _Frame, points: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """(S, 2) extra initial means where a component of the last fit holds more animals than its tracks
+        (`_extra_animals`): animals touch but do not pile up (seen from above), so a component's weight counts
+        them. One more: along the component's long axis; several (a clump): the centres of a weighted k-means of
+        its points into all its animals, less those nearest its present seeds."""
+        if self.typical_weight is None or len(self.mixture.nk_) == 0:
+            return np.zeros((0, 2))
+        extra = self._extra_animals(frame)
         seeds = []
+        responsibility = None
         for j in np.flatnonzero(extra > 0):  # one iteration per heavy component (a few at most)
-            values, vectors = np.linalg.eigh(self.mixture.covariances_[j])
-            axis = vectors[:, -1] * max(np.sqrt(values[-1]), self.config.chick_sigma_m)
-            for k in range(int(extra[j])):
-                seeds.append(self.mixture.means_[j] + (k // 2 + 1) * (axis if k % 2 == 0 else -axis))
+            if extra[j] == 1:
+                values, vectors = np.linalg.eigh(self.mixture.covariances_[j])
+                axis = vectors[:, -1] * max(np.sqrt(values[-1]), self.sigma_m)
+                seeds.append(self.mixture.means_[j] + axis)
+                continue
+            if responsibility is None:
+                responsibility = self.mixture.predict_proba(points).argmax(axis=1)
+            seeds += list(self._clump_seeds(j, int(extra[j]), points[responsibility == j],
+                                            weights[responsibility == j]))
         return np.array(seeds, dtype=float).reshape(-1, 2)
+
+    def _clump_seeds(self, component: int, extra: int, points: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """(extra, 2) seeds for the animals of one clump beyond the seeds already in it."""
+        from scipy.optimize import linear_sum_assignment
+        from sklearn.cluster import KMeans
+
+        kept = np.asarray(self.mixture.kept_)
+        present = np.flatnonzero(np.asarray(self.mixture.merged_into_) == kept[component])
+        count = min(len(present) + extra, len(points))
+        if count <= len(present):
+            return np.zeros((0, 2))
+        centres = KMeans(n_clusters=count, n_init=1, random_state=0).fit(points, sample_weight=weights).cluster_centers_
+        seeds = self._last_seeds[present]
+        rows, cols = linear_sum_assignment(np.linalg.norm(seeds[:, None, :] - centres[None, :, :], axis=2))
+        return np.delete(centres, cols, axis=0)
 
     # -- the frame loop --------------------------------------------------------------------------------------
     def update(self, time_s: float, points: np.ndarray, weights: np.ndarray, blobs: np.ndarray | None = None,
                robot_positions: np.ndarray | None = None) -> list[Track]:
         """`points` (N, 2) foreground bin centres and their `weights` (N,); `blobs` (B, 5): x, y, weight,
-        major-axis sigma, major-axis angle; `robot_positions` (M, 2). Returns every track not deleted."""
-        cfg = self.config
+        major-axis sigma, major-axis angle (what the animal model learns from: until it has seen blobs, or
+        the config gives the sizes, nothing is fitted and the tracks coast); `robot_positions` (M, 2). Returns
+        every track not deleted."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         weights = np.asarray(weights, dtype=float).reshape(-1)
         blobs = np.zeros((0, 5)) if blobs is None else np.asarray(blobs, dtype=float).reshape(-1, 5)
@@ -386,157 +531,233 @@ class ChickTracker:
         dt_s = 0.0 if self.time_s is None else time_s - self.time_s
         self.time_s = time_s
         self._apply_due_corrections()
+        self._learn(time_s, points, weights, blobs)
 
         self.filters.predict(dt_s)
-        active = self.active()
-        predicted, _, _ = self.filters.estimate()
-        predicted = predicted.reshape(-1, 2)
-        seeds = np.vstack([predicted, self._birth_seeds(predicted, blobs)])
-        observed = np.zeros(len(active), dtype=bool)
-        corrected = predicted.copy()
-        component_weight = np.zeros(len(active))
-        component_cov = np.zeros((len(active), 2, 2))
-        births = []
-        real_points, real_weights = points, weights
-        if cfg.impute_masked and self._occlusion is not None and len(robots) and len(active) and self.typical_weight:
-            extra_points, extra_weights = self._masked_parts(predicted, robots)
-            points, weights = np.vstack([points, extra_points]), np.concatenate([weights, extra_weights])
-        if len(points) and len(seeds):
-            self.mixture.fit(points, weights, seeds)
-            split = self._split_seeds(robots)
-            if len(split):  # fit again with the extra seeds (only in frames where a component holds several)
-                self.mixture.fit(points, weights, np.vstack([seeds, split]))
-            origin = np.asarray(self.mixture.kept_)
-            if len(points) != len(real_points):
-                # The imputation was centred on the predictions; re-centre it on the components' means and fit
-                # again, so that a sighting is where the visible part and the hidden part of one chick agree
-                # (the EM fixed point for a chick partly under the mask), not pulled back to the prediction.
-                for _ in range(cfg.impute_rounds - 1):
-                    if not len(origin):
-                        break
-                    extra_points, extra_weights = self._masked_parts(self.mixture.means_, robots)
-                    points = np.vstack([real_points, extra_points])
-                    weights = np.concatenate([real_weights, extra_weights])
-                    centres = self.mixture.means_.copy()
-                    self.mixture.fit(points, weights, centres)
-                    origin = origin[np.asarray(self.mixture.kept_)]
-            real_nk = self.mixture.nk_
-            if len(points) != len(real_points) and len(self.mixture.kept_):
-                real_nk = (self.mixture.predict_proba(real_points) * real_weights[:, None]).sum(axis=0) \
-                    if len(real_points) else np.zeros(len(self.mixture.kept_))
-            real = real_nk >= cfg.min_real_fraction * (self.typical_weight or 0.0)
-            owner = self._owners(predicted, real)
-            for j, seed in enumerate(origin):
-                mean, nk = self.mixture.means_[j], float(self.mixture.nk_[j])
-                if not real[j]:
-                    continue
-                row = owner[j]
-                if row >= 0:
-                    observed[row] = True
-                    corrected[row] = mean
-                    component_weight[row] = nk
-                    component_cov[row] = self.mixture.covariances_[j]
-                elif seed >= len(active) and (self.typical_weight is None
-                                              or nk >= cfg.birth_min_fraction * self.typical_weight):
-                    births.append((mean, nk, self.mixture.covariances_[j]))
+        predicted = self.filters.estimate()[0].reshape(-1, 2)
+        frame = _Frame(time_s, dt_s, robots, self.active(), predicted)
+        if self.animal.ready:
+            fitted = self._fit(frame, points, weights, blobs)
+            if fitted is not None:
+                self._assign(frame, *fitted)
+        self._correct_filters(frame)
+        self._hidden_tracks(frame)
+        self._end_tracks(self._life_cycle(frame))
+        self._give_births(frame)
+        if self.config.resolve_crossings:
+            self._resolve_crossings(self.active(), time_s)
+        return list(self.tracks.values())
 
-        # A sighting beyond birth distance of the prediction is outside the filter's cloud, where reweighting
-        # would keep only its edge: the filter restarts there (as for a chick reacquired below).
-        for row in np.flatnonzero(observed & (np.linalg.norm(corrected - predicted, axis=1) > cfg.birth_distance_m)):
-            self.filters.set_position(active[row].track_id, corrected[row])
-        births = self._reacquire(births, active, observed, corrected, component_weight, component_cov)
-        if observed.any():
-            self.filters.update(corrected, observed)
-        robot_velocities = self._track_robots(robots, dt_s)
-        self._remember_relative(active, observed, corrected, robots)
-        if len(robots):
-            beside = np.flatnonzero(~observed & self._near_robot(predicted, robots))
-            if cfg.hidden_follow_robot and len(beside):
-                self._follow_robots(beside, robots, robot_velocities)
-            if self._occlusion is not None:
-                self._into_robot_shadows(beside, robots)
-            if cfg.hidden_spacing_m > 0 and len(beside):
-                self._keep_apart(beside, observed)
+    def _fit(self, frame: _Frame, points: np.ndarray, weights: np.ndarray,
+             blobs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Phase 1, the fit: the mixture over the foreground from the predictions and a seed per blob no
+        prediction is in; components that hold more animals than their tracks get extra seeds and the frame is
+        fitted again; beside a robot the masked part of each predicted animal is imputed (`_impute`). Returns,
+        per kept component, the index of its seed (< number of tracks: a track's prediction) and whether it
+        holds enough real foreground to be a sighting; None when there is nothing to fit."""
+        cfg, predicted = self.config, frame.predicted
+        seeds = np.vstack([predicted, self._birth_seeds(predicted, blobs)])
+        real_points, real_weights = points, weights
+        imputing = cfg.impute_masked and self._occlusion is not None and len(frame.robots) and len(frame.active)
+        if imputing:
+            extra_points, extra_weights = self._masked_parts(predicted, frame.robots)
+            points, weights = np.vstack([points, extra_points]), np.concatenate([weights, extra_weights])
+        if not (len(points) and len(seeds)):
+            return None
+        self._last_seeds = seeds
+        self.mixture.fit(points, weights, seeds)
+        members, _ = self._component_members(frame.active)
+        into = np.asarray(self.mixture.merged_into_)[:len(frame.active)]
+        inside = into >= 0
+        frame.alone[inside] = members[np.searchsorted(np.asarray(self.mixture.kept_), into[inside])] == 1
+        split = self._split_seeds(frame, points, weights)
+        if len(split):  # fit again with the extra seeds (only in frames where a component holds several)
+            self.mixture.fit(points, weights, np.vstack([seeds, split]))
+            frame.alone[:] = False
+        origin = np.asarray(self.mixture.kept_)
+        if imputing:
+            origin = self._impute(frame, real_points, real_weights, origin)
+            real_nk = (self.mixture.predict_proba(real_points) * real_weights[:, None]).sum(axis=0) \
+                if len(real_points) and len(origin) else np.zeros(len(origin))
+        else:
+            real_nk = self.mixture.nk_
+        return origin, real_nk >= cfg.min_real_fraction * self.typical_weight
+
+    def _impute(self, frame: _Frame, real_points: np.ndarray, real_weights: np.ndarray,
+                origin: np.ndarray) -> np.ndarray:
+        """The imputation was centred on the predictions; re-centre it on the components' means and fit again
+        (`impute_rounds` - 1 times), so that a sighting is where the visible part and the hidden part of one
+        animal agree (the EM fixed point for an animal partly under the mask), not pulled back to the
+        prediction. Returns the seed index of each kept component."""
+        for _ in range(self.config.impute_rounds - 1):
+            if not len(origin):
+                break
+            extra_points, extra_weights = self._masked_parts(self.mixture.means_, frame.robots)
+            points = np.vstack([real_points, extra_points])
+            weights = np.concatenate([real_weights, extra_weights])
+            self.mixture.fit(points, weights, self.mixture.means_.copy())
+            origin = origin[np.asarray(self.mixture.kept_)]
+        return origin
+
+    def _assign(self, frame: _Frame, origin: np.ndarray, real: np.ndarray) -> None:
+        """Phase 2, the assignment: each real component to the track it corrects (`_owners`); a component no
+        track takes, grown from a blob's or a split's seed and holding enough of an animal, is a birth."""
+        cfg, mixture = self.config, self.mixture
+        owner = self._owners(frame.predicted, real)
+        for j, seed in enumerate(origin):
+            if not real[j]:
+                continue
+            row, nk = owner[j], float(mixture.nk_[j])
+            if row >= 0:
+                frame.observed[row] = True
+                frame.corrected[row] = mixture.means_[j]
+                frame.component_weight[row] = nk
+                frame.component_cov[row] = mixture.covariances_[j]
+            elif seed >= len(frame.active) and nk >= cfg.birth_min_fraction * self.typical_weight:
+                frame.births.append((mixture.means_[j], nk, mixture.covariances_[j]))
+
+    def _correct_filters(self, frame: _Frame) -> None:
+        """The sightings reweight the filters. A sighting beyond birth distance of the prediction is outside
+        the filter's cloud, where reweighting would keep only its edge: the filter restarts there (as for an
+        animal reacquired, `_reacquire`)."""
+        jump = np.linalg.norm(frame.corrected - frame.predicted, axis=1)
+        for row in np.flatnonzero(frame.observed & (jump > self.config.birth_distance_lengths * self.length_m)):
+            self.filters.set_position(frame.active[row].track_id, frame.corrected[row])
+        self._reacquire(frame)
+        if frame.observed.any():
+            self.filters.update(frame.corrected, frame.observed)
+
+    def _hidden_tracks(self, frame: _Frame) -> None:
+        """Phase 3, the hidden tracks: an unseen animal beside a robot moves with it, is held in its shadow
+        and kept apart from the other tracks."""
+        cfg, robots = self.config, frame.robots
+        robot_velocities = self._track_robots(robots, frame.dt_s)
+        self._remember_relative(frame.active, frame.observed, frame.corrected, robots)
+        if not len(robots):
+            return
+        beside = np.flatnonzero(~frame.observed & self._near_robot(frame.predicted, robots))
+        if cfg.hidden_follow_robot and len(beside):
+            self._follow_robots(beside, robots, robot_velocities)
+        if self._occlusion is not None:
+            self._into_robot_shadows(beside, robots)
+        if cfg.hidden_spacing_lengths > 0 and len(beside):
+            self._keep_apart(beside, frame.observed)
+
+    def _life_cycle(self, frame: _Frame) -> list[int]:
+        """Phase 4, the life cycle: each track takes its filter's estimate; a seen one is confirmed after
+        `confirm_frames`, learns its own weight while alone in its component, and its confidence is how much of
+        that weight it holds; an unseen one coasts, its confidence decaying, and is lost after its timeout (a
+        tentative one at once). Returns the ids of the tracks that end."""
+        cfg = self.config
         estimate, velocity, covariance = self.filters.estimate()
-        hidden = self._near_robot(estimate.reshape(-1, 2), robots)
-        lone = []
+        hidden = self._near_robot(estimate.reshape(-1, 2), frame.robots)
         gone = []
-        for row, track in enumerate(active):
+        for row, track in enumerate(frame.active):
             track.position, track.velocity, track.covariance = estimate[row], velocity[row], covariance[row]
-            track.hidden = bool(hidden[row]) and not observed[row]
-            if observed[row]:
-                track.last_seen_s = time_s
-                track.frames_seen += 1
-                track.weight = component_weight[row]
-                track.area_m2 = float(4 * np.pi * np.sqrt(max(np.linalg.det(component_cov[row]), 0.0)))
-                if track.status == TENTATIVE and track.frames_seen >= cfg.confirm_frames:
-                    track.status = CONFIRMED
-                elif track.status == COASTING:
-                    track.status = CONFIRMED
-                if track.status == CONFIRMED:
-                    lone.append(track.weight)
-                typical = self.typical_weight or track.weight
-                track.confidence = float(min(1.0, track.weight / max(typical, 1e-9)))
-            else:
-                track.weight = 0.0
-                unseen_s = time_s - track.last_seen_s
-                if track.status == TENTATIVE:
-                    gone.append(track.track_id)  # a birth that did not last: noise, not a chick
-                    continue
-                track.status = COASTING
-                track.confidence *= float(np.exp(-dt_s / cfg.confidence_time_s))
-                if unseen_s > (cfg.hidden_timeout_s if track.hidden else cfg.coast_timeout_s):
-                    track.status = LOST
-                    gone.append(track.track_id)
-        if lone:
-            # The usual weight of one chick: the median over confirmed tracks, smoothed over frames.
-            median = float(np.median(lone))
-            self.typical_weight = median if self.typical_weight is None else 0.9 * self.typical_weight + 0.1 * median
+            track.hidden = bool(hidden[row]) and not frame.observed[row]
+            if frame.observed[row]:
+                self._seen(track, frame, row)
+                continue
+            track.weight = 0.0
+            if track.status == TENTATIVE:
+                gone.append(track.track_id)  # a birth that did not last: noise, not an animal
+                continue
+            track.status = COASTING
+            track.confidence *= float(np.exp(-frame.dt_s / cfg.confidence_time_s))
+            if frame.time_s - track.last_seen_s > (cfg.hidden_timeout_s if track.hidden else cfg.coast_timeout_s):
+                track.status = LOST
+                gone.append(track.track_id)
+        return gone
+
+    def _seen(self, track: Track, frame: _Frame, row: int) -> None:
+        """A track its component corrected this frame."""
+        track.last_seen_s = frame.time_s
+        track.frames_seen += 1
+        track.weight = float(frame.component_weight[row])
+        track.area_m2 = float(4 * np.pi * np.sqrt(max(np.linalg.det(frame.component_cov[row]), 0.0)))
+        if track.status == COASTING or (track.status == TENTATIVE and track.frames_seen >= self.config.confirm_frames):
+            track.status = CONFIRMED
+        if frame.alone[row]:  # its own weight, smoothed over ~10 frames
+            track.own_weight = track.weight if not track.own_weight else 0.9 * track.own_weight + 0.1 * track.weight
+        usual = track.own_weight or self.typical_weight or track.weight
+        track.confidence = float(min(1.0, track.weight / max(usual, 1e-9)))
+
+    def _end_tracks(self, gone: list[int]) -> None:
+        """Lost tracks leave the filter bank (kept in the record); tentative ones that did not last are
+        forgotten."""
         for track_id in gone:
             self._relative.pop(track_id, None)
             if self.tracks[track_id].status == TENTATIVE:
                 del self.tracks[track_id]
-        self.filters.remove([t for t in gone])
+        self.filters.remove(gone)
+
+    def _give_births(self, frame: _Frame) -> None:
+        """Phase 5, the births: each new animal starts a tentative track. With the number of animals known,
+        only as many as are missing (the heaviest first), and a lost track takes a new animal back (the
+        nearest first) before any new identity is made."""
+        births, animals = frame.births, self.config.animals
+        if animals:
+            room = animals - len(self.filters)
+            births = sorted(births, key=lambda birth: -birth[1])[:max(room, 0)]
+            births = self._revive(births)
         for mean, nk, cov in births:
-            track = Track(self.next_id, TENTATIVE, born_s=time_s, last_seen_s=time_s, frames_seen=1,
+            track = Track(self.next_id, TENTATIVE, born_s=frame.time_s, last_seen_s=frame.time_s, frames_seen=1,
                           position=mean.copy(), weight=nk, covariance=cov, confidence=0.5)
             self.tracks[track.track_id] = track
             self.filters.add(track.track_id, mean)
             self.next_id += 1
-        if cfg.resolve_crossings:
-            self._resolve_crossings(self.active(), time_s)
-        return [t for t in self.tracks.values()]
 
-    def _reacquire(self, births, active, observed, corrected, component_weight, component_cov) -> list:
-        """A chick that reappears (from behind the robot, out of a clump) near the prediction of a coasting
-        track is that track's chick, not a new one: births within `reacquire_distance_m` of unseen confirmed
-        tracks are given to them (nearest first, one each), their filters restarted there. Returns the births
-        left."""
-        unseen = [row for row, track in enumerate(active) if not observed[row] and track.status != TENTATIVE]
-        if not births or not unseen:
+    def _revive(self, births: list) -> list:
+        """Lost tracks (not deleted by hand) take the new animals nearest their last positions, one each, and
+        are confirmed again at once (the animal was known); returns the births left."""
+        lost = [t for t in self.tracks.values() if t.status == LOST and not t.deleted]
+        if not births or not lost:
             return births
         from scipy.optimize import linear_sum_assignment
 
         means = np.array([b[0] for b in births])
-        last = np.array([active[row].position for row in unseen])
+        last = np.array([t.position for t in lost])
+        rows, cols = linear_sum_assignment(np.linalg.norm(last[:, None, :] - means[None, :, :], axis=2))
+        for r, c in zip(rows, cols):
+            track, (mean, nk, cov) = lost[r], births[c]
+            track.status, track.last_seen_s, track.position, track.weight = CONFIRMED, self.time_s, mean.copy(), nk
+            track.covariance, track.velocity, track.confidence = cov, np.zeros(2), 0.5
+            self.filters.add(track.track_id, mean)
+        return [b for i, b in enumerate(births) if i not in set(cols.tolist())]
+
+    def _reacquire(self, frame: _Frame) -> None:
+        """An animal that reappears (from behind the robot, out of a clump) near the prediction of a coasting
+        track is that track's animal, not a new one: births within `reacquire_distance_lengths` of unseen
+        confirmed tracks (at any distance when the number of animals is known and every one has a track) are
+        given to them (nearest first, one each), their filters restarted there."""
+        unseen = [row for row, track in enumerate(frame.active)
+                  if not frame.observed[row] and track.status != TENTATIVE]
+        if not frame.births or not unseen:
+            return
+        from scipy.optimize import linear_sum_assignment
+
+        means = np.array([b[0] for b in frame.births])
+        last = np.array([frame.active[row].position for row in unseen])
         distance = np.linalg.norm(last[:, None, :] - means[None, :, :], axis=2)
-        reach = self.config.reacquire_distance_m
-        rows, cols = linear_sum_assignment(np.where(distance <= reach, distance, 1e6))
+        full = self.config.animals and len(frame.active) >= self.config.animals
+        reach = np.inf if full else self.config.reacquire_distance_lengths * self.length_m
+        rows, cols = linear_sum_assignment(np.where(distance <= reach, distance, 1e12))
         taken = set()
         for r, c in zip(rows, cols):
             if distance[r, c] <= reach:
                 row = unseen[r]
-                observed[row], corrected[row] = True, means[c]
-                component_weight[row], component_cov[row] = births[c][1], births[c][2]
-                self.filters.set_position(active[row].track_id, means[c])
+                frame.observed[row], frame.corrected[row] = True, means[c]
+                frame.component_weight[row], frame.component_cov[row] = frame.births[c][1], frame.births[c][2]
+                self.filters.set_position(frame.active[row].track_id, means[c])
                 taken.add(int(c))
-        return [b for i, b in enumerate(births) if i not in taken]
+        frame.births = [b for i, b in enumerate(frame.births) if i not in taken]
 
     # -- manual corrections ----------------------------------------------------------------------------------
     def correct(self, correction: Correction) -> None:
         """Apply now if `from_s` is not in the future, else when the tracker reaches it."""
-        if correction.action not in ("move", "swap", "delete"):
+        if correction.action not in {a.value for a in CorrectionAction}:
             raise ValueError(f"correction action {correction.action!r} is not one of move, swap, delete")
+        correction.action = CorrectionAction(correction.action)
         if not np.isfinite(correction.from_s):
             raise ValueError(f"correction time {correction.from_s!r} s is not a time")
         if correction.action == "move" and not np.isfinite(np.asarray(correction.position, dtype=float)).all():
@@ -558,18 +779,19 @@ class ChickTracker:
             if history is not None:
                 self._relative[track_id] = history
         for name in ("status", "born_s", "last_seen_s", "frames_seen", "position", "velocity", "covariance",
-                     "weight", "area_m2", "confidence", "hidden"):
+                     "weight", "area_m2", "confidence", "hidden", "own_weight"):
             a, b = getattr(track, name), getattr(other, name)
             setattr(track, name, b)
             setattr(other, name, a)
 
     def _resolve_crossings(self, active: list[Track], time_s: float) -> None:
         """Two animals that touch make one blob, and the mixture may hand their identities over as they part.
-        When two tracks come within `contact_distance_m`, their positions and velocities of the frame before
-        are kept; when they are `separate_distance_m` apart again, each is extrapolated from those at constant
+        When two tracks come within `contact_distance_lengths`, their positions and velocities of the frame
+        before are kept; when they are `separate_distance_lengths` apart again, each is extrapolated from those at constant
         velocity, and if the crossed assignment fits that motion better (by `crossing_margin`), the
         identities are exchanged. Only pairs; a contact lasting over `max_contact_s` is forgotten."""
         cfg = self.config
+        contact, separate = cfg.contact_distance_lengths * self.length_m, cfg.separate_distance_lengths * self.length_m
         confirmed = [t for t in active if t.status in (CONFIRMED, COASTING)]
         positions = {t.track_id: t.position.copy() for t in confirmed}
         before = self._previous_state
@@ -579,7 +801,7 @@ class ChickTracker:
             if a not in positions or b not in positions or time_s - self._contacts[pair][2] > cfg.max_contact_s:
                 del self._contacts[pair]
                 continue
-            if np.linalg.norm(positions[a] - positions[b]) < cfg.separate_distance_m:
+            if np.linalg.norm(positions[a] - positions[b]) < separate:
                 continue
             (pa, va), (pb, vb), t0 = self._contacts.pop(pair)
             expect_a, expect_b = pa + va * (time_s - t0), pb + vb * (time_s - t0)
@@ -594,7 +816,7 @@ class ChickTracker:
             for b in ids[i + 1:]:
                 if a in in_contact or b in in_contact or a not in before or b not in before:
                     continue
-                if np.linalg.norm(positions[a] - positions[b]) < cfg.contact_distance_m:
+                if np.linalg.norm(positions[a] - positions[b]) < contact:
                     (pa, va, t0), (pb, vb, _) = before[a], before[b]
                     self._contacts[(a, b)] = ((pa, va), (pb, vb), t0)
                     in_contact |= {a, b}
@@ -618,7 +840,7 @@ class ChickTracker:
             elif c.action == "swap":
                 self._swap_identities(c.track_id, c.other_track_id)
             else:
-                track.status = LOST
+                track.status, track.deleted = LOST, True
                 if c.track_id in set(int(i) for i in self.filters.ids):
                     self.filters.remove([c.track_id])
                 self._relative.pop(c.track_id, None)

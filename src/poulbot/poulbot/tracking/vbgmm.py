@@ -121,7 +121,7 @@ class VBGMM:
 
     def __init__(self, chick_sigma_m: float = 0.02, nu0: float = 150.0, beta0: float = 1.0, alpha0: float = 1e-3,
                  weight_scale: float = 1.0, mean_prior=None, prune_nk: float = 1.0, merge: bool = True,
-                 merge_tol: float = 1e-3, tol: float = 1e-5, max_iter: int = 100):
+                 merge_tol: float = 1e-3, tol: float = 1e-5, max_iter: int = 100, merge_radius_m: float | None = None):
         if not chick_sigma_m > 0:
             raise ValueError(f"chick_sigma_m must be positive, got {chick_sigma_m}")
         if not nu0 > _D - 1:
@@ -130,8 +130,6 @@ class VBGMM:
             raise ValueError("beta0, alpha0 and weight_scale must be positive")
         if not (prune_nk >= 0 and tol >= 0 and merge_tol >= 0 and max_iter >= 0):
             raise ValueError("prune_nk, tol, merge_tol and max_iter must be non-negative")
-        self.chick_sigma_m = float(chick_sigma_m)
-        self.nu0 = float(nu0)
         self.beta0 = float(beta0)
         self.alpha0 = float(alpha0)
         self.weight_scale = float(weight_scale)
@@ -143,12 +141,29 @@ class VBGMM:
         self.merge_tol = float(merge_tol)
         self.tol = float(tol)
         self.max_iter = int(max_iter)
-        # Constants of the prior: W0^-1 = w0_inv I, ln B(W0, nu0), ln Gamma(alpha0).
+        self._gammaln_alpha0 = float(gammaln(self.alpha0))
+        self.resize(chick_sigma_m, nu0, self.prune_nk, merge_radius_m)
+
+    def resize(self, chick_sigma_m: float, nu0: float | None = None, prune_nk: float | None = None,
+               merge_radius_m: float | None = None) -> None:
+        """Set the prior to an animal's size: its spread `chick_sigma_m`, and optionally its strength `nu0`, the
+        pruning count and the merge radius (default: `_MERGE_RADIUS_SIGMAS` spreads); the tracker calls it as
+        its animal model learns."""
+        nu0 = self.nu0 if nu0 is None else float(nu0)
+        if not (np.isfinite(chick_sigma_m) and chick_sigma_m > 0):
+            raise ValueError(f"chick_sigma_m must be positive, got {chick_sigma_m}")
+        if not nu0 > _D - 1:
+            raise ValueError(f"nu0 must exceed D - 1 = {_D - 1} (Wishart), got {nu0}")
+        self.chick_sigma_m, self.nu0 = float(chick_sigma_m), nu0
+        if prune_nk is not None:
+            self.prune_nk = float(prune_nk)
+        self.merge_radius_m = (_MERGE_RADIUS_SIGMAS * self.chick_sigma_m if merge_radius_m is None
+                               else float(merge_radius_m))
+        # Constants of the prior: W0^-1 = w0_inv I, ln B(W0, nu0).
         self._w0_inv = self.nu0 * self.chick_sigma_m ** 2
         ln_b0 = float(_ln_wishart_norm(-_D * math.log(self._w0_inv), self.nu0))
         # ln B(W0, nu0) + 2 ln 2 + ln pi + ln beta0: the constant of _component_bound.
         self._bound_c0 = ln_b0 + 2.0 * _LN_2 + _LN_PI + math.log(self.beta0)
-        self._gammaln_alpha0 = float(gammaln(self.alpha0))
 
     @property
     def covariance_prior(self) -> np.ndarray:
@@ -349,7 +364,7 @@ class VBGMM:
         nk, m = self._post[0], self._post[3]
         k = len(nk)
         i, j = _pairs(k)
-        near = (m[0, i] - m[0, j]) ** 2 + (m[1, i] - m[1, j]) ** 2 < (_MERGE_RADIUS_SIGMAS * self.chick_sigma_m) ** 2
+        near = (m[0, i] - m[0, j]) ** 2 + (m[1, i] - m[1, j]) ** 2 < self.merge_radius_m ** 2
         if not near.any():
             return False
         i, j = i[near], j[near]
