@@ -1,5 +1,5 @@
 # Several chicks, several robots: each robot has its own marker colour set (by index, see
-# poulbot.sim.scenario.MARKER_COLOUR_SETS) and its own namespace.
+# poulbot.robot.body.MARKER_COLOUR_SETS) and its own namespace.
 scenario:
   name: multi_robot
   seed: 2
