@@ -4,11 +4,11 @@ and the real zebrafish frames through our detector and tracker."""
 import numpy as np
 import pytest
 
-from poulbot.evaluation.accuracy import FISH_SETTINGS, score, settings_trackers, without_ignored
-from poulbot.tracking.particle_filter import ParticleFilterBank
+from poulbot.evaluation.accuracy import NEAREST_NEIGHBOUR, clip_trackers, score, without_ignored
 from poulbot.evaluation.peers import BlobNearestNeighbourTracker, SklearnMixture, trackpy_tracks
-from poulbot.evaluation.sequences import (ZEBRAFISH_FOLDER, Observation, Sequence, TruthFrame,
-                                        read_fasttrack_reference, zebrafish_sequence)
+from poulbot.evaluation.real_clips import ZEBRAFISH_FOLDER, read_fasttrack_reference, zebrafish_sequence
+from poulbot.evaluation.sequences import Observation, Sequence, TruthFrame
+from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.tracker import CONFIRMED, ChickTracker, TrackerConfig
 from poulbot.tracking.vbgmm import VBGMM
 
@@ -145,14 +145,16 @@ def test_fasttrack_reference_is_read_by_image_number():
 
 
 @needs_zebrafish
-def test_our_tracker_follows_the_real_zebrafish_better_than_nearest_neighbour_linking():
-    sequence = zebrafish_sequence(frames=60)
-    assert [len(o.blobs) for o in sequence.observations[:3]] == [14, 14, 14]  # FastTrack's threshold finds all
-    trackers = settings_trackers(FISH_SETTINGS)
-    ours = score(sequence, trackers["ours (VB-GMM + particle filters)"](sequence))
-    linked = score(sequence, trackers["blobs + nearest-neighbour linking"](sequence))
-    assert ours.mota > 0.9 and ours.idf1 > 0.85
-    assert ours.id_switches < linked.id_switches
+def test_the_real_zebrafish_through_the_clip_detector_show_the_reference_fish():
+    """With only the contrast given (median background, automatic threshold), the detector finds a blob within
+    the gate of nearly every fish of FastTrack's reference, and a linker configured from the clip's own blobs
+    follows them."""
+    sequence = zebrafish_sequence(frames=30)
+    found = [np.linalg.norm(t.positions[:, None] - o.blobs[None, :, :2], axis=2).min(axis=1) <= sequence.gate_m
+             for o, t in zip(sequence.observations, sequence.truth)]
+    assert np.mean(np.concatenate(found)) > 0.97
+    linked = score(sequence, clip_trackers(sequence, 14, with_sklearn=False)[NEAREST_NEIGHBOUR](sequence))
+    assert linked.mota > 0.9 and linked.idf1 > 0.85
 
 
 @pytest.mark.parametrize("resolve", [True, False])

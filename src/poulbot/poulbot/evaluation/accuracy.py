@@ -1,5 +1,7 @@
-"""Score our tracker and its peers on the same sequence (sequences.py) with the same metric (evaluation.py):
-every tracker sees the same detector output, frame by frame, and reports ids and positions per frame."""
+"""Score our tracker and its peers on the same sequence (sequences.py, real_clips.py) with the same metric
+(scoring.py): every tracker sees the same detector output, frame by frame, and reports ids and positions per
+frame. `standard_trackers` configures them alike from given settings (the simulator's tables);
+`clip_trackers` configures them from a clip's own statistics and the number of animals only (real clips)."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,7 +10,8 @@ from typing import Callable
 import numpy as np
 
 from poulbot.evaluation.scoring import TrackingEvaluation, TrackingScore
-from poulbot.evaluation.peers import BlobNearestNeighbourTracker, FrameTracks, SklearnMixture, trackpy_tracks
+from poulbot.evaluation.peers import (AnimalSize, BlobNearestNeighbourTracker, FrameTracks, SklearnMixture,
+                                     StandaloneBayesianMixture, trackpy_tracks)
 from poulbot.evaluation.sequences import Sequence, TruthFrame
 from poulbot.tracking.tracker import COASTING, CONFIRMED, ChickTracker, TrackerConfig
 
@@ -20,18 +23,6 @@ TrackerRun = Callable[[Sequence], list[FrameTracks]]
 # node reads it from its calibration file), so that a chick the robot hides is looked for in its shadow.
 CHICK_SETTINGS = dict(config=dict(camera_position_m=(1.5, 1.5, 2.6)), mixture_options={}, filter_options={},
                       link_gate_m=0.1, memory_frames=5)
-# Fish dart and turn within a few frames (25 Hz): a short velocity memory (alpha) and a large kick (beta);
-# their bodies are long and thin (a weak shape prior, nu0) and their size varies (no split below 1.9 fish);
-# they glide past each other, so a contact is resolved by the motion before it (contact within 15 px, about
-# half a body length, parted beyond 21 px).
-FISH_SETTINGS = dict(config=dict(chick_sigma_m=0.015, birth_distance_m=0.08, split_margin=0.9,
-                                 resolve_crossings=True, contact_distance_m=0.075, separate_distance_m=0.105,
-                                 crossing_margin=0.85),
-                     mixture_options=dict(nu0=10.0),
-                     filter_options=dict(alpha_per_s=3.0, beta_mps=1.0, gamma_per_m=300.0),
-                     link_gate_m=0.075, memory_frames=5, min_blob_pixels=30)
-
-
 def chick_tracker_tracks(sequence: Sequence, config: TrackerConfig | None = None, mixture=None,
                          filters=None) -> list[FrameTracks]:
     """Our ChickTracker over the sequence; it reports its confirmed and coasting tracks (tentative ones are not
@@ -44,6 +35,49 @@ def chick_tracker_tracks(sequence: Sequence, config: TrackerConfig | None = None
         out.append((np.array([t.track_id for t in tracks], dtype=int),
                     np.array([t.position for t in tracks], dtype=float).reshape(-1, 2)))
     return out
+
+
+OURS = "ours (VB-GMM + particle filters)"
+STANDALONE_BGM = "scikit-learn BGM on its own, warm-started"
+IN_TRACKER_BGM = "ours with scikit-learn's BGM inside"
+NEAREST_NEIGHBOUR = "blobs + nearest-neighbour linking"
+TRACKPY = "trackpy link on blobs"
+
+
+def ours_config(animals: int | None = None, **options) -> tuple[TrackerConfig, bool]:
+    """TrackerConfig(animals=N, **options) when TrackerConfig has an `animals` field (else without it), and
+    whether it had one."""
+    knows_animals = "animals" in {f.name for f in dataclasses.fields(TrackerConfig)}
+    if knows_animals and animals is not None:
+        options["animals"] = animals
+    return TrackerConfig(**options), knows_animals
+
+
+def clip_trackers(sequence: Sequence, animals: int, with_sklearn: bool = True,
+                  size: AnimalSize | None = None) -> dict[str, TrackerRun]:
+    """Ours with TrackerConfig(animals=N) and nothing else set, and the peers configured from the clip's own
+    statistics (`AnimalSize`) and N: the linkers ignore blobs under a quarter of an animal's weight and link
+    within one body length for 5 frames; the standalone mixture has N components and the animal's spread.
+    (Ours with scikit-learn inside is left out: its priors would not follow the animal the tracker learns.)"""
+    size = size or AnimalSize.from_sequence(sequence, animals)
+    config, _ = ours_config(animals)
+    min_pixels = 0.25 * size.weight_px
+    gate_m = size.body_length_m
+
+    def nearest_neighbour(s):
+        linker = BlobNearestNeighbourTracker(gate_m=gate_m, memory_frames=5, min_pixels=min_pixels)
+        return [linker.update(frame) for frame in s.observations]
+
+    def standalone(s):
+        peer = StandaloneBayesianMixture(animals, size)
+        return [peer.update(frame) for frame in s.observations]
+
+    chosen: dict[str, TrackerRun] = {OURS: lambda s: chick_tracker_tracks(s, config),
+                                     NEAREST_NEIGHBOUR: nearest_neighbour,
+                                     TRACKPY: lambda s: trackpy_tracks(s.observations, gate_m, 5, min_pixels)}
+    if with_sklearn:
+        chosen[STANDALONE_BGM] = standalone
+    return chosen
 
 
 def settings_trackers(settings: dict) -> dict[str, TrackerRun]:
@@ -80,10 +114,7 @@ def standard_trackers(config: TrackerConfig | None = None, mixture_options: dict
     def trackpy(sequence):
         return trackpy_tracks(sequence.observations, link_gate_m, memory_frames, min_blob_pixels)
 
-    return {"ours (VB-GMM + particle filters)": ours,
-            "blobs + nearest-neighbour linking": nearest_neighbour,
-            "scikit-learn BGM, seeded alike": sklearn_seeded,
-            "trackpy link on blobs": trackpy}
+    return {OURS: ours, NEAREST_NEIGHBOUR: nearest_neighbour, IN_TRACKER_BGM: sklearn_seeded, TRACKPY: trackpy}
 
 
 def without_ignored(truth: TruthFrame, ids: np.ndarray, positions: np.ndarray, gate_m: float):
@@ -108,21 +139,25 @@ def visible_only(truth: TruthFrame, radius_m: float) -> TruthFrame:
                       np.concatenate([truth.ignore_radii, np.full(int(hidden.sum()), radius_m)]))
 
 
-def score(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) -> TrackingScore:
+def score(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False, ignore: bool = True) -> TrackingScore:
     """MOTA, IDF1 and switches over the sequence; `visible`: scored on the objects in view only (see
     `visible_only`, within three gates of a hidden object), identities still counted across the frames where
-    objects were hidden."""
-    return _evaluation(sequence, tracks, visible).score()
+    objects were hidden; `ignore` False: plainly, every truth object and every track, the ignore regions left
+    aside (a track where the reference says nothing is a false positive)."""
+    return _evaluation(sequence, tracks, visible, ignore).score()
 
 
-def _evaluation(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False) -> TrackingEvaluation:
+def _evaluation(sequence: Sequence, tracks: list[FrameTracks], visible: bool = False,
+                ignore: bool = True) -> TrackingEvaluation:
     if len(tracks) != len(sequence.truth):
         raise ValueError(f"{len(tracks)} frames of tracks for {len(sequence.truth)} frames of truth")
     evaluation = TrackingEvaluation(gate_m=sequence.gate_m)
     for truth, (ids, positions) in zip(sequence.truth, tracks):
         if visible:
             truth = visible_only(truth, 3.0 * sequence.gate_m)
-        ids, positions = without_ignored(truth, np.asarray(ids), np.asarray(positions).reshape(-1, 2), sequence.gate_m)
+        ids, positions = np.asarray(ids), np.asarray(positions).reshape(-1, 2)
+        if ignore:
+            ids, positions = without_ignored(truth, ids, positions, sequence.gate_m)
         evaluation.add(truth.ids, truth.positions, ids, positions)
     return evaluation
 

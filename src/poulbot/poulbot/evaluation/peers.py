@@ -3,10 +3,16 @@
 - `BlobNearestNeighbourTracker`: one detection per connected blob (its centroid), linked frame to frame by a
   gated minimum-distance assignment, tracks kept a few frames when unmatched: the approach the paper rejected,
   since touching chicks make one blob.
+- `StandaloneBayesianMixture`: scikit-learn's BayesianGaussianMixture on its own, as its users run it: N
+  components on the foreground points, each frame's fit started from the previous frame's (`warm_start`), the
+  covariance prior set to one animal's size; component k is track k.
 - `SklearnMixture`: scikit-learn's BayesianGaussianMixture with our priors and seeded with our particle
   filters' predictions, as a drop-in for our VB-GMM inside the same ChickTracker (it takes no sample weights,
-  so each foreground bin is repeated by its weight).
+  so each foreground bin is repeated by its weight): our tracker with scikit-learn inside, not a peer.
 - `trackpy_tracks`: trackpy's linker (`link` with a search range and memory) on the blob centroids.
+
+`AnimalSize.from_sequence` estimates what the peers need to know of the animals from the clip itself (one
+animal's weight and spread, from its isolated blobs), so that no peer is given a hand-set size.
 
 Each returns, per frame, the ids and positions of the tracks it reports.
 """
@@ -17,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from poulbot.evaluation.sequences import Observation
+from poulbot.evaluation.sequences import Observation, Sequence
 
 FrameTracks = tuple[np.ndarray, np.ndarray]  # ids (K,), positions (K, 2)
 
@@ -60,6 +66,95 @@ class BlobNearestNeighbourTracker:
         return np.array(reported, dtype=int), np.array([self.positions_[i] for i in reported]).reshape(-1, 2)
 
 
+@dataclass(frozen=True)
+class AnimalSize:
+    """One animal as the clip shows it: its foreground weight (full-resolution pixels), the variance of its
+    foreground along one axis (m^2, the mean of the two principal variances) and its major-axis sigma (m)."""
+    weight_px: float
+    variance_m2: float
+    major_sigma_m: float
+
+    @property
+    def body_length_m(self) -> float:
+        return 4.0 * self.major_sigma_m  # +-2 sigmas along the body hold about all of it
+
+    @classmethod
+    def from_sequence(cls, sequence: Sequence, animals: int) -> "AnimalSize":
+        """From the clip's isolated blobs: one animal's weight is the median over the frames of the `animals`
+        largest blobs' pixel counts (most frames show most animals apart); the blobs within a factor 1.5 of it
+        are lone animals, whose foreground points (within 3 major sigmas) give the spread, as medians."""
+        if animals < 1:
+            raise ValueError(f"animals must be >= 1, got {animals}")
+        largest = np.concatenate([np.sort(f.blobs[:, 2])[-animals:] for f in sequence.observations] + [np.zeros(0)])
+        if not len(largest):
+            raise ValueError(f"{sequence.name}: no blob in any frame, so no animal to measure")
+        weight = float(np.median(largest))
+        variances, majors = [], []
+        for frame in sequence.observations:
+            for x, y, pixels, major, _ in frame.blobs[(frame.blobs[:, 2] >= weight / 1.5)
+                                                      & (frame.blobs[:, 2] <= weight * 1.5)]:
+                near = np.linalg.norm(frame.points - (x, y), axis=1) <= 3.0 * major
+                if near.sum() >= 3:
+                    covariance = np.cov(frame.points[near].T, aweights=frame.weights[near])
+                    variances.append(0.5 * np.trace(covariance))
+                    majors.append(major)
+        if not variances:
+            raise ValueError(f"{sequence.name}: no lone animal's blob (near {weight:.0f} px) to measure")
+        return cls(weight, float(np.median(variances)), float(np.median(majors)))
+
+
+class StandaloneBayesianMixture:
+    """scikit-learn's BayesianGaussianMixture as a tracker on its own: `animals` components fitted to each
+    frame's foreground points (the points within 3 major sigmas of a blob of at least `min_blob_fraction` of an
+    animal's weight; each repeated by its weight, since it takes no sample weights), with `warm_start` so that
+    each fit starts from the previous frame's means, covariances and weights (the first from k-means). The
+    priors say what is known: N animals all in view (a Dirichlet-distribution weight prior whose concentration
+    is one animal's weight, so that no component is switched off) of one animal's spread (the Wishart prior's
+    mean, `covariance_prior` / `degrees_of_freedom_prior`, is the animal's variance x I, weighted as one
+    animal's pixels); the mean prior is scikit-learn's default. Component k is track k; a component holding under
+    `min_blob_fraction` of an animal's weight is not reported that frame."""
+
+    def __init__(self, animals: int, size: AnimalSize, min_blob_fraction: float = 0.25, max_iter: int = 100,
+                 random_state: int = 0):
+        from sklearn.mixture import BayesianGaussianMixture
+
+        self.animals, self.size, self.min_blob_fraction = animals, size, min_blob_fraction
+        self.mixture_ = BayesianGaussianMixture(
+            n_components=animals, covariance_type="full", weight_concentration_prior_type="dirichlet_distribution",
+            weight_concentration_prior=size.weight_px, degrees_of_freedom_prior=size.weight_px,
+            covariance_prior=size.weight_px * size.variance_m2 * np.eye(2),
+            max_iter=max_iter, random_state=random_state, warm_start=True, init_params="kmeans")
+        self.fitted_ = False
+
+    def update(self, frame: Observation) -> FrameTracks:
+        import warnings
+
+        from sklearn.exceptions import ConvergenceWarning
+
+        min_pixels = self.min_blob_fraction * self.size.weight_px
+        blobs = frame.blobs[frame.blobs[:, 2] >= min_pixels]
+        if len(blobs) and len(frame.points):
+            near = (np.linalg.norm(frame.points[:, None, :] - blobs[None, :, :2], axis=2)
+                    <= 3.0 * blobs[None, :, 3]).any(axis=1)
+        else:
+            near = np.zeros(len(frame.points), dtype=bool)
+        repeats = np.maximum(np.round(frame.weights[near]).astype(int), 1)
+        data = np.repeat(frame.points[near], repeats, axis=0)
+        if len(data) < max(self.animals, 2):  # nothing to fit: nothing seen, the state kept for the next frame
+            return np.zeros(0, dtype=int), np.zeros((0, 2))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self.mixture_.fit(data)
+        shown = np.flatnonzero(self.mixture_.weights_ * repeats.sum() >= min_pixels)
+        return shown.astype(int), self.mixture_.means_[shown].copy()
+
+
+def standalone_mixture_tracks(sequence: Sequence, animals: int, size: AnimalSize | None = None) -> list[FrameTracks]:
+    """`StandaloneBayesianMixture` over the sequence, configured from the clip (`AnimalSize`) and N."""
+    peer = StandaloneBayesianMixture(animals, size or AnimalSize.from_sequence(sequence, animals))
+    return [peer.update(frame) for frame in sequence.observations]
+
+
 def _seeded_bayesian_mixture(seeds: np.ndarray, sigma_m: float, **options):
     """scikit-learn's BayesianGaussianMixture, its initial responsibilities taken from `seeds` (a Gaussian of
     the animal's size around each) instead of k-means or random draws: it has no `means_init`."""
@@ -77,7 +172,7 @@ def _seeded_bayesian_mixture(seeds: np.ndarray, sigma_m: float, **options):
 
 class SklearnMixture:
     """The VBGMM interface (`fit(points, weights, init_means)`, then `means_`, `covariances_`, `nk_`,
-    `kept_`, `predict_proba`) over scikit-learn's BayesianGaussianMixture, with the same priors as a given VBGMM."""
+    `kept_`, `merged_into_`, `predict_proba`) over scikit-learn's BayesianGaussianMixture, with the same priors as a given VBGMM."""
 
     def __init__(self, like, prune_nk: float = 1.0, max_iter: int = 100):
         self.chick_sigma_m = like.chick_sigma_m
@@ -99,6 +194,7 @@ class SklearnMixture:
         if len(init_means) == 0 or len(data) < 2:
             self.means_, self.covariances_ = np.zeros((0, 2)), np.zeros((0, 2, 2))
             self.nk_, self.kept_ = np.zeros(0), np.zeros(0, dtype=int)
+            self.merged_into_ = np.full(len(init_means), -1, dtype=int)
             return self
         peer = _seeded_bayesian_mixture(
             init_means, self.chick_sigma_m, covariance_type="full",
@@ -112,6 +208,8 @@ class SklearnMixture:
         keep = np.nonzero(nk > self.prune_nk)[0]
         self.means_, self.covariances_, self.nk_ = peer.means_[keep], peer.covariances_[keep], nk[keep]
         self.kept_ = keep
+        # Component k starts at seed k and none merges: each seed is held by itself if kept (VBGMM's convention).
+        self.merged_into_ = np.where(np.isin(np.arange(len(init_means)), keep), np.arange(len(init_means)), -1)
         self._peer = peer
         return self
 

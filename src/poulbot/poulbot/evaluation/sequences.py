@@ -4,9 +4,8 @@ blob summaries, robot positions) and the ground truth it is scored against.
 - `simulated_sequence`: the MuJoCo arena rendered by its camera, through the real robot-marker and foreground
   detectors; the robot shuttles back and forth along a wall from corner A so that imprinted chicks follow it in a clump
   and pass beside and behind its body when it turns back (occlusion); the truth is the simulator's.
-- `zebrafish_sequence`: the real frames of FastTrack's 14 zebrafish (../shared/data, see its README) through the
-  same foreground detector in background mode, with a camera model that maps 1 px to `scale_m_per_px` on the
-  "floor", so the tracker runs unchanged; the truth is FastTrack's reference tracking (body centroids).
+
+Real clips (zebrafish, flies) are in real_clips.py; `cache.cached` keeps built sequences on disk.
 """
 from __future__ import annotations
 
@@ -86,21 +85,25 @@ def shuttle_command(pose: np.ndarray, goal_m: np.ndarray, speed_mps: float = 0.0
     return linear, float(np.clip(2.0 * heading_error, -1.5, 1.5))
 
 
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[4] / "poulbot_sim" / "config" / "scenarios" / "group_test.yaml"
+
+
 def simulated_sequence(chicks: int, duration_s: float, seed: int = 1, scenario_path: str | Path | None = None,
-                       robot_speed_mps: float = 0.08) -> Sequence:
+                       robot_speed_mps: float = 0.08, release_radius_m: float | None = None) -> Sequence:
     """Render `duration_s` of the group test with `chicks` chicks (imprinted, as in the scenario's mix)
-    released around the robot's corner, the robot shuttling along the wall, and run the real detectors on every
-    frame."""
+    released around the robot's corner (within `release_radius_m` of one point, by default a disc that grows
+    with the group; the simulator keeps chicks a body apart, so a tight disc is widened as much as that
+    needs), the robot shuttling along the wall, and run the real detectors on every frame."""
     from poulbot.sim.mujoco_arena import MujocoArena
     from poulbot.sim.scenario import load_scenario
     from poulbot.vision.foreground import ForegroundDetector
     from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel
 
-    if scenario_path is None:
-        scenario_path = Path(__file__).resolve().parents[4] / "poulbot_sim" / "config" / "scenarios" / "group_test.yaml"
-    scenario = load_scenario(scenario_path)
+    scenario = load_scenario(DEFAULT_SCENARIO if scenario_path is None else scenario_path)
+    if release_radius_m is None:
+        release_radius_m = 0.12 + 0.04 * np.sqrt(chicks)
     scenario = dataclasses.replace(scenario, seed=seed, chick_count=chicks, chick_classes=None,
-                                   release_m=(0.55, 0.55), release_radius_m=0.12 + 0.04 * np.sqrt(chicks))
+                                   release_m=(0.55, 0.55), release_radius_m=release_radius_m)
     arena = MujocoArena(scenario)
     try:
         geometry = scenario.camera.geometry()
@@ -125,83 +128,3 @@ def simulated_sequence(chicks: int, duration_s: float, seed: int = 1, scenario_p
     finally:
         arena.close()
     return Sequence(f"simulated, {chicks} chicks", observations, truth, gate_m=0.05)
-
-
-ZEBRAFISH_FOLDER = Path(__file__).resolve().parents[4].parent / "shared" / "data" / "fasttrack-14-zebrafish"
-
-
-def pixel_camera(width_px: int, height_px: int, scale_m_per_px: float):
-    """A camera looking straight down on which one pixel spans `scale_m_per_px` on the floor, image column 0 at
-    x = 0 and the bottom row at y = 0: pixel (u, v) centre is at (u + 0.5, height - v - 0.5) * scale."""
-    from poulbot.vision.camera_geometry import CameraGeometry
-
-    height_m = 2.0
-    focal = height_m / scale_m_per_px
-    camera_matrix = np.array([[focal, 0.0, width_px / 2 - 0.5], [0.0, focal, height_px / 2 - 0.5], [0, 0, 1]])
-    centre = (width_px / 2 * scale_m_per_px, height_px / 2 * scale_m_per_px, height_m)
-    return CameraGeometry.looking_down(camera_matrix, np.zeros(5), centre, width_px, height_px)
-
-
-def read_fasttrack_reference(path: str | Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """FastTrack's tracking.txt: {image number: (ids, body centroids in px)} (README of the data folder)."""
-    path = Path(path)
-    with path.open() as table:
-        header = table.readline().split()
-        rows = np.loadtxt(table, ndmin=2)
-    column = {name: i for i, name in enumerate(header)}
-    missing = {"xBody", "yBody", "imageNumber", "id"} - set(column)
-    if missing:
-        raise ValueError(f"{path}: no column {sorted(missing)} in the header {header}")
-    frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    numbers = rows[:, column["imageNumber"]].astype(int)
-    for number in np.unique(numbers):
-        chosen = rows[numbers == number]
-        frames[int(number)] = (chosen[:, column["id"]].astype(int),
-                               chosen[:, [column["xBody"], column["yBody"]]].astype(float))
-    return frames
-
-
-def zebrafish_sequence(folder: str | Path = ZEBRAFISH_FOLDER, scale_m_per_px: float = 0.005, rate_hz: float = 25.0,
-                       threshold: int = 60, max_fish_pixels: int = 170, frames: int | None = None) -> Sequence:
-    """FastTrack's 14 zebrafish through our foreground detector (background mode, FastTrack's threshold 60 on
-    its own background image); metres are pixels times `scale_m_per_px`; the gate is FastTrack's 15 px."""
-    import cv2
-
-    from poulbot.arena import Arena
-    from poulbot.vision.foreground import ForegroundDetector
-
-    folder = Path(folder)
-    paths = sorted((folder / "frames").glob("*.pgm"))
-    if not paths:
-        raise FileNotFoundError(f"no frames/*.pgm in {folder}")
-    paths = paths[:frames] if frames else paths
-    background = cv2.imread(str(folder / "reference" / "Tracking_Result" / "background.pgm"), cv2.IMREAD_GRAYSCALE)
-    if background is None:
-        raise FileNotFoundError(f"cannot read {folder / 'reference/Tracking_Result/background.pgm'}")
-    height_px, width_px = background.shape
-    geometry = pixel_camera(width_px, height_px, scale_m_per_px)
-    side_m = max(width_px, height_px) * scale_m_per_px
-    detector = ForegroundDetector(geometry, arena=Arena(size_m=side_m), feature_height_m=0.0, downsample=1,
-                                  mode="background", background=cv2.cvtColor(background, cv2.COLOR_GRAY2BGR),
-                                  min_difference=threshold, bin_size_m=scale_m_per_px, robot_mask_radius_m=0.0,
-                                  min_blob_pixels=10)
-    reference = read_fasttrack_reference(folder / "reference" / "Tracking_Result" / "tracking.txt")
-    observations, truth = [], []
-    for number, path in enumerate(paths):
-        grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        if grey is None or grey.shape != background.shape:
-            raise ValueError(f"{path}: unreadable or not {width_px}x{height_px}")
-        result = detector.detect(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))
-        observations.append(observation(number / rate_hz, result, np.zeros((0, 2))))
-        ids, pixels = reference.get(number, (np.zeros(0, int), np.zeros((0, 2))))
-        xy = np.column_stack([(pixels[:, 0] + 0.5) * scale_m_per_px, (height_px - pixels[:, 1] - 0.5) * scale_m_per_px])
-        # FastTrack leaves out the fish it sees touching (its blob above its maximum area; its segmentation
-        # joins some pairs that ours separates): blobs above that area, and blobs that hold no reference fish,
-        # are ignore regions, a blob's extent being three sigmas along its major axis.
-        blobs = observations[-1].blobs
-        extent = 3.0 * blobs[:, 3]
-        empty = (np.linalg.norm(blobs[:, None, :2] - xy[None, :, :], axis=2) > extent[:, None]).all(axis=1) \
-            if len(xy) else np.ones(len(blobs), dtype=bool)
-        ignored = empty | (blobs[:, 2] > max_fish_pixels)
-        truth.append(TruthFrame(ids, xy, np.ones(len(ids), dtype=bool), blobs[ignored, :2].copy(), extent[ignored]))
-    return Sequence("FastTrack 14 zebrafish", observations, truth, gate_m=15 * scale_m_per_px)
