@@ -2,9 +2,9 @@
 
 Chicks call by their state (poulbot.audio.simulation.CallPolicy: isolated -> distress, near the robot or a mate
 -> pleasure, asleep -> silent); a robot whose speaker plays (its `<robot>/call` commands, or `calling` in the
-ground truth) gives low maternal clucks (below the chick-call band). The sound is rendered at the microphones (free field, or pyroomacoustics' image sources of the arena
-with `reverberation`) and published on `audio/frames` like the capture node's, in sim time, up to the latest
-ground truth. The calls made are published on `sim/calls` (ChickCall, likely_track_id = the chick's number,
+ground truth) gives low maternal clucks (below the chick-call band). The sound is rendered at the microphones
+(free field, or pyroomacoustics' image sources of the arena with `reverberation`) and published on
+`audio/frames` like the capture node's, in sim time, up to the latest ground truth. The calls made are published on `sim/calls` (ChickCall, likely_track_id = the chick's number,
 probability 1) as the truth to score against."""
 from __future__ import annotations
 

@@ -12,9 +12,11 @@ from poulbot_msgs.msg import GroundTruthAgentArray, RobotState
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from poulbot.robot.body import (COMMAND_TIMEOUT_S, MAX_ANGULAR_RADPS, MAX_LINEAR_ACCEL_MPS2, MAX_LINEAR_MPS,
+                                DiffDriveLimits)
 from poulbot.robot.commands import CommandError, check_twist
 from poulbot.sim.battery import Battery
-from poulbot.sim.diff_drive import DiffDriveBase, DiffDriveLimits
+from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.kinematic_arena import KinematicArena
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
@@ -31,11 +33,11 @@ PARAMETERS = [
     ParamSpec("real_time_factor", 1.0, "sim seconds per wall second (the sim steps on a wall timer)",
               range=(0.1, 20.0)),
     ParamSpec("publish_rate_hz", 10.0, "rate of ground truth and robot state, in sim time", range=(1.0, 100.0)),
-    ParamSpec("max_linear_mps", 0.3, "robot's maximum linear speed", range=(0.0, 0.5)),
-    ParamSpec("max_angular_radps", 3.0, "robot's maximum angular speed", range=(0.0, 10.0)),
-    ParamSpec("max_linear_accel_mps2", 0.5, "robot's maximum linear acceleration", range=(0.01, 5.0)),
-    ParamSpec("command_timeout_s", 0.5, "the robot stops when no cmd_vel arrived for this long (sim time)",
-              range=(0.05, 5.0)),
+    ParamSpec("max_linear_mps", MAX_LINEAR_MPS, "robot's maximum linear speed", range=(0.0, 0.5)),
+    ParamSpec("max_angular_radps", MAX_ANGULAR_RADPS, "robot's maximum angular speed", range=(0.0, 10.0)),
+    ParamSpec("max_linear_accel_mps2", MAX_LINEAR_ACCEL_MPS2, "robot's maximum linear acceleration", range=(0.01, 5.0)),
+    ParamSpec("command_timeout_s", COMMAND_TIMEOUT_S,
+              "the robot stops when no cmd_vel arrived for this long (sim time)", range=(0.05, 5.0)),
     ParamSpec("robot_start_x_m", 0.3, "robot's initial x", range=(0.1, 2.9), read_only=True),
     ParamSpec("robot_start_y_m", 0.3, "robot's initial y", range=(0.1, 2.9), read_only=True),
     ParamSpec("robot_start_heading_rad", math.pi / 4, "robot's initial heading", range=(-math.pi, math.pi),
