@@ -105,6 +105,9 @@ def test_the_minimum_blob_follows_the_animal_size_once_known():
     assert len(after.blobs) == 2 and after.pixel_count == before.pixel_count - speck_pixels
     detector.set_animal_pixels(None)
     assert len(detector.detect(frame).blobs) == 3
+    # Small footage: once one animal is known to be 40 px, blobs of 10 px are kept, below the 16 px floor.
+    detector.set_animal_pixels(40.0)
+    assert detector.effective_min_blob_pixels == 10.0
     with pytest.raises(ValueError, match="must be a number > 0"):
         detector.set_animal_pixels(-5)
 
@@ -212,8 +215,18 @@ def test_real_zebrafish_are_dark_and_mostly_fourteen_blobs():
     assert detector.contrast_ == "dark"
     # FastTrack's own setting on this clip is 60; the fish differ from the floor by 80-150 levels.
     assert 30 <= detector.threshold_ <= 90
-    counts = np.array([len(detector.detect(frame).blobs) for frame in frames])
+    results = [detector.detect(frame) for frame in frames]
+    counts = np.array([len(result.blobs) for result in results])
     assert counts.max() == 14 and np.mean(counts >= 12) > 0.9  # 14 fish, a few touching at times
+    # The same frames at half size: a fish is a quarter of its pixels, below the 16 px floor for many. Told the
+    # animal's size, the minimum follows it and the fish are kept.
+    fish_px = np.median([blob.pixel_count for result in results for blob in result.blobs])
+    small = [cv2.resize(frame, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for frame in frames]
+    detector = real_detector(small[0].shape[1], small[0].shape[0]).fit(small)
+    floor_only = np.array([len(detector.detect(frame).blobs) for frame in small])
+    detector.set_animal_pixels(fish_px / 4)
+    counts = np.array([len(detector.detect(frame).blobs) for frame in small])
+    assert np.mean(floor_only >= 12) < 0.25 and np.mean(counts >= 12) > 0.75
 
 
 def test_real_flies_are_bright():

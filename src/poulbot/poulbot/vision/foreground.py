@@ -17,9 +17,11 @@ foreground pixels are looked up in per-pixel arena maps computed once from the c
 height, and accumulated into square bins (`bin_size_m`, 1 cm by default): the tracker gets a few hundred to a
 few thousand weighted points per frame, not a million pixels. Weights are in full-resolution pixels.
 
-Blobs smaller than `min_blob_pixels` (full-resolution pixels), or than `min_blob_fraction` of one animal once
-the tracker has said how many pixels one animal covers (`set_animal_pixels`), are left out of the blobs; in
-background mode their pixels are left out of the points too (texture and specks are not animal).
+Blobs smaller than `min_blob_fraction` of one animal, once the tracker has said how many pixels one animal
+covers (`set_animal_pixels`), and until then smaller than `min_blob_pixels` (full-resolution pixels), are left
+out of the blobs; in background mode their pixels are left out of the points too (texture and specks are not
+animal). Once the animal is known the floor no longer applies, so that small footage (a fish of 25 px) keeps its
+animals: the rule follows the footage's scale.
 
 `foreground_from_settings` builds a detector from a plain dict with the detector node's parameter names
 (FOREGROUND_PARAMETERS), and `settings_of` gives that dict back with the automatic choices resolved.
@@ -215,10 +217,10 @@ class ForegroundDetector:
 
     @property
     def effective_min_blob_pixels(self) -> float:
-        """The smallest blob kept (full-resolution pixels): the floor, or a fraction of one animal if known."""
+        """The smallest blob kept (full-resolution pixels): a fraction of one animal once known, else the floor."""
         if self.animal_pixels_ is None:
             return float(self.min_blob_pixels)
-        return max(float(self.min_blob_pixels), self.min_blob_fraction * self.animal_pixels_)
+        return self.min_blob_fraction * self.animal_pixels_
 
     @property
     def fitted(self) -> bool:
@@ -506,9 +508,9 @@ FOREGROUND_PARAMETERS = [
     ParamSpec("roi_polygon_px", [0.0] * 6, "polygonal region of interest x, y, x, y, ... (at least 3 corners), "
               "full-resolution pixels; all zeros = none"),
     ParamSpec("min_blob_fraction", 0.25, "smallest blob, as a fraction of one animal's pixels once known "
-              "(animal_pixels)", range=(0.0, 1.0)),
-    ParamSpec("min_blob_pixels", 16, "smallest blob, full-resolution pixels (the floor, and the whole rule until "
-              "one animal's size is known)", range=(0, 10_000_000)),
+              "(animal_pixels; before, min_blob_pixels)", range=(0.0, 1.0)),
+    ParamSpec("min_blob_pixels", 16, "smallest blob, full-resolution pixels, until one animal's size is known "
+              "(animal_pixels; then min_blob_fraction of it)", range=(0, 10_000_000)),
     ParamSpec("animal_pixels", 0.0, "one animal's foreground weight, full-resolution pixels, from the tracker's "
               "animal model; 0 = not known yet", range=(0.0, 1e9)),
 ]
