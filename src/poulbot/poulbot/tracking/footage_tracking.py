@@ -9,9 +9,9 @@ The run, in order:
    run (and the live detector) use that very image again;
 3. the contrast (animals darker or brighter than the background, `auto`: decided from the same frames) and
    the threshold (0: Otsu's on the same frames), by the foreground detector (`poulbot.vision.foreground`);
-4. one animal's weight, from the blobs of the same frames (`estimate_animal`): the detector then leaves out the
-   blobs below `min_blob_fraction` of it (`animal_pixels`); with `animals` given, a clear error when far fewer
-   animals were ever seen;
+4. one animal's weight, from the blobs of the same frames (`estimate_animal`, by the tracker's AnimalModel): the
+   detector then leaves out the blobs below `min_blob_fraction` of it (`animal_pixels`); with `animals` given,
+   a clear error when far fewer animals were ever seen (the tracker learns its own animal model as it tracks);
 5. every frame through the detector and the tracker, in order; per frame the tracks that are not lost, and a
    last row for each track the frame it is lost.
 
@@ -32,8 +32,6 @@ from poulbot.tracking.tracker import COASTING, CONFIRMED, LOST, TENTATIVE, Track
 from poulbot.vision.footage import PIXEL_CAMERA_NAME, Footage, pixel_camera
 from poulbot.vision.foreground import FOREGROUND_PARAMETERS, foreground_from_settings, settings_of
 
-# Interim (issue 19): until the tracker learns one animal's size itself, its length settings are scaled here.
-LEARNS_ANIMAL = "animal_length_m" in {f.name for f in dataclasses.fields(TrackerConfig)}
 STATUS_NAMES = {TENTATIVE: "tentative", CONFIRMED: "confirmed", COASTING: "coasting", LOST: "lost"}
 
 # The detector node's foreground parameters, at their footage defaults: the background mode, no robots in view,
@@ -42,11 +40,9 @@ FOOTAGE_DETECTOR = {"foreground_mode": "background", "chick_height_m": 0.0, "dow
                     "robot_mask_radius_m": 0.0}
 DETECTOR_DEFAULTS: dict[str, Any] = {"calibration_file": "", **{spec.name: spec.default for spec in FOREGROUND_PARAMETERS},
                                      **FOOTAGE_DETECTOR}
-# The tracker node's parameters beside TrackerConfig's fields: its particle filters' (whose size-dependent noise
-# is TrackerConfig's, in body lengths, once the tracker learns the animal's size).
+# The tracker node's parameters beside TrackerConfig's fields: its particle filters' (their size-dependent noise
+# is TrackerConfig's, in body lengths).
 FILTER_DEFAULTS: dict[str, Any] = {"particles": 200, "alpha_per_s": 0.05, "seed": 0}
-if not LEARNS_ANIMAL:
-    FILTER_DEFAULTS.update(beta_mps=0.2, gamma_per_m=300.0)
 
 class FootageTrackingError(ValueError):
     """Footage and settings that cannot be tracked together; the message says what was seen and what to do."""
@@ -81,12 +77,12 @@ class TrackedFrame:
 
 @dataclass
 class AnimalEstimate:
-    """One animal as the footage shows it: its foreground weight (full-resolution pixels) and spread (the
-    square root of its blob's covariance's geometric-mean eigenvalue, in the camera's floor unit)."""
+    """One animal as the frames sampled over the clip show it (the tracker's AnimalModel, with the number of
+    animals not assumed): its foreground weight (full-resolution pixels) and body length (the camera's unit)."""
     weight_px: float
-    sigma: float
-    most_blobs: int  # the most animal-sized-or-larger blobs in one of the frames looked at
-    most_animals: int  # the most animals in one of them, a blob counting as its weight over one animal's
+    length: float | None
+    most_blobs: int  # the most blobs of at least half an animal in one of the frames looked at
+    most_animals: int  # the most animals in one of them, each blob counting as the animals its weight holds
     frames: int  # frames looked at
 
 
@@ -150,62 +146,37 @@ def grey(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
-def estimate_animal(blob_weights: list[np.ndarray], blob_sigmas: list[np.ndarray]) -> AnimalEstimate | None:
-    """One animal's weight and spread from the blobs of a few frames (per frame: pixel counts and spreads).
+def estimate_animal(frames: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]) -> AnimalEstimate | None:
+    """One animal from a few frames' (time, points, weights, blob rows), by the tracker's own AnimalModel with
+    the number of animals unknown (so that a wrong number given can be told), remembering every frame given;
+    None when no frame has a blob."""
+    from poulbot.tracking.animal_model import AnimalModel
 
-    Specks of noise are many but light, and a clump of animals is one heavy blob: the weight-weighted median
-    blob sets the scale, blobs below a quarter of it are specks, and the median of the rest is one animal (most
-    blobs hold one animal once the animals have moved apart in some of the frames)."""
-    weights = np.concatenate(blob_weights) if blob_weights else np.zeros(0)
-    if weights.sum() <= 0:
+    if not any(len(blobs) for _, _, _, blobs in frames):
         return None
-    sigmas = np.concatenate(blob_sigmas)
-    order = np.argsort(weights)
-    cumulative = np.cumsum(weights[order])
-    scale = weights[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])]
-    animal = weights >= 0.25 * scale
-    weight = float(np.median(weights[animal]))
-    lone = animal & (weights <= 1.5 * weight)
-    sigma = float(np.median(sigmas[lone if lone.any() else animal]))
-    most_blobs = max(int(np.count_nonzero(w >= 0.5 * weight)) for w in blob_weights)
-    most_animals = max(int(np.sum(np.maximum(1, np.round(w[w >= 0.5 * weight] / weight)))) for w in blob_weights)
-    return AnimalEstimate(weight, sigma, most_blobs, most_animals, len(blob_weights))
-
-
-# The tracker's length settings (TrackerConfig fields and particle-filter settings) that scale with the
-# animal's size: the defaults were set for a chick of `chick_sigma_m` 0.02 m. Interim: when the tracker learns
-# its animal model itself (issue 19), this scaling goes.
-_LENGTHS = ("chick_sigma_m", "birth_distance_m", "max_jump_m", "reacquire_distance_m", "hidden_margin_m",
-            "hidden_spacing_m", "contact_distance_m", "separate_distance_m", "beta_mps")
-_INVERSE_LENGTHS = ("gamma_per_m",)
-
-
-def scaled_to_animal(tracker: dict[str, Any], animal: AnimalEstimate) -> dict[str, Any]:
-    """The tracker settings with every length scaled from a default chick to the footage's animal."""
-    scale = animal.sigma / TrackerConfig().chick_sigma_m
-    scaled = dict(tracker)
-    for key in _LENGTHS:
-        if key in scaled:
-            scaled[key] = float(scaled[key] * scale)
-    for key in _INVERSE_LENGTHS:
-        if key in scaled:
-            scaled[key] = float(scaled[key] / scale)
-    return scaled
+    span_s = max(t for t, _, _, _ in frames) - min(t for t, _, _, _ in frames)
+    model = AnimalModel(animals=0, memory_s=span_s + 1.0)
+    for time_s, points, weights, blobs in frames:
+        model.update(time_s, points, weights, blobs)
+    if model.weight_ is None:
+        return None
+    counts = [model.animals_in(blobs[:, 2]) for _, _, _, blobs in frames]
+    most_blobs = max(int(np.count_nonzero(c >= 0.5)) for c in counts)
+    most_animals = max(int(np.sum(np.maximum(1, np.round(c[c >= model.noise_fraction])))) for c in counts)
+    return AnimalEstimate(model.weight_, model.length_, most_blobs, most_animals, len(frames))
 
 
 def make_tracker(tracker: dict[str, Any]):
     """A ChickTracker from the tracker node's parameters (adapter: the node builds it the same way)."""
     from poulbot.tracking.particle_filter import ParticleFilterBank
     from poulbot.tracking.tracker import ChickTracker
-    from poulbot.tracking.vbgmm import VBGMM
 
     fields = {f.name for f in dataclasses.fields(TrackerConfig)}
     config = TrackerConfig(**{key: (tuple(value) if isinstance(value, list) else value)
                               for key, value in tracker.items() if key in fields})
-    noise = {} if LEARNS_ANIMAL else {"beta_mps": tracker["beta_mps"], "gamma_per_m": tracker["gamma_per_m"]}
     filters = ParticleFilterBank(n_particles=tracker["particles"], alpha_per_s=tracker["alpha_per_s"],
-                                 seed=tracker["seed"], **noise)
-    return ChickTracker(config, mixture=VBGMM(chick_sigma_m=config.chick_sigma_m), filters=filters)
+                                 seed=tracker["seed"])
+    return ChickTracker(config, filters=filters)
 
 
 def observation_arrays(result) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -218,14 +189,6 @@ def observation_arrays(result) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         rows.append((b.x_m, b.y_m, float(b.pixel_count), major, b.orientation_rad))
     points = np.column_stack([result.x_m, result.y_m]).astype(float)
     return points, np.asarray(result.weight, dtype=float), np.array(rows, dtype=float).reshape(-1, 5)
-
-
-def blob_sizes(result) -> tuple[np.ndarray, np.ndarray]:
-    """Per blob: pixel count, and spread (the 4th root of its covariance's determinant)."""
-    weights = np.array([b.pixel_count for b in result.blobs], dtype=float)
-    sigmas = np.array([max(b.covariance_m2[0] * b.covariance_m2[2] - b.covariance_m2[1] ** 2, 0.0) ** 0.25
-                       for b in result.blobs], dtype=float)
-    return weights, sigmas
 
 
 @dataclass
@@ -242,7 +205,6 @@ class FootageTracking:
         self.output_dir = Path(self.output_dir)
         check_keys(self.settings.detector, DETECTOR_DEFAULTS, "detector", "settings")
         check_keys(self.settings.tracker, tracker_defaults(), "tracker", "settings")
-        self.scale_tracker = not self.settings.tracker  # interim: no tracker settings given: scale to the animal
         self.detector_settings = {**DETECTOR_DEFAULTS, **self.settings.detector}
         self.tracker_settings = {**tracker_defaults(), **self.settings.tracker}
         if self.animals is not None and "animals" in self.tracker_settings:
@@ -323,12 +285,10 @@ class FootageTracking:
     def _learn_animal(self, sample: np.ndarray) -> None:
         import cv2
 
-        weights, sigmas = [], []
-        for image in sample:
-            w, s = blob_sizes(self.foreground.detect(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)))
-            weights.append(w)
-            sigmas.append(s)
-        self.animal = estimate_animal(weights, sigmas)
+        step_s = max(1, self.footage.frame_count // len(sample)) / self.footage.fps
+        frames = [(k * step_s, *observation_arrays(self.foreground.detect(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))))
+                  for k, image in enumerate(sample)]
+        self.animal = estimate_animal(frames)
         d = self.detector_settings
         if self.animal is None:
             raise FootageTrackingError(f"no animal was seen in {len(sample)} frames spread over the clip (no pixel "
@@ -344,8 +304,6 @@ class FootageTracking:
         if not d["animal_pixels"]:  # blobs below a fraction of one animal are specks, not animals
             self.foreground.set_animal_pixels(self.animal.weight_px)
             d["animal_pixels"] = float(self.animal.weight_px)
-        if self.scale_tracker and not LEARNS_ANIMAL:
-            self.tracker_settings = scaled_to_animal(self.tracker_settings, self.animal)
 
     # -- step 5 ----------------------------------------------------------------------------------------------
     def run(self, on_frame: Callable[[int, np.ndarray, TrackedFrame], None] | None = None) -> FootageRun:
