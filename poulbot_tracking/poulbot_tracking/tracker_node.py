@@ -24,58 +24,94 @@ from poulbot.tracking.group_stats import group_statistics
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.tracker import (CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig,
                                      TrackerInputError)
-from poulbot.tracking.vbgmm import VBGMM
 from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
 from poulbot_tracking.conversions import (foreground_arrays, group_state_message, robot_positions,
                                           tracked_chicks_message)
 
 PARAMETERS = [
-    ParamSpec("chick_sigma_m", 0.02, "a chick's spread on the floor (the mixture's prior)", range=(0.005, 0.1)),
-    ParamSpec("particles", 200, "particles per chick", range=(10, 5000), read_only=True),
-    ParamSpec("alpha_per_s", 0.05, "particle filter: velocity decay rate alpha", range=(0.0, 10.0)),
-    ParamSpec("beta_mps", 0.2, "particle filter: velocity noise beta (stationary speed spread)", range=(0.0, 2.0)),
-    ParamSpec("gamma_per_m", 300.0, "particle filter: weight sharpness gamma, w = exp(-gamma |x - x_hat|)",
-              range=(1.0, 10000.0)),
+    ParamSpec("animals", 0, "how many animals are in view: never more tracks, a lost one found again keeps its "
+              "identity, a group that starts in one clump is split from the first frame; 0 = unknown",
+              range=(0, 1000)),
+    ParamSpec("animal_length_m", 0.0, "one animal's body length (calibration unit, px without one) if known: wins "
+              "over the length learnt from the blobs; 0 = learn it", range=(0.0, 10000.0)),
+    ParamSpec("animal_weight", 0.0, "one animal's foreground weight (pixels) if known: wins over the learnt one; "
+              "0 = learn it", range=(0.0, 1e7)),
+    ParamSpec("animal_memory_s", 30.0, "the animal model follows the blobs of the last this long (animals grow)",
+              range=(0.1, 86400.0)),
+    ParamSpec("prior_sigma_scale", 1.15, "the mixture prior's spread, in the animal's sigmas", range=(0.2, 5.0)),
+    ParamSpec("prior_strength", 0.7, "the mixture prior's weight (nu0), in animals' foreground weights",
+              range=(0.001, 100.0)),
+    ParamSpec("prune_fraction", 0.005, "a component holding less than this fraction of an animal is dropped",
+              range=(0.0, 1.0)),
+    ParamSpec("merge_radius_lengths", 0.66, "components closer than this (body lengths) may be merged",
+              range=(0.0, 10.0)),
+    ParamSpec("particles", 200, "particles per animal", range=(10, 5000), read_only=True),
+    ParamSpec("alpha_per_s", 0.05, "particle filter: velocity decay rate alpha (1 / the velocity's memory)",
+              range=(0.0, 100.0)),
+    ParamSpec("filter_speed_lengths_per_s", 2.2, "particle filter: stationary speed spread beta, in body lengths "
+              "per second", range=(0.0, 100.0)),
+    ParamSpec("filter_gamma_per_length", 27.0, "particle filter: weight sharpness gamma per body length, "
+              "w = exp(-gamma |x - x_hat|)", range=(0.1, 10000.0)),
+    ParamSpec("filter_initial_sigma_lengths", 0.11, "a new filter's position spread, in body lengths",
+              range=(0.0, 10.0)),
+    ParamSpec("filter_initial_speed_lengths_per_s", 0.55, "a new filter's speed spread, in body lengths per second",
+              range=(0.0, 100.0)),
     ParamSpec("confirm_frames", 3, "frames before a new track is confirmed", range=(1, 100)),
-    ParamSpec("coast_timeout_s", 3.0, "an unseen chick away from the robots is lost after this", range=(0.1, 600.0)),
-    ParamSpec("hidden_timeout_s", 30.0, "an unseen chick beside a robot (hidden by it) is kept this long",
+    ParamSpec("coast_timeout_s", 3.0, "an unseen animal away from the robots is lost after this", range=(0.1, 600.0)),
+    ParamSpec("hidden_timeout_s", 30.0, "an unseen animal beside a robot (hidden by it) is kept this long",
               range=(0.1, 3600.0)),
-    ParamSpec("birth_distance_m", 0.06, "foreground this far from every prediction starts a new track",
-              range=(0.01, 1.0)),
-    ParamSpec("split_margin", 0.6, "a component holding (1 + this) chicks' weight is split into two",
-              range=(0.1, 10.0)),
-    ParamSpec("reacquire_distance_m", 0.2, "a new chick this close to an unseen track's last position is that "
-              "track's chick", range=(0.0, 1.0)),
-    ParamSpec("impute_masked", True, "a chick partly under a robot's mask: add the masked part of its predicted "
+    ParamSpec("birth_distance_lengths", 0.66, "foreground this far (body lengths) from every prediction starts a "
+              "new track", range=(0.01, 100.0)),
+    ParamSpec("birth_min_fraction", 0.3, "a new animal's component must hold this fraction of an animal's weight",
+              range=(0.0, 10.0)),
+    ParamSpec("split_margin", 0.6, "a component holding its tracks' weight and (1 + this) animals' more gets "
+              "another seed", range=(0.1, 10.0)),
+    ParamSpec("max_jump_lengths", 1.65, "a sighting farther than this (body lengths) from a prediction is not "
+              "that animal", range=(0.01, 100.0)),
+    ParamSpec("reacquire_distance_lengths", 2.2, "a new animal this close (body lengths) to an unseen track's last "
+              "position is that track's animal", range=(0.0, 100.0)),
+    ParamSpec("hidden_margin_lengths", 0.88, "a prediction this close (body lengths) to a robot's body or shadow "
+              "may be hidden by it", range=(0.0, 100.0)),
+    ParamSpec("impute_masked", True, "an animal partly under a robot's mask: add the masked part of its predicted "
               "body to the frame, so that its visible sliver stays its own and its centre is not pulled off the robot "
               "(needs calibration_file)"),
-    ParamSpec("impute_fraction", 0.7, "the imputed part's weight, as a fraction of a whole chick's",
+    ParamSpec("impute_fraction", 0.7, "the imputed part's weight, as a fraction of a whole animal's",
               range=(0.0, 1.0)),
-    ParamSpec("min_real_fraction", 0.1, "a component holding less real foreground than this fraction of a chick "
+    ParamSpec("min_real_fraction", 0.1, "a component holding less real foreground than this fraction of an animal "
               "is not a sighting", range=(0.0, 1.0)),
     ParamSpec("impute_rounds", 3, "rounds of imputation: the first centred on the predictions, each further one "
-              "on the components just fitted (where a chick's sliver and its hidden part agree)", range=(1, 10)),
-    ParamSpec("hidden_follow_robot", True, "a chick unseen beside a robot moves with the robot (imprinted chicks "
+              "on the components just fitted (where an animal's sliver and its hidden part agree)", range=(1, 10)),
+    ParamSpec("hidden_follow_robot", True, "an animal unseen beside a robot moves with the robot (imprinted chicks "
               "pressed against it follow it in its shadow)"),
-    ParamSpec("hidden_follow_fraction", 0.8, "the fraction of the robot's velocity a chick unseen beside it keeps "
+    ParamSpec("hidden_follow_fraction", 0.8, "the fraction of the robot's velocity an animal unseen beside it keeps "
               "(chicks trail a moving robot; the robot's body pushes them round its bumper as it draws ahead)",
               range=(0.0, 1.5)),
-    ParamSpec("hidden_speed_sigma_mps", 0.01, "the own speed spread of a chick that moves with a robot",
-              range=(0.0, 1.0)),
-    ParamSpec("hidden_relative_window_s", 1.0, "a seen chick's motion relative to its robot is measured over this "
+    ParamSpec("hidden_speed_lengths_per_s", 0.11, "the own speed spread (body lengths per second) of an animal "
+              "that moves with a robot", range=(0.0, 100.0)),
+    ParamSpec("hidden_relative_window_s", 1.0, "a seen animal's motion relative to its robot is measured over this "
               "last time", range=(0.1, 10.0)),
-    ParamSpec("hidden_relative_time_s", 0.0, "a chick unseen beside a robot keeps its motion relative to the robot, "
-              "fading with this time constant; 0 = moves with the robot alone", range=(0.0, 60.0)),
+    ParamSpec("hidden_relative_time_s", 0.0, "an animal unseen beside a robot keeps its motion relative to the "
+              "robot, fading with this time constant; 0 = moves with the robot alone", range=(0.0, 60.0)),
     ParamSpec("robot_velocity_time_s", 0.3, "the robots' velocities are smoothed over this time",
               range=(0.01, 10.0)),
-    ParamSpec("hidden_spacing_m", 0.06, "an unseen chick beside a robot keeps this far from every other track "
-              "(a chick's width: two chicks cannot overlap); 0 = not applied", range=(0.0, 0.3)),
+    ParamSpec("hidden_spacing_lengths", 0.66, "an unseen animal beside a robot keeps this far (body lengths) from "
+              "every other track (two animals cannot overlap); 0 = not applied", range=(0.0, 10.0)),
     ParamSpec("resolve_crossings", False, "after two tracks touch and part, give identities back by their motion "
               "before the contact (for animals that glide past each other)"),
-    ParamSpec("contact_distance_m", 0.04, "two tracks this close are in contact", range=(0.0, 0.5)),
-    ParamSpec("separate_distance_m", 0.06, "two tracks in contact are apart again beyond this", range=(0.0, 1.0)),
+    ParamSpec("contact_distance_lengths", 0.44, "two tracks this close (body lengths) are in contact",
+              range=(0.0, 10.0)),
+    ParamSpec("separate_distance_lengths", 0.66, "two tracks in contact are apart again beyond this (body lengths)",
+              range=(0.0, 10.0)),
+    ParamSpec("crossing_margin", 0.5, "the crossed assignment must fit the motion before a contact this much better "
+              "(a fraction of the kept one's error)", range=(0.0, 1.0)),
+    ParamSpec("max_contact_s", 1.0, "a contact longer than this is forgotten (the velocities before it no longer "
+              "tell)", range=(0.0, 60.0)),
+    ParamSpec("confidence_time_s", 2.0, "a coasting track's confidence decays with this time constant",
+              range=(0.01, 600.0)),
+    ParamSpec("animal_height_m", 0.04, "the height of the animals' backs over the floor (with calibration_file: "
+              "the plane the detector maps them onto, its chick_height_m)", range=(0.0, 1.0)),
     ParamSpec("calibration_file", "", "camera calibration (camera_info YAML with arena_to_camera): where the "
-              "camera is, so that a chick a robot hides is looked for in the robot's shadow; empty = not used",
+              "camera is, so that an animal a robot hides is looked for in the robot's shadow; empty = not used",
               read_only=True),
     ParamSpec("seed", 0, "seed of the particle filters", range=(0, 2**31 - 1), read_only=True),
     ParamSpec("future_stamp_tolerance_s", 1.0, "a foreground frame stamped further than this ahead of this node's "
@@ -84,18 +120,17 @@ PARAMETERS = [
 ]
 
 
-# The parameters that are TrackerConfig fields of the same name (set at start, and again when retuned).
-CONFIG_PARAMETERS = ("chick_sigma_m", "confirm_frames", "coast_timeout_s", "hidden_timeout_s", "birth_distance_m",
-                     "split_margin", "reacquire_distance_m", "impute_masked", "impute_fraction", "min_real_fraction",
-                     "impute_rounds", "hidden_follow_robot", "hidden_follow_fraction", "hidden_speed_sigma_mps", "hidden_relative_window_s",
-                     "hidden_relative_time_s", "robot_velocity_time_s",
-                     "hidden_spacing_m", "resolve_crossings", "contact_distance_m", "separate_distance_m")
+# The parameters that are TrackerConfig fields of the same name (set at start, and again when retuned); the
+# animal model's given sizes and memory are read at start only (the model is built then).
+NOT_CONFIG = ("particles", "alpha_per_s", "calibration_file", "seed", "future_stamp_tolerance_s")
+CONFIG_PARAMETERS = tuple(spec.name for spec in PARAMETERS if spec.name not in NOT_CONFIG)
 
 
 def check_rules(values) -> str | None:
-    if values["separate_distance_m"] <= values["contact_distance_m"]:
-        return (f"separate_distance_m ({values['separate_distance_m']}) must exceed contact_distance_m "
-                f"({values['contact_distance_m']}): tracks part only beyond their contact")
+    if values["separate_distance_lengths"] <= values["contact_distance_lengths"]:
+        return (f"separate_distance_lengths ({values['separate_distance_lengths']}) must exceed "
+                f"contact_distance_lengths ({values['contact_distance_lengths']}): tracks part only beyond their "
+                f"contact")
     return None
 
 
@@ -112,9 +147,7 @@ class TrackerNode(Node):
                 raise ParameterError(str(error)) from None
         self.tracker = ChickTracker(
             TrackerConfig(camera_position_m=camera_position, **{name: p[name] for name in CONFIG_PARAMETERS}),
-            mixture=VBGMM(chick_sigma_m=p["chick_sigma_m"]),
-            filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"],
-                                       beta_mps=p["beta_mps"], gamma_per_m=p["gamma_per_m"], seed=p["seed"]))
+            filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"], seed=p["seed"]))
         self.add_post_set_parameters_callback(self._retune)
         self.last_robots: RobotDetectionArray | None = None
         self.chicks_pub = self.create_publisher(TrackedChickArray, "tracking/chicks", state_qos())
@@ -125,12 +158,11 @@ class TrackerNode(Node):
         self.create_service(CorrectTrack, "tracking/correct", self._on_correct)
 
     def _retune(self, _parameters) -> None:
-        p, config, filters = self.params.values, self.tracker.config, self.tracker.filters
+        p, tracker = self.params.values, self.tracker
         for name in CONFIG_PARAMETERS:
-            setattr(config, name, p[name])
-        if self.tracker.mixture.chick_sigma_m != p["chick_sigma_m"]:  # its prior's constants follow the size
-            self.tracker.mixture = VBGMM(chick_sigma_m=p["chick_sigma_m"])
-        filters.alpha_per_s, filters.beta_mps, filters.gamma_per_m = p["alpha_per_s"], p["beta_mps"], p["gamma_per_m"]
+            setattr(tracker.config, name, p[name])
+        tracker.filters.alpha_per_s = p["alpha_per_s"]
+        tracker.retune()
 
     def _on_robots(self, message: RobotDetectionArray) -> None:
         self.last_robots = message

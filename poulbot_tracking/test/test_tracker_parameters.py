@@ -21,6 +21,14 @@ def test_node_parameters_map_onto_tracker_config_fields_with_the_same_defaults()
         assert specs[name].default == fields[name], (name, specs[name].default, fields[name])
 
 
+def test_every_tracker_config_field_is_a_node_parameter():
+    """So that a settings file written with TrackerConfig's field names (poulbot track) loads into the node; the
+    camera's position comes from calibration_file."""
+    names = {spec.name for spec in PARAMETERS}
+    missing = {f.name for f in dataclasses.fields(TrackerConfig)} - names - {"camera_position_m"}
+    assert not missing, f"TrackerConfig fields without a node parameter: {sorted(missing)}"
+
+
 def test_the_yaml_file_sets_every_parameter_to_its_default():
     values = yaml.safe_load(CONFIG_FILE.read_text())["/**"]["ros__parameters"]
     assert set(values) == {spec.name for spec in PARAMETERS}

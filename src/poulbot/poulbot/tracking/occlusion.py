@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from poulbot.robot.body import ROBOT_RADIUS_M, ROBOT_TOP_HEIGHT_M
+
 # The hull of two discs is the union of the discs along the segment between their centres, radii interpolated
 # linearly; a grid of positions along it is enough (the discs overlap: for a 16.6 cm robot 1.5 m from the axis
 # of a camera 2.6 m up, their centres are about 10 cm apart, for radii of 8.5 and 9 cm).
@@ -22,8 +24,8 @@ _ALONG = np.linspace(0.0, 1.0, 9)
 @dataclass(frozen=True)
 class RobotOcclusion:
     camera_position_m: tuple[float, float, float]  # x, y, z in the arena frame
-    robot_radius_m: float = 0.086  # as the foreground detector masks it
-    robot_height_m: float = 0.166
+    robot_radius_m: float = ROBOT_RADIUS_M + 0.001  # as the foreground detector masks it (1 mm beyond)
+    robot_height_m: float = ROBOT_TOP_HEIGHT_M
     feature_height_m: float = 0.04  # the plane the detector maps the image onto (a chick's back)
 
     def __post_init__(self) -> None:

@@ -92,11 +92,10 @@ class TrackerConfig:
     filter_initial_sigma_lengths: float = 0.11
     filter_initial_speed_lengths_per_s: float = 0.55
     # Where the camera is (x, y, z in the arena frame, m), so that an animal hidden by a robot is looked for in
-    # the robot's shadow (None: not used); the height of the animals' backs and the robot's size.
+    # the robot's shadow (None: not used), and the height of the animals' backs. The robot's size is the
+    # robot's (poulbot.robot.body).
     camera_position_m: tuple[float, float, float] | None = None
     animal_height_m: float = 0.04
-    robot_radius_m: float = ROBOT_RADIUS_M
-    robot_height_m: float = ROBOT_TOP_HEIGHT_M
     hidden_margin_lengths: float = 0.88  # a prediction this close to a robot's body (or shadow) may be hidden
     # An animal unseen beside a robot follows it (imprinted chicks press close to the robot and stay in its
     # shadow as it moves), trailing it at `hidden_follow_fraction` of its velocity (measured on the simulator;
@@ -238,8 +237,8 @@ class ChickTracker:
         self._occlusion = None
         if cfg.camera_position_m is not None:
             # The detector masks 1 mm beyond the robot's radius.
-            self._occlusion = RobotOcclusion(tuple(cfg.camera_position_m), cfg.robot_radius_m + 0.001,
-                                             cfg.robot_height_m, cfg.animal_height_m)
+            self._occlusion = RobotOcclusion(tuple(cfg.camera_position_m), ROBOT_RADIUS_M + 0.001,
+                                             ROBOT_TOP_HEIGHT_M, cfg.animal_height_m)
         if self.animal.ready:
             self._resize()
 
@@ -247,6 +246,17 @@ class ChickTracker:
     def typical_weight(self) -> float | None:
         """One animal's foreground weight (the animal model's)."""
         return self.animal.weight_
+
+    def retune(self) -> None:
+        """After the config changed (a node's parameters): the animal model takes the given sizes, the number
+        of animals and its memory, and every size is set again from it."""
+        cfg, animal = self.config, self.animal
+        animal.animals, animal.memory_s = int(cfg.animals), float(cfg.animal_memory_s)
+        animal.given_weight, animal.given_length = float(cfg.animal_weight), float(cfg.animal_length_m)
+        if animal.given_weight:
+            animal.weight_ = animal.given_weight
+        if animal.ready:
+            self._resize()
 
     # -- sizes -----------------------------------------------------------------------------------------------
     def _learn(self, time_s: float, points: np.ndarray, weights: np.ndarray, blobs: np.ndarray) -> None:
@@ -282,7 +292,7 @@ class ChickTracker:
             return np.zeros(len(positions), dtype=bool)
         margin = self.config.hidden_margin_lengths * self.length_m
         distance = np.linalg.norm(positions[:, None, :] - robots[None, :, :], axis=2)
-        near = np.any(distance < self.config.robot_radius_m + margin, axis=1)
+        near = np.any(distance < ROBOT_RADIUS_M + margin, axis=1)
         if self._occlusion is not None:
             _, _, top, top_radius = self._occlusion.discs(robots)
             to_top = np.linalg.norm(positions[:, None, :] - top[None, :, :], axis=2) - top_radius[None, :]
@@ -312,7 +322,7 @@ class ChickTracker:
         robot = robots[nearest][:, None, :]  # (h, 1, 2)
         _, _, shadow, shadow_radius = self._occlusion.discs(robots[nearest])  # the top rings
         shadow, shadow_radius = shadow[:, None, :], shadow_radius[:, None, None]
-        body = self.config.robot_radius_m + 1.5 * self.sigma_m  # an animal's centre keeps this far from the robot's
+        body = ROBOT_RADIUS_M + 1.5 * self.sigma_m  # an animal's centre keeps this far from the robot's
         for _ in range(2):  # out of the body, then into the shadow (twice: each step may undo the other a little)
             offset = cloud - robot
             distance = np.linalg.norm(offset, axis=2, keepdims=True)
@@ -345,7 +355,7 @@ class ChickTracker:
         if len(robots) and len(self._robots) and dt_s > 0:
             distance = np.linalg.norm(robots[:, None, :] - self._robots[None, :, :], axis=2)
             nearest = distance.argmin(axis=1)
-            same = distance[np.arange(len(robots)), nearest] < self.config.robot_radius_m
+            same = distance[np.arange(len(robots)), nearest] < ROBOT_RADIUS_M
             keep = float(np.exp(-dt_s / max(self.config.robot_velocity_time_s, 1e-9)))
             measured = (robots - self._robots[nearest]) / dt_s
             velocities[same] = keep * self._robot_velocities[nearest[same]] + (1.0 - keep) * measured[same]
@@ -403,7 +413,7 @@ class ChickTracker:
         that its mask hides: a 7 x 7 grid (+-3 prior sigmas) around each prediction, the hidden nodes weighted
         by the animal's prior Gaussian."""
         cfg = self.config
-        reach = cfg.robot_radius_m * 1.3 + 3.0 * self.sigma_m  # beyond this no part of an animal is under the mask
+        reach = ROBOT_RADIUS_M * 1.3 + 3.0 * self.sigma_m  # beyond this no part of an animal is under the mask
         near = np.linalg.norm(predicted[:, None, :] - robots[None, :, :], axis=2).min(axis=1) < reach
         if not near.any():
             return np.zeros((0, 2)), np.zeros(0)
