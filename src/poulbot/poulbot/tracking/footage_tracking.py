@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from poulbot.tracking.settings_file import Settings, SettingsFileError, check_keys
+from poulbot.tracking.settings_file import Settings, check_keys
 from poulbot.tracking.tracker import COASTING, CONFIRMED, LOST, TENTATIVE, TrackerConfig
 from poulbot.vision.footage import PIXEL_CAMERA_NAME, Footage, pixel_camera
 from poulbot.vision.foreground import FOREGROUND_PARAMETERS, foreground_from_settings, settings_of
@@ -43,6 +43,7 @@ DETECTOR_DEFAULTS: dict[str, Any] = {"calibration_file": "", **{spec.name: spec.
 # The tracker node's parameters beside TrackerConfig's fields: its particle filters' (their size-dependent noise
 # is TrackerConfig's, in body lengths).
 FILTER_DEFAULTS: dict[str, Any] = {"particles": 200, "alpha_per_s": 0.05, "seed": 0}
+
 
 class FootageTrackingError(ValueError):
     """Footage and settings that cannot be tracked together; the message says what was seen and what to do."""
@@ -72,7 +73,6 @@ class TrackedFrame:
     frame: int
     time_s: float
     tracks: list[TrackPoint]
-    blobs: int  # blobs the detector found
 
 
 @dataclass
@@ -111,18 +111,12 @@ def parse_roi(text: str, width_px: int, height_px: int) -> list[int]:
     if len(roi) != 4:
         raise FootageTrackingError(f"--roi {text!r}: give four whole numbers of pixels x0,y0,x1,y1 (the region's "
                                    f"top-left corner, then its bottom-right one, excluded)")
-    return check_roi(roi, width_px, height_px, f"--roi {text}")
-
-
-def check_roi(roi: list, width_px: int, height_px: int, where: str) -> list[int]:
-    if len(roi) == 0:
-        return []
-    x0, y0, x1, y1 = (int(v) for v in roi) if len(roi) == 4 else (0, 0, 0, 0)
-    if len(roi) != 4 or not (0 <= x0 < x1 <= width_px and 0 <= y0 < y1 <= height_px):
-        raise FootageTrackingError(f"{where}: the region of interest must be x0,y0,x1,y1 with 0 <= x0 < x1 <= "
+    x0, y0, x1, y1 = roi
+    if not (0 <= x0 < x1 <= width_px and 0 <= y0 < y1 <= height_px):
+        raise FootageTrackingError(f"--roi {text}: the region of interest must be x0,y0,x1,y1 with 0 <= x0 < x1 <= "
                                    f"{width_px} and 0 <= y0 < y1 <= {height_px} (the image is {width_px}x{height_px} "
-                                   f"px), got {list(roi)}")
-    return [x0, y0, x1, y1]
+                                   f"px)")
+    return roi
 
 
 def read_camera(path: str | Path, footage: Footage):
@@ -321,7 +315,7 @@ class FootageTracking:
             tracks = tracker.update(time_s, points, weights, blobs, np.zeros((0, 2)))
             shown = [t for t in tracks if t.status != LOST or statuses.get(t.track_id, LOST) != LOST]
             statuses.update({t.track_id: t.status for t in tracks})
-            tracked = TrackedFrame(index, time_s, self._points(shown, height), len(result.blobs))
+            tracked = TrackedFrame(index, time_s, self._points(shown, height))
             frames.append(tracked)
             if on_frame is not None:
                 on_frame(index, image, tracked)
