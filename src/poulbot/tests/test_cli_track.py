@@ -239,6 +239,14 @@ def test_real_zebrafish_frames_dark_fish_are_found_and_counted(tmp_path, capsys)
     assert 10 <= len(last) <= 14
 
 
+def test_real_zebrafish_frames_are_reproduced_exactly_from_their_settings(tmp_path):
+    folder = _real_frames(tmp_path, "zebrafish", 25)
+    assert track(folder, "--animals", 14, "--fps", 25, "-o", tmp_path / "first") == 0
+    assert track(folder, "--fps", 25, "--settings", tmp_path / "first" / "settings.yaml", "-o", tmp_path / "again") == 0
+    first = (tmp_path / "first" / "tracks.csv").read_bytes()
+    assert first.count(b"\n") > 14 * 20 and (tmp_path / "again" / "tracks.csv").read_bytes() == first
+
+
 def test_real_fly_frames_bright_flies_two_at_most(tmp_path, capsys):
     video = _real_frames(tmp_path, "flies", 45)
     assert track(video, "--animals", 2, "-o", tmp_path / "out") == 0
