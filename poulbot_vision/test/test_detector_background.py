@@ -96,9 +96,14 @@ def test_a_background_detector_collects_its_frames_then_publishes_the_animals(tm
         # Robots from the first frame on; the foreground only once 6 frames are in.
         assert min(m.frame_number for m in robots) < 6 <= min(m.frame_number for m in foregrounds)
         assert all(len(m.blobs) == 3 for m in foregrounds[-2:]), [len(m.blobs) for m in foregrounds]
-        ros.spin_until(send_until(lambda: diagnostics and "contrast dark" in
-                                  {kv.key: kv.value for kv in diagnostics[-1].status[0].values}["foreground"]),
-                       30.0, "the chosen contrast in /diagnostics")
+
+        def foreground_state():
+            states = [{kv.key: kv.value for kv in status.values}.get("foreground", "") for message in diagnostics
+                      for status in message.status if status.name == "/detector: frames"]
+            return states[-1] if states else ""
+
+        ros.spin_until(send_until(lambda: "contrast dark" in foreground_state()), 30.0,
+                       "the chosen contrast in /diagnostics")
 
         setter = ros.node.create_client(SetParameters, "/detector/set_parameters")
         ros.spin_until(setter.service_is_ready, 30.0, "the detector's parameter service")
