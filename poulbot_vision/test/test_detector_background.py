@@ -124,7 +124,8 @@ def test_a_background_detector_collects_its_frames_then_publishes_the_animals(tm
         ros.spin_until(send_until(lambda: len(foregrounds) > before), 30.0, "a foreground after the new threshold")
         assert len(foregrounds[-1].blobs) == 3
     text = log.read_text()
-    assert "collecting the first 6 frames before publishing vision/foreground" in text, text
+    # Once: the live threshold did not start a new background.
+    assert text.count("collecting the first 6 frames before publishing vision/foreground") == 1, text
     assert "background ready (median): contrast dark (auto), threshold" in text, text
 
 
