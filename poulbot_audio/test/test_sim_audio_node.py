@@ -9,6 +9,7 @@ from poulbot_msgs.msg import (AudioFrame, ChickCall, GroundTruthAgent, GroundTru
 from poulbot.audio.evaluation import truth_events
 from poulbot.audio.simulation import EmittedCall
 from poulbot.tooling.qos import state_qos
+from poulbot.tooling.stamps import stamp_to_s
 from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
@@ -40,7 +41,7 @@ def _tracks(stamp_ns):
 
 
 def _s(stamp):
-    return stamp.sec + stamp.nanosec * 1e-9
+    return stamp_to_s(stamp)
 
 
 def test_simulated_calls_are_heard_localised_and_attributed(tmp_path):

@@ -22,6 +22,7 @@ from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import command_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.stamps import split_ns
 from poulbot_sim.conversions import ground_truth_message, robot_state_message
 
 PARAMETERS = [
@@ -97,7 +98,7 @@ class ArenaSimNode(Node):
         # Sim time as an integer count of nanoseconds: a float would drift and could round to a second's end.
         self.sim_time_ns += step_ns
         clock = Clock()
-        clock.clock.sec, clock.clock.nanosec = divmod(self.sim_time_ns, 1_000_000_000)
+        clock.clock.sec, clock.clock.nanosec = split_ns(self.sim_time_ns)
         self.clock_pub.publish(clock)
         if self.sim_time_ns >= self.next_publish_ns:
             self.next_publish_ns += round(1e9 / self.params.values["publish_rate_hz"])

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from poulbot.chicks import CLASS_CODES_BY_NAME, CLASS_NAMES
+from poulbot.tooling.stamps import stamp_to_s
 
 EVENT_KINDS = {0: "info", 1: "session_start", 2: "session_end", 3: "trial_start", 4: "trial_end",
                5: "behavior_change", 6: "threshold_crossed", 7: "operator_note", 8: "track_correction",
@@ -278,7 +279,7 @@ def _yaw(orientation) -> float:
 
 
 def _stamp(header) -> float:
-    return header.stamp.sec + header.stamp.nanosec * 1e-9
+    return stamp_to_s(header.stamp)
 
 
 def _matching(connections, suffix: str):

@@ -18,6 +18,7 @@ from poulbot.chicks import AVOIDING, CLASS_NAMES, IMPRINTED, NON_IMPRINTED  # no
 from poulbot.sim.chick_model import ChickModel, ChickPopulation, PerClass, RobotCues  # noqa: F401  (re-exported)
 from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.ground_truth import GroundTruth
+from poulbot.tooling.stamps import seconds_to_ns
 
 VELOCITY_RESPONSE_PER_S = 4.0  # 1 / time constant of a chick's velocity following the desired one
 WALL_CLEARANCE_M = 0.03        # a chick's centre stays this far from the walls (its body radius)
@@ -80,7 +81,7 @@ class KinematicArena:
         x, y, heading = self.robot.pose
         v = self.robot.velocity[0]
         return GroundTruth(
-            time_ns=int(round(self.time_s * 1e9)), step=step, robot_ids=[robot_id],
+            time_ns=seconds_to_ns(self.time_s), step=step, robot_ids=[robot_id],
             robot_poses=self.robot.pose.reshape(1, 3).copy(),
             robot_velocities=np.array([[v * np.cos(heading), v * np.sin(heading)]]),
             chick_positions=self.positions_m.copy(),

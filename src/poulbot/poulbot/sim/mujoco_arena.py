@@ -40,6 +40,7 @@ from poulbot.sim.chick_model import ChickModel, RobotCues
 from poulbot.sim.diff_drive import DiffDriveBase
 from poulbot.sim.ground_truth import GroundTruth
 from poulbot.sim.scenario import RobotSpec, Scenario
+from poulbot.tooling.stamps import seconds_to_ns
 
 LED_RING_HEIGHTS_M = (0.155, 0.13, 0.105)
 # The rays start inside the bumper (the sensor's own body is ignored by MuJoCo's rangefinder), so that a body
@@ -394,7 +395,7 @@ class MujocoArena:
 
     @property
     def time_ns(self) -> int:
-        return int(round(self.step_count * self.scenario.time_step_s * 1e9))
+        return seconds_to_ns(self.step_count * self.scenario.time_step_s)
 
     def render(self) -> np.ndarray:
         """The overhead camera's BGR uint8 image (H, W, 3), with the configured distortion, blur and noise."""

@@ -22,6 +22,7 @@ import numpy as np
 from poulbot.analysis.trajectories import EVENT_KINDS, RecordedEvent, Trajectories
 from poulbot.chicks import AVOIDING, CLASS_CODES, IMPRINTED, NON_IMPRINTED
 from poulbot.sim.kinematic_arena import ChickPopulation, KinematicArena
+from poulbot.tooling.stamps import seconds_to_ns, split_ns
 from poulbot.tracking.group_stats import group_statistics
 
 FORCED_CLASS = {IMPRINTED: (1.0, 0.0), NON_IMPRINTED: (0.0, 0.0), AVOIDING: (0.0, 1.0)}  # (imprinted, avoiding)
@@ -194,8 +195,9 @@ class _RecordingMessages:
 
     def header(self, t: float):
         """The header stamped at recording time `t` plus the offset, and that stamp in nanoseconds."""
-        T, ns = self.T, int(round((t + self.stamp_offset_s) * 1e9))
-        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+        T, ns = self.T, seconds_to_ns(t + self.stamp_offset_s)
+        sec, nanosec = split_ns(ns)
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
                                         frame_id="arena"), ns
 
     def pose(self, x, y, yaw=0.0):
