@@ -86,6 +86,18 @@ def test_the_settings_reproduce_the_run_exactly(dots_run, dots_video, tmp_path):
     assert (tmp_path / "tracks.csv").read_bytes() == (out / "tracks.csv").read_bytes()
 
 
+def test_the_python_api_gives_the_tracks_the_command_wrote(dots_run, dots_video, tmp_path):
+    from poulbot.tracking.footage_output import write_tracks_csv
+    from poulbot.tracking.footage_tracking import FootageTracking
+    from poulbot.tracking.settings_file import read_settings
+    from poulbot.vision.footage import open_footage
+
+    _, out = dots_run
+    run = FootageTracking(open_footage(dots_video), read_settings(out / "settings.yaml"), tmp_path).run()
+    assert run.frame_count == len(run.frames) == FRAMES and len(run.track_ids) == 3
+    assert write_tracks_csv(run, tmp_path / "tracks.csv").read_bytes() == (out / "tracks.csv").read_bytes()
+
+
 def test_options_given_beside_the_settings_override_them(dots_run, dots_video, tmp_path):
     import yaml
 

@@ -218,7 +218,6 @@ Live nodes: poulbot run poulbot_vision detector --ros-args --params-file {settin
 
 
 def _track_footage(args: argparse.Namespace) -> int:
-    from poulbot.tracking.footage_output import write_tracks_csv
     from poulbot.tracking.footage_tracking import FootageTracking, FootageTrackingError
     from poulbot.tracking.settings_file import SettingsFileError, write_settings
     from poulbot.vision.camera_info_yaml import CalibrationFileError
@@ -242,14 +241,14 @@ def _track_footage(args: argparse.Namespace) -> int:
                    f"{run.learnt_length:.4g} {unit} long (animal_weight and animal_length_m at 0: learnt again "
                    f"on every run; set them to fix the size)")
     write_settings(settings_path, run.settings, header)
-    tracks_path = write_tracks_csv(run, out / "tracks.csv")
+    tracks_path = out / "tracks.csv"
     d, animal = resolved.detector, run.animal
     print(f"{footage.kind} {footage.path}: {footage.width_px}x{footage.height_px} px at {footage.fps:g} frames/s; "
           f"{d['contrast']} animals, threshold {d['threshold']}; one animal ~{animal.weight_px:.0f} px, "
           f"at most {animal.most_animals} seen at once")
     learnt = (f"; the tracker learnt one animal as {run.learnt_weight_px:.0f} px, {run.learnt_length:.4g} {unit} long"
               if run.learnt_weight_px is not None else "")
-    print(f"{len(run.frames)} frames: {len(run.track_ids())} confirmed tracks "
+    print(f"{run.frame_count} frames: {len(run.track_ids)} confirmed tracks "
           f"({'metres from ' + d['calibration_file'] if run.calibrated else 'pixels: no calibration'}){learnt}")
     print(f"wrote {tracks_path}, {settings_path}, {out / 'contact_sheet.png'}"
           + (f", {args.overlay_video}" if args.overlay_video else ""))
@@ -257,16 +256,18 @@ def _track_footage(args: argparse.Namespace) -> int:
 
 
 def _run_with_outputs(tracking, footage, out: Path, overlay_video: str | None):
-    """Track with the progress bar, the contact sheet and the overlay video fed frame by frame."""
-    from poulbot.tracking.footage_output import ContactSheet, OverlayVideo, Progress, TrackDrawing, \
+    """Track with tracks.csv, the progress bar, the contact sheet and the overlay video fed frame by frame."""
+    from poulbot.tracking.footage_output import ContactSheet, OverlayVideo, Progress, TrackDrawing, TracksCsv, \
         sheet_frame_indices
 
     drawing = TrackDrawing(trail_frames=max(2, int(round(footage.fps))))  # a second of trail
     sheet = ContactSheet(sheet_frame_indices(footage.frame_count))
     video = OverlayVideo(overlay_video, footage.fps, footage.width_px, footage.height_px) if overlay_video else None
+    table = TracksCsv(out / "tracks.csv", tracking.calibrated)
     progress = Progress(footage.frame_count)
 
     def on_frame(index, image, tracked):
+        table.add(tracked)
         drawn = drawing.draw(image, tracked)
         sheet.add(drawn, tracked)
         if video is not None:
@@ -274,8 +275,9 @@ def _run_with_outputs(tracking, footage, out: Path, overlay_video: str | None):
         progress.update()
 
     try:
-        run = tracking.run(on_frame)
+        run = tracking.run(on_frame, keep_frames=False)
     finally:
+        table.close()
         progress.close()
         if video is not None:
             video.close()

@@ -24,21 +24,38 @@ SHEET_COLUMNS = 4
 SHEET_TILE_WIDTH_PX = 480  # each frame of the sheet is scaled to this width
 
 
+class TracksCsv:
+    """tracks.csv written frame by frame (`add`), so that a long recording is not held in memory."""
+
+    def __init__(self, path: str | Path, calibrated: bool):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.calibrated = calibrated
+        self._handle = self.path.open("w", newline="")
+        self._writer = csv.writer(self._handle)
+        self._writer.writerow([c for c in CSV_COLUMNS if calibrated or c not in ("x_m", "y_m")])
+
+    def add(self, frame: TrackedFrame) -> None:
+        for t in frame.tracks:
+            row = [frame.frame, f"{frame.time_s:.6f}", t.track_id, f"{t.x_px:.2f}", f"{t.y_px:.2f}"]
+            if self.calibrated:
+                row += [f"{t.x_m:.5f}", f"{t.y_m:.5f}"]
+            self._writer.writerow(row + [t.status])
+
+    def close(self) -> Path:
+        self._handle.close()
+        return self.path
+
+
 def write_tracks_csv(run: FootageRun, path: str | Path) -> Path:
-    """tracks.csv of a footage run (columns above; x_m, y_m only when calibrated)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    columns = [c for c in CSV_COLUMNS if run.calibrated or c not in ("x_m", "y_m")]
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(columns)
+    """tracks.csv of a footage run whose frames were kept (columns above; x_m, y_m only when calibrated)."""
+    table = TracksCsv(path, run.calibrated)
+    try:
         for frame in run.frames:
-            for t in frame.tracks:
-                row = [frame.frame, f"{frame.time_s:.6f}", t.track_id, f"{t.x_px:.2f}", f"{t.y_px:.2f}"]
-                if run.calibrated:
-                    row += [f"{t.x_m:.5f}", f"{t.y_m:.5f}"]
-                writer.writerow(row + [t.status])
-    return path
+            table.add(frame)
+    finally:
+        table.close()
+    return table.path
 
 
 def track_colour(track_id: int) -> tuple[int, int, int]:

@@ -88,7 +88,9 @@ class AnimalEstimate:
 
 @dataclass
 class FootageRun:
-    frames: list[TrackedFrame]
+    frames: list[TrackedFrame]  # every frame's tracks (empty when not kept: see `FootageTracking.run`)
+    frame_count: int  # frames tracked
+    track_ids: set[int]  # the tracks ever confirmed
     settings: Settings
     animal: AnimalEstimate | None
     calibrated: bool
@@ -97,9 +99,6 @@ class FootageRun:
     # it exposes its animal model; it is learnt again from the footage on every run.
     learnt_weight_px: float | None = None
     learnt_length: float | None = None
-
-    def track_ids(self, statuses=("confirmed", "coasting")) -> set[int]:
-        return {t.track_id for f in self.frames for t in f.tracks if t.status in statuses}
 
 
 def parse_roi(text: str, width_px: int, height_px: int) -> list[int]:
@@ -300,29 +299,33 @@ class FootageTracking:
             d["animal_pixels"] = float(self.animal.weight_px)
 
     # -- step 5 ----------------------------------------------------------------------------------------------
-    def run(self, on_frame: Callable[[int, np.ndarray, TrackedFrame], None] | None = None) -> FootageRun:
+    def run(self, on_frame: Callable[[int, np.ndarray, TrackedFrame], None] | None = None,
+            keep_frames: bool = True) -> FootageRun:
         """Track every frame (after `prepare`, which it calls if needed); `on_frame(index, image, tracked)` after
-        each frame (progress, overlays)."""
+        each frame (progress, overlays, a CSV written as it goes); `keep_frames` False: the frames' tracks are
+        not kept in the result (a long recording)."""
         if self.geometry is None:
             self.prepare()
         tracker = make_tracker(self.tracker_settings)
         statuses: dict[int, int] = {}
-        frames = []
+        frames, confirmed, count = [], set(), 0
         height = self.detector_settings["chick_height_m"]
         for index, time_s, image in self.footage.frames():
-            result = self.foreground.detect(image)
-            points, weights, blobs = observation_arrays(result)
+            points, weights, blobs = observation_arrays(self.foreground.detect(image))
             tracks = tracker.update(time_s, points, weights, blobs, np.zeros((0, 2)))
             shown = [t for t in tracks if t.status != LOST or statuses.get(t.track_id, LOST) != LOST]
             statuses.update({t.track_id: t.status for t in tracks})
+            confirmed.update(t.track_id for t in shown if t.status == CONFIRMED)
             tracked = TrackedFrame(index, time_s, self._points(shown, height))
-            frames.append(tracked)
+            count += 1
+            if keep_frames:
+                frames.append(tracked)
             if on_frame is not None:
                 on_frame(index, image, tracked)
         settings = Settings(dict(self.detector_settings), dict(self.tracker_settings))
         model = getattr(tracker, "animal", None)
         learnt = (model.weight_, model.length_) if model is not None and model.ready else (None, None)
-        return FootageRun(frames, settings, self.animal, self.calibrated, self.footage.fps, *learnt)
+        return FootageRun(frames, count, confirmed, settings, self.animal, self.calibrated, self.footage.fps, *learnt)
 
     def _points(self, tracks, height: float) -> list[TrackPoint]:
         if not tracks:
