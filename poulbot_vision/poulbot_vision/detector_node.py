@@ -122,8 +122,10 @@ class DetectorNode(Node):
         """Rebuild the detector when a setting it is built from changes (the floor maps, the region of interest,
         the background model); set the others on it. A new threshold (not 0) needs no new background."""
         structural = {k: v for k, v in settings.items() if k not in LIVE_SETTINGS | {"threshold"}}
-        structural["threshold"] = settings["threshold"] == 0
-        if self._built_from != structural:
+        # Back to an automatic threshold: it is chosen from new frames.
+        to_automatic = settings["threshold"] == 0 and self.foreground is not None and \
+            self.foreground.min_difference is not None
+        if self._built_from != structural or to_automatic:
             try:
                 self.foreground = foreground_from_settings(settings, self.geometry)
             except ValueError as error:  # checked when set; a background file removed since then
