@@ -5,6 +5,7 @@ import time
 from pathlib import Path
 
 from poulbot.bag.writer import BagError
+from poulbot.tooling.stamps import split_ns
 
 LABEL_WIDTH = 19  # ros2 bag info aligns values after "Topic information: "
 
@@ -18,7 +19,8 @@ def _size(count: float) -> str:
 
 
 def _time(nanoseconds: int) -> str:
-    seconds, milliseconds = nanoseconds // 1_000_000_000, (nanoseconds // 1_000_000) % 1000
+    seconds, nanosec = split_ns(nanoseconds)
+    milliseconds = nanosec // 1_000_000
     return f"{time.strftime('%b %e %Y %H:%M:%S', time.localtime(seconds))}.{milliseconds:03d} " \
            f"({seconds}.{milliseconds:03d})"
 
