@@ -215,7 +215,7 @@ class DetectorNode(Node):
             if result.status == STATUS_OK:
                 u, v = result.centre_px
                 tip = self.geometry.project(np.array([[result.pose[0] + 0.12 * np.cos(result.pose[2]),
-                                                       result.pose[1] + 0.12 * np.sin(result.pose[2]), 0.165]]))[0]
+                                                       result.pose[1] + 0.12 * np.sin(result.pose[2]), MARKER_HEIGHT_M]]))[0]
                 cv2.arrowedLine(debug, (int(u), int(v)), (int(tip[0]), int(tip[1])), (0, 255, 255), 2)
                 cv2.putText(debug, result.robot_id, (int(u) + 12, int(v)), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                             (255, 255, 255), 1)

@@ -36,6 +36,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from poulbot.arena import Arena
+from poulbot.robot.body import ROBOT_TOP_HEIGHT_M
 from poulbot.tooling.ros_params import ParamSpec, did_you_mean
 from poulbot.vision.background import (CONTRASTS, ImageBackground, MedianBackground, RunningBackground, as_grey,
                                        choose_contrast, evenly_spaced, otsu_threshold, signed_difference)
@@ -85,7 +86,7 @@ class ForegroundDetector:
     bin_size_m: float = 0.01
     wall_margin_m: float = 0.0
     robot_mask_radius_m: float = 0.086  # footprint masked around each robot: its radius, 8.5 cm, and 1 mm
-    robot_height_m: float = 0.166  # its top, with the markers
+    robot_height_m: float = ROBOT_TOP_HEIGHT_M  # its top, with the markers
     min_blob_pixels: float = 16.0  # full-resolution pixels (4 downsampled pixels at downsample 2)
     contrast: str = "either"  # background mode: "dark", "bright", "either" or "auto" (decided by fit)
     background_source: str = "file"  # "file" (the given `background`), "median" or "running" (fit on frames)

@@ -13,6 +13,7 @@ from itertools import product
 
 import numpy as np
 
+from poulbot.robot.body import MARKER_HEIGHT_M, MARKER_OFFSETS_M
 from poulbot.vision.camera_geometry import CameraGeometry
 
 STATUS_OK, STATUS_PARTIAL, STATUS_NOT_FOUND = 0, 1, 2  # poulbot_msgs/RobotDetection
@@ -32,9 +33,8 @@ def rgb_to_hue_deg(rgb: np.ndarray) -> np.ndarray:
 class RobotModel:
     robot_id: str
     marker_colours: np.ndarray  # (3, 3) RGB 0..1: front, rear-left, rear-right
-    marker_offsets_m: np.ndarray = field(
-        default_factory=lambda: np.array([[0.045, 0.0], [-0.035, 0.035], [-0.035, -0.035]]))  # in base_link
-    marker_height_m: float = 0.165
+    marker_offsets_m: np.ndarray = field(default_factory=MARKER_OFFSETS_M.copy)  # in base_link
+    marker_height_m: float = MARKER_HEIGHT_M
 
     @property
     def marker_hues_deg(self) -> np.ndarray:
