@@ -178,3 +178,42 @@ def _log_mode(samples: np.ndarray, by_weight: bool) -> float:
     best = int(np.argmax(smooth))
     inside = (logs >= edges[max(best - 1, 0)]) & (logs <= edges[min(best + 2, len(edges) - 1)])
     return float(np.exp(np.median(logs[inside])))
+
+
+class MotionModel:
+    """How unpredictably the animals move: the velocity diffusion `diffusion_` (per axis, in body lengths^2 /
+    s^3), the square change of a track's velocity between consecutive sightings over their interval (a robust
+    mean: from the median), over the last `memory_s` seconds. The particle filters' velocity kick per frame is sqrt(diffusion x dt):
+    fish that dart at 25 Hz need ten times a chick's at 10 Hz. Ready after `min_samples` samples."""
+
+    def __init__(self, memory_s: float = 30.0, min_samples: int = 50):
+        self.memory_s = float(memory_s)
+        self.min_samples = int(min_samples)
+        self._last: dict[int, tuple[float, np.ndarray, np.ndarray | None]] = {}  # id: (time, position, velocity)
+        self._samples: deque = deque()  # (time, squared velocity change / interval, per axis)
+        self._count = 0
+        self.diffusion_: float | None = None
+
+    def update(self, time_s: float, ids, positions: np.ndarray, length: float) -> None:
+        """The tracks seen this frame: their ids and positions (K, 2), in a unit of which `length` is one body."""
+        seen = {}
+        rates = []
+        for track_id, position in zip(ids, positions / length):
+            last = self._last.get(int(track_id))
+            velocity = None
+            if last is not None and time_s > last[0]:
+                dt = time_s - last[0]
+                velocity = (position - last[1]) / dt
+                if last[2] is not None:
+                    rates.append(float(np.mean((velocity - last[2]) ** 2)) / dt)
+            seen[int(track_id)] = (time_s, position, velocity)
+        self._last = seen  # a track not seen this frame starts again (its gap is not one interval)
+        if rates:
+            self._samples.append((time_s, rates))
+            self._count += len(rates)
+            while len(self._samples) > 1 and self._samples[0][0] < time_s - self.memory_s:
+                self._count -= len(self._samples.popleft()[1])
+        if self._count >= self.min_samples:
+            # The median, not the mean: a filter restarted on a far sighting is one huge change, not motion.
+            # Per sample the mean of two squared normals is sigma^2 chi2(2) / 2, whose median is sigma^2 ln 2.
+            self.diffusion_ = float(np.median(np.concatenate([s for _, s in self._samples]))) / np.log(2.0)

@@ -34,7 +34,7 @@ from enum import Enum, IntEnum
 import numpy as np
 
 from poulbot.robot.body import ROBOT_RADIUS_M, ROBOT_TOP_HEIGHT_M
-from poulbot.tracking.animal_model import AnimalModel
+from poulbot.tracking.animal_model import AnimalModel, MotionModel
 from poulbot.tracking.occlusion import RobotOcclusion
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.vbgmm import VBGMM
@@ -73,8 +73,11 @@ class TrackerConfig:
     animal_memory_s: float = 30.0  # the animal model follows the last this long (animals grow, lights change)
     # The mixture's prior, relative to one animal: a little wider than its body, worth most of its pixels, so
     # that a component stays one animal in size whatever the data do (vbgmm.py explains the trade-off).
+    # The prior is round: its weight (nu0) is `prior_strength` animals' weights times the animal's squared aspect
+    # (minor / major variance), so that it binds a round animal and hardly binds a long thin one, whose pixels a
+    # round component would take from its neighbours.
     prior_sigma_scale: float = 1.15  # the prior's spread, in the animal's sigmas (sqrt(major x minor))
-    prior_strength: float = 0.7  # nu0, in animals' weights
+    prior_strength: float = 2.0
     prune_fraction: float = 0.005  # a component holding less than this fraction of an animal is dropped
     merge_radius_lengths: float = 0.66  # components closer than this may be merged (duplicates on one animal)
     birth_distance_lengths: float = 0.66  # foreground farther than this from every prediction seeds a new animal
@@ -86,7 +89,10 @@ class TrackerConfig:
     max_jump_lengths: float = 1.65  # a correction farther than this from the prediction is not that animal
     reacquire_distance_lengths: float = 2.2  # a new animal this close to an unseen track's last position is it
     # The particle filters' size-dependent noise (their alpha, the velocity's memory, is the bank's own, in 1/s):
-    # the stationary speed spread, the sharpness of the weights (per body length), and a new filter's spread.
+    # the velocity kick follows the tracks' measured velocity diffusion times `motion_scale` (the filters must
+    # cover the turns an average hides; 0 = not learnt), `filter_speed_lengths_per_s` (the stationary speed
+    # spread) until it is measured; the sharpness of the weights (per body length), and a new filter's spread.
+    motion_scale: float = 2.5
     filter_speed_lengths_per_s: float = 2.2
     filter_gamma_per_length: float = 27.0
     filter_initial_sigma_lengths: float = 0.11
@@ -220,6 +226,7 @@ class ChickTracker:
         self.filters = filters if filters is not None else ParticleFilterBank()
         self.animal = AnimalModel(cfg.animals, weight=cfg.animal_weight, length=cfg.animal_length_m,
                                   memory_s=cfg.animal_memory_s)
+        self.motion = MotionModel(memory_s=cfg.animal_memory_s)
         self.length_m = 0.0  # one animal's body length and prior spread, as the tracker uses them this frame
         self.sigma_m = 0.0
         self.tracks: dict[int, Track] = {}  # every track ever made, lost ones included
@@ -269,16 +276,35 @@ class ChickTracker:
         cfg, animal = self.config, self.animal
         self.length_m = animal.length_
         self.sigma_m = animal.sigma_ * cfg.prior_sigma_scale
-        weight = animal.weight_
+        weight, aspect = animal.weight_, (animal.minor_sigma_ / animal.major_sigma_) ** 2
         if hasattr(self.mixture, "resize"):
-            self.mixture.resize(self.sigma_m, nu0=max(cfg.prior_strength * weight, 1.01),
+            self.mixture.resize(self.sigma_m, nu0=max(cfg.prior_strength * aspect * weight, 1.01),
                                 prune_nk=cfg.prune_fraction * weight,
                                 merge_radius_m=cfg.merge_radius_lengths * self.length_m)
         bank, length = self.filters, self.length_m
-        bank.beta_mps = cfg.filter_speed_lengths_per_s * length
+        self._set_filter_speed()
         bank.gamma_per_m = cfg.filter_gamma_per_length / length
         bank.initial_position_sigma_m = cfg.filter_initial_sigma_lengths * length
         bank.initial_speed_sigma_mps = cfg.filter_initial_speed_lengths_per_s * length
+
+    def _set_filter_speed(self) -> None:
+        """The filters' speed spread beta: from the measured velocity diffusion q once known (for the
+        Ornstein-Uhlenbeck predictor the kick variance per frame is beta^2 (1 - a^2) ~ 2 alpha beta^2 dt, so
+        beta = sqrt(motion_scale q / (2 alpha))), else `filter_speed_lengths_per_s`."""
+        cfg, bank = self.config, self.filters
+        speed = cfg.filter_speed_lengths_per_s
+        if cfg.motion_scale > 0 and self.motion.diffusion_ is not None:
+            speed = float(np.sqrt(cfg.motion_scale * self.motion.diffusion_ / (2.0 * max(bank.alpha_per_s, 1e-3))))
+        bank.beta_mps = speed * self.length_m
+
+    def _learn_motion(self, frame: _Frame) -> None:
+        """The confirmed tracks seen this frame feed the motion model (every few frames the filters follow)."""
+        rows = [row for row in np.flatnonzero(frame.observed) if frame.active[row].status == CONFIRMED]
+        if not rows or not self.length_m:
+            return
+        self.motion.update(frame.time_s, [frame.active[row].track_id for row in rows], frame.corrected[rows],
+                           self.length_m)
+        self._set_filter_speed()
 
     # -- helpers ---------------------------------------------------------------------------------------------
     def active(self) -> list[Track]:
@@ -551,6 +577,7 @@ class ChickTracker:
             if fitted is not None:
                 self._assign(frame, *fitted)
         self._correct_filters(frame)
+        self._learn_motion(frame)
         self._hidden_tracks(frame)
         self._end_tracks(self._life_cycle(frame))
         self._give_births(frame)
