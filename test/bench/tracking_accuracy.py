@@ -37,7 +37,8 @@ CLUMP_CHICKS, CLUMP_RADIUS_M, CLUMP_SECONDS = 25, 0.10, 60.0
 
 def trackers(settings: dict, with_sklearn: bool, chicks: int, animals: int | None = None):
     """The settings' trackers (ours told N = `animals` when given and TrackerConfig knows it) and, with
-    scikit-learn, the standalone mixture with `chicks` components, configured from each run's own blobs."""
+    scikit-learn, the standalone mixture with `chicks` components, configured from each run's own blobs; ours
+    with scikit-learn inside only when N is not given (with 25 chicks it takes about 4 CPU s a frame)."""
     from poulbot.evaluation.accuracy import IN_TRACKER_BGM, STANDALONE_BGM, ours_config, standard_trackers
     from poulbot.evaluation.peers import standalone_mixture_tracks
 
@@ -46,7 +47,7 @@ def trackers(settings: dict, with_sklearn: bool, chicks: int, animals: int | Non
     chosen = standard_trackers(config, **options)
     if with_sklearn:
         chosen[STANDALONE_BGM] = lambda sequence: standalone_mixture_tracks(sequence, chicks)
-    else:
+    if not with_sklearn or animals is not None:
         chosen.pop(IN_TRACKER_BGM)
     return chosen
 
@@ -94,7 +95,7 @@ def clump_goal(args, with_sklearn: bool) -> str:
 
     from poulbot.evaluation.accuracy import CHICK_SETTINGS, OURS, ours_config
 
-    duration = 4.0 if args.smoke else CLUMP_SECONDS
+    duration = 3.0 if args.smoke else CLUMP_SECONDS
     sequence = simulated(not args.no_cache, chicks=CLUMP_CHICKS, duration_s=duration, seed=args.seeds[0],
                          release_radius_m=CLUMP_RADIUS_M)
     start = sequence.truth[0].positions
@@ -102,8 +103,9 @@ def clump_goal(args, with_sklearn: bool) -> str:
     print(f"clump: {CLUMP_CHICKS} chicks asked within {CLUMP_RADIUS_M * 100:.0f} cm of one point; at frame 0 they "
           f"are within {spread * 100:.1f} cm of their centre (the simulator keeps them a body apart)"
           + ("" if ours_config(1)[1] else "; TrackerConfig has no `animals` yet: ours runs without N"))
-    results, _ = run_table([sequence], CHICK_SETTINGS, with_sklearn, CLUMP_CHICKS, per_chick_rate=False,
-                           animals=CLUMP_CHICKS)
+    # The standalone mixture takes over a CPU second a frame with 25 chicks: left out of the sketch.
+    results, _ = run_table([sequence], CHICK_SETTINGS, with_sklearn and not args.smoke, CLUMP_CHICKS,
+                           per_chick_rate=False, animals=CLUMP_CHICKS)
     ours = results[OURS][0]
     verdict = "met" if ours.idf1 >= 0.9 else "NOT met"
     if args.smoke:
@@ -117,7 +119,7 @@ def main() -> None:
     from poulbot.evaluation.accuracy import CHICK_SETTINGS, OURS, switches_per_chick_per_10_min
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--smoke", action="store_true", help="a short sketch (CI): 5 chicks for 8 s, the clump 4 s")
+    parser.add_argument("--smoke", action="store_true", help="a short sketch (CI): 5 chicks for 8 s, the clump 3 s")
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per scenario")
     parser.add_argument("--chicks", type=int, nargs="+", default=[1, 5, 10, 20])
     # Seeds 1-20 were used to develop the tracker; the default runs are other ones.
@@ -130,7 +132,7 @@ def main() -> None:
     duration, counts = (8.0, [5]) if args.smoke else (args.duration, args.chicks)
     with_sklearn = not args.no_sklearn
     if args.smoke:
-        print("SMOKE RUN: a sketch (5 chicks for 8 s, the clump for 4 s); its figures are NOT the result")
+        print("SMOKE RUN: a sketch (5 chicks for 8 s, the clump for 3 s); its figures are NOT the result")
     goals = []
     with threadpool_limits(1):
         for chicks in counts:

@@ -80,15 +80,16 @@ class AnimalSize:
 
     @classmethod
     def from_sequence(cls, sequence: Sequence, animals: int) -> "AnimalSize":
-        """From the clip's isolated blobs: one animal's weight is the median over the frames of the `animals`
-        largest blobs' pixel counts (most frames show most animals apart); the blobs within a factor 1.5 of it
-        are lone animals, whose foreground points (within 3 major sigmas) give the spread, as medians."""
+        """From the clip and N: one animal's weight is the median over the frames of the blobs' pixels over N
+        (a clump counts as the animals it holds); the blobs within a factor 1.5 of it are lone animals, whose
+        foreground points (within 3 major sigmas) give the spread, as medians. With no lone animal anywhere (a
+        clump all along), the spread is that of a disc of one animal's area (A / 4 pi per axis)."""
         if animals < 1:
             raise ValueError(f"animals must be >= 1, got {animals}")
-        largest = np.concatenate([np.sort(f.blobs[:, 2])[-animals:] for f in sequence.observations] + [np.zeros(0)])
-        if not len(largest):
+        totals = np.array([f.blobs[:, 2].sum() for f in sequence.observations if len(f.blobs)])
+        if not len(totals):
             raise ValueError(f"{sequence.name}: no blob in any frame, so no animal to measure")
-        weight = float(np.median(largest))
+        weight = float(np.median(totals)) / animals
         variances, majors = [], []
         for frame in sequence.observations:
             for x, y, pixels, major, _ in frame.blobs[(frame.blobs[:, 2] >= weight / 1.5)
@@ -99,8 +100,19 @@ class AnimalSize:
                     variances.append(0.5 * np.trace(covariance))
                     majors.append(major)
         if not variances:
-            raise ValueError(f"{sequence.name}: no lone animal's blob (near {weight:.0f} px) to measure")
+            area = weight * _pixel_area(sequence)
+            return cls(weight, area / (4 * np.pi), float(np.sqrt(area / (4 * np.pi))))
         return cls(weight, float(np.median(variances)), float(np.median(majors)))
+
+
+def _pixel_area(sequence: Sequence) -> float:
+    """The floor area of one full-resolution pixel: a full bin's area (the bins' spacing squared) over its
+    weight in pixels (the largest weight of a frame's bins: a bin inside an animal is full)."""
+    for frame in sequence.observations:
+        spacing = np.diff(np.unique(np.round(frame.points[:, 0], 9)))
+        if len(spacing):
+            return float(spacing.min()) ** 2 / max(float(frame.weights.max()), 1.0)
+    return 1.0
 
 
 class StandaloneBayesianMixture:
