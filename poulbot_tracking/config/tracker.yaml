@@ -8,11 +8,12 @@
     animal_weight: 0.0
     animal_memory_s: 30.0
     prior_sigma_scale: 1.15
-    prior_strength: 0.7
+    prior_strength: 2.0
     prune_fraction: 0.005
     merge_radius_lengths: 0.66
     particles: 200
     alpha_per_s: 0.05
+    motion_scale: 2.5
     filter_speed_lengths_per_s: 2.2
     filter_gamma_per_length: 27.0
     filter_initial_sigma_lengths: 0.11

@@ -39,7 +39,8 @@ PARAMETERS = [
     ParamSpec("animal_memory_s", 30.0, "the animal model follows the blobs of the last this long (animals grow)",
               range=(0.1, 86400.0)),
     ParamSpec("prior_sigma_scale", 1.15, "the mixture prior's spread, in the animal's sigmas", range=(0.2, 5.0)),
-    ParamSpec("prior_strength", 0.7, "the mixture prior's weight (nu0), in animals' foreground weights",
+    ParamSpec("prior_strength", 2.0, "the mixture prior's weight (nu0), in animals' foreground weights, times the "
+              "animal's squared aspect (minor / major variance: a round prior binds a round animal)",
               range=(0.001, 100.0)),
     ParamSpec("prune_fraction", 0.005, "a component holding less than this fraction of an animal is dropped",
               range=(0.0, 1.0)),
@@ -48,8 +49,11 @@ PARAMETERS = [
     ParamSpec("particles", 200, "particles per animal", range=(10, 5000), read_only=True),
     ParamSpec("alpha_per_s", 0.05, "particle filter: velocity decay rate alpha (1 / the velocity's memory)",
               range=(0.0, 100.0)),
+    ParamSpec("motion_scale", 2.5, "particle filter: its velocity diffusion, in the tracks' measured one (it must "
+              "cover the turns an average hides); 0 = not learnt, filter_speed_lengths_per_s throughout",
+              range=(0.0, 100.0)),
     ParamSpec("filter_speed_lengths_per_s", 2.2, "particle filter: stationary speed spread beta, in body lengths "
-              "per second", range=(0.0, 100.0)),
+              "per second, until the motion is measured", range=(0.0, 1000.0)),
     ParamSpec("filter_gamma_per_length", 27.0, "particle filter: weight sharpness gamma per body length, "
               "w = exp(-gamma |x - x_hat|)", range=(0.1, 10000.0)),
     ParamSpec("filter_initial_sigma_lengths", 0.11, "a new filter's position spread, in body lengths",

@@ -5,7 +5,6 @@ rasterised like the foreground detector's output: two touching chicks stay two, 
 as one, seeds without data are pruned and `kept_` / `merged_into_` name the seeds, convergence, edge cases."""
 from __future__ import annotations
 
-import time
 import warnings
 
 import numpy as np
@@ -496,20 +495,18 @@ def test_invalid_configuration_is_refused(kwargs):
         VBGMM(**kwargs)
 
 
-def test_ten_chicks_fit_in_a_few_milliseconds():
-    """Vectorised: a per-point Python loop would take tens of milliseconds. (Budget loose for shared machines;
-    the report gives the measured figures.)"""
+def test_a_resized_prior_fits_the_same_scene_in_another_unit_alike():
+    """The tracker resizes the prior to the animal it learns: ten chicks in metres and the same chicks in pixels
+    (x 200) with the prior resized alike give the same components, scaled. (Speed: test/bench/tracking.py.)"""
     rng = np.random.default_rng(9)
     centres = np.array([[x, y] for x in (1.0, 1.07, 1.14, 1.21, 1.28) for y in (1.0, 1.08)])
     centres += rng.uniform(-0.005, 0.005, centres.shape)
     points, weights = chicks(centres, rng.uniform(0, np.pi, len(centres)))
     seeds = centres + rng.normal(0, 0.01, centres.shape)
-    model = VBGMM()
-    model.fit(points, weights, seeds)
-    assert len(model.kept_) == 10
-    times = []
-    for _ in range(7):
-        t0 = time.perf_counter()
-        model.fit(points, weights, seeds)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.010
+    metres = VBGMM().fit(points, weights, seeds)
+    pixels = VBGMM()
+    pixels.resize(0.02 * 200, merge_radius_m=0.06 * 200)
+    pixels.fit(points * 200, weights, seeds * 200)
+    assert len(metres.kept_) == len(pixels.kept_) == 10
+    np.testing.assert_allclose(pixels.means_, metres.means_ * 200, atol=1e-6)
+    np.testing.assert_allclose(pixels.covariances_, metres.covariances_ * 200 ** 2, rtol=1e-6)
