@@ -16,6 +16,8 @@ Estimate, from the blobs the detector reports (each frame's connected foreground
   `single_range` of one animal's), the median of their eigenvalues over the window: `major_sigma`,
   `minor_sigma`. Derived: `length` = 4 major sigmas (a uniform ellipse of semi-axis a has sigma a / 2) and
   `sigma` = sqrt(major * minor), the isotropic spread of one animal.
+  Until a lone animal is seen (N known, a group in one clump), its shape is a disc of the area its weight
+  covers (the points are bins on a grid holding pixels: their spacing and fullest bins give a pixel's area).
 The window forgets: an animal that grows from day to day is followed. Never from the first track alone.
 
 Given sizes win: `weight` > 0 fixes the weight, `length` > 0 fixes the body length (the minor sigma then keeps
@@ -132,6 +134,8 @@ class AnimalModel:
             self._learn_weight(time_s, total)
         if self.weight_ is not None:
             self._learn_shape(time_s, total, cov)
+        if self._major_var is None and self.weight_ is not None and self.animals:
+            self._shape_from_area(points, weights)
         return (self.weight_, self._major_var, self._minor_var) != before
 
     def _learn_weight(self, time_s: float, blob_weights: np.ndarray) -> None:
@@ -157,6 +161,21 @@ class AnimalModel:
         _forget(self._shapes, time_s - self.memory_s)
         shapes = np.array([(a, b) for _, a, b in self._shapes])
         self._major_var, self._minor_var = (float(v) for v in np.median(shapes, axis=0))
+
+
+    def _shape_from_area(self, points: np.ndarray, weights: np.ndarray) -> None:
+        """No lone animal seen yet (a group in one clump): one animal taken round, of the area its weight covers.
+        The points are bins on a grid (their spacing, the median step between distinct coordinates) holding
+        pixels (a full bin holds its area over one pixel's: the 95th percentile of the bins' weights)."""
+        steps = []
+        for axis in range(2):
+            values = np.unique(points[:, axis])
+            gaps = np.diff(values)
+            if not len(gaps):
+                return
+            steps.append(float(np.median(gaps)))
+        pixel_area = steps[0] * steps[1] / max(float(np.percentile(weights, 95)), 1e-12)
+        self._major_var = self._minor_var = self.weight_ * pixel_area / (4.0 * np.pi)  # a disc: var = r^2 / 4
 
 
 def _forget(samples: deque, before_s: float) -> None:
