@@ -430,6 +430,9 @@ def build_parser() -> argparse.ArgumentParser:
     cli_service.add_verbs(verbs, cli_ros.guarded)
     cli_bag.add_verbs(verbs)
     cli_analyze.add_verbs(verbs)
+    from poulbot.tooling import cli_review
+
+    cli_review.add_verbs(verbs)
     return parser
 
 
