@@ -1,0 +1,97 @@
+"""One review: a source, its corrections (loaded from the run folder's corrections.yaml when there is one, saved
+there after every change), the tracks with the corrections applied, and the moments to check on them.
+
+Applying the corrections to a footage run rewrites its tracks table (tracks_corrected.csv beside tracks.csv,
+which is kept): `poulbot track VIDEO` takes no corrections, and the table is exact for swap, delete, split and
+join (a move fixes the one frame; re-tracking a bag with the file also follows the animal from there)."""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from poulbot.review.corrections import CorrectionError, CorrectionLog, Edit, as_dict, edit_from_mapping
+from poulbot.review.moments import find_moments
+from poulbot.review.source import ReviewSource
+from poulbot.review.tracks import write_tracks_csv
+
+CORRECTIONS_FILE = "corrections.yaml"
+CORRECTED_TRACKS_FILE = "tracks_corrected.csv"
+HEADER = """Corrections made in `poulbot review {folder}`: from_s in the recording's time (tracks.csv's time_s),
+track ids as tracks.csv shows them, x_m/y_m in the tracker's floor unit ({unit}).
+corrections: the re-tracker's (`poulbot track BAG --corrections FILE`); table_corrections: split and join,
+applied to the tracks table only. Each with who made it, when (UTC) and why."""
+
+
+class ReviewSession:
+    def __init__(self, source: ReviewSource):
+        self.source = source
+        self.lock = threading.Lock()
+        self.log = CorrectionLog(source.table)
+        self.corrections_path = source.run_folder / CORRECTIONS_FILE
+        if self.corrections_path.is_file():
+            self.log.load(self.corrections_path)
+        self._moments = None
+
+    # -- reading -----------------------------------------------------------------------------------------------
+    def info(self) -> dict:
+        s, footage = self.source, self.source.footage
+        return {"run_folder": str(s.run_folder), "source": str(footage.path), "frames": footage.frame_count,
+                "fps": footage.fps, "width_px": footage.width_px,
+                "height_px": footage.height_px, "unit": s.unit, "body_length": s.body_length,
+                "start_s": self.log.start_s, "end_s": self.log.end_s,
+                "corrections_file": str(self.corrections_path)}
+
+    def tracks(self) -> dict:
+        """Per frame number, its tracks as the corrections leave them: [id, x_px, y_px, status]."""
+        table = self.log.corrected
+        frames: dict[str, list] = {}
+        for f, i, x, y, status in zip(table.frame, table.track_id, table.x_px, table.y_px, table.status):
+            frames.setdefault(str(int(f)), []).append([int(i), round(float(x), 2), round(float(y), 2), str(status)])
+        return {"frames": frames, "ids": table.ids()}
+
+    def moments(self) -> list[dict]:
+        if self._moments is None:
+            self._moments = [m.as_dict() for m in find_moments(self.log.corrected, self.source.body_length)]
+        return self._moments
+
+    def corrections(self) -> list[dict]:
+        return [dict(as_dict(e), description=e.describe()) for e in self.log.edits]
+
+    # -- changing ----------------------------------------------------------------------------------------------
+    def add(self, request: dict) -> Edit:
+        """A correction from the page: `frame` (or `from_s`), action, ids, for a move the pixel x_px, y_px."""
+        entry = dict(request)
+        if "from_s" not in entry and "frame" in entry:
+            try:
+                entry["from_s"] = self.source.frame_time_s(int(entry["frame"]))
+            except (TypeError, ValueError):
+                raise CorrectionError(f"frame {entry['frame']!r} is not a frame number") from None
+        edit = edit_from_mapping(entry, "correction")
+        if edit.action == "move" and not np.isfinite([edit.x_m, edit.y_m]).all():
+            edit.x_m, edit.y_m = self.source.floor_position(edit.x_px, edit.y_px)
+        self.log.add(edit)
+        self._changed()
+        return edit
+
+    def undo(self) -> Edit:
+        edit = self.log.undo()
+        self._changed()
+        return edit
+
+    def redo(self) -> Edit:
+        edit = self.log.redo()
+        self._changed()
+        return edit
+
+    def _changed(self) -> None:
+        self._moments = None
+        self.log.save(self.corrections_path, HEADER.format(folder=self.source.run_folder, unit=self.source.unit))
+
+    def apply(self) -> dict:
+        """Write the corrected tracks table; what was written."""
+        path = write_tracks_csv(self.log.corrected, self.source.run_folder / CORRECTED_TRACKS_FILE)
+        table = self.log.corrected
+        return {"tracks_csv": str(path), "rows": len(table), "ids": table.ids(), "corrections": len(self.log.edits),
+                "corrections_file": str(self.corrections_path)}

@@ -1,0 +1,72 @@
+"""`poulbot review RUN_FOLDER`: look at a tracked recording's frames with its tracks, jump to the moments worth
+checking, and correct identities, in the browser.
+
+    poulbot review clip_tracks/                 the output folder of `poulbot track clip.avi -o clip_tracks/`
+    poulbot review clip_tracks/ --source clip.avi --port 8090 --no-browser
+
+The page (served on 127.0.0.1, with a token in the URL printed) shows the frames with the tracks, ids and trails,
+a timeline, the ranked moments (tracks born or lost, two tracks closer than a body length, jumps of more than a
+body length in one frame, low confidence) and the corrections: swap two ids from now on, move a track, delete it
+from now on, split it, join two. Each is saved at once to RUN_FOLDER/corrections.yaml (the file
+`poulbot track BAG --corrections` reads) with who made it, when and why; Apply writes
+RUN_FOLDER/tracks_corrected.csv. Ctrl-C stops the server.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _cmd_review(args: argparse.Namespace) -> int:
+    from poulbot.review.corrections import CorrectionError
+    from poulbot.review.server import ReviewServer
+    from poulbot.review.session import ReviewSession
+    from poulbot.review.source import ReviewSourceError, open_run_folder
+    from poulbot.review.tracks import TracksTableError
+    from poulbot.tracking.settings_file import SettingsFileError
+    from poulbot.vision.camera_info_yaml import CalibrationFileError
+    from poulbot.vision.footage import FootageError
+
+    if args.body_length is not None and not args.body_length > 0:
+        print(f"poulbot review: --body-length {args.body_length:g}: give one animal's length (> 0) in the tracks' "
+              f"unit", file=sys.stderr)
+        return 2
+    try:
+        session = ReviewSession(open_run_folder(args.run_folder, args.source, args.body_length))
+        server = ReviewServer(session, args.host, args.port)
+    except (ReviewSourceError, TracksTableError, SettingsFileError, CalibrationFileError, FootageError,
+            CorrectionError) as error:
+        print(f"poulbot review: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # e.g. the port is taken
+        print(f"poulbot review: cannot serve on {args.host}:{args.port}: {error}", file=sys.stderr)
+        return 2
+    info = session.info()
+    print(f"reviewing {info['source']}: {info['frames']} frames, {len(session.source.table.ids())} tracks, "
+          f"{len(session.moments())} moments to check; {len(session.log.edits)} corrections loaded", flush=True)
+    print(f"open {server.url}", flush=True)
+    if not args.no_browser:
+        import webbrowser
+
+        webbrowser.open(server.url)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
+    return 0
+
+
+def add_verbs(verbs) -> None:
+    parser = verbs.add_parser("review", help="look at a tracked recording's frames and correct its identities in "
+                              "the browser", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_folder", metavar="RUN_FOLDER", help="the output folder of `poulbot track VIDEO -o OUT/`")
+    parser.add_argument("--source", default=None, metavar="VIDEO|FOLDER",
+                        help="the footage tracked (default: the one settings.yaml names)")
+    parser.add_argument("--port", type=int, default=0, help="port to serve on (default: a free one)")
+    parser.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1: this machine)")
+    parser.add_argument("--body-length", type=float, default=None, metavar="L",
+                        help="one animal's length in the tracks' unit (default: from settings.yaml)")
+    parser.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
+    parser.set_defaults(handler=_cmd_review)
