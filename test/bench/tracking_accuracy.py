@@ -16,6 +16,7 @@ minutes or more, e.g. --chicks 10 --seeds $(seq 81 120) --no-sklearn --no-zebraf
 
     python test/bench/tracking_accuracy.py [--smoke] [--duration S] [--chicks 1 5 10 20] [--seeds 21 22 23 24 25]
                                            [--no-sklearn] [--no-clump] [--no-cache]
+    python test/bench/tracking_accuracy.py --chicks      # the clump only
 """
 from __future__ import annotations
 
@@ -121,7 +122,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--smoke", action="store_true", help="a short sketch (CI): 5 chicks for 8 s, the clump 3 s")
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per scenario")
-    parser.add_argument("--chicks", type=int, nargs="+", default=[1, 5, 10, 20])
+    parser.add_argument("--chicks", type=int, nargs="*", default=[1, 5, 10, 20],
+                        help="group sizes of (a); none (a bare --chicks) runs the clump (b) only")
     # Seeds 1-20 were used to develop the tracker; the default runs are other ones.
     parser.add_argument("--seeds", type=int, nargs="+", default=[21, 22, 23, 24, 25],
                         help="simulator seeds: one run each, scored together (the runs differ a lot)")

@@ -16,7 +16,6 @@ px: the "_m" of the tracker's names reads px), as `poulbot track` tracks them. T
 """
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
