@@ -6,10 +6,11 @@ import signal
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy", reason="rclpy comes with the ROS wheels (source env.sh)")
+ROS_REASON = "rclpy comes with the ROS wheels (source env.sh)"
 
 
 def test_private_node_leaves_the_global_context_and_signal_handlers_alone_and_closes_its_own():
+    rclpy = pytest.importorskip("rclpy", reason=ROS_REASON)
     from poulbot.tooling.ros_context import private_node
 
     handler = signal.getsignal(signal.SIGINT)
@@ -28,6 +29,7 @@ def test_private_node_leaves_the_global_context_and_signal_handlers_alone_and_cl
 
 
 def test_private_node_without_an_executor():
+    pytest.importorskip("rclpy", reason=ROS_REASON)
     from poulbot.tooling.ros_context import private_node
 
     ros = private_node("_poulbot_test_no_executor", with_executor=False)
@@ -37,6 +39,7 @@ def test_private_node_without_an_executor():
 
 @pytest.mark.parametrize("reliable, transient", [(True, True), (False, False), (True, False)])
 def test_bag_profile_keeps_the_policies_that_decide_matching(reliable, transient):
+    pytest.importorskip("rclpy", reason=ROS_REASON)
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
@@ -52,3 +55,22 @@ def test_bag_profile_keeps_the_policies_that_decide_matching(reliable, transient
     assert profile.durability == (DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
     keep_all = bag_profile(qos._replace(history=QosHistory.KEEP_ALL, depth=0))  # Qos is a NamedTuple
     assert keep_all.history == HistoryPolicy.KEEP_ALL and keep_all.depth == 1  # rclpy wants a depth >= 1
+
+
+def test_rclpy_is_imported_only_under_tooling():
+    """The core's rclpy-facing code lives in poulbot.tooling (issue 25); everything else is plain Python."""
+    import ast
+    from pathlib import Path
+
+    import poulbot
+
+    root = Path(poulbot.__file__).parent
+    outside = []
+    for path in sorted(root.rglob("*.py")):
+        if path.relative_to(root).parts[0] == "tooling":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            outside += [f"{path.relative_to(root)}:{node.lineno}" for name in names if name.split(".")[0] == "rclpy"]
+    assert not outside, f"rclpy imported outside poulbot/tooling: {outside}"
