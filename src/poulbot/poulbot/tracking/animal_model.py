@@ -202,8 +202,8 @@ def _log_mode(samples: np.ndarray, by_weight: bool) -> float:
 class MotionModel:
     """How unpredictably the animals move: the velocity diffusion `diffusion_` (per axis, in body lengths^2 /
     s^3), the square change of a track's velocity between consecutive sightings over their interval (a robust
-    mean: from the median), over the last `memory_s` seconds. The particle filters' velocity kick per frame is sqrt(diffusion x dt):
-    fish that dart at 25 Hz need ten times a chick's at 10 Hz. Ready after `min_samples` samples."""
+    mean: from the median), over the last `memory_s` seconds. The particle filters' velocity kick per frame
+    follows sqrt(diffusion x dt): darting fish need many times a chick's. Ready after `min_samples` samples."""
 
     def __init__(self, memory_s: float = 30.0, min_samples: int = 50):
         self.memory_s = float(memory_s)

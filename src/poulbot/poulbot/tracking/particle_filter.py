@@ -29,6 +29,10 @@ r from the correction: its length scale 1/gamma sets how tightly the particles a
 (1 cm scale, about 1.7 cm per axis) trusts the mixture's corrected mean to about a centimetre, a small fraction
 of a chick's body (a ~2 cm Gaussian on the floor); a larger gamma trusts it more and shrinks the clouds more.
 
+Inside the tracker the size-dependent ones follow its animal model (tracker.py): beta, gamma and the initial
+spreads are set in body lengths, beta from the velocity diffusion the tracks show; the constructor's defaults
+are a chick's in metres. alpha stays the bank's own (1/s).
+
 Weights are computed in log space (no underflow however far the correction is) and every update resamples, so
 the particles of every filter are always equally weighted: the estimate is a plain mean over the particles.
 Filters not observed in a frame are neither reweighted nor resampled; they coast on the predictor, and their

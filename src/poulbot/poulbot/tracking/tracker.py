@@ -394,7 +394,8 @@ class ChickTracker:
         with a little of its own (`hidden_speed_lengths_per_s`), for the next prediction."""
         cloud = self.filters.particles[rows]
         nearest = np.linalg.norm(cloud[:, :, :2].mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
-        own = self.config.hidden_speed_lengths_per_s * self.length_m * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)
+        own_speed = self.config.hidden_speed_lengths_per_s * self.length_m
+        own = own_speed * self.filters.rng.standard_normal(cloud[:, :, 2:].shape)
         cloud[:, :, 2:] = (self.config.hidden_follow_fraction * velocities[nearest]
                            + self._relative_velocity(rows))[:, None, :] + own
         self.filters.particles[rows] = cloud
@@ -824,8 +825,8 @@ class ChickTracker:
     def _resolve_crossings(self, active: list[Track], time_s: float) -> None:
         """Two animals that touch make one blob, and the mixture may hand their identities over as they part.
         When two tracks come within `contact_distance_lengths`, their positions and velocities of the frame
-        before are kept; when they are `separate_distance_lengths` apart again, each is extrapolated from those at constant
-        velocity, and if the crossed assignment fits that motion better (by `crossing_margin`), the
+        before are kept; when they are `separate_distance_lengths` apart again, each is extrapolated from those
+        at constant velocity, and if the crossed assignment fits that motion better (by `crossing_margin`), the
         identities are exchanged. Only pairs; a contact lasting over `max_contact_s` is forgotten."""
         cfg = self.config
         contact, separate = cfg.contact_distance_lengths * self.length_m, cfg.separate_distance_lengths * self.length_m

@@ -14,32 +14,28 @@ statistic and for the lower bound, so integer weights give exactly the fit of th
 
 `weight_scale` (default 1.0) multiplies the weights first. It is the number of independent observations that one
 unit of weight (one pixel) is worth, so it sets how strongly the data override the priors, which are pseudo-counts
-in the same unit: beta0 observations of the mean at m0, nu0 observations of a chick-sized spread. N_k of a chick
-is weight_scale x its pixel count: ~210 pixels per chick under the simulated camera (1032 x 778 px over the
-arena), so N_k ~ 200 at the default. The choice also sets how decisive the evidence is: the lower-bound gap
-between explanations grows with N_k: at N_k ~ 20 (weight_scale 0.1) the merge test merged two touching chicks
-in the cases tried, while the Dirichlet prior alone prunes duplicates (so use merge=False there). `nu0`, `beta0`
-and `prune_nk` are counts in the scaled unit; scale them with it.
+in the same unit: beta0 observations of the mean at m0, nu0 observations of an animal-sized spread. It also sets
+how decisive the evidence is: the lower-bound gap between explanations grows with N_k (at N_k ~ 20 the merge test
+merges touching animals; the Dirichlet prior alone then prunes duplicates, so use merge=False there). `nu0`,
+`beta0` and `prune_nk` are counts in the scaled unit; scale them with it.
 
-Priors, set to the size of a chick (DESIGN.md), not to the spread of the data:
-  - chick_sigma_m = 0.02 m. A chick seen from above is an ellipse of ~9 x 5.5 cm; a uniform ellipse of semi-axes
-    a, b has standard deviations a/2 and b/2, here ~2.2 and ~1.4 cm. W0 = (chick_sigma_m^2 I)^-1 / nu0, so the
-    prior's expected precision nu0 W0 is (chick_sigma_m^2 I)^-1. (Its expected covariance, E[Lambda^-1] =
-    W0^-1 / (nu0 - 3), is nu0 / (nu0 - 3) times larger; like scikit-learn, `covariances_` reports E[Lambda]^-1.)
-  - nu0 = 150: the prior is worth about one chick's pixels (two thirds to three quarters of one). The posterior
-    spread is E[Lambda_k]^-1 = (nu0 chick_sigma^2 I + N_k S_k + ...) / (nu0 + N_k), so a component stays near a
-    chick in size and shape whatever the data do. With a weak prior one elongated component explains two touching
-    chicks about as well as two components do, and the merge test below merges some of them (nu0 = 30: 1 in 5
-    pairs 5 cm apart side by side; nu0 = 10: the bound itself prefers one component for some pairs 5-6 cm apart);
-    with nu0 = 3 and no merge test, two seeds split one chick into two narrow halves. At nu0 = 150 no pair 5-7 cm
-    apart merged (4 layouts x 5 seed draws x 3 distances, and 120 random pairs 4.5-6 cm apart); pairs 4 cm apart
-    merged 1 in 20, and at 3 cm side by side (bodies half over each other) they are one blob and one component.
-    A stronger prior costs accuracy on touching chicks (round components misassign the pixels where they touch:
-    median error 1.5 mm at nu0 = 30, 2.6 mm at 150, 3.3 mm at 500, for neighbours closer than 7 cm; isolated
-    chicks: 1.8 mm at worst, from the 1 cm bins) and saves iterations.
-  - beta0 = 1: the mean is a priori within ~chick_sigma_m / sqrt(beta0) = 2 cm of the particle filter's
-    prediction m0_k, worth one pixel against a chick's ~200: a starved component stays where the tracker predicted
-    it, and a fed one moves from the data's mean by (m0 - xbar) / (1 + N_k), a small fraction of a millimetre.
+Priors, set to the size of one animal (DESIGN.md), not to the spread of the data. The constructor's defaults
+are a simulated chick's in metres (about 210 px each); the tracker calls `resize` with its learnt animal model
+(tracker.py), so that the same code fits fish in pixels:
+  - chick_sigma_m: the animal's spread as an isotropic Gaussian (a uniform ellipse of semi-axes a, b has
+    standard deviations a/2 and b/2). W0 = (chick_sigma_m^2 I)^-1 / nu0, so the prior's expected precision nu0 W0
+    is (chick_sigma_m^2 I)^-1. (Its expected covariance, E[Lambda^-1] = W0^-1 / (nu0 - 3), is nu0 / (nu0 - 3)
+    times larger; like scikit-learn, `covariances_` reports E[Lambda]^-1.)
+  - nu0: worth most of one animal's pixels. The posterior spread is E[Lambda_k]^-1 = (nu0 chick_sigma^2 I +
+    N_k S_k + ...) / (nu0 + N_k), so a component stays near an animal in size and shape whatever the data do. Too
+    weak, and one elongated component explains two touching animals about as well as two do (the merge test then
+    merges them), or two seeds split one animal into two narrow halves; too strong, and round components
+    misassign the pixels where two animals touch (and a long thin animal's round prior takes its neighbours'
+    pixels: the tracker weakens it by the animal's aspect). The default (nu0 150, about three quarters of a
+    simulated chick) was chosen on pairs of touching simulated chicks (the figures: git log of this file).
+  - beta0 = 1: the mean is a priori within ~chick_sigma_m / sqrt(beta0) of the particle filter's prediction m0_k,
+    worth one pixel against an animal's hundreds: a starved component stays where the tracker predicted it, and a
+    fed one moves from the data's mean by (m0 - xbar) / (1 + N_k).
   - alpha0 = 1e-3: a sparse Dirichlet. A component whose N_k falls towards 0 gets E[ln pi_k] ~ -1 / (alpha0 + N_k)
     and loses its last points at once; each component costs about ln(1 / alpha0) ~ 7 nats in the bound.
   - mean_prior: None puts each component's m0 at its own initial mean (the prediction); a (2,) vector gives every
@@ -48,22 +44,20 @@ Priors, set to the size of a chick (DESIGN.md), not to the spread of the data:
 Algorithm. `fit(points, weights, init_means)` starts from the responsibilities of the K given means with the prior
 covariance, r_nk ∝ N(x_n | init_means_k, chick_sigma_m^2 I), makes an M step, then repeats E + M steps (one
 iteration, scikit-learn's order), computing the full lower bound (all constants included) after each M step:
-  - convergence when the bound changes by less than tol x (total scaled weight), i.e. tol nats per pixel; at the
-    default 1e-5, for groups of 10 chicks, after a median of 14 iterations the means are within 0.4 mm (median
-    over fits of the worst component; 1.5 mm at worst, for touching chicks) of their fully converged values;
+  - convergence when the bound changes by less than tol x (total scaled weight), i.e. tol nats per pixel (the
+    default 1e-5 leaves the means well under a millimetre from their fully converged values for chicks);
   - pruning: after every M step a component with N_k < prune_nk (1 pixel) is removed; the convergence test is
     skipped on that iteration (the bounds of the two models are not comparable);
   - merging (`merge`, on by default; not in the paper). Plain VB does not remove a duplicate seed on a
-    well-observed chick: with N_k ~ 200 the Dirichlet drift that starves one of two equal components grows by
-    ~1/N per iteration, and two components splitting a chick's non-Gaussian blob in halves is a stable fixed
-    point (still two after 20 000 iterations, 10-14 nats below the bound of one component; scikit-learn does the
-    same). So once the bound changes by less than merge_tol per pixel (and at most every 4 iterations, and always
-    at convergence) the pairs of components closer than 3 chick_sigma_m are scored: merging i and j gives q(z) =
-    r_i + r_j and the optimal q(pi, mu, Lambda) for it (its statistics are sums), a valid lower bound of the
-    merged model, and the change in the bound is computed in closed form (per-component terms, Dirichlet terms,
-    minus the entropy of q(z) lost). The best pair is merged if it raises the bound; the survivor is the component
-    with the larger N_k, keeping its seed's prior. A merge can be premature when both seeds sit on one of two
-    touching chicks and one of them has not yet moved to the other chick (5 in 120 such cases tried): a lower
+    well-observed animal: the Dirichlet drift that starves one of two equal components is ~1/N per iteration, and
+    two components splitting an animal's non-Gaussian blob in halves is a stable fixed point (scikit-learn does
+    the same). So once the bound changes by less than merge_tol per pixel (and at most every 4 iterations, and
+    always at convergence) the pairs of components closer than `merge_radius_m` (default 3 chick_sigma_m) are
+    scored: merging i and j gives q(z) = r_i + r_j and the optimal q(pi, mu, Lambda) for it (its statistics are
+    sums), a valid lower bound of the merged model, and the change in the bound is computed in closed form
+    (per-component terms, Dirichlet terms, minus the entropy of q(z) lost). The best pair is merged if it raises
+    the bound; the survivor is the component with the larger N_k, keeping its seed's prior. A merge can be
+    premature when both seeds sit on one of two touching animals and one has not yet moved to the other: a lower
     merge_tol waits longer, at the price of more iterations for real duplicates.
 Every step is vectorised over points and components: ln rho is linear in [x^2, xy, y^2, x, y, 1], so the E step
 is one (K, 6) x (6, N) product and the statistics one (6, N) x (N, K) product; 2 x 2 inverses and determinants are
@@ -86,14 +80,10 @@ distance to the predictions, or mask clutter, before fitting. max_iter = 0
 returns the state after the initial M step (`converged_` False, `lower_bound_` -inf). Negative or non-finite
 weights, non-finite points or means, and wrong shapes raise ValueError; `predict_proba` before `fit`, RuntimeError.
 
-Speed (2-core shared machine; mostly numpy's per-call overhead): ~45 µs per iteration plus 3-8 ns per point and
-component, and ~55 µs per merge test. 10 chicks in ~400 bins: 0.4 ms a fit when the predictions are good and the
-chicks apart (5 iterations), 1.5-2 ms when they touch (16-25 iterations); 50 chicks in 2000 bins: ~12 ms. Two
-things keep the per-element cost low for large groups: exp is evaluated only for the (point, component) pairs
-within e^35 of the point's best (~10% of them for 50 chicks; exp costs ~10 ns an element here, ~30 ns where it
-underflows), and the (K, N) work arrays are reused between iterations and fits (a fresh 0.8 MB array costs
-~0.4 ms of page faults on this machine). Together they made the tracker 1.8x faster for 50 chicks (40.7 ->
-22.3 ms a frame), with results equal to within 1e-15 m.
+Speed: mostly numpy's per-call overhead, so the cost grows slowly with the group. Two things keep the
+per-element cost low for large groups: exp is evaluated only for the (point, component) pairs within e^35 of the
+point's best, and the (K, N) work arrays are reused between iterations and fits (a fresh large array costs more
+in page faults than the arithmetic on it). Figures: test/bench/tracking.py.
 """
 from __future__ import annotations
 
@@ -268,8 +258,8 @@ class VBGMM:
 
     # --- Steps (per-component arrays are (., K): one row per quantity) ----------------------------------------
     def _work(self, k: int, n: int):
-        """Two (k, n) float arrays and a (k, n) bool array, reused from fit to fit (grown when too small): on this
-        machine a fresh 0.8 MB array (50 chicks) costs ~0.4 ms in page faults, more than the arithmetic on it."""
+        """Two (k, n) float arrays and a (k, n) bool array, reused from fit to fit (grown when too small): a fresh
+        large array costs more in page faults than the arithmetic on it."""
         size = k * n
         if getattr(self, "_buffers", None) is None or self._buffers[1].size < size:
             self._buffers = (np.empty((2, size)), np.empty(size, dtype=bool))
@@ -287,9 +277,8 @@ class VBGMM:
         log_r, e, inside = self._work(coef.shape[1], feats.shape[1])
         np.matmul(coef.T, feats, out=log_r)
         # Each point's terms below e^-_RHO_RANGE of its largest (relative 6e-16, under the double's epsilon) are
-        # taken as 0 without calling exp: most pairs are of points far from a component, and exp, which has no SIMD
-        # path for doubles on this CPU, costs ~10 ns an element (~30 ns where it underflows). Subtracting the
-        # largest also keeps the per-point sum >= 1, so no point can underflow to a zero sum.
+        # taken as 0 without calling exp: most pairs are of points far from a component, and exp is the costly
+        # element-wise call. Subtracting the largest also keeps the per-point sum >= 1 (no zero sum).
         top = np.maximum.reduce(log_r, axis=0)
         np.subtract(log_r, top, out=log_r)
         _exp_in_range(log_r, out=e, inside=inside)
