@@ -93,12 +93,7 @@ class WebMonitorNode(Node):
         super().__init__("web_monitor", **node_kwargs)
         self.params = ParameterTable(PARAMETERS)
         p = self.params.declare(self)
-        web_root = Path(p["web_root"]) if p["web_root"] else default_web_root()
-        if not (web_root / "index.html").is_file():
-            raise ParameterError(f"web_root {web_root} has no index.html: give the folder of the monitor's page")
-        if not (web_root / "node_modules" / "three" / "build" / "three.module.js").is_file():
-            self.get_logger().warning(f"three.js is not installed under {web_root}/node_modules: the 3D view will "
-                                      f"not load (run `make build`, which runs npm ci there)")
+        web_root = self._web_root(p, self.get_logger())
         self.token = ControlToken.from_file(p["token_file"])
         self.gate = RequestGate(self.token, TokenBackoff(first_delay_s=min(0.5, p["token_max_delay_s"]),
                                                          max_delay_s=p["token_max_delay_s"]))
@@ -122,6 +117,31 @@ class WebMonitorNode(Node):
         self.recent_pushes: collections.deque[float] = collections.deque()
         self.frames_pushed = 0
 
+        self._connect_to_behavior(p["behavior_node"])
+        self._subscribe(p["robot_ids"])
+        self.wake = self.create_guard_condition(self._drain_requests)
+        self.create_timer(1.0 / p["idle_rate_hz"], self._on_idle)
+        self.create_timer(0.25, self._expire_pending)
+        self.create_timer(p["parameter_refresh_s"], self._load_panel_if_needed)
+        self.add_post_set_parameters_callback(self._on_own_parameters)
+        self._start_server(web_root, p)
+        self.create_timer(1.0, self._show_refusals)
+        self._load_panel_if_needed()
+
+    @staticmethod
+    def _web_root(p, logger) -> Path:
+        """The page's folder (web_root, else the installed one): it must hold index.html; three.js missing
+        only loses the 3D view."""
+        web_root = Path(p["web_root"]) if p["web_root"] else default_web_root()
+        if not (web_root / "index.html").is_file():
+            raise ParameterError(f"web_root {web_root} has no index.html: give the folder of the monitor's page")
+        if not (web_root / "node_modules" / "three" / "build" / "three.module.js").is_file():
+            logger.warning(f"three.js is not installed under {web_root}/node_modules: the 3D view will not load "
+                           f"(run `make build`, which runs npm ci there)")
+        return web_root
+
+    def _connect_to_behavior(self, behavior: str) -> None:
+        """Clients of the behaviour node's parameter services and of the experiment services."""
         self.behavior_services = {
             "list": self.create_client(ListParameters, f"{behavior}/list_parameters"),
             "describe": self.create_client(DescribeParameters, f"{behavior}/describe_parameters"),
@@ -132,13 +152,16 @@ class WebMonitorNode(Node):
             "emergency_stop": self.create_client(SetBool, "behavior/emergency_stop"),
             "stop": self.create_client(StopExperiment, "experiment/stop"),
         }
+
+    def _subscribe(self, robot_ids) -> None:
+        """The arena's data, the behaviour's status and events, parameter events, and each robot's topics."""
         self.create_subscription(TrackedChickArray, "tracking/chicks", self._on_chicks, state_qos())
         self.create_subscription(GroupState, "tracking/group", self._on_group, state_qos())
         self.create_subscription(RobotDetectionArray, "vision/robots", self._on_robots, sensor_qos())
         self.create_subscription(BehaviorStatus, "behavior/status", self._on_status, state_qos())
         self.create_subscription(ExperimentEvent, "experiment/events", self._on_event, event_qos())
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, state_qos(depth=50))
-        for robot_id in p["robot_ids"]:
+        for robot_id in robot_ids:
             self.monitor.robot(robot_id)
             self.create_subscription(RobotState, f"{robot_id}/state",
                                      lambda m, r=robot_id: self.monitor.update_robot(r, **robot_state_fields(m)),
@@ -148,12 +171,9 @@ class WebMonitorNode(Node):
             self.create_subscription(BatteryState, f"{robot_id}/battery",
                                      lambda m, r=robot_id: self.monitor.update_robot(r, **battery_fields(m)),
                                      state_qos())
-        self.wake = self.create_guard_condition(self._drain_requests)
-        self.create_timer(1.0 / p["idle_rate_hz"], self._on_idle)
-        self.create_timer(0.25, self._expire_pending)
-        self.create_timer(p["parameter_refresh_s"], self._load_panel_if_needed)
-        self.add_post_set_parameters_callback(self._on_own_parameters)
 
+    def _start_server(self, web_root: Path, p: dict) -> None:
+        """The page's HTTP and WebSocket server; a port that cannot be served is a ParameterError."""
         allowed = [name.strip() for name in p["allowed_hosts"].split(",") if name.strip()]
         self.server = MonitorServer(web_root, p["host"], p["port"], on_message=self._on_page_message,
                                     allowed_hosts=allowed, on_refusal=self._on_server_refusal,
@@ -169,8 +189,6 @@ class WebMonitorNode(Node):
                                                 "behavior_node": self.behavior_name}))
         self.get_logger().info(f"web monitor on http://{p['host']}:{self.server.port}/ (page from {web_root}; "
                                f"control {control}; serves the names {', '.join(sorted(self.server.names))})")
-        self.create_timer(1.0, self._show_refusals)
-        self._load_panel_if_needed()
 
     # --- arena data --------------------------------------------------------------------------------------------
     def _on_chicks(self, message: TrackedChickArray) -> None:
