@@ -2,6 +2,7 @@
 # robot heads for corner B and the group follows, or not.
 scenario:
   name: group_test
+  preset: easy  # easy (ideal camera, identical chicks) | lab (the paper's arena) | hard; see poulbot.sim.presets
   seed: 1
   camera: {width_px: 1032, height_px: 778, rate_hz: 10, height_m: 2.6, fovy_deg: 64}
   physics: {time_step_s: 0.005, control_rate_hz: 50}

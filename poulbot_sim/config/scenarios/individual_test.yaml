@@ -2,6 +2,7 @@
 # and calling; the chick's class decides whether it follows, stays, or avoids.
 scenario:
   name: individual_test
+  preset: easy  # easy (ideal camera, identical chicks) | lab (the paper's arena) | hard; see poulbot.sim.presets
   seed: 1
   robots:
     - {id: poulbot1, x_m: 1.5, y_m: 1.5, heading_rad: 0.0}

@@ -2,6 +2,7 @@
 # poulbot.robot.body.MARKER_COLOUR_SETS) and its own namespace.
 scenario:
   name: multi_robot
+  preset: easy  # easy (ideal camera, identical chicks) | lab (the paper's arena) | hard; see poulbot.sim.presets
   seed: 2
   robots:
     - {id: poulbot1, x_m: 0.3, y_m: 0.3, heading_rad: 0.785}

@@ -1,5 +1,6 @@
 """The overhead camera of the simulated arena: pinhole intrinsics that match what MuJoCo renders, optional
-lens distortion (OpenCV's plumb_bob model), blur and noise, and the pose that looks straight down.
+lens distortion (OpenCV's plumb_bob model), blur and noise (and the room's light, poulbot.sim.imaging), and the pose that looks
+straight down.
 
 Conventions: OpenCV's, as in sensor_msgs/CameraInfo: pixel (u, v) = (column, row) with integer values at pixel
 centres, so the principal point of a centred lens is ((W - 1) / 2, (H - 1) / 2). MuJoCo renders with square
@@ -13,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from poulbot.sim.imaging import ImagingConfig, Lighting, add_noise, jpeg_round_trip
 
 
 @dataclass(frozen=True)
@@ -73,17 +76,24 @@ class CameraConfig:
 
 @dataclass
 class ImageEffects:
-    """Turns MuJoCo's ideal render into the camera's image: lens distortion (a remap computed once), blur,
-    noise. Randomness comes from its own generator, so runs stay reproducible for a seed."""
+    """Turns MuJoCo's ideal render into the camera's image: the room's light (poulbot.sim.imaging: uneven, flickering,
+    shadowed), lens distortion (a remap computed once), blur, read and shot noise, JPEG compression. Randomness
+    comes from generators of its own per effect, so runs stay reproducible for a seed and turning one effect on
+    leaves the others' draws as they were."""
 
     config: CameraConfig
     seed: int = 0
+    imaging: ImagingConfig = field(default_factory=ImagingConfig)
+    arena_size_m: float = 3.0
     _maps: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.rng = np.random.default_rng(self.seed)
         if self.config.distorted:
             self._maps = self._distortion_maps()
+        self._lighting = Lighting(self.imaging, self.config, self.arena_size_m, self.seed) \
+            if self.imaging.changes_light else None
+        self._shot_rng = np.random.default_rng([self.seed, 3533])
 
     def _distortion_maps(self) -> tuple[np.ndarray, np.ndarray]:
         import cv2
@@ -98,17 +108,26 @@ class ImageEffects:
         ideal = ideal.reshape(h, w, 2).astype(np.float32)
         return ideal[..., 0], ideal[..., 1]
 
-    def apply(self, rgb: np.ndarray) -> np.ndarray:
-        """RGB uint8 (H, W, 3) render -> BGR uint8 camera image."""
+    def apply(self, rgb: np.ndarray, time_s: float = 0.0) -> np.ndarray:
+        """RGB (H, W, 3) render (uint8, or float in 0..255 when averaged over the exposure) exposed at `time_s`
+        -> BGR uint8 camera image."""
         import cv2
 
+        if self._lighting is not None:
+            rgb = rgb * self._lighting.gain(time_s)[..., None]
+        if rgb.dtype != np.uint8:
+            rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
         image = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
         if self._maps is not None:
             image = cv2.remap(image, self._maps[0], self._maps[1], interpolation=cv2.INTER_LINEAR,
                               borderMode=cv2.BORDER_CONSTANT)
         if self.config.blur_sigma_px > 0:
             image = cv2.GaussianBlur(image, (0, 0), self.config.blur_sigma_px)
-        if self.config.noise_sigma > 0:
+        if self.imaging.shot_noise_sigma_at_white > 0:
+            image = add_noise(image, self.config.noise_sigma, self.imaging.shot_noise_sigma_at_white, self._shot_rng)
+        elif self.config.noise_sigma > 0:
             noise = self.rng.normal(0.0, self.config.noise_sigma, image.shape)
             image = np.clip(image + noise, 0, 255).astype(np.uint8)
+        if self.imaging.jpeg_quality:
+            image = jpeg_round_trip(image, self.imaging.jpeg_quality)
         return image

@@ -10,10 +10,12 @@ between robots, chicks and walls are physical while the simulation stays fast. E
 - 24 infrared rangefinders round the base, 3 cm above the floor, reading up to `ir_range_m`;
 - a differential-drive command path with the real robot's limits (poulbot.robot.body, poulbot.sim.diff_drive);
 - a battery (poulbot.sim.battery).
-Chicks are white-yellow capsule bodies with a head. Their behaviour is poulbot.sim.chick_model, which sees
+Chicks are white-yellow capsule bodies with a head, each of its own size and colour when the scenario's
+`chicks.appearance` says so (poulbot.sim.appearance; same mass, so that they move alike). Their behaviour is poulbot.sim.chick_model, which sees
 each robot's position, whether it calls, and whether it shows the imprinting pattern.
 
-`MujocoArena.step_frame()` advances one camera period; `render()` gives the camera's BGR image.
+`MujocoArena.step_frame()` advances one camera period; `render()` gives the camera's BGR image (through the
+scenario's imaging: light, motion blur over the exposure, noise, compression; poulbot.sim.imaging).
 Everything is deterministic for a scenario's seed and the same sequence of commands.
 """
 from __future__ import annotations
@@ -34,6 +36,7 @@ from poulbot.robot.body import (  # noqa: F401  (IR_RANGE_M, ROBOT_RADIUS_M re-e
     ROBOT_BODY_HEIGHT_M,
     ROBOT_RADIUS_M,
 )
+from poulbot.sim.appearance import YELLOW_DOWN_RGB, ChickLooks, chick_looks
 from poulbot.sim.battery import Battery
 from poulbot.sim.camera_model import ImageEffects
 from poulbot.sim.chick_model import ChickModel, RobotCues
@@ -50,15 +53,18 @@ CHICK_BODY_RADIUS_M = 0.025
 CHICK_BODY_HALF_LENGTH_M = 0.015
 CHICK_HEIGHT_M = 0.06  # top of the head
 CHICK_FEATURE_HEIGHT_M = 0.04  # what the camera sees of a chick's back (DESIGN.md)
-CHICK_COLOUR = (1.0, 0.93, 0.6)
+CHICK_COLOUR = YELLOW_DOWN_RGB
 
 
 def _fmt(values) -> str:
     return " ".join(f"{v:.6g}" for v in np.ravel(values))
 
 
-def build_mjcf(scenario: Scenario) -> str:
-    """The MJCF model of a scenario's arena."""
+def build_mjcf(scenario: Scenario, looks: ChickLooks | None = None) -> str:
+    """The MJCF model of a scenario's arena (its chicks' sizes and colours drawn from its appearance unless
+    given)."""
+    if looks is None:
+        looks = chick_looks(scenario.appearance, scenario.chick_count, scenario.seed)
     parts, actuators, sensors = [_mjcf_world(scenario)], [], []
     for robot in scenario.robots:
         body, robot_actuators, robot_sensors = _mjcf_robot(robot)
@@ -66,7 +72,7 @@ def build_mjcf(scenario: Scenario) -> str:
         actuators += robot_actuators
         sensors += robot_sensors
     for index in range(scenario.chick_count):
-        body, chick_actuators = _mjcf_chick(f"chick_{index:02d}")
+        body, chick_actuators = _mjcf_chick(f"chick_{index:02d}", looks.length_scale[index], looks.rgb[index])
         parts.append(body)
         actuators += chick_actuators
     parts.append("  </worldbody>\n  <actuator>\n" + "".join(actuators) + "  </actuator>\n")
@@ -157,17 +163,18 @@ def _mjcf_infrared(name: str) -> tuple[list[str], list[str]]:
     return sites, sensors
 
 
-def _mjcf_chick(name: str) -> tuple[str, list[str]]:
-    """A chick's body (a capsule and a head) on planar joints, and its three actuators."""
-    hl, r = CHICK_BODY_HALF_LENGTH_M, CHICK_BODY_RADIUS_M
+def _mjcf_chick(name: str, scale: float = 1.0, rgb=CHICK_COLOUR) -> tuple[str, list[str]]:
+    """A chick's body (a capsule and a head, lengths times `scale`) on planar joints, and its three actuators."""
+    hl, r, head, height = (CHICK_BODY_HALF_LENGTH_M * scale, CHICK_BODY_RADIUS_M * scale, 0.016 * scale,
+                           CHICK_HEIGHT_M * scale)
     body = f"""    <body name="{name}" pos="0 0 0">
       <joint name="{name}_x" type="slide" axis="1 0 0" damping="0.05"/>
       <joint name="{name}_y" type="slide" axis="0 1 0" damping="0.05"/>
       <joint name="{name}_yaw" type="hinge" axis="0 0 1" damping="0.0005"/>
       <geom name="{name}_body" type="capsule" fromto="{-hl} 0 {r + 0.001} {hl} 0 {r + 0.001}" size="{r}"
-            mass="0.05" rgba="{_fmt(CHICK_COLOUR)} 1"/>
-      <geom name="{name}_head" class="deco" type="sphere" size="0.016" pos="{hl + 0.012} 0 {CHICK_HEIGHT_M - 0.016}"
-            rgba="{_fmt(CHICK_COLOUR)} 1"/>
+            mass="0.05" rgba="{_fmt(rgb)} 1"/>
+      <geom name="{name}_head" class="deco" type="sphere" size="{head:.6g}" pos="{hl + 0.012 * scale} 0 {height - head}"
+            rgba="{_fmt(rgb)} 1"/>
     </body>
 """
     actuators = [f'    <velocity name="{name}_vx" joint="{name}_x" kv="3" ctrlrange="-1 1" forcerange="-0.6 0.6"/>\n',
@@ -210,7 +217,8 @@ class MujocoArena:
 
         self._mj = mujoco
         self.scenario = scenario
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(scenario))
+        self.chick_looks = chick_looks(scenario.appearance, scenario.chick_count, scenario.seed)
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(scenario, self.chick_looks))
         self.data = mujoco.MjData(self.model)
         self.time_s = 0.0
         self.step_count = 0
@@ -256,12 +264,14 @@ class MujocoArena:
             self.data.qpos[self._chick_qpos[:, 1]] = start[:, 1]
             self.data.qpos[self._chick_qpos[:, 2]] = rng.uniform(-np.pi, np.pi, scenario.chick_count)
         mujoco.mj_forward(self.model, self.data)
-        self._renderer = None
-        self._effects = ImageEffects(scenario.camera, seed=scenario.seed) if render else None
+        self._renderer, self._exposure_data = None, None
+        self._effects = ImageEffects(scenario.camera, seed=scenario.seed, imaging=scenario.imaging,
+                                     arena_size_m=scenario.arena.size_m) if render else None
 
     def _clear_of_robots(self, positions: np.ndarray) -> np.ndarray:
         """Release positions moved radially out of any robot's body (a release disc may overlap a robot)."""
-        clearance = ROBOT_RADIUS_M + CHICK_BODY_RADIUS_M + CHICK_BODY_HALF_LENGTH_M + 0.01
+        largest = float(self.chick_looks.length_scale.max(initial=1.0))
+        clearance = ROBOT_RADIUS_M + CHICK_BODY_RADIUS_M * largest + CHICK_BODY_HALF_LENGTH_M * largest + 0.01
         positions = positions.copy()
         for spec in self.scenario.robots:
             offset = positions - np.asarray(spec.start_m)
@@ -269,7 +279,7 @@ class MujocoArena:
             inside = distance < clearance
             direction = np.where(distance[:, None] > 1e-9, offset / np.maximum(distance, 1e-9)[:, None], [1.0, 0.0])
             positions[inside] = np.asarray(spec.start_m) + direction[inside] * clearance
-        return self.scenario.arena.clip(positions, CHICK_BODY_RADIUS_M + CHICK_BODY_HALF_LENGTH_M)
+        return self.scenario.arena.clip(positions, CHICK_BODY_RADIUS_M * largest + CHICK_BODY_HALF_LENGTH_M * largest)
 
     # -- inputs ------------------------------------------------------------------------------------------
     def set_command(self, robot_id: str, linear_mps: float, angular_radps: float) -> None:
@@ -398,7 +408,8 @@ class MujocoArena:
         return seconds_to_ns(self.step_count * self.scenario.time_step_s)
 
     def render(self) -> np.ndarray:
-        """The overhead camera's BGR uint8 image (H, W, 3), with the configured distortion, blur and noise."""
+        """The overhead camera's BGR uint8 image (H, W, 3), with the configured imaging, distortion, blur and
+        noise."""
         if self._effects is None:
             raise RuntimeError("this arena was built with render=False")
         if self._renderer is None:
@@ -410,8 +421,29 @@ class MujocoArena:
             # No shadows, reflections, skybox or haze: the lab's diffuse lighting, and a third of the cost.
             for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_HAZE"):
                 self._renderer.scene.flags[getattr(self._mj.mjtRndFlag, flag)] = 0
+        if self.scenario.imaging.motion_blur:
+            return self._effects.apply(self._render_exposure(), self.time_s)
         self._renderer.update_scene(self.data, camera="overhead", scene_option=self._scene_option)
-        return self._effects.apply(self._renderer.render())
+        return self._effects.apply(self._renderer.render(), self.time_s)
+
+    def _render_exposure(self) -> np.ndarray:
+        """The ideal RGB render averaged over the exposure (float32): the scene drawn at evenly spaced instants
+        of an exposure centred on now (so that ground truth stays at the blur's centre), each pose extrapolated
+        from the current velocities in a scratch MjData, leaving the physics untouched. Every joint is a slide
+        or a hinge, so qpos and qvel line up."""
+        mj, imaging = self._mj, self.scenario.imaging
+        if self._exposure_data is None:
+            self._exposure_data = mj.MjData(self.model)
+        scratch = self._exposure_data
+        total = None
+        for offset_s in np.linspace(-imaging.exposure_s / 2, imaging.exposure_s / 2, imaging.motion_blur_samples):
+            scratch.qpos[:] = self.data.qpos + self.data.qvel * offset_s
+            mj.mj_kinematics(self.model, scratch)
+            mj.mj_camlight(self.model, scratch)
+            self._renderer.update_scene(scratch, camera="overhead", scene_option=self._scene_option)
+            frame = self._renderer.render().astype(np.float32)
+            total = frame if total is None else total + frame
+        return total / imaging.motion_blur_samples
 
     def render_labels(self) -> np.ndarray:
         """(H, W) int labels of what each pixel of the ideal (undistorted) render shows: -1 floor or nothing,

@@ -3,10 +3,12 @@ them, declared in YAML so that a new rehearsal needs no code.
 
     scenario:
       name: group_test
+      preset: easy                                              # easy | lab | hard (poulbot.sim.presets)
       seed: 1
       arena: {size_m: 3.0, wall_height_m: 0.6}
       camera: {width_px: 1032, height_px: 778, rate_hz: 10, height_m: 2.6, fovy_deg: 64,
                distortion: [0, 0, 0, 0, 0], noise_sigma: 0, blur_sigma_px: 0}
+      imaging: {light_falloff_fraction: 0.3, flicker_fraction: 0.1, jpeg_quality: 90}  # poulbot.sim.imaging
       physics: {time_step_s: 0.005, control_rate_hz: 50}
       robots:
         - {id: poulbot1, x_m: 0.3, y_m: 0.3, heading_rad: 0.785}    # markers: default colour set by index
@@ -17,6 +19,7 @@ them, declared in YAML so that a new rehearsal needs no code.
         release: {x_m: 0.4, y_m: 0.4, radius_m: 0.15}           # corner A by default
         imprinting_pattern: imprinting                          # the LED pattern name that attracts imprinted chicks
         population: {...}                                        # any ChickPopulation field
+        appearance: {age_days: 3, size_cv: 0.03}                 # any ChickAppearance field
 """
 from __future__ import annotations
 
@@ -30,8 +33,11 @@ import numpy as np
 from poulbot.arena import Arena
 from poulbot.chicks import CLASS_CODES_BY_NAME
 from poulbot.robot.body import MARKER_COLOUR_SETS, ROBOT_RADIUS_M, DiffDriveLimits
+from poulbot.sim.appearance import ChickAppearance
 from poulbot.sim.camera_model import CameraConfig
 from poulbot.sim.chick_model import ChickPopulation
+from poulbot.sim.imaging import ImagingConfig
+from poulbot.sim.presets import DEFAULT_PRESET, PRESETS, PresetError, chosen_preset, with_preset
 from poulbot.yaml_files import read_yaml
 
 
@@ -52,11 +58,14 @@ class Scenario:
     name: str = "default"
     seed: int = 0
     arena: Arena = field(default_factory=Arena)
+    preset: str = DEFAULT_PRESET  # the preset it was read with; its values are already in camera, imaging, appearance
     camera: CameraConfig = field(default_factory=CameraConfig)
+    imaging: ImagingConfig = field(default_factory=ImagingConfig)
     robots: list[RobotSpec] = field(default_factory=lambda: [RobotSpec("poulbot1")])
     chick_count: int = 8
     chick_classes: list[int] | None = None
     population: ChickPopulation = field(default_factory=ChickPopulation)
+    appearance: ChickAppearance = field(default_factory=ChickAppearance)
     release_m: tuple[float, float] = (0.4, 0.4)
     release_radius_m: float = 0.15
     imprinting_pattern: str = "imprinting"
@@ -65,6 +74,8 @@ class Scenario:
     limits: DiffDriveLimits = field(default_factory=DiffDriveLimits)
 
     def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise ScenarioError(f"scenario {self.name}: unknown preset {self.preset!r}; known: {', '.join(PRESETS)}")
         ids = [r.robot_id for r in self.robots]
         if len(ids) != len(set(ids)):
             raise ScenarioError(f"scenario {self.name}: robot ids must be unique, got {ids}")
@@ -109,12 +120,14 @@ def _build(cls, raw: Any, where: str, **extra):
         raise ScenarioError(f"{where}: {error}") from None
 
 
-def scenario_from_dict(document: dict, where: str = "scenario") -> Scenario:
-    """The scenario of a parsed YAML document; ScenarioError naming `where` and the key for anything unusable."""
+def scenario_from_dict(document: dict, where: str = "scenario", preset: str | None = None) -> Scenario:
+    """The scenario of a parsed YAML document; ScenarioError naming `where` and the key for anything unusable.
+    `preset` (else $POULBOT_SIM_PRESET, else the file's `preset:`, else easy) sets the defaults of the camera's,
+    the imaging's and the chicks' appearance keys (poulbot.sim.presets); the file's own keys override them."""
     if not isinstance(document, dict) or "scenario" not in document:
         raise ScenarioError(f"{where}: expected a mapping with a top-level 'scenario' key")
     raw = dict(document["scenario"] or {})
-    known = {"name", "seed", "arena", "camera", "physics", "robots", "chicks", "limits"}
+    known = {"name", "preset", "seed", "arena", "camera", "imaging", "physics", "robots", "chicks", "limits"}
     unknown = set(raw) - known
     if unknown:
         raise ScenarioError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
@@ -126,12 +139,19 @@ def scenario_from_dict(document: dict, where: str = "scenario") -> Scenario:
     bad_physics = set(physics) - {"time_step_s", "control_rate_hz"}
     if bad_physics:
         raise ScenarioError(f"{where}: physics: unknown keys {sorted(bad_physics)}")
+    try:
+        preset = chosen_preset(preset, raw.get("preset"), where)
+    except PresetError as error:
+        raise ScenarioError(str(error)) from None
     return Scenario(
-        name=str(raw.get("name", "scenario")), seed=int(raw.get("seed", 0)),
+        name=str(raw.get("name", "scenario")), preset=preset, seed=int(raw.get("seed", 0)),
         arena=_build(Arena, raw.get("arena"), f"{where}: arena"),
-        camera=_build(CameraConfig, raw.get("camera"), f"{where}: camera"),
+        camera=_build(CameraConfig, with_preset(preset, "camera", raw.get("camera")), f"{where}: camera"),
+        imaging=_build(ImagingConfig, with_preset(preset, "imaging", raw.get("imaging")), f"{where}: imaging"),
         robots=robots, chick_count=int(chicks.get("count", 8)), chick_classes=classes,
         population=_build(ChickPopulation, population_raw, f"{where}: chicks.population"),
+        appearance=_build(ChickAppearance, with_preset(preset, "appearance", chicks.get("appearance")),
+                          f"{where}: chicks.appearance"),
         release_m=(float(release.get("x_m", 0.4)), float(release.get("y_m", 0.4))),
         release_radius_m=float(release.get("radius_m", 0.15)),
         imprinting_pattern=str(chicks.get("imprinting_pattern", "imprinting")),
@@ -163,7 +183,7 @@ def _robots_from(entries: list, where: str) -> list[RobotSpec]:
 def _chicks_from(chicks: dict, where: str) -> tuple[dict, list[int] | None]:
     """The `chicks:` mapping's population fields (a `mix` of class fractions folded in) and its explicit
     classes, as codes (None if not given)."""
-    extra = set(chicks) - {"count", "mix", "classes", "release", "imprinting_pattern", "population"}
+    extra = set(chicks) - {"count", "mix", "classes", "release", "imprinting_pattern", "population", "appearance"}
     if extra:
         raise ScenarioError(f"{where}: chicks: unknown keys {sorted(extra)}")
     population_raw = dict(chicks.get("population") or {})
@@ -188,7 +208,8 @@ def _chicks_from(chicks: dict, where: str) -> tuple[dict, list[int] | None]:
     return population_raw, classes
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def load_scenario(path: str | Path, preset: str | None = None) -> Scenario:
+    """The scenario in the YAML file `path`, on `preset` if given (see scenario_from_dict)."""
     path = Path(path)
     document = read_yaml(path, ScenarioError, "scenario")
-    return scenario_from_dict(document, str(path))
+    return scenario_from_dict(document, str(path), preset)

@@ -1,0 +1,73 @@
+"""Scenario presets: how far the simulated arena departs from an ideal one. A scenario file names one with
+`preset:`; its own `camera:`, `imaging:` and `chicks.appearance:` keys override the preset's values.
+
+- `easy`: today's simulator, bit for bit (identical chicks, steady even light, no noise): the default.
+- `lab`: the paper's arena as far as it is known: a global-shutter CCD camera (the Basler scA1000-30gc) at
+  10 frames/s, ceiling lamps with a little flicker and a light falloff towards the corners, chicks of one
+  flock (a few % spread in length, some darker), no people in the room during trials ("Nobody is allowed to
+  be in the experimental room while the experiments are running", the paper, section 3): no shadows.
+- `hard`: worse than most labs: strong uneven light, magnetic-ballast flicker on a rolling-shutter camera,
+  people's shadows at the edge, more noise, heavy JPEG compression, mixed sizes and colours, motion blur.
+
+Values with no measurement behind them are ASSUMPTIONS: the lab's footage would calibrate them (noise on a flat
+patch of floor, the floor's brightness at the centre and corners, its variation from frame to frame).
+"""
+from __future__ import annotations
+
+import os
+
+PRESET_ENV = "POULBOT_SIM_PRESET"  # benches and tools: run any scenario on another preset
+DEFAULT_PRESET = "easy"
+
+PRESETS: dict[str, dict[str, dict]] = {
+    "easy": {},
+    "lab": {
+        # CCD read noise and demosaicing softness at moderate gain (ASSUMPTION).
+        "camera": {"noise_sigma": 2.0, "blur_sigma_px": 0.6},
+        "imaging": {
+            # A wide lens and ceiling lamps: the corners 2.1 m off-axis get ~30 % less light (natural
+            # vignetting alone, cos^4 of 39 deg, would lose more; several lamps fill in): ASSUMPTION.
+            "light_falloff_fraction": 0.3, "light_unevenness_fraction": 0.06, "light_unevenness_scale_m": 2.0,
+            # Electronic-ballast lamps (a few % flicker, IEEE 1789-2015), 50 Hz mains, 8 ms exposure, a
+            # free-running camera's start jitter of 0.5 ms (ASSUMPTION).
+            "flicker_fraction": 0.08, "flicker_hz": 100.0, "exposure_s": 0.008, "exposure_jitter_s": 0.0005,
+            "motion_blur_samples": 3, "shot_noise_sigma_at_white": 3.0,
+            # Frames as recorded for later analysis: high-quality JPEG/MJPEG (ASSUMPTION).
+            "jpeg_quality": 90,
+        },
+        "appearance": {"size_cv": 0.03, "brightness_cv": 0.06, "dark_fraction": 0.1},
+    },
+    "hard": {
+        "camera": {"noise_sigma": 5.0, "blur_sigma_px": 1.0},
+        "imaging": {
+            "light_falloff_fraction": 0.55, "light_unevenness_fraction": 0.2, "light_unevenness_scale_m": 1.5,
+            # Magnetic-ballast fluorescent tubes (30-40 % flicker), mains 0.05 Hz off nominal, a rolling shutter.
+            "flicker_fraction": 0.35, "flicker_hz": 100.1, "exposure_s": 0.015, "exposure_jitter_s": 0.002,
+            "readout_s": 0.03, "motion_blur_samples": 4, "shot_noise_sigma_at_white": 6.0, "jpeg_quality": 50,
+            "shadow_rate_per_min": 2.0, "shadow_duration_s": 6.0, "shadow_depth_fraction": 0.5, "shadow_size_m": 0.8,
+        },
+        "appearance": {"size_cv": 0.08, "brightness_cv": 0.12, "dark_fraction": 0.3},
+    },
+}
+
+
+class PresetError(ValueError):
+    pass
+
+
+def chosen_preset(argument: str | None, in_file: str | None, where: str) -> str:
+    """The preset to use: the caller's argument, else $POULBOT_SIM_PRESET, else the file's, else `easy`."""
+    name = argument or os.environ.get(PRESET_ENV) or in_file or DEFAULT_PRESET
+    if name not in PRESETS:
+        source = ("the argument" if argument else f"${PRESET_ENV}" if os.environ.get(PRESET_ENV) else "preset:")
+        raise PresetError(f"{where}: unknown preset {name!r} (from {source}); known: {', '.join(PRESETS)}")
+    return name
+
+
+def with_preset(name: str, section: str, raw: dict | None) -> dict:
+    """The `section` mapping of a scenario (camera, imaging, appearance) over the preset's defaults."""
+    if raw is not None and not isinstance(raw, dict):
+        return raw  # left for the section's reader to refuse, naming it
+    merged = dict(PRESETS[name].get(section, {}))
+    merged.update(raw or {})
+    return merged
