@@ -128,7 +128,10 @@ def _rows_from(table: TracksTable, track_id: int, from_s: float, tolerance_s: fl
 
 def apply_edit(table: TracksTable, edit: Edit, tolerance_s: float = 1e-6) -> TracksTable:
     """`table` with one edit applied (a new table); refused when a track it names has no row from its time on."""
-    for track_id in (edit.track_id, edit.other_track_id) if edit.action in PAIRED else (edit.track_id,):
+    if edit.action == "join" and not (table.track_id == edit.track_id).any():
+        raise CorrectionError(f"{edit.describe()}: no track {edit.track_id} in the tracks (known: {table.ids()})")
+    named = {"swap": (edit.track_id, edit.other_track_id), "join": (edit.other_track_id,)}
+    for track_id in named.get(edit.action, (edit.track_id,)):  # a join's first track may have ended before
         if not _rows_from(table, track_id, edit.from_s, tolerance_s).any():
             present = sorted({int(i) for i in table.track_id[np.abs(table.time_s - edit.from_s) <= tolerance_s]})
             raise CorrectionError(f"{edit.describe()}: no track {track_id} at or after {edit.from_s:.3f} s (tracks "
@@ -245,7 +248,7 @@ def read_edits(path: str | Path) -> list[Edit]:
     from poulbot.yaml_files import read_yaml
 
     document = read_yaml(path, CorrectionError, "corrections") or {}
-    if not isinstance(document, dict) or not isinstance(document.get("corrections", []), list):
+    if not isinstance(document, dict) or not isinstance(document.get("corrections"), list):
         raise CorrectionError(f"{path}: expected a top-level 'corrections:' list (see `poulbot track --help`)")
     edits = []
     for key, allowed in (("corrections", TRACKER_ACTIONS), ("table_corrections", TABLE_ACTIONS)):
