@@ -90,6 +90,8 @@ class ReviewHandler(BaseHTTPRequestHandler):
         if url.path in STATIC:
             name, content_type = STATIC[url.path]
             return self._send(HTTPStatus.OK, (WEB / name).read_bytes(), content_type)
+        if url.path == "/favicon.ico":
+            return self._send(HTTPStatus.NO_CONTENT, b"", "image/x-icon")
         if not url.path.startswith("/api/"):
             return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such page")
         if not self._authorised(parse_qs(url.query)):

@@ -71,7 +71,7 @@ function draw() {
   const picture = image(frame);
   if (!picture.complete || picture.naturalWidth === 0) return;  // drawn on load
   context.drawImage(picture, 0, 0, canvas.width, canvas.height);
-  const scale = Math.max(1, canvas.width / 640);
+  const scale = canvas.width / Math.max(1, canvas.clientWidth);  // canvas pixels per screen pixel: marks keep their size
   for (const [id, x, y, trackStatus] of tracksAt(frame)) {
     if (trackStatus === "lost") continue;
     const selected = state.selected.includes(id);
@@ -236,7 +236,8 @@ canvas.addEventListener("click", (event) => {
     correction("move", { x_px: x, y_px: y });
     return;
   }
-  const reach = Math.max(12, state.info.unit === "px" ? state.info.body_length : 0);
+  const reach = Math.max(12 * canvas.width / Math.max(1, canvas.clientWidth),  // 12 screen pixels, or a body length
+    state.info.unit === "px" ? state.info.body_length : 0);
   let nearest = null, best = reach;
   for (const [id, tx, ty, trackStatus] of tracksAt(state.frame)) {
     const distance = Math.hypot(tx - x, ty - y);
