@@ -1,6 +1,6 @@
 """The review page in a real headless Chromium, driven by real mouse clicks and key presses (CDP Input events):
 `poulbot review` on a `poulbot track` run of a short synthetic video where two dots cross; the page lists the
-crossing, a click on it jumps there; two tracks are selected on the frame by clicking them, swapped with `s`,
+crossing, space plays and pauses, a click on the crossing jumps there; two tracks are selected on the frame by clicking them, swapped with `s`,
 undone with `z` and made again with `y`; `a` applies: the corrections file (read back by the re-tracker's reader)
 and the corrected tracks CSV (and the page's export) are checked against the original tracks. No ROS node."""
 from __future__ import annotations
@@ -132,6 +132,10 @@ def test_jump_to_the_crossing_swap_two_ids_undo_redo_apply_and_export(tracked_ru
     assert moment["reason"] == "close" and moment["frame"] in range(23, 28), first  # the dots meet at frame 25
     a, b = moment["ids"]
 
+    press(browser, " ")  # play
+    browser.wait_for("window.review.playing && window.review.shownFrame >= 3", 30, "playing")
+    press(browser, " ")  # pause
+    browser.wait_for("!window.review.playing", 10, "the pause")
     click_element(browser, "#moments li")
     browser.wait_for(f"window.review.shownFrame === {moment['frame']}", 20, "the jump to the crossing")
     assert browser.evaluate("window.review.selected") == [a, b]  # the moment's two tracks
