@@ -3,6 +3,7 @@
 /**:
   ros__parameters:
     scenario: group_test
+    preset: ""  # easy | lab | hard; empty = $POULBOT_SIM_PRESET or the scenario file's preset
     seed: -1
     chick_count: -1
     real_time_factor: 1.0

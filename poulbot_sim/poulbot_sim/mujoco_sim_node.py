@@ -25,6 +25,7 @@ from sensor_msgs.msg import BatteryState, CameraInfo, Image
 
 from poulbot.robot.commands import CommandError, check_call, check_leds, check_twist
 from poulbot.sim.mujoco_arena import IR_RANGE_M, MujocoArena
+from poulbot.sim.presets import PRESETS
 from poulbot.sim.scenario import ScenarioError, load_scenario
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
@@ -38,6 +39,8 @@ from poulbot_sim.conversions import (battery_message, call_duration_s, camera_in
 PARAMETERS = [
     ParamSpec("scenario", "group_test", "scenario YAML: a path, or the name of one in poulbot_sim's "
               "config/scenarios/", read_only=True),
+    ParamSpec("preset", "", "simulator preset: easy, lab or hard (poulbot.sim.presets); empty = "
+              "$POULBOT_SIM_PRESET or the scenario's", choices=("", *PRESETS), read_only=True),
     ParamSpec("seed", -1, "random seed (-1 = the scenario's)", range=(-1, 2**31 - 1), read_only=True),
     ParamSpec("chick_count", -1, "number of chicks (-1 = the scenario's)", range=(-1, 200), read_only=True),
     ParamSpec("real_time_factor", 1.0, "sim seconds per wall second; 0 = as fast as possible", range=(0.0, 100.0)),
@@ -90,7 +93,7 @@ class MujocoSimNode(Node):
         self.params = ParameterTable(PARAMETERS)
         p = self.params.declare(self)
         try:
-            scenario = load_scenario(_scenario_path(p["scenario"]))
+            scenario = load_scenario(_scenario_path(p["scenario"]), preset=p["preset"] or None)
             scenario = self._override(scenario, p)
         except ScenarioError as error:
             raise ParameterError(str(error)) from None
@@ -129,8 +132,8 @@ class MujocoSimNode(Node):
         self.timer = self.create_timer(0.002, self._tick)
         cam = scenario.camera
         self.get_logger().info(
-            f"scenario '{scenario.name}': {len(scenario.robots)} robot(s), {scenario.chick_count} chicks, seed "
-            f"{scenario.seed}; camera {cam.width_px}x{cam.height_px} at {cam.rate_hz:g} Hz"
+            f"scenario '{scenario.name}' (preset {scenario.preset}): {len(scenario.robots)} robot(s), "
+            f"{scenario.chick_count} chicks, seed {scenario.seed}; camera {cam.width_px}x{cam.height_px} at {cam.rate_hz:g} Hz"
             f"{'' if p['publish_images'] else ' (not rendered)'}; real-time factor "
             f"{p['real_time_factor'] or 'as fast as possible'}")
 
