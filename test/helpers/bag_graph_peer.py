@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos  # noqa: E402
+from test.helpers.ros_testing import spin_until_stopped  # noqa: E402
 
 TOPICS = {"/camera/image_raw": "sensor_msgs/msg/Image", "/tracking/chicks": "poulbot_msgs/msg/TrackedChickArray",
           "/tracking/group": "poulbot_msgs/msg/GroupState", "/experiment/events": "poulbot_msgs/msg/ExperimentEvent"}
@@ -125,12 +125,7 @@ def main() -> None:
     node.create_timer(0.5, event_tick)
     node.create_timer(0.02, supervise)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt))
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
+    spin_until_stopped(node)
 
 
 if __name__ == "__main__":

@@ -10,12 +10,12 @@ import time
 from pathlib import Path
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos  # noqa: E402
 from poulbot.tooling.stamps import stamp_to_ns  # noqa: E402
 from test.helpers.bag_readers import sequence_number  # noqa: E402
+from test.helpers.ros_testing import spin_until_stopped  # noqa: E402
 
 
 def main() -> None:
@@ -48,12 +48,9 @@ def main() -> None:
                             (Clock, "/clock", state_qos(100))):
         node.create_subscription(cls, topic, on_message(topic), qos)
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_stopped(node)
     finally:
         output.close()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

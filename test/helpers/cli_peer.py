@@ -23,10 +23,11 @@ def main() -> int:
 
     import rclpy
     from geometry_msgs.msg import Twist
-    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
     from std_msgs.msg import String
+
+    from test.helpers.ros_testing import spin_until_stopped
 
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = rclpy.create_node(args.node_name)
@@ -53,13 +54,7 @@ def main() -> int:
         publisher.publish(message)
 
     node.create_timer(1.0 / args.rate, publish)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_until_stopped(node)
     return 0
 
 

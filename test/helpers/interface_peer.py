@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from test.helpers.message_values import filled, interface_types, request_digest  # noqa: E402
+from test.helpers.ros_testing import spin_until_stopped  # noqa: E402
 from poulbot.tooling.qos import state_qos  # noqa: E402
 
 
@@ -38,12 +38,7 @@ def main() -> None:
     services = [serve(srv) for srv in interface_types("poulbot_msgs", "srv")]
     node.create_timer(0.1, lambda: [pub.publish(message) for pub, message in publishers])
     node.get_logger().info(f"publishing {len(publishers)} message types, serving {len(services)} services")
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
+    spin_until_stopped(node)
 
 
 if __name__ == "__main__":

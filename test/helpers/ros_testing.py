@@ -44,6 +44,21 @@ class RosTestNode:
         self.context.try_shutdown()
 
 
+def spin_until_stopped(node) -> None:
+    """A peer process's main loop: spin `node` (in the default context) until Ctrl-C or SIGTERM, then destroy it
+    and shut the context down."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def wait_for(predicate, timeout_s: float, what: str):
     """Poll `predicate` (no ROS spinning) until it returns something true, or raise TimeoutError naming `what`."""
     deadline = time.monotonic() + timeout_s
