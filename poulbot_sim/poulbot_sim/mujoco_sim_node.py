@@ -133,7 +133,8 @@ class MujocoSimNode(Node):
         cam = scenario.camera
         self.get_logger().info(
             f"scenario '{scenario.name}' (preset {scenario.preset}): {len(scenario.robots)} robot(s), "
-            f"{scenario.chick_count} chicks, seed {scenario.seed}; camera {cam.width_px}x{cam.height_px} at {cam.rate_hz:g} Hz"
+            f"{scenario.chick_count} chicks, seed {scenario.seed}; camera {cam.width_px}x{cam.height_px} at "
+            f"{cam.rate_hz:g} Hz"
             f"{'' if p['publish_images'] else ' (not rendered)'}; real-time factor "
             f"{p['real_time_factor'] or 'as fast as possible'}")
 

@@ -70,7 +70,8 @@ def main() -> None:
     from poulbot.sim.presets import PRESETS
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", type=Path, default=ROOT / "poulbot_sim" / "config" / "scenarios" / "group_test.yaml")
+    parser.add_argument("--scenario", type=Path,
+                        default=ROOT / "poulbot_sim" / "config" / "scenarios" / "group_test.yaml")
     parser.add_argument("--frames", type=int, default=30, help="frames measured per preset")
     parser.add_argument("--time", type=float, default=20.0, metavar="S", help="sim time before the first")
     parser.add_argument("-o", "--output", default="/tmp/presets.png", help="contact sheet PNG")

@@ -1,6 +1,6 @@
 """The overhead camera of the simulated arena: pinhole intrinsics that match what MuJoCo renders, optional
-lens distortion (OpenCV's plumb_bob model), blur and noise (and the room's light, poulbot.sim.imaging), and the pose that looks
-straight down.
+lens distortion (OpenCV's plumb_bob model), blur and noise (and the room's light, poulbot.sim.imaging), and
+the pose that looks straight down.
 
 Conventions: OpenCV's, as in sensor_msgs/CameraInfo: pixel (u, v) = (column, row) with integer values at pixel
 centres, so the principal point of a centred lens is ((W - 1) / 2, (H - 1) / 2). MuJoCo renders with square

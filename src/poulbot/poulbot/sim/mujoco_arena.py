@@ -11,8 +11,9 @@ between robots, chicks and walls are physical while the simulation stays fast. E
 - a differential-drive command path with the real robot's limits (poulbot.robot.body, poulbot.sim.diff_drive);
 - a battery (poulbot.sim.battery).
 Chicks are white-yellow capsule bodies with a head, each of its own size and colour when the scenario's
-`chicks.appearance` says so (poulbot.sim.appearance; same mass, so that they move alike). Their behaviour is poulbot.sim.chick_model, which sees
-each robot's position, whether it calls, and whether it shows the imprinting pattern.
+`chicks.appearance` says so (poulbot.sim.appearance; same mass, so that they move alike). Their behaviour is
+poulbot.sim.chick_model, which sees each robot's position, whether it calls, and whether it shows the imprinting
+pattern.
 
 `MujocoArena.step_frame()` advances one camera period; `render()` gives the camera's BGR image (through the
 scenario's imaging: light, motion blur over the exposure, noise, compression; poulbot.sim.imaging).
