@@ -21,9 +21,13 @@ import shutil
 import subprocess
 import sys
 import time
-import tomllib
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the TOML reader pip itself carries
+    from pip._vendor import tomli as tomllib
 
 import pytest
 from packaging.markers import default_environment
