@@ -67,12 +67,23 @@ def _track_series(table: TracksTable, frames: np.ndarray) -> dict[int, np.ndarra
     return series
 
 
-def close_pairs(table: TracksTable, body_length: float, robots: np.ndarray | None = None) -> list[Moment]:
-    """Contacts between two tracks, and between a track and a robot ((F, R, 2) positions on the table's
-    frames, NaN where unseen), nearer than one body length."""
+def robot_series(frames: np.ndarray, robots: dict[int, np.ndarray]) -> np.ndarray:
+    """(F, R, 2) robot positions on `frames` from {frame: (r, 2)}, NaN where unseen."""
+    count = max((len(r) for r in robots.values()), default=0)
+    grid = np.full((len(frames), count, 2), np.nan)
+    for k, frame in enumerate(frames):
+        seen = robots.get(int(frame), np.zeros((0, 2)))
+        grid[k, :len(seen)] = seen
+    return grid
+
+
+def close_pairs(table: TracksTable, body_length: float, robots: dict[int, np.ndarray] | None = None) -> list[Moment]:
+    """Contacts between two tracks, and between a track and a robot ({frame: (R, 2) positions}), nearer than one
+    body length."""
     frames, first = np.unique(table.frame, return_index=True)
     times = table.time_s[first]
     series = _track_series(table, frames)
+    robots = robot_series(frames, robots) if robots else None
     ids = sorted(series)
     pairs = [((a, b), np.linalg.norm(series[a] - series[b], axis=1), "close")
              for i, a in enumerate(ids) for b in ids[i + 1:]]
@@ -128,7 +139,7 @@ def low_confidence(table: TracksTable, threshold: float) -> list[Moment]:
 
 
 def find_moments(table: TracksTable, body_length: float, low_confidence_below: float = 0.5,
-                 robots: np.ndarray | None = None) -> list[Moment]:
+                 robots: dict[int, np.ndarray] | None = None) -> list[Moment]:
     """Every moment to check, the highest score first (then the earliest)."""
     if not (np.isfinite(body_length) and body_length > 0):
         raise ValueError(f"body length {body_length!r}: give one animal's length in the table's unit (> 0)")

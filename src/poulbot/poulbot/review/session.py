@@ -41,7 +41,7 @@ class ReviewSession:
                 "fps": footage.fps, "width_px": footage.width_px,
                 "height_px": footage.height_px, "unit": s.unit, "body_length": s.body_length,
                 "start_s": self.log.start_s, "end_s": self.log.end_s,
-                "corrections_file": str(self.corrections_path)}
+                "corrections_file": str(self.corrections_path), "left_out": s.left_out}
 
     def tracks(self) -> dict:
         """Per frame number, its tracks as the corrections leave them: [id, x_px, y_px, status]."""
@@ -49,15 +49,20 @@ class ReviewSession:
         frames: dict[str, list] = {}
         for f, i, x, y, status in zip(table.frame, table.track_id, table.x_px, table.y_px, table.status):
             frames.setdefault(str(int(f)), []).append([int(i), round(float(x), 2), round(float(y), 2), str(status)])
-        return {"frames": frames, "ids": table.ids()}
+        times = {str(f): t for f, t in table.frame_times().items()}
+        return {"frames": frames, "ids": table.ids(), "times": times}
 
     def moments(self) -> list[dict]:
         if self._moments is None:
-            self._moments = [m.as_dict() for m in find_moments(self.log.corrected, self.source.body_length)]
+            self._moments = [m.as_dict() for m in find_moments(self.log.corrected, self.source.body_length,
+                                                               robots=self.source.robots)]
         return self._moments
 
     def corrections(self) -> list[dict]:
-        return [dict(as_dict(e), description=e.describe()) for e in self.log.edits]
+        times = self.source.table.frame_times()
+        frames, stamps = np.array(list(times), dtype=int), np.array(list(times.values()))
+        return [dict(as_dict(e), description=e.describe(), frame=int(frames[np.argmin(np.abs(stamps - e.from_s))]))
+                for e in self.log.edits]
 
     # -- changing ----------------------------------------------------------------------------------------------
     def add(self, request: dict) -> Edit:

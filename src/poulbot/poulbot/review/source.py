@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -126,9 +126,16 @@ class ReviewSource:
     unit: str  # "m" or "px"
     geometry: object  # CameraGeometry: pixels <-> the tracker's floor
     chick_height: float  # the height of the animal's back the tracker positions are at
+    robots: dict = field(default_factory=dict)  # frame -> (R, 2) robot positions, the table's unit
+    left_out: int = 0  # tracks messages without a frame (a bag's)
 
     def floor_position(self, x_px: float, y_px: float) -> tuple[float, float]:
         """The tracker's floor position (its unit) of an image pixel."""
+        if self.geometry is None:
+            from poulbot.review.corrections import CorrectionError
+
+            raise CorrectionError("a move needs the camera's calibration (pixel -> metres): start the review with "
+                                  "--calibration FILE")
         x, y = self.geometry.back_project(np.array([[x_px, y_px]], dtype=float), self.chick_height)[0]
         return float(x), float(y)
 

@@ -92,12 +92,17 @@ function draw() {
     context.fillText(String(id), x + 6 * scale, y - 6 * scale);
   }
   state.shownFrame = frame;
-  $("position").textContent = `frame ${frame} · ${(frame / state.info.fps).toFixed(2)} s`;
+  $("position").textContent = `frame ${frame} · ${frameTime(frame).toFixed(2)} s`;
   $("timeline").value = String(frame);
   const names = state.selected.map((id) => `track ${id}`).join(" and ");
   $("selection").textContent = state.moving ? `click where track ${state.selected[0]} is` :
     (names ? `selected: ${names}` : "no track selected");
   for (let f = frame + 1; f <= Math.min(frame + 3, state.info.frames - 1); f++) image(f);  // read ahead
+}
+
+function frameTime(frame) {  // seconds from the recording's start
+  const stamp = state.tracks.times ? state.tracks.times[String(frame)] : undefined;
+  return stamp === undefined ? frame / state.info.fps : stamp - state.info.start_s;
 }
 
 function goTo(frame) {
@@ -125,7 +130,7 @@ function showMoments() {
   list.replaceChildren();
   state.moments.forEach((m, k) => {
     const item = document.createElement("li");
-    item.textContent = `${m.time_s.toFixed(2)} s (frame ${m.frame}) · ${m.reason} · ids ${m.ids.join(", ")} · ` +
+    item.textContent = `${(m.time_s - state.info.start_s).toFixed(2)} s (frame ${m.frame}) · ${m.reason} · ids ${m.ids.join(", ")} · ` +
       `score ${m.score.toFixed(2)} — ${m.detail}`;
     item.dataset.frame = m.frame;
     item.dataset.index = k;
@@ -158,7 +163,7 @@ function showCorrections() {
   for (const c of state.corrections) {
     const item = document.createElement("li");
     item.textContent = `${c.description}${c.why ? " — " + c.why : ""} (${c.who || "?"}, ${c.when})`;
-    item.addEventListener("click", () => goTo(Math.round(c.from_s * state.info.fps)));
+    item.addEventListener("click", () => goTo(c.frame));
     list.appendChild(item);
   }
 }
