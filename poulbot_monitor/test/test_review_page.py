@@ -2,7 +2,8 @@
 `poulbot review` on a `poulbot track` run of a short synthetic video where two dots cross; the page lists the
 crossing, space plays and pauses, a click on the crossing jumps there; two tracks are selected on the frame by clicking them, swapped with `s`,
 undone with `z` and made again with `y`; `a` applies: the corrections file (read back by the re-tracker's reader)
-and the corrected tracks CSV (and the page's export) are checked against the original tracks. No ROS node."""
+and the corrected tracks CSV (and the page's export) are checked against the original tracks. Then a move (`m`
+and a click) and a delete (`d`, undone). No ROS node."""
 from __future__ import annotations
 
 import csv
@@ -184,5 +185,26 @@ def test_jump_to_the_crossing_swap_two_ids_undo_redo_apply_and_export(tracked_ru
 
     exported = browser.evaluate("fetch(document.getElementById('export').href).then((r) => r.text())")
     assert exported == (tracked_run / "tracks_corrected.csv").read_bytes().decode()
+    # A move (m, then a click where the animal is) and a delete (d), shown at once; the delete undone.
+    (c,) = set(browser.evaluate("window.review.tracks.ids")) - {a, b}
+    frame = browser.evaluate("window.review.frame")
+    x, y = browser.evaluate(f"window.review.tracks.frames['{frame}'].find((t) => t[0] === {c}).slice(1, 3)")
+    click_track(browser, c)
+    press(browser, "m")
+    browser.wait_for("window.review.moving", 10, "the move to start")
+    canvas = browser.evaluate("(() => { const r = document.getElementById('frame').getBoundingClientRect(); "
+                              "return [r.left, r.top, r.width / 160]; })()")
+    click(browser, canvas[0] + (x + 6.0) * canvas[2], canvas[1] + y * canvas[2])
+    browser.wait_for("window.review.corrections.length === 2 && !window.review.busy", 20, "the move saved")
+    shown = browser.evaluate(f"window.review.tracks.frames['{frame}'].find((t) => t[0] === {c})")
+    assert shown[1] == pytest.approx(x + 6.0, abs=0.5) and shown[2] == pytest.approx(y, abs=0.5)
+    click_track(browser, c)
+    press(browser, "d")
+    browser.wait_for("window.review.corrections.length === 3 && !window.review.busy", 20, "the delete saved")
+    assert c not in browser.evaluate(f"window.review.tracks.frames['{frame}'].map((t) => t[0])")
+    press(browser, "z")
+    browser.wait_for("window.review.corrections.length === 2 && !window.review.busy", 20, "the delete undone")
+    assert [e.action for e in read_corrections(corrections)] == ["swap", "move"]
+
     assert browser.console_errors() == [], browser.console_errors()
     browser.screenshot(tmp_path / "review.png")
