@@ -1,0 +1,137 @@
+"""The simulated chick population beside the paper's figures (issue 24, item 1): per class, the individual test's
+d_m (mean chick-robot distance), v_m (mean speed) and delta_m (mean absolute angle between the chick's velocity and
+the direction to the robot) over simulated series, with their spread and how much the classes overlap, then
+Fisher's LDA trained on one series and tested on the others (every rotation), beside the paper's 97 %.
+
+The series are poulbot.sim.recordings.individual_series (the kinematic arena's population model, the behaviour's
+individual_test.yaml driving the robot, ideal perception), features from poulbot.analysis.features, the
+classifier poulbot.analysis.classify. The paper (Gribovskiy et al. 2010, section VI-A and Fig. 7) gives: 59 chicks
+over three experimental series; imprinted chicks follow the robot, non-imprinted mainly stay on the spot where
+released and sometimes sleep, avoiding chicks run along the walls keeping as far from the robot as they can; the
+LDA trained on one series classifies the two others 97 % correctly. It prints no per-class numbers: Fig. 7 plots
+the d_m - v_m clusters without a table, so the per-class targets are its qualitative description, and the check
+that matters is the classifier's figure (within 3 points of 97 %, not at 100 %). Nothing here changes the model.
+
+    python test/bench/chick_calibration.py [--series 1 2 3] [--chicks 20] [--duration 45] [--dt 0.2]
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+
+import numpy as np
+
+PAPER_CLASS_TEXT = {
+    "imprinted": "follow the robot: d_m small, delta_m small",
+    "non_imprinted": "stay on the spot, sometimes sleep: v_m low",
+    "avoiding": "run along the walls, far from the robot: d_m large, v_m high",
+}
+PAPER_CHICKS, PAPER_SERIES, PAPER_ACCURACY = 59, 3, 0.97
+COLUMNS = (("d_m", "d_m m", 1.0), ("v_m", "v_m cm/s", 100.0), ("delta_m_rad", "delta_m deg", 180.0 / np.pi))
+
+
+def simulated_tables(seeds, chicks: int, duration_s: float, dt_s: float):
+    from poulbot.analysis.features import FeatureTable, recording_features
+    from poulbot.sim.recordings import individual_series
+
+    return [FeatureTable.concatenate([recording_features(t) for t in individual_series(seed, chicks, duration_s, dt_s)])
+            for seed in seeds]
+
+
+def class_table(table) -> list[str]:
+    """Per class and feature: mean +- sd and the 5-95 % range, beside the paper's description."""
+    from poulbot.chicks import CLASS_CODES, CLASS_NAMES
+
+    lines = [f"{'class':14s} {'n':>3s} " + " ".join(f"{label + ' mean+-sd [5-95 %]':>34s}" for _, label, _ in COLUMNS)
+             + "   the paper (VI-A)"]
+    for code in CLASS_CODES:
+        rows = table.true_class == code
+        cells = []
+        for column, _, unit in COLUMNS:
+            values = table.values[column][rows] * unit
+            values = values[np.isfinite(values)]
+            if len(values) == 0:
+                cells.append(f"{'-':>34s}")
+                continue
+            low, high = np.percentile(values, [5, 95])
+            cells.append(f"{values.mean():8.2f} +- {values.std():6.2f} [{low:6.2f}-{high:6.2f}]")
+        name = CLASS_NAMES[code]
+        lines.append(f"{name:14s} {int(rows.sum()):3d} " + " ".join(cells) + f"   {PAPER_CLASS_TEXT.get(name, '')}")
+    return lines
+
+
+def overlap_lines(table) -> list[str]:
+    """How far apart each pair of classes is in the three features: the separation per feature (difference of
+    means over the pooled sd, Cohen's d), and the fraction of the pair's chicks nearer (in
+    standardised features) to the other class's mean than to their own."""
+    from poulbot.chicks import CLASS_CODES, CLASS_NAMES
+
+    x = table.matrix()
+    usable = np.all(np.isfinite(x), axis=1)
+    x, classes = x[usable], table.true_class[usable]
+    z = (x - x.mean(axis=0)) / np.maximum(x.std(axis=0), 1e-12)
+    lines = []
+    for a, b in itertools.combinations(CLASS_CODES, 2):
+        xa, xb = x[classes == a], x[classes == b]
+        if len(xa) < 2 or len(xb) < 2:
+            continue
+        pooled = np.sqrt((xa.var(axis=0) + xb.var(axis=0)) / 2)
+        separation = np.abs(xa.mean(axis=0) - xb.mean(axis=0)) / np.maximum(pooled, 1e-12)
+        za, zb = z[classes == a], z[classes == b]
+        ma, mb = za.mean(axis=0), zb.mean(axis=0)
+        wrong = (np.sum(np.linalg.norm(za - mb, axis=1) < np.linalg.norm(za - ma, axis=1))
+                 + np.sum(np.linalg.norm(zb - ma, axis=1) < np.linalg.norm(zb - mb, axis=1)))
+        lines.append(f"{CLASS_NAMES[a]:>13s} / {CLASS_NAMES[b]:<13s} separation (|mean difference| / sd): "
+                     + ", ".join(f"{label.split()[0]} {s:5.1f}" for (_, label, _), s in zip(COLUMNS, separation))
+                     + f"; nearer the other class's mean: {wrong}/{len(za) + len(zb)}")
+    return lines
+
+
+def rotation_lines(tables, seeds) -> tuple[list[str], list[float]]:
+    """LDA trained on each series, tested on the others together."""
+    from poulbot.analysis import classify
+    from poulbot.analysis.features import FeatureTable
+
+    lines, accuracies = [], []
+    for index, seed in enumerate(seeds):
+        model = classify.train(tables[index])
+        others = FeatureTable.concatenate([t for k, t in enumerate(tables) if k != index])
+        scores = classify.score(others.true_class, classify.predict(model, others))
+        accuracies.append(scores.accuracy)
+        lines.append(f"trained on series {seed} ({len(tables[index])} chicks, training {model.training_accuracy:.1%}), "
+                     f"tested on the {len(seeds) - 1} others ({scores.count} chicks): {scores.accuracy:.1%}")
+    return lines, accuracies
+
+
+def main() -> None:
+    from poulbot.analysis.features import FeatureTable
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--series", type=int, nargs="+", default=[1, 2, 3], help="simulator seeds, one per series")
+    parser.add_argument("--chicks", type=int, default=20, help="chicks per series (the paper: 59 over 3 series)")
+    parser.add_argument("--duration", type=float, default=45.0, metavar="S", help="length of each individual test")
+    parser.add_argument("--dt", type=float, default=0.2, metavar="S", help="time step of the simulation")
+    args = parser.parse_args()
+    if len(args.series) < 2:
+        parser.error("--series: at least two seeds (train on one, test on the others)")
+    tables = simulated_tables(args.series, args.chicks, args.duration, args.dt)
+    everything = FeatureTable.concatenate(tables)
+    print(f"simulated: {len(args.series)} series x {args.chicks} chicks, {args.duration:g} s individual tests "
+          f"(dt {args.dt:g} s); the paper: {PAPER_CHICKS} chicks over {PAPER_SERIES} series")
+    print("\n".join(class_table(everything)))
+    print("class overlap (all series together):")
+    print("\n".join("  " + line for line in overlap_lines(everything)))
+    lines, accuracies = rotation_lines(tables, args.series)
+    print("Fisher's LDA, trained on one series, tested on the others:")
+    print("\n".join("  " + line for line in lines))
+    mean = float(np.mean(accuracies))
+    within = "within" if abs(mean - PAPER_ACCURACY) <= 0.03 else "NOT within"
+    perfect = sum(a == 1.0 for a in accuracies)
+    verdict = (f"{within} 3 points of the paper; {perfect} of {len(accuracies)} rotations at 100 % "
+               + ("(the classes overlap less than the paper's)" if perfect else "(none perfect)"))
+    print(f"  mean {mean:.1%} (range {min(accuracies):.1%}-{max(accuracies):.1%}); the paper: "
+          f"{PAPER_ACCURACY:.0%} (one training series, two validation series): {verdict}")
+
+
+if __name__ == "__main__":
+    main()
