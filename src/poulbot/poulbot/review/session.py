@@ -7,7 +7,6 @@ join (a move fixes the one frame; re-tracking a bag with the file also follows t
 from __future__ import annotations
 
 import threading
-from pathlib import Path
 
 import numpy as np
 

@@ -151,7 +151,8 @@ def open_run_folder(run_folder: str | Path, source: str | Path | None = None,
 
     run_folder = Path(run_folder)
     if not run_folder.is_dir():
-        raise ReviewSourceError(f"{run_folder} is not a folder: give the output folder of `poulbot track VIDEO -o OUT/`")
+        raise ReviewSourceError(f"{run_folder} is not a folder: give the output folder of "
+                                f"`poulbot track VIDEO -o OUT/`")
     table = read_tracks_csv(run_folder / "tracks.csv")
     if len(table) == 0:
         raise ReviewSourceError(f"{run_folder / 'tracks.csv'} has no track: nothing to review")
