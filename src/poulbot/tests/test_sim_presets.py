@@ -94,6 +94,7 @@ def test_a_files_own_keys_override_its_presets_values(monkeypatch):
     ({"chicks": {"appearance": {"size_cv": 0.5}}}, "chicks.appearance.*size_cv 0.5 outside 0..0.3"),
     ({"chicks": {"appearance": {"age_days": 40}}}, "age_days 40 outside 0..28"),
     ({"chicks": {"appearance": {"dark_rgb": [2, 0, 0]}}}, "dark_rgb.*three values in 0..1"),
+    ({"imaging": {"exposure_s": 0.2}}, "exposure_s 0.2 s longer than the camera's frame period 1/10 s"),
 ])
 def test_bad_values_are_refused_with_their_range(document, message, monkeypatch):
     monkeypatch.delenv(PRESET_ENV, raising=False)

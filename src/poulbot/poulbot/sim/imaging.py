@@ -155,7 +155,7 @@ class Shadows:
             self.events.append((self._next_start_s, centre, direction))
             self._next_start_s += self._gap_s()
         duration = self.config.shadow_duration_s
-        self.events = [e for e in self.events if e[0] + duration > time_s - 60.0]
+        self.events = [e for e in self.events if e[0] + duration > time_s]  # the ended ones are gone
         shown = []
         for start, centre, direction in self.events:
             age = time_s - start

@@ -91,6 +91,9 @@ class Scenario:
         if abs(frame_steps - round(frame_steps)) > 1e-6:
             raise ScenarioError(f"scenario {self.name}: camera period 1/{self.camera.rate_hz:g} s must be a whole "
                                 f"number of physics steps of {self.time_step_s:g} s")
+        if self.imaging.exposure_s > 1.0 / self.camera.rate_hz:
+            raise ScenarioError(f"scenario {self.name}: imaging exposure_s {self.imaging.exposure_s:g} s longer than "
+                                f"the camera's frame period 1/{self.camera.rate_hz:g} s")
         for robot in self.robots:
             if not self.arena.contains(np.array(robot.start_m), margin_m=ROBOT_RADIUS_M)[0]:
                 raise ScenarioError(f"scenario {self.name}: robot {robot.robot_id} starts at {robot.start_m}, "
