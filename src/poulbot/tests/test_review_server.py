@@ -110,8 +110,12 @@ def test_corrections_are_saved_at_once_and_a_new_session_loads_them(server, run_
     again = ReviewSession(open_run_folder(run_folder))
     assert [e.describe() for e in again.log.edits] == [c["description"] for c in answer["corrections"]]
     assert again.tracks() == request(server, "/api/tracks")[1]
+    (run_folder / "tracks_corrected.csv").unlink(missing_ok=True)
+    status, exported = request(server, "/api/export.csv")
+    assert status == 200 and not (run_folder / "tracks_corrected.csv").exists()  # a download writes nothing
     status, applied = request(server, "/api/apply", {})
-    assert status == 200 and applied["corrections"] == 2 and (run_folder / "tracks_corrected.csv").is_file()
+    assert status == 200 and applied["corrections"] == 2
+    assert (run_folder / "tracks_corrected.csv").read_bytes() == exported
 
 
 def review(*arguments) -> int:
@@ -121,6 +125,8 @@ def review(*arguments) -> int:
 
 
 def test_the_cli_refuses_what_it_cannot_review(run_folder, tmp_path, capsys):
+    assert review(run_folder / "tracks.csv", "--no-browser") == 2
+    assert "is a file: track it first" in capsys.readouterr().err
     assert review(tmp_path / "nowhere", "--no-browser") == 2
     assert "is not a folder" in capsys.readouterr().err
     assert review(tmp_path, "--no-browser") == 2

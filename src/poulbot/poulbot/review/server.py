@@ -9,7 +9,7 @@ carries. Bad input is answered 400 with {"error": what was wrong and what to do}
     GET  /api/tracks              per frame, the corrected tracks [id, x_px, y_px, status]
     GET  /api/moments             the moments to check, highest score first
     GET  /api/corrections         the corrections made, with who, when, why
-    GET  /api/export.csv          the corrected tracks table
+    GET  /api/export.csv          the corrected tracks table (what /api/apply writes)
     POST /api/corrections         {action, frame|from_s, track_id[, other_track_id][, x_px, y_px], who, why}
     POST /api/undo, /api/redo     take back the last correction, or make it again
     POST /api/apply               write tracks_corrected.csv in the run folder
@@ -28,6 +28,7 @@ from urllib.parse import parse_qs, urlparse
 
 from poulbot.review.corrections import CorrectionError
 from poulbot.review.session import ReviewSession
+from poulbot.review.tracks import tracks_csv_text
 
 WEB = Path(__file__).resolve().parent / "web"
 STATIC = {"/": ("index.html", "text/html; charset=utf-8"), "/review.js": ("review.js", "text/javascript"),
@@ -109,8 +110,7 @@ class ReviewHandler(BaseHTTPRequestHandler):
             if url.path in readers:
                 return self._json(readers[url.path]())
             if url.path == "/api/export.csv":
-                path = session.apply()["tracks_csv"]
-                return self._send(HTTPStatus.OK, Path(path).read_bytes(), "text/csv")
+                return self._send(HTTPStatus.OK, tracks_csv_text(session.log.corrected).encode(), "text/csv")
         return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such endpoint (see /api/info)")
 
     # -- POST --------------------------------------------------------------------------------------------------

@@ -150,6 +150,9 @@ def open_run_folder(run_folder: str | Path, source: str | Path | None = None,
     from poulbot.vision.camera_info_yaml import read_calibration
 
     run_folder = Path(run_folder)
+    if run_folder.is_file():
+        raise ReviewSourceError(f"{run_folder} is a file: track it first (`poulbot track {run_folder} -o OUT/`), "
+                                f"then review OUT/; a bag is reviewed with --video")
     if not run_folder.is_dir():
         raise ReviewSourceError(f"{run_folder} is not a folder: give the output folder of "
                                 f"`poulbot track VIDEO -o OUT/`")

@@ -91,23 +91,31 @@ def read_tracks_csv(path: str | Path) -> TracksTable:
     return TracksTable(**arrays, columns=tuple(header))
 
 
-def write_tracks_csv(table: TracksTable, path: str | Path) -> Path:
-    """The table in its own columns, rows by frame then id (the order `poulbot track` writes), written to a
-    temporary file first so that a failed write leaves no half table."""
-    import os
+def tracks_csv_text(table: TracksTable) -> str:
+    """The table as CSV in its own columns, rows by frame then id (the order `poulbot track` writes)."""
+    import io
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     order = np.lexsort((table.track_id, table.frame))
     formats = {"frame": "{:d}", "time_s": "{:.6f}", "id": "{:d}", "x_px": "{:.2f}", "y_px": "{:.2f}",
                "x_m": "{:.5f}", "y_m": "{:.5f}", "confidence": "{:.3f}", "status": "{}"}
     source = {"id": "track_id"}
+    handle = io.StringIO(newline="")
+    writer = csv.writer(handle)
+    writer.writerow(table.columns)
+    arrays = [getattr(table, source.get(c, c)) for c in table.columns]
+    for i in order:
+        writer.writerow([formats.get(c, "{}").format(a[i].item()) for c, a in zip(table.columns, arrays)])
+    return handle.getvalue()
+
+
+def write_tracks_csv(table: TracksTable, path: str | Path) -> Path:
+    """`tracks_csv_text` written to a temporary file first, then renamed: a failed write leaves no half table."""
+    import os
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(path.name + ".part")
     with temporary.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(table.columns)
-        arrays = [getattr(table, source.get(c, c)) for c in table.columns]
-        for i in order:
-            writer.writerow([formats.get(c, "{}").format(a[i].item()) for c, a in zip(table.columns, arrays)])
+        handle.write(tracks_csv_text(table))
     os.replace(temporary, path)
     return path
