@@ -2,6 +2,7 @@
 is required, frames come as JPEG of the footage's size, corrections are checked (unknown id, time outside the
 recording, bad JSON: 400 with the reason, nothing saved), saved at once and loaded again by a new session; the
 CLI refuses a folder it cannot review (exit code 2, the problem named)."""
+import csv
 import json
 import urllib.error
 import urllib.request
@@ -116,6 +117,13 @@ def test_corrections_are_saved_at_once_and_a_new_session_loads_them(server, run_
     status, applied = request(server, "/api/apply", {})
     assert status == 200 and applied["corrections"] == 2
     assert (run_folder / "tracks_corrected.csv").read_bytes() == exported
+    import io
+    import pyarrow.parquet as pq
+
+    parquet = pq.read_table(io.BytesIO(request(server, "/api/export.parquet")[1])).to_pylist()
+    rows = list(csv.DictReader(io.StringIO(exported.decode())))
+    assert len(parquet) == len(rows) and [r["id"] for r in parquet] == [int(r["id"]) for r in rows]
+    assert [r["x_px"] for r in parquet] == pytest.approx([float(r["x_px"]) for r in rows], abs=0.006)
 
 
 def review(*arguments) -> int:

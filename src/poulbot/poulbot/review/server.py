@@ -10,6 +10,7 @@ carries. Bad input is answered 400 with {"error": what was wrong and what to do}
     GET  /api/moments             the moments to check, highest score first
     GET  /api/corrections         the corrections made, with who, when, why
     GET  /api/export.csv          the corrected tracks table (what /api/apply writes)
+    GET  /api/export.parquet      the same as Parquet (needs pyarrow, the `analysis` extra)
     POST /api/corrections         {action, frame|from_s, track_id[, other_track_id][, x_px, y_px], who, why}
     POST /api/undo, /api/redo     take back the last correction, or make it again
     POST /api/apply               write tracks_corrected.csv in the run folder
@@ -28,7 +29,7 @@ from urllib.parse import parse_qs, urlparse
 
 from poulbot.review.corrections import CorrectionError
 from poulbot.review.session import ReviewSession
-from poulbot.review.tracks import tracks_csv_text
+from poulbot.review.tracks import TracksTableError, tracks_csv_text, tracks_parquet_bytes
 
 WEB = Path(__file__).resolve().parent / "web"
 STATIC = {"/": ("index.html", "text/html; charset=utf-8"), "/review.js": ("review.js", "text/javascript"),
@@ -111,6 +112,12 @@ class ReviewHandler(BaseHTTPRequestHandler):
                 return self._json(readers[url.path]())
             if url.path == "/api/export.csv":
                 return self._send(HTTPStatus.OK, tracks_csv_text(session.log.corrected).encode(), "text/csv")
+            if url.path == "/api/export.parquet":
+                try:
+                    body = tracks_parquet_bytes(session.log.corrected)
+                except TracksTableError as error:
+                    return self._error(HTTPStatus.NOT_IMPLEMENTED, str(error))
+                return self._send(HTTPStatus.OK, body, "application/vnd.apache.parquet")
         return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such endpoint (see /api/info)")
 
     # -- POST --------------------------------------------------------------------------------------------------

@@ -119,3 +119,20 @@ def write_tracks_csv(table: TracksTable, path: str | Path) -> Path:
         handle.write(tracks_csv_text(table))
     os.replace(temporary, path)
     return path
+
+
+def tracks_parquet_bytes(table: TracksTable) -> bytes:
+    """The table as Parquet (pyarrow: the `analysis` extra), its columns and row order those of the CSV."""
+    import io
+
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise TracksTableError("Parquet needs pyarrow: pip install 'poulbot[analysis]' (or export CSV)") from None
+    order = np.lexsort((table.track_id, table.frame))
+    source = {"id": "track_id"}
+    data = {c: getattr(table, source.get(c, c))[order] for c in table.columns}
+    buffer = io.BytesIO()
+    pq.write_table(pa.table({c: (v.astype(str) if c == "status" else v) for c, v in data.items()}), buffer)
+    return buffer.getvalue()

@@ -290,6 +290,7 @@ async function start() {
   $("timeline").max = String(info.frames - 1);
   $("who").value = localStorage.getItem("review.who") || "";
   $("export").href = `/api/export.csv?token=${encodeURIComponent(token)}`;
+  $("export-parquet").href = `/api/export.parquet?token=${encodeURIComponent(token)}`;
   $("timeline").addEventListener("input", (e) => { setPlaying(false); goTo(Number(e.target.value)); });
   $("play").addEventListener("click", () => setPlaying(!state.playing));
   $("prev").addEventListener("click", () => { setPlaying(false); goTo(state.frame - 1); });
