@@ -91,6 +91,9 @@ class ReviewHandler(BaseHTTPRequestHandler):
         url = urlparse(self.path)
         if url.path in STATIC:
             name, content_type = STATIC[url.path]
+            if not (WEB / name).is_file():
+                return self._error(HTTPStatus.INTERNAL_SERVER_ERROR, f"{WEB / name} is not installed: install "
+                                   f"poulbot with its package data (poulbot/review/web/), e.g. `pip install -e`")
             return self._send(HTTPStatus.OK, (WEB / name).read_bytes(), content_type)
         if url.path == "/favicon.ico":
             return self._send(HTTPStatus.NO_CONTENT, b"", "image/x-icon")
