@@ -132,6 +132,28 @@ def review(*arguments) -> int:
     return exit_.value.code
 
 
+def test_the_cli_applies_a_corrections_file_without_the_page(run_folder, capsys):
+    import yaml
+
+    table = open_run_folder(run_folder).table
+    a, b = table.ids()[:2]
+    (run_folder / "tracks_corrected.csv").unlink(missing_ok=True)
+    (run_folder / "corrections.yaml").write_text(yaml.safe_dump({"corrections": [
+        {"action": "swap", "from_s": 1.0, "track_id": a, "other_track_id": b}]}))  # an older file: no audit fields
+    try:
+        assert review(run_folder, "--apply") == 0
+        assert "applied 1 corrections" in capsys.readouterr().out
+        with (run_folder / "tracks_corrected.csv").open() as handle:
+            rows = list(csv.DictReader(handle))
+        late = [(r["frame"], r["id"]) for r in rows if float(r["time_s"]) >= 1.0 and int(r["id"]) in (a, b)]
+        exchange = {a: b, b: a}
+        expected = [(str(f), str(exchange[int(i)])) for f, i, t in zip(table.frame, table.track_id, table.time_s)
+                    if t >= 1.0 and int(i) in (a, b)]
+        assert sorted(late) == sorted(expected) and late
+    finally:
+        (run_folder / "corrections.yaml").unlink()
+
+
 def test_the_cli_refuses_what_it_cannot_review(run_folder, tmp_path, capsys):
     assert review(run_folder / "tracks.csv", "--no-browser") == 2
     assert "is a file: track it first" in capsys.readouterr().err

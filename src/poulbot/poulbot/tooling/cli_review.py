@@ -12,7 +12,7 @@ a timeline, the ranked moments (tracks born or lost, two tracks closer than a bo
 body length in one frame, low confidence) and the corrections: swap two ids from now on, move a track, delete it
 from now on, split it, join two. Each is saved at once to RUN_FOLDER/corrections.yaml (the file
 `poulbot track BAG --corrections` reads) with who made it, when and why; Apply writes
-RUN_FOLDER/tracks_corrected.csv (for a bag, both go to the -o folder; `poulbot track BAG --corrections
+RUN_FOLDER/tracks_corrected.csv (`--apply` does that without the page; for a bag, both go to the -o folder; `poulbot track BAG --corrections
 OUT/corrections.yaml` re-tracks the bag with them). Ctrl-C stops the server.
 """
 from __future__ import annotations
@@ -58,11 +58,20 @@ def _cmd_review(args: argparse.Namespace) -> int:
         return 2
     try:
         session = ReviewSession(_open(args))
-        server = ReviewServer(session, args.host, args.port)
     except (ReviewSourceError, TracksTableError, SettingsFileError, CalibrationFileError, FootageError,
             CorrectionError, BagError, SidecarError) as error:
         print(f"poulbot review: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # e.g. an output folder that cannot be made
+        print(f"poulbot review: {error}", file=sys.stderr)
+        return 2
+    if args.apply:
+        applied = session.apply()
+        print(f"applied {applied['corrections']} corrections of {applied['corrections_file']}: wrote "
+              f"{applied['tracks_csv']} ({applied['rows']} rows, {len(applied['ids'])} tracks)")
+        return 0
+    try:
+        server = ReviewServer(session, args.host, args.port)
     except OSError as error:  # e.g. the port is taken
         print(f"poulbot review: cannot serve on {args.host}:{args.port}: {error}", file=sys.stderr)
         return 2
@@ -104,4 +113,6 @@ def add_verbs(verbs) -> None:
     parser.add_argument("--body-length", type=float, default=None, metavar="L",
                         help="one animal's length in the tracks' unit (default: from settings.yaml)")
     parser.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
+    parser.add_argument("--apply", action="store_true",
+                        help="no page: apply the folder's corrections.yaml, write tracks_corrected.csv and exit")
     parser.set_defaults(handler=_cmd_review)
