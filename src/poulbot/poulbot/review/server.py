@@ -108,6 +108,8 @@ class ReviewHandler(BaseHTTPRequestHandler):
                 return self._send(HTTPStatus.OK, session.source.frames.jpeg(int(frame.group(1))), "image/jpeg")
             except IndexError as error:
                 return self._error(HTTPStatus.NOT_FOUND, str(error))
+            except (OSError, ValueError) as error:  # a damaged frame: said, the server goes on
+                return self._error(HTTPStatus.INTERNAL_SERVER_ERROR, str(error))
         readers = {"/api/info": session.info, "/api/tracks": session.tracks, "/api/moments": session.moments,
                    "/api/corrections": session.corrections}
         with session.lock:

@@ -66,7 +66,7 @@ class ReviewSession:
     # -- changing ----------------------------------------------------------------------------------------------
     def add(self, request: dict) -> Edit:
         """A correction from the page: `frame` (or `from_s`), action, ids, for a move the pixel x_px, y_px."""
-        entry = dict(request)
+        entry = dict(request, when="")  # the time it is made, set here (not taken from the page)
         if "from_s" not in entry and "frame" in entry:
             try:
                 entry["from_s"] = self.source.frame_time_s(int(entry["frame"]))

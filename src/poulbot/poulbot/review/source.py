@@ -78,7 +78,10 @@ class FrameReader:
         if self.footage.kind == "folder":
             import cv2
 
-            return as_bgr8(cv2.imread(str(self.footage.files[index]), cv2.IMREAD_UNCHANGED))
+            image = cv2.imread(str(self.footage.files[index]), cv2.IMREAD_UNCHANGED)
+            if image is None:
+                raise OSError(f"{self.footage.files[index]}: not an image OpenCV can read (damaged, or removed)")
+            return as_bgr8(image)
         return self._video_frame(index)
 
     def _video_frame(self, index: int) -> np.ndarray:
