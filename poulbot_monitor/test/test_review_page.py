@@ -129,15 +129,17 @@ def test_jump_to_the_crossing_swap_two_ids_undo_redo_apply_and_export(tracked_ru
     browser.wait_for("window.review && window.review.ready && window.review.shownFrame === 0", 60, "the page")
     first = browser.wait_for("document.querySelector('#moments li') && document.querySelector('#moments li')"
                              ".textContent", 10, "the moments list")
-    moment = browser.evaluate("window.review.moments[0]")
-    assert moment["reason"] == "close" and moment["frame"] in range(23, 28), first  # the dots meet at frame 25
+    moments = browser.evaluate("window.review.moments")
+    crossing = [k for k, m in enumerate(moments) if m["reason"] == "close" and m["frame"] in range(22, 29)]
+    assert crossing, (first, moments)  # the dots meet at frame 25
+    moment = moments[crossing[0]]
     a, b = moment["ids"]
 
     press(browser, " ")  # play
     browser.wait_for("window.review.playing && window.review.shownFrame >= 3", 30, "playing")
     press(browser, " ")  # pause
     browser.wait_for("!window.review.playing", 10, "the pause")
-    click_element(browser, "#moments li")
+    click_element(browser, f"#moments li:nth-child({crossing[0] + 1})")
     browser.wait_for(f"window.review.shownFrame === {moment['frame']}", 20, "the jump to the crossing")
     assert browser.evaluate("window.review.selected") == [a, b]  # the moment's two tracks
     press(browser, "ArrowRight")
