@@ -205,34 +205,42 @@ class MotionModel:
     mean: from the median), over the last `memory_s` seconds. The particle filters' velocity kick per frame
     follows sqrt(diffusion x dt): darting fish need many times a chick's. Ready after `min_samples` samples."""
 
-    def __init__(self, memory_s: float = 30.0, min_samples: int = 50):
+    def __init__(self, memory_s: float = 30.0, min_samples: int = 50, every: int = 10):
         self.memory_s = float(memory_s)
         self.min_samples = int(min_samples)
-        self._last: dict[int, tuple[float, np.ndarray, np.ndarray | None]] = {}  # id: (time, position, velocity)
+        self.every = int(every)  # updates between estimates once ready (a median over the window each time)
+        self._updates = 0
+        # The tracks seen last frame: (time, ids, positions, velocities (NaN: no interval before)).
+        self._last = (-np.inf, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)))
         self._samples: deque = deque()  # (time, squared velocity change / interval, per axis)
         self._count = 0
         self.diffusion_: float | None = None
 
     def update(self, time_s: float, ids, positions: np.ndarray, length: float) -> None:
-        """The tracks seen this frame: their ids and positions (K, 2), in a unit of which `length` is one body."""
-        seen = {}
-        rates = []
-        for track_id, position in zip(ids, positions / length):
-            last = self._last.get(int(track_id))
-            velocity = None
-            if last is not None and time_s > last[0]:
-                dt = time_s - last[0]
-                velocity = (position - last[1]) / dt
-                if last[2] is not None:
-                    rates.append(float(np.mean((velocity - last[2]) ** 2)) / dt)
-            seen[int(track_id)] = (time_s, position, velocity)
-        self._last = seen  # a track not seen this frame starts again (its gap is not one interval)
-        if rates:
+        """The tracks seen this frame: their ids and positions (K, 2), in a unit of which `length` is one body.
+        A track not seen in the frame before starts again (its gap is not one interval)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        positions = np.asarray(positions, dtype=float) / length
+        velocities = np.full(positions.shape, np.nan)
+        rates = np.zeros(0)
+        last_time, last_ids, last_positions, last_velocities = self._last
+        if len(last_ids) and time_s > last_time:
+            order = np.argsort(last_ids)
+            at = np.minimum(np.searchsorted(last_ids[order], ids), len(order) - 1)
+            found = last_ids[order][at] == ids
+            rows = order[at[found]]
+            dt = time_s - last_time
+            velocities[found] = (positions[found] - last_positions[rows]) / dt
+            change = velocities[found] - last_velocities[rows]
+            rates = np.mean(change ** 2, axis=1)[~np.isnan(change).any(axis=1)] / dt
+        self._last = (time_s, ids, positions, velocities)
+        if len(rates):
             self._samples.append((time_s, rates))
             self._count += len(rates)
             while len(self._samples) > 1 and self._samples[0][0] < time_s - self.memory_s:
                 self._count -= len(self._samples.popleft()[1])
-        if self._count >= self.min_samples:
+        self._updates += 1
+        if self._count >= self.min_samples and (self.diffusion_ is None or self._updates % self.every == 0):
             # The median, not the mean: a filter restarted on a far sighting is one huge change, not motion.
             # Per sample the mean of two squared normals is sigma^2 chi2(2) / 2, whose median is sigma^2 ln 2.
             self.diffusion_ = float(np.median(np.concatenate([s for _, s in self._samples]))) / np.log(2.0)

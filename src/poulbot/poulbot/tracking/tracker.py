@@ -596,9 +596,10 @@ class ChickTracker:
         cfg, predicted = self.config, frame.predicted
         seeds = np.vstack([predicted, self._birth_seeds(predicted, blobs)])
         real_points, real_weights = points, weights
-        imputing = cfg.impute_masked and self._occlusion is not None and len(frame.robots) and len(frame.active)
+        imputing = bool(cfg.impute_masked and self._occlusion is not None and len(frame.robots) and len(frame.active))
         if imputing:
             extra_points, extra_weights = self._masked_parts(predicted, frame.robots)
+            imputing = len(extra_points) > 0  # (no animal predicted under a mask: no rounds to make)
             points, weights = np.vstack([points, extra_points]), np.concatenate([weights, extra_weights])
         if not (len(points) and len(seeds)):
             return None
