@@ -114,9 +114,9 @@ class ImageEffects:
         import cv2
 
         if self._lighting is not None:
-            rgb = rgb * self._lighting.gain(time_s)[..., None]
+            rgb = np.multiply(rgb, self._lighting.gain(time_s)[..., None], dtype=np.float32)
         if rgb.dtype != np.uint8:
-            rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+            rgb = np.clip(np.rint(rgb), 0, 255, out=np.empty(rgb.shape, np.float32)).astype(np.uint8)
         image = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
         if self._maps is not None:
             image = cv2.remap(image, self._maps[0], self._maps[1], interpolation=cv2.INTER_LINEAR,

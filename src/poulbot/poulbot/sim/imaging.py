@@ -203,10 +203,21 @@ class Lighting:
 
 def add_noise(image: np.ndarray, read_sigma: float, shot_sigma_at_white: float,
               rng: np.random.Generator) -> np.ndarray:
-    """uint8 image plus Gaussian read noise and signal-dependent shot noise (variance proportional to the value)."""
-    variance = read_sigma**2 + shot_sigma_at_white**2 * image.astype(np.float32) / 255.0
-    noisy = image + rng.standard_normal(image.shape, dtype=np.float32) * np.sqrt(variance)
-    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+    """uint8 image plus Gaussian read noise and signal-dependent shot noise (variance proportional to the value).
+    The normal draws are OpenCV's (five times as fast as numpy's here, for 2.4 M values a frame), its global
+    generator seeded from `rng` for each frame, so that frames stay reproducible; nothing else in the project
+    draws from OpenCV's generator."""
+    import cv2
+
+    sigma_by_level = np.sqrt(read_sigma**2 + shot_sigma_at_white**2 * np.arange(256, dtype=np.float32) / 255.0)
+    noisy = np.empty(image.shape, dtype=np.float32)  # in place from here
+    cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
+    cv2.randn(noisy.reshape(image.shape[0], -1), 0.0, 1.0)  # one channel: randn's scalar sigma is per channel
+    noisy *= cv2.LUT(image, sigma_by_level)
+    noisy += image
+    np.rint(noisy, out=noisy)
+    np.clip(noisy, 0, 255, out=noisy)
+    return noisy.astype(np.uint8)
 
 
 def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:

@@ -442,9 +442,10 @@ class MujocoArena:
             mj.mj_kinematics(self.model, scratch)
             mj.mj_camlight(self.model, scratch)
             self._renderer.update_scene(scratch, camera="overhead", scene_option=self._scene_option)
-            frame = self._renderer.render().astype(np.float32)
-            total = frame if total is None else total + frame
-        return total / imaging.motion_blur_samples
+            frame = self._renderer.render()
+            total = frame.astype(np.float32) if total is None else np.add(total, frame, out=total)
+        total /= imaging.motion_blur_samples
+        return total
 
     def render_labels(self) -> np.ndarray:
         """(H, W) int labels of what each pixel of the ideal (undistorted) render shows: -1 floor or nothing,

@@ -31,7 +31,8 @@ PRESETS: dict[str, dict[str, dict]] = {
             # Electronic-ballast lamps (a few % flicker, IEEE 1789-2015), 50 Hz mains, 8 ms exposure, a
             # free-running camera's start jitter of 0.5 ms (ASSUMPTION).
             "flicker_fraction": 0.08, "flicker_hz": 100.0, "exposure_s": 0.008, "exposure_jitter_s": 0.0005,
-            "motion_blur_samples": 3, "shot_noise_sigma_at_white": 3.0,
+            # No motion blur: in 8 ms a chick walking at 0.3 m/s moves 2.4 mm, about 1 px, less than the lens blur.
+            "shot_noise_sigma_at_white": 3.0,
             # Frames as recorded for later analysis: high-quality JPEG/MJPEG (ASSUMPTION).
             "jpeg_quality": 90,
         },
@@ -43,7 +44,7 @@ PRESETS: dict[str, dict[str, dict]] = {
             "light_falloff_fraction": 0.55, "light_unevenness_fraction": 0.2, "light_unevenness_scale_m": 1.5,
             # Magnetic-ballast fluorescent tubes (30-40 % flicker), mains 0.05 Hz off nominal, a rolling shutter.
             "flicker_fraction": 0.35, "flicker_hz": 100.1, "exposure_s": 0.015, "exposure_jitter_s": 0.002,
-            "readout_s": 0.03, "motion_blur_samples": 4, "shot_noise_sigma_at_white": 6.0, "jpeg_quality": 50,
+            "readout_s": 0.03, "motion_blur_samples": 3, "shot_noise_sigma_at_white": 6.0, "jpeg_quality": 50,
             "shadow_rate_per_min": 2.0, "shadow_duration_s": 6.0, "shadow_depth_fraction": 0.5, "shadow_size_m": 0.8,
         },
         "appearance": {"size_cv": 0.08, "brightness_cv": 0.12, "dark_fraction": 0.3},
