@@ -17,8 +17,8 @@ from poulbot.review.tracks import write_tracks_csv
 
 CORRECTIONS_FILE = "corrections.yaml"
 CORRECTED_TRACKS_FILE = "tracks_corrected.csv"
-HEADER = """Corrections made in `poulbot review {folder}`: from_s in the recording's time (tracks.csv's time_s),
-track ids as tracks.csv shows them, x_m/y_m in the tracker's floor unit ({unit}).
+HEADER = """Corrections made in `poulbot review {folder}`: from_s in the recording's time (the tracks' time_s),
+track ids as the tracks show them, x_m/y_m in the tracker's floor unit ({unit}).
 corrections: the re-tracker's (`poulbot track BAG --corrections FILE`); table_corrections: split and join,
 applied to the tracks table only. Each with who made it, when (UTC) and why."""
 
@@ -91,7 +91,9 @@ class ReviewSession:
 
     def _changed(self) -> None:
         self._moments = None
-        self.log.save(self.corrections_path, HEADER.format(folder=self.source.run_folder, unit=self.source.unit))
+        unit = ("metres" if self.source.unit == "m" else "the pixel camera's: x = column + 0.5, y = image height - "
+                                                         "row - 0.5")
+        self.log.save(self.corrections_path, HEADER.format(folder=self.source.run_folder, unit=unit))
 
     def apply(self) -> dict:
         """Write the corrected tracks table; what was written."""

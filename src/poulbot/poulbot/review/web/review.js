@@ -204,7 +204,7 @@ function correction(action, extra = {}) {
   const body = { action, frame: state.frame, track_id: state.selected[0], who: $("who").value, why: $("why").value,
     ...extra };
   if (needs === 2) body.other_track_id = state.selected[1];
-  submit("/api/corrections", body, (r) => `saved: ${r.added}`);
+  submit("/api/corrections", body, (r) => { $("why").value = ""; return `saved: ${r.added}`; });  // a reason per correction
   state.selected = action === "delete" ? [] : state.selected;
 }
 
