@@ -166,3 +166,19 @@ def test_motion_blur_streaks_a_moving_chick_along_its_motion_by_speed_times_expo
     added = streak_px**2 * (samples + 1) / (12 * (samples - 1))
     assert blurred[0] - still[0] == pytest.approx(added, rel=0.2)
     assert blurred[1] == pytest.approx(still[1], rel=0.05)
+
+
+def test_render_frame_takes_the_preset_by_argument_and_from_the_environment(tmp_path, monkeypatch):
+    import cv2
+
+    from poulbot.sim.render_frame import render_frame
+
+    monkeypatch.delenv(PRESET_ENV, raising=False)
+    path = tmp_path / "small.yaml"
+    path.write_text("scenario:\n  name: small\n  preset: easy\n  camera: {width_px: 258, height_px: 194}\n")
+    easy = cv2.imread(str(render_frame(path, tmp_path / "easy.png")))
+    hard = cv2.imread(str(render_frame(path, tmp_path / "hard.png", preset="hard")))
+    monkeypatch.setenv(PRESET_ENV, "hard")
+    from_environment = cv2.imread(str(render_frame(path, tmp_path / "env.png")))
+    assert np.abs(hard.astype(float) - easy).mean() > 1.0  # noise, light and compression everywhere
+    np.testing.assert_array_equal(hard, from_environment)

@@ -1,7 +1,8 @@
 """Render one frame of a scenario to a PNG, with no ROS: `poulbot sim render SCENARIO -o frame.png`.
 
 The robots drive at the given speed for the given sim time (default: stand still), so that a frame later in
-a run can be looked at; the file is what `camera/image_raw` would carry (BGR written as PNG)."""
+a run can be looked at; the file is what `camera/image_raw` would carry (BGR written as PNG). The scenario's
+preset (easy, lab, hard: poulbot.sim.presets) applies, or the one in $POULBOT_SIM_PRESET."""
 from __future__ import annotations
 
 import argparse
@@ -9,13 +10,15 @@ from pathlib import Path
 
 
 def render_frame(scenario_path: str | Path, output: str | Path, time_s: float = 0.0, linear_mps: float = 0.0,
-                 angular_radps: float = 0.0) -> Path:
+                 angular_radps: float = 0.0, preset: str | None = None) -> Path:
+    """The frame at `time_s` written to `output`; `preset` (easy, lab, hard) as in load_scenario (default: the
+    scenario's, or $POULBOT_SIM_PRESET)."""
     import cv2
 
     from poulbot.sim.mujoco_arena import MujocoArena
     from poulbot.sim.scenario import load_scenario
 
-    arena = MujocoArena(load_scenario(scenario_path))
+    arena = MujocoArena(load_scenario(scenario_path, preset))
     try:
         frames = int(round(time_s * arena.scenario.camera.rate_hz))
         for _ in range(frames):
