@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from poulbot.tooling.stamps import stamp_to_s
 from test.helpers.closed_loop import closed_loop, write_scenario
 from test.helpers.ros_testing import ros_node
 
@@ -35,7 +36,7 @@ def test_eight_imprinted_chicks_follow_the_robot_over_three_trials(tmp_path):
     def on_truth(message):
         robot = next(a for a in message.agents if a.kind == a.KIND_ROBOT)
         chicks = np.array([(a.x_m, a.y_m) for a in message.agents if a.kind == a.KIND_CHICK])
-        times.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
+        times.append(stamp_to_s(message.header.stamp))
         robot_xy.append((robot.x_m, robot.y_m))
         group_xy.append(chicks.mean(axis=0))
 

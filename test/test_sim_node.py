@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
+from poulbot.tooling.stamps import stamp_to_s
 from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
@@ -46,7 +47,7 @@ class SimObserver:
 
     @staticmethod
     def sim_time(message) -> float:
-        return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        return stamp_to_s(message.header.stamp)
 
     def robot(self, truth_message):
         return next(a for a in truth_message.agents if a.name == "poulbot1")

@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from poulbot.tooling.stamps import stamp_to_s
 from test.helpers.ros_testing import process, ros_node
 
 pytestmark = pytest.mark.graph
@@ -95,7 +96,7 @@ def test_one_future_stamped_message_then_silence_stops_the_robot_within_0_7_s(tm
         future = Time(sec=last.sec + int(FUTURE_S), nanosec=last.nanosec)
         feed.publish(future)
         sent_s = time.monotonic()
-        sent_node_s = last.sec + last.nanosec * 1e-9  # the node clock's time when it was sent (about)
+        sent_node_s = stamp_to_s(last)  # the node clock's time when it was sent (about)
 
         def first_zero():
             return next((t for t, c in feed.commands if t >= sent_s and c.linear.x == 0.0), None)
@@ -103,7 +104,7 @@ def test_one_future_stamped_message_then_silence_stops_the_robot_within_0_7_s(tm
         zero_s = ros.spin_until(first_zero, 10.0, "cmd_vel at zero after the future-stamped messages and silence")
         status = ros.spin_until(lambda: next((s for t, s in feed.statuses if t >= sent_s and s.safety_stop), None),
                                 5.0, "the safety stop in behavior/status")
-        stop_node_s = status.header.stamp.sec + status.header.stamp.nanosec * 1e-9
+        stop_node_s = stamp_to_s(status.header.stamp)
         print(f"{'sim time' if sim_time else 'wall clock'}: cmd_vel zero {(zero_s - sent_s) * 1e3:.0f} ms (wall) "
               f"after one +1 h vision/robots and tracking/group then silence; safety stop "
               f"'{status.safety_reason}' at {(stop_node_s - sent_node_s) * 1e3:.0f} ms on the node's clock")

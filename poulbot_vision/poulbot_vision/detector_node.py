@@ -25,6 +25,7 @@ from poulbot.robot.body import MARKER_COLOUR_SETS, MARKER_HEIGHT_M
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.stamps import stamp_to_s
 from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
 from poulbot.vision.foreground import (FOREGROUND_PARAMETERS, FOREGROUND_SETTING_NAMES, foreground_from_settings,
                                        settings_problem)
@@ -179,7 +180,7 @@ class DetectorNode(Node):
             self._fit_foreground(image)
             self.frame_number += 1
             return
-        time_s = header.stamp.sec + header.stamp.nanosec * 1e-9
+        time_s = stamp_to_s(header.stamp)
         foreground = self.foreground.detect(image, poses, time_s=time_s)
         self.foreground_pub.publish(foreground_message(foreground, header, self.frame_number,
                                                        self.params.values["chick_height_m"],
