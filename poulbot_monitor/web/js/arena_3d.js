@@ -4,7 +4,8 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 
-const ROBOT_RADIUS_M = 0.085, ROBOT_HEIGHT_M = 0.12, CHICK_RADIUS_M = 0.03;
+import { ROBOT_BODY_HEIGHT_M as ROBOT_HEIGHT_M, ROBOT_RADIUS_M } from "./robot_body.js";
+const CHICK_RADIUS_M = 0.03;
 const LEDS_PER_RING = 24, RING_COUNT = 3;
 const STATUS_COLOURS = { confirmed: 0xc98a12, tentative: 0xe0c060, coasting: 0x9aa3a8, lost: 0xcccccc };
 

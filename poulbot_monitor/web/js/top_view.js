@@ -1,7 +1,7 @@
 // The arena from above on a 2D canvas: walls, grid, the group's centre and dispersion circle, each chick with
 // its id and trail, each robot with its heading and its LED ring. Arena frame: origin at corner A, x right,
 // y up (the canvas's y is flipped).
-export const ROBOT_RADIUS_M = 0.085;  // the marXbot's base
+import { ROBOT_RADIUS_M } from "./robot_body.js";  // served by the monitor from poulbot.robot.body
 const CHICK_RADIUS_M = 0.03;
 const STATUS_COLOURS = { confirmed: "#c98a12", tentative: "#e0c060", coasting: "#9aa3a8", lost: "#cccccc" };
 

@@ -32,6 +32,8 @@ from urllib.parse import urlsplit
 from poulbot.tooling.refusals import RefusalCounter
 
 WEBSOCKET_PATH = "/ws"
+# The robot's dimensions for the page, written from poulbot.robot.body (the one place they are written).
+ROBOT_BODY_MODULE_PATH = "/js/robot_body.js"
 # Only these parts of the web folder are served (the page, its modules, three.js from the npm install).
 SERVED_PREFIXES = ("js/", "css/", "node_modules/three/build/", "node_modules/three/examples/jsm/")
 SERVED_TOP_LEVEL = (".html", ".css", ".js", ".png", ".ico")
@@ -69,6 +71,14 @@ class _Client:
     sending_since_s: float | None = None  # monotonic time a send began that has not finished (a stuck reader)
     closed_as_idle: bool = False  # counted once, however its close then ends
     frames_acked: int | None = None  # frames the page says it took; None: it does not acknowledge
+
+
+def robot_body_module() -> str:
+    """An ES module with the marXbot's dimensions, for the page's drawings."""
+    from poulbot.robot.body import ROBOT_BODY_HEIGHT_M, ROBOT_RADIUS_M
+
+    return (f"// Written by the monitor from poulbot.robot.body.\nexport const ROBOT_RADIUS_M = {ROBOT_RADIUS_M!r};\n"
+            f"export const ROBOT_BODY_HEIGHT_M = {ROBOT_BODY_HEIGHT_M!r};\n")
 
 
 def host_name(host_header: str | None) -> str | None:
@@ -289,9 +299,6 @@ class MonitorServer:
             return connection.respond(HTTPStatus.INTERNAL_SERVER_ERROR, f"request refused: {type(error).__name__}\n")
 
     def _answer(self, connection, request):
-        from websockets.datastructures import Headers
-        from websockets.http11 import Response
-
         self.http_requests += 1
         path = request.path.split("?", 1)[0]
         # DNS rebinding: a page of evil.example, whose name the attacker then resolves to 127.0.0.1, sends
@@ -319,6 +326,8 @@ class MonitorServer:
                 return connection.respond(HTTPStatus.FORBIDDEN, f"WebSocket refused: the page comes from {origin}, "
                                                                 f"not from this monitor\n")
             return None  # go on with the WebSocket handshake
+        if path == ROBOT_BODY_MODULE_PATH:
+            return self._static_response(robot_body_module().encode(), CONTENT_TYPES[".js"])
         file = resolve_static(self.web_root, path)
         if file is None:
             self.http_refused += 1
@@ -327,9 +336,15 @@ class MonitorServer:
             if path.startswith("/node_modules/"):
                 hint = " (three.js is installed by the build: run `make build`, which runs npm ci in web/)"
             return connection.respond(HTTPStatus.NOT_FOUND, f"not found: {path}{hint}\n")
-        body = file.read_bytes()
         content_type = (CONTENT_TYPES.get(file.suffix) or mimetypes.guess_type(file.name)[0]
                         or "application/octet-stream")
+        return self._static_response(file.read_bytes(), content_type)
+
+    @staticmethod
+    def _static_response(body: bytes, content_type: str):
+        from websockets.datastructures import Headers
+        from websockets.http11 import Response
+
         headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(body))),
                            ("Cache-Control", "no-cache"), ("Connection", "close"),
                            ("X-Content-Type-Options", "nosniff")])
