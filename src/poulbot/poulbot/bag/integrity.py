@@ -370,13 +370,13 @@ class _McapWalk:
     def _definition(self, op: int, record: _Bytes, where: str) -> None:
         """A schema or channel record: defined once (or again identically); a schema teaches the CDR checker."""
         if op == OP_SCHEMA:
-            schema_id, value = _parse_schema(record)
-            if self.schemas.setdefault(schema_id, value) != value:
+            schema_id, schema = _parse_schema(record)
+            if self.schemas.setdefault(schema_id, schema) != schema:
                 self.check.damage(where, f"schema {schema_id} defined twice, differently")
-            self.cdr.learn(value[0], value[2].decode("utf-8", "replace"))
+            self.cdr.learn(schema[0], schema[2].decode("utf-8", "replace"))
         else:
-            channel_id, value = _parse_channel(record)
-            if self.channels.setdefault(channel_id, value) != value:
+            channel_id, channel = _parse_channel(record)
+            if self.channels.setdefault(channel_id, channel) != channel:
                 self.check.damage(where, f"channel {channel_id} defined twice, differently")
 
 
@@ -464,11 +464,11 @@ def _read_summary(data: bytes, pos: int, check: FileCheck) -> _Summary | None:
 
 def _summary_record(op: int, record: _Bytes, summary: _Summary) -> None:
     if op == OP_SCHEMA:
-        key, value = _parse_schema(record)
-        summary.schemas[key] = value
+        schema_id, schema = _parse_schema(record)
+        summary.schemas[schema_id] = schema
     elif op == OP_CHANNEL:
-        key, value = _parse_channel(record)
-        summary.channels[key] = value
+        channel_id, channel = _parse_channel(record)
+        summary.channels[channel_id] = channel
     elif op == OP_CHUNK_INDEX:
         offset, entry = _parse_chunk_index(record)
         summary.chunks[offset] = entry
@@ -569,7 +569,7 @@ def check_sqlite3(path: Path, typestore=None) -> FileCheck:
                                                       "FROM message_definitions"))
             except sqlite3.DatabaseError:
                 definitions = {}
-            for name, msgtype in topics.values():
+            for _name, msgtype in topics.values():
                 cdr.learn(msgtype, definitions.get(msgtype) or "")
             for row_id, topic_id, timestamp, payload in connection.execute(
                     "SELECT id, topic_id, timestamp, data FROM messages ORDER BY id"):

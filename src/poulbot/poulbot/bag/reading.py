@@ -11,10 +11,14 @@ or row and its time), and each message is checked to be valid CDR of its topic's
 from __future__ import annotations
 
 from pathlib import Path, PurePath
+from typing import TYPE_CHECKING
 
-from poulbot.bag.integrity import MCAP_MAGIC, SQLITE_MAGIC, check_file, sqlite_cut_short
+from poulbot.bag.integrity import MCAP_MAGIC, SQLITE_MAGIC, _CdrChecker, check_file, sqlite_cut_short
 from poulbot.bag.player import check_bag_dir
 from poulbot.bag.writer import BagError
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
 
 MAX_METADATA_BYTES = 16 << 20  # metadata.yaml of a long, split bag is tens of KiB; past this it is not one
 EXTENSION_OF = {"mcap": ".mcap", "sqlite3": ".db3"}
@@ -150,8 +154,8 @@ class Bag:
     def __init__(self, path: Path, info: dict, files: list[Path], check_cdr: bool = True, typestore=None):
         self.path, self.info, self.files, self.check_cdr = path, info, files, check_cdr
         self.typestore = typestore  # a BagTypestore for the CDR check (None: one of its own)
-        self._reader = None
-        self._cdr = None
+        self._reader: AnyReader | None = None
+        self._cdr: _CdrChecker | None = None
 
     def __enter__(self) -> "Bag":
         from rosbags.highlevel import AnyReader
@@ -177,6 +181,11 @@ class Bag:
             raise AttributeError(name)
         return getattr(self._reader, name)
 
+    def _open_reader(self) -> AnyReader:
+        if self._reader is None:
+            raise BagError(f"{self.path}: the bag is not open: read it inside `with open_bag(...) as bag:`")
+        return self._reader
+
     def _failure(self, what: str, error: BaseException, after_ns: int | None = None) -> BagError:
         start = self.info["starting_time"]["nanoseconds_since_epoch"]
         located = locate_damage(self.files, start)
@@ -191,8 +200,9 @@ class Bag:
     def messages(self, connections=None, start=None, stop=None):
         """(connection, timestamp_ns, data) in time order, as AnyReader's; BagError at a damaged place."""
         last = None
-        iterator = self._reader.messages(connections=connections or (), start=start, stop=stop) \
-            if connections is not None else self._reader.messages(start=start, stop=stop)
+        reader = self._open_reader()
+        iterator = reader.messages(connections=connections or (), start=start, stop=stop) \
+            if connections is not None else reader.messages(start=start, stop=stop)
         while True:
             try:
                 connection, timestamp, data = next(iterator)
@@ -212,8 +222,6 @@ class Bag:
         """Why `data` is not valid CDR of the connection's type (None: it is). With the installed definition
         when the bag's type hash is that of the installed type (its deserializers compiled once per type
         store); else (an older definition, a type not installed) with the bag's own, as AnyReader reads it."""
-        from poulbot.bag.integrity import _CdrChecker
-
         if self._cdr is None:
             self._cdr = _CdrChecker(self.typestore)
             self._installed: dict[str, bool] = {}
@@ -227,14 +235,15 @@ class Bag:
         if self._installed[msgtype]:
             return self._cdr.problem(data, msgtype)
         try:
-            self._reader.deserialize(data, msgtype)
+            self._open_reader().deserialize(data, msgtype)
         except Exception as error:  # noqa: BLE001 - any failure: not valid CDR of the bag's definition
             return f"not valid CDR of {msgtype} ({type(error).__name__}: {error})"
         return None
 
     def deserialize(self, data, msgtype: str):
+        reader = self._open_reader()
         try:
-            return self._reader.deserialize(data, msgtype)
+            return reader.deserialize(data, msgtype)
         except Exception as error:  # noqa: BLE001 - see _failure
             raise self._failure(f"holds a message that is not valid {msgtype}", error) from None
 

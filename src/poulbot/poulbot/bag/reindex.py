@@ -17,6 +17,7 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
@@ -42,7 +43,7 @@ class _Copy:
         self.writer.open()
         with_chunk_crcs(self.writer)
         self.store = store
-        self.connections = {}
+        self.connections: dict[object, Connection] = {}  # the caller's key of a source connection -> its copy
         self.messages = 0
 
     def add(self, key, topic: str, msgtype: str, msgdef: str, serialization: str, qos_text: str) -> None:
@@ -209,9 +210,10 @@ class _Reindex:
         """Whether a file the old metadata lists is missing, broken, of another storage or cut short (then the
         metadata is rebuilt from the files that remain)."""
         broken = False
+        old = self.old or {}  # files are listed only when there is an old metadata.yaml
         for name in sorted(self.listed):
             file = self.path / Path(name).name
-            entry = next((f for f in (self.old or {}).get("files") or []
+            entry = next((f for f in old.get("files") or []
                           if isinstance(f, dict) and f.get("path") == name), {})
             held = f" (it held {entry['message_count']} messages)" if isinstance(entry.get("message_count"), int) \
                 else ""
@@ -225,8 +227,8 @@ class _Reindex:
                 self.set_aside.append((file, _aside(file, why)))
                 self.report.append(f"{file.name}: {why}{held}: left out, set aside as {_aside(file, why).name}")
                 broken = True
-            elif file.suffix != {"mcap": ".mcap", "sqlite3": ".db3"}[self.old["storage_identifier"]]:
-                self.report.append(f"{file.name}: metadata.yaml says storage {self.old['storage_identifier']}: "
+            elif file.suffix != {"mcap": ".mcap", "sqlite3": ".db3"}[old["storage_identifier"]]:
+                self.report.append(f"{file.name}: metadata.yaml says storage {old['storage_identifier']}: "
                                    f"rebuilt")
                 broken = True
             elif why == "cut short":

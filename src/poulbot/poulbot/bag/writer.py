@@ -23,8 +23,10 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rosbags.interfaces import Qos
+from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from ruamel.yaml import YAML
 
 from poulbot.bag.typestore import BagTypestore
@@ -50,9 +52,9 @@ def with_chunk_crcs(writer: Writer) -> Writer:
     readers (rosbags' own, poulbot.bag.integrity) detect bytes changed after writing. The record is written by
     rosbags, then its CRC field is filled in; `close_chunk` is looked up on the instance by rosbags' write() and
     close(), so every chunk gets one."""
-    storage = writer.storage
-    if not hasattr(storage, "close_chunk"):
+    if not isinstance(writer.storage, McapWriter):
         return writer  # SQLITE3: no chunks
+    storage: McapWriter = writer.storage
     close_chunk = storage.close_chunk
 
     def close_chunk_with_crc() -> None:
@@ -64,8 +66,23 @@ def with_chunk_crcs(writer: Writer) -> Writer:
         storage.bio.write(crc.to_bytes(4, "little"))
         storage.bio.seek(end)
 
-    storage.close_chunk = close_chunk_with_crc
+    storage.close_chunk = close_chunk_with_crc  # type: ignore[method-assign]  # rosbags' method, wrapped
     return writer
+
+
+def _mcap_storage(writer: Writer) -> McapWriter:
+    """The open MCAP storage writer of `writer`: the flush policy uses its internals (the pending chunk, the
+    file object, the chunk list), which rosbags' StorageWriter protocol does not declare."""
+    if not isinstance(writer.storage, McapWriter):
+        raise BagError(f"the bag's storage writer is {type(writer.storage).__name__}, not an open MCAP writer")
+    return writer.storage
+
+
+def _sqlite_storage(writer: Writer) -> Sqlite3Writer:
+    """The open SQLITE3 storage writer of `writer` (its connection, committed by the flush policy)."""
+    if not isinstance(writer.storage, Sqlite3Writer):
+        raise BagError(f"the bag's storage writer is {type(writer.storage).__name__}, not an open SQLITE3 writer")
+    return writer.storage
 
 
 @dataclass
@@ -76,7 +93,7 @@ class TopicRecord:
     type_hash: str
     messages: int = 0
     bytes: int = 0
-    connection: object = None  # the current file's rosbags Connection
+    connection: Connection | None = None  # the current file's
 
 
 @dataclass
@@ -127,19 +144,25 @@ class SplitBagWriter:
         with_chunk_crcs(writer)
         final = self.path / f"{name}{EXTENSIONS[self.storage]}"
         if self.storage == "mcap":
-            os.rename(writer.storage.path, final)
-            writer.storage.bio.flush()  # the header, so that even an empty killed file is an MCAP file
+            storage = _mcap_storage(writer)
+            os.rename(storage.path, final)
+            storage.bio.flush()  # the header, so that even an empty killed file is an MCAP file
         self._file = _OpenFile(writer, stage, final)
         for record in self.topics.values():
             record.connection = self._add_connection(record)
 
-    def _add_connection(self, record: TopicRecord):
-        return self._file.writer.add_connection(record.topic, record.msgtype, typestore=self.typestore.store,
+    def _open(self) -> _OpenFile:
+        if self._file is None:
+            raise BagError(f"{self.path}: the bag is closed, it takes no more topics or messages")
+        return self._file
+
+    def _add_connection(self, record: TopicRecord) -> Connection:
+        return self._open().writer.add_connection(record.topic, record.msgtype, typestore=self.typestore.store,
                                                 serialization_format="cdr",
                                                 offered_qos_profiles=record.offered_qos)
 
     def _close_file(self) -> None:
-        file, self._file = self._file, None
+        file, self._file = self._open(), None
         file.writer.close()
         yaml = YAML(typ="safe")
         stage_metadata = file.stage_dir / "metadata.yaml"
@@ -174,7 +197,8 @@ class SplitBagWriter:
             (isinstance(error, sqlite3.OperationalError) and "I/O" in str(error) and self._no_room())
         total = sum(r.messages for r in self.topics.values())
         kept = (f"recording stopped; the messages written until then are kept ({total} taken so far, the last "
-                f"{self.flush_interval_s:g} s may be lost): free some space, then run `poulbot bag reindex {self.path}`")
+                f"{self.flush_interval_s:g} s may be lost): free some space, then run "
+                f"`poulbot bag reindex {self.path}`")
         if full:
             self.failed = DiskFullError(f"{self.path}: the disk is full (or the file size limit is reached) while "
                                         f"writing {name}: {kept}")
@@ -199,14 +223,16 @@ class SplitBagWriter:
             raise self._failure(error) from None
 
     def _write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
-        file = self._file
+        file = self._open()
         if file.start_ns is None:
             file.start_ns = timestamp_ns
         elif self.max_duration_ns and timestamp_ns - file.start_ns >= self.max_duration_ns:
             self._close_file()
             self._open_file()
-            file = self._file
+            file = self._open()
             file.start_ns = timestamp_ns
+        if record.connection is None:
+            raise BagError(f"topic {record.topic} has no connection in {file.final_path.name}: add it with add_topic")
         file.writer.write(record.connection, timestamp_ns, data)
         record.messages += 1
         record.bytes += len(data)
@@ -216,7 +242,7 @@ class SplitBagWriter:
             self._flush_if_chunk_closed(file)
 
     def _flush_if_chunk_closed(self, file: _OpenFile) -> None:
-        storage = file.writer.storage
+        storage = _mcap_storage(file.writer)
         if len(storage.chunks) != file.chunk_count:  # rosbags closed a full chunk: push it to the kernel
             file.chunk_count = len(storage.chunks)
             file.chunk_opened = time.monotonic() if storage.chunk.bio.tell() else None
@@ -236,10 +262,10 @@ class SplitBagWriter:
     def _flush_due(self, file: _OpenFile, now: float) -> None:
         if self.storage == "mcap":
             if file.chunk_opened is not None and now - file.chunk_opened >= self.flush_interval_s:
-                file.writer.storage.close_chunk()
+                _mcap_storage(file.writer).close_chunk()
                 self._flush_if_chunk_closed(file)
         elif now - file.last_commit >= self.flush_interval_s:
-            file.writer.storage.conn.commit()
+            _sqlite_storage(file.writer).conn.commit()
             file.last_commit = now
 
     def close(self) -> None:
