@@ -18,7 +18,8 @@ def main() -> None:
 
     from poulbot.audio.localisation import SrpPhatLocaliser, pyroomacoustics_srp_phat
     from poulbot.audio.pipeline import CallPipeline
-    from poulbot.audio.simulation import CallPolicy, microphone_ring, simulate_recording
+    from poulbot.audio.calls import microphone_ring
+    from poulbot.audio.simulation import CallPolicy, simulate_recording
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--smoke", action="store_true", help="a short run (CI)")

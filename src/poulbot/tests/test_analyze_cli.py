@@ -11,7 +11,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from poulbot.analysis.simulate_series import group_test, individual_test, write_bag
+from poulbot.sim.recordings import group_test, individual_test, write_bag
 from poulbot.sim.chick_model import AVOIDING, IMPRINTED, NON_IMPRINTED
 
 POULBOT = str(Path(sys.executable).parent / "poulbot")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from poulbot.analysis.simulate_series import individual_series
+    from poulbot.sim.recordings import individual_series
 
     out = Path(args.output)
     for seed in range(1, args.simulate_series + 1):
