@@ -99,9 +99,9 @@ class CallDetector:
         self.bin_hz = self.fs / c.frame
         self.norm = 2.0 / (c.frame * float(np.sum(self.window ** 2))) / 0.5   # mean square re. a full-scale sine
         self.buffer = np.zeros((0, channel_count), np.float32)
-        self.buffer_start = None     # absolute index of buffer[0]
-        self.next_frame = None       # absolute index of the next frame's first sample
-        self.floor_db = None
+        self.buffer_start: int | None = None     # absolute index of buffer[0]
+        self.next_frame: int | None = None       # absolute index of the next frame's first sample
+        self.floor_db: float | None = None
         self.frames_seen = 0
         self.gaps = 0
         self._open: list | None = None     # [(frame's first sample, level, peak Hz)...] of the current call
@@ -136,6 +136,7 @@ class CallDetector:
 
     def _process(self) -> list[CallEvent]:
         c = self.config
+        assert self.next_frame is not None and self.buffer_start is not None  # set by push before it calls this
         offset = self.next_frame - self.buffer_start
         count = (len(self.buffer) - offset - c.frame) // c.hop + 1
         events: list[CallEvent] = []

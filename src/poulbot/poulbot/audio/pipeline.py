@@ -34,6 +34,8 @@ class CallPipeline:
         self.origin: tuple[int, int] | None = None    # (sample index, stamp ns) of the stream's first block
 
     def stamp_ns(self, sample_index: int) -> int:
+        if self.origin is None:
+            raise ValueError("no samples pushed yet: the stream's stamps start at its first block")
         index0, stamp0 = self.origin
         return int(stamp0 + round((sample_index - index0) * 1e9 / self.fs))
 

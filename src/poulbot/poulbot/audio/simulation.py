@@ -28,8 +28,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from poulbot.arena import Arena
-from poulbot.audio.calls import DISTRESS, PLEASURE, SPEED_OF_SOUND_MPS
-from poulbot.audio.calls import microphone_ring  # noqa: F401  (re-exported: the simulated array's default layout)
+from poulbot.audio.calls import (
+    DISTRESS,
+    PLEASURE,
+    SPEED_OF_SOUND_MPS,
+    microphone_ring,  # noqa: F401  (re-exported: the simulated array's default layout)
+)
 
 
 @dataclass(frozen=True)
@@ -133,6 +137,7 @@ class CallPolicy:
             self._next_call_s = time_s + self.rng.exponential(1.0 / self.distress_rate_hz, n)
             self._in_bout = np.ones(n, bool)
             self._bout_switch_s = time_s + self.rng.exponential(self.distress_bout_s, n)
+        assert self._in_bout is not None and self._bout_switch_s is not None  # drawn with _next_call_s
         state = self.states(pos, robot_positions_m, sleeping)
         end = time_s + dt_s
         calls = []

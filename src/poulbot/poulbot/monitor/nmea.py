@@ -193,14 +193,14 @@ class Sentence:
     fields: tuple[str, ...]
     checksummed: bool = True
 
-    def as_dict(self) -> dict[str, str]:
+    def as_dict(self) -> dict[str, str | tuple[str, ...]]:
         """The named fields of a PoulBot sentence (SENTENCE_FIELDS); trailing extra fields under 'extra'."""
         names = SENTENCE_FIELDS.get(self.name)
         if names is None:
             raise KeyError(f"${self.name} has no named fields (PoulBot sentences: {', '.join(SENTENCE_FIELDS)})")
         if len(self.fields) < len(names):
             raise ValueError(f"${self.name} has {len(self.fields)} fields, needs {len(names)}")
-        values = dict(zip(names, self.fields))
+        values: dict[str, str | tuple[str, ...]] = dict(zip(names, self.fields))
         values["extra"] = self.fields[len(names):]
         return values
 

@@ -39,13 +39,26 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
-from poulbot.monitor.nmea import (AUTH_ATTEMPTS, CONTROL_COMMANDS, MAX_LINE_BYTES, Rejected, Sentence,
-                                  SentenceParser, record_sentence)
+from poulbot.monitor.nmea import (
+    AUTH_ATTEMPTS,
+    CONTROL_COMMANDS,
+    MAX_LINE_BYTES,
+    Rejected,
+    Sentence,
+    SentenceParser,
+    record_sentence,
+)
 from poulbot.tooling.refusals import RefusalCounter
 
 Reply = Callable[[bool, str], None]
 ControlHandler = Callable[[str, Sequence[str], Reply], None]  # (command, fields, reply); must not block
 MAX_REFUSED_LINES = 100
+
+
+def _resolve(future: asyncio.Future) -> None:
+    """Resolve `future` (the server's stop signal) unless it is already."""
+    if not future.done():
+        future.set_result(None)
 
 
 @dataclass
@@ -106,6 +119,7 @@ class AuthLimiter:
     def failed(self, host: str) -> tuple[int, float]:
         """Count one wrong token; returns (failures so far, seconds this address must now wait)."""
         entry = self._entry(host, create=True)
+        assert entry is not None  # created if missing
         now = self.clock()
         entry.count += 1
         entry.last_s = now
@@ -267,6 +281,8 @@ class CommandHandler:
             post(record_sentence("OK", command=name, message=message) if ok
                  else record_sentence("ERROR", code="failed", command=name, message=message))
 
+        if self.on_control is None:  # the callers check first
+            return self._error(name, "this server is connected to no behaviour node", "failed")
         try:
             self.on_control(name, fields, reply)
         except Exception as error:  # noqa: BLE001 - the client is told, the server goes on
@@ -357,9 +373,10 @@ class NmeaServer:
         return self
 
     def close(self) -> None:
-        if self._loop is not None and self._stop is not None and self._thread is not None:
+        stop = self._stop
+        if self._loop is not None and stop is not None and self._thread is not None:
             try:
-                self._loop.call_soon_threadsafe(lambda: self._stop.done() or self._stop.set_result(None))
+                self._loop.call_soon_threadsafe(_resolve, stop)
             except RuntimeError:  # the loop already ended
                 pass
             self._thread.join(timeout=5.0)
@@ -501,7 +518,9 @@ class NmeaServer:
         host = str(peer[0]) if isinstance(peer, tuple) else str(peer)
         if not self._prepare_socket(writer) or self._refused_for_room(host, writer):
             return
-        self._tasks.add(asyncio.current_task())
+        task = asyncio.current_task()
+        if task is not None:  # always, in a coroutine
+            self._tasks.add(task)
         client = _Client(reader, writer, address, host, self.max_line_bytes)
         self._clients.append(client)
         self._stats.accepted += 1
@@ -575,7 +594,8 @@ class NmeaServer:
             if not outcome.refused:
                 client.stats.proven = True
                 client.last_activity_s = time.monotonic()
-                if item.name.upper() == "ESTOP":  # who stopped (or released) the robot, for the record
+                # who stopped (or released) the robot, for the record
+                if isinstance(item, Sentence) and item.name.upper() == "ESTOP":
                     self._log(f"client {client.stats.address}: ${item.name},{','.join(item.fields) or 'true'} "
                               "(emergency stop) passed to the behaviour node")
             if outcome.close:

@@ -26,10 +26,13 @@ import time
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable
 from urllib.parse import urlsplit
 
 from poulbot.tooling.refusals import RefusalCounter
+
+if TYPE_CHECKING:
+    from websockets.asyncio.server import ServerConnection
 
 WEBSOCKET_PATH = "/ws"
 # The robot's dimensions for the page, written from poulbot.robot.body (the one place they are written).
@@ -51,6 +54,12 @@ CONTENT_TYPES = {".js": "text/javascript; charset=utf-8", ".html": "text/html; c
                  ".ico": "image/x-icon"}
 
 
+def _resolve(future: asyncio.Future) -> None:
+    """Resolve `future` (the server's stop signal) unless it is already."""
+    if not future.done():
+        future.set_result(None)
+
+
 @dataclass
 class ClientStats:
     client_id: int
@@ -63,7 +72,7 @@ class ClientStats:
 
 @dataclass
 class _Client:
-    connection: object
+    connection: ServerConnection
     stats: ClientStats
     frame: str | None = None
     queue: collections.deque = field(default_factory=lambda: collections.deque(maxlen=MAX_QUEUED_MESSAGES))
@@ -149,7 +158,7 @@ class MonitorServer:
         self.http_requests = 0
         self.http_refused = 0
         self.websocket_refused = 0
-        self._open: dict[object, float] = {}  # every TCP connection -> monotonic time it was accepted
+        self._open: dict[ServerConnection, float] = {}  # every TCP connection -> monotonic time it was accepted
         self._clients: dict[int, _Client] = {}
         self._retained: dict[str, str] = {}
         self._closed: collections.deque[ClientStats] = collections.deque(maxlen=100)
@@ -171,9 +180,10 @@ class MonitorServer:
             raise self._error
 
     def close(self) -> None:
-        if self._loop is not None and self._stop is not None and not self._loop.is_closed():
+        stop = self._stop
+        if self._loop is not None and stop is not None and not self._loop.is_closed():
             try:
-                self._loop.call_soon_threadsafe(lambda: self._stop.done() or self._stop.set_result(None))
+                self._loop.call_soon_threadsafe(_resolve, stop)
             except RuntimeError:
                 pass  # the loop already ended
         if self._thread is not None:
@@ -232,7 +242,7 @@ class MonitorServer:
 
         return TrackedConnection
 
-    def _accepted(self, connection) -> None:
+    def _accepted(self, connection: ServerConnection) -> None:
         self._open[connection] = time.monotonic()
         if len(self._open) <= self.max_connections:
             return
@@ -247,7 +257,7 @@ class MonitorServer:
             del self._open[victim]  # at once: its connection_lost comes later, and it must not be picked again
             victim.transport.abort()
 
-    def _idlest(self, exclude) -> object | None:
+    def _idlest(self, exclude: ServerConnection) -> ServerConnection | None:
         """The connection to close for a new one: the oldest that has sent no request yet, else the WebSocket
         without the token that has been stuck longest on a send, else the oldest WebSocket without the token
         (a page reconnects by itself within a second); None if every connection has shown the token."""
@@ -262,7 +272,7 @@ class MonitorServer:
             return min(stuck, key=lambda item: item[0])[1]
         return anonymous[0].connection if anonymous else None  # dicts keep order: the oldest first
 
-    def _lost(self, connection) -> None:
+    def _lost(self, connection: ServerConnection) -> None:
         opened = self._open.pop(connection, None)
         if opened is not None and connection.request is None \
                 and time.monotonic() - opened >= 0.95 * self.handshake_timeout_s:

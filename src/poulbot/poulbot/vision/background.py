@@ -197,6 +197,8 @@ class RunningBackground:
         return self
 
     def _begin(self) -> None:
+        if self._start.background_ is None:
+            raise ValueError(f"the running background starts from {self.frame_count} frames: fit or update with more")
         self.background_ = self._start.background_.copy()
         self._accumulator = self.background_.astype(np.float32)
 
@@ -207,6 +209,7 @@ class RunningBackground:
         if dt_s is None or not np.isfinite(dt_s) or dt_s < 0:
             raise ValueError(f"a running background with a time constant in seconds needs each frame's interval "
                              f"dt_s >= 0 (the frames' times), got {dt_s}")
+        assert self.time_constant_s is not None  # one of the two is given (__post_init__)
         return float(1.0 - np.exp(-dt_s / self.time_constant_s))
 
     def update(self, frame: np.ndarray, exclude: np.ndarray | None = None, dt_s: float | None = None) -> None:
@@ -218,6 +221,7 @@ class RunningBackground:
             if self._start.ready:
                 self._begin()
             return
+        assert self.background_ is not None and self._accumulator is not None  # ready: _begin set both
         if grey.shape != self.background_.shape:
             raise ValueError(f"frame of shape {grey.shape}, the background is {self.background_.shape}")
         keep = None if exclude is None else cv2.bitwise_not((exclude > 0).astype(np.uint8) * 255)

@@ -141,7 +141,8 @@ def detect_board(image: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     corners = corners.astype(np.float32).reshape(-1, 1, 2)
     # The search window: under half the smallest square's side in the image, so it never reaches a neighbour.
     grid = corners.reshape(board.rows, board.columns, 2)
-    spacing = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1), axis=2).min())
+    spacing = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(),
+                  np.linalg.norm(np.diff(grid, axis=1), axis=2).min())
     half = int(np.clip(spacing * 0.4, 2, 11))
     cv2.cornerSubPix(grey, corners, (half, half), (-1, -1), _criteria(60, 1e-4))
     return corners.reshape(-1, 2).astype(np.float64)
@@ -149,7 +150,7 @@ def detect_board(image: np.ndarray, board: BoardSpec) -> np.ndarray | None:
 
 def list_images(spec: str | Path | Sequence[str | Path]) -> list[Path]:
     """The image files named by a folder, a glob pattern, a file, or a list of these, sorted."""
-    if isinstance(spec, (list, tuple)):
+    if not isinstance(spec, (str, Path)):
         return [path for item in spec for path in list_images(item)]
     path = Path(spec)
     if path.is_dir():
@@ -171,7 +172,10 @@ def detect_boards(images: Iterable[np.ndarray | str | Path], board: BoardSpec,
 
     detections: BoardDetections | None = None
     for index, image in enumerate(images):
-        name = names[index] if names is not None else (str(image) if isinstance(image, (str, Path)) else f"view {index}")
+        if names is not None:
+            name = names[index]
+        else:
+            name = str(image) if isinstance(image, (str, Path)) else f"view {index}"
         if isinstance(image, (str, Path)):
             loaded = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE)
             if loaded is None:
@@ -555,6 +559,8 @@ def _solve(method: str, intrinsics: Intrinsics, detections: BoardDetections | No
     if method == "pnp":
         return solve_floor_pose(intrinsics, points)
     if method == "joint":
+        if detections is None:
+            raise CalibrationError("method 'joint' needs checkerboard views: give the board images")
         return solve_joint(intrinsics, detections, points, distortion_model)
     if method == "floor":
         return solve_floor_only(intrinsics, points, "k1" if detections is None else distortion_model)
@@ -607,7 +613,7 @@ def calibrate(points: FloorPoints, intrinsics: Intrinsics | None = None, detecti
         candidates = ["pnp", "joint", "floor"] if detections is not None and detections.views else (
             ["pnp", "floor"] if boards else ["floor"])
         scores = {m: cross_validate(m, intrinsics, detections, fit, distortion_model, seed=seed) for m in candidates}
-        chosen = min(scores, key=scores.get)
+        chosen = min(scores, key=lambda m: scores[m])
         if not np.isfinite(scores[chosen]):
             raise CalibrationError(f"no method could calibrate from these points (cross-validation: {scores})")
     else:

@@ -171,7 +171,7 @@ class CaptureSource(FrameSource):
         super().__init__(f"camera {target!r}" if api != cv2.CAP_GSTREAMER else f"GStreamer pipeline {target!r}")
         self.target, self.api = target, api
         self.width_px, self.height_px, self.fps = width_px, height_px, fps
-        self._capture = None
+        self._capture: cv2.VideoCapture | None = None
         self._count = 0
 
     @property
@@ -226,7 +226,7 @@ class ImageFolderSource(FrameSource):
         self.folder, self.loop = Path(folder), loop
         self._files: list[Path] | None = None
         self._next = 0
-        self._last_key = None
+        self._last_key: list | None = None
         self.passes = 0  # completed passes through the folder (loop)
 
     @property
@@ -296,12 +296,12 @@ class VideoFileSource(FrameSource):
         super().__init__(f"video file {path}")
         self.path, self.loop = Path(path), loop
         self.sidecar = Path(sidecar) if sidecar is not None else sidecar_path(self.path)
-        self._capture = None
+        self._capture: cv2.VideoCapture | None = None
         self._stamps: np.ndarray | None = None
         self._next = 0  # index in the file of the next frame
         self.passes = 0
         self._pass_offset_ns = 0
-        self._ahead = None  # (index, image) of the frame after `_next`, read ahead (see _decode)
+        self._ahead: tuple[int, np.ndarray] | None = None  # (index, image) of the frame after `_next` (_decode)
         self._position = 0  # index of the frame the capture reads next
         self._frame_count: int | None = None  # as the container states it
         self._decoded = 0  # frames decoded since the file was opened
@@ -340,8 +340,13 @@ class VideoFileSource(FrameSource):
         self._position = self._next
         self._decoded = self._next - self.bad_frames  # as if read from the start
 
+    def _open_capture(self) -> cv2.VideoCapture:
+        if self._capture is None:
+            raise SourceError(f"{self.description} is not open")
+        return self._capture
+
     def _seek(self, index: int) -> bool:
-        capture = self._capture
+        capture = self._open_capture()
         capture.set(cv2.CAP_PROP_POS_FRAMES, index)
         if int(round(capture.get(cv2.CAP_PROP_POS_FRAMES))) == index:
             return True
@@ -399,7 +404,8 @@ class VideoFileSource(FrameSource):
         after the damage are the file's last ones (exact for one damaged stretch; with several, the earlier
         stretches are placed as late as they can be). The frames skipped are counted as bad frames. Past the
         stated end, or when nothing after decodes, the file ends there (a cut recording)."""
-        ok, image = self._capture.read()
+        capture = self._open_capture()
+        ok, image = capture.read()
         if ok and image is not None:
             self._decoded += 1
             self._position += 1
@@ -409,7 +415,7 @@ class VideoFileSource(FrameSource):
             self._ended(stated)
             return None
         for _ in range(MAX_FAILED_READS):
-            ok, image = self._capture.read()
+            ok, image = capture.read()
             if ok and image is not None:
                 break
         else:
@@ -625,11 +631,11 @@ class Pacer:
         self.reset()
 
     def reset(self) -> None:
-        self._anchor_s = None  # consumer time of the anchor frame
-        self._anchor_ns = None  # its timestamp (recorded) ...
+        self._anchor_s: float | None = None  # consumer time of the anchor frame
+        self._anchor_ns: int | None = None  # its timestamp (recorded) ...
         self._count = 0  # ... or the number of periods since it (fixed)
-        self._period_in_use = None
-        self._last_ns = None
+        self._period_in_use: float | None = None
+        self._last_ns: int | None = None
 
     def _fixed_due(self, rate_hz: float, now: float) -> float:
         period = 1.0 / rate_hz
@@ -651,7 +657,7 @@ class Pacer:
         if frame.timestamp_ns is None:
             return now if self.fallback_rate_hz is None else self._fixed_due(self.fallback_rate_hz, now)
         stamp = frame.timestamp_ns
-        if self._anchor_ns is None or self._last_ns is None or stamp < self._last_ns:
+        if self._anchor_s is None or self._anchor_ns is None or self._last_ns is None or stamp < self._last_ns:
             self._anchor_s, self._anchor_ns = now, stamp
         self._last_ns = stamp
         due = self._anchor_s + (stamp - self._anchor_ns) * 1e-9

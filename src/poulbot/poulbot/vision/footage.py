@@ -16,11 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
 from poulbot.vision.camera_geometry import CameraGeometry
+
+if TYPE_CHECKING:
+    import cv2
 
 PIXEL_CAMERA_NAME = "pixel_camera"  # camera_name of a pixel camera's calibration file: not a real calibration
 PIXEL_CAMERA_HEIGHT = 2.0  # the pixel camera's height over the floor, in its units (it looks straight down)
@@ -84,7 +87,7 @@ class _VideoFrames:
 
     def __init__(self, path: Path):
         self.path = path
-        self.capture = None
+        self.capture: cv2.VideoCapture | None = None  # while in `with`
         self.index = 0
 
     def __enter__(self):
@@ -94,12 +97,18 @@ class _VideoFrames:
         return self
 
     def __exit__(self, *_exc) -> None:
-        self.capture.release()
+        self._open().release()
+
+    def _open(self) -> cv2.VideoCapture:
+        if self.capture is None:
+            raise FootageError(f"{self.path}: read the video's frames inside `with`")
+        return self.capture
 
     def skip(self, frames: int) -> bool:
         """Pass over `frames` frames (grabbed, not converted to images); False at the end."""
+        capture = self._open()
         for _ in range(frames):
-            if not self.capture.grab():
+            if not capture.grab():
                 return False
             self.index += 1
         return True
@@ -107,7 +116,7 @@ class _VideoFrames:
     def read(self) -> _Frame | None:
         from poulbot.vision.camera_source import as_bgr8
 
-        ok, image = self.capture.read()
+        ok, image = self._open().read()
         if not ok or image is None:
             return None
         self.index += 1

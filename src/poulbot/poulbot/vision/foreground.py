@@ -38,8 +38,17 @@ import numpy as np
 from poulbot.arena import Arena
 from poulbot.robot.body import ROBOT_TOP_HEIGHT_M
 from poulbot.tooling.ros_params import ParamSpec, did_you_mean
-from poulbot.vision.background import (CONTRASTS, ImageBackground, MedianBackground, RunningBackground, as_grey,
-                                       choose_contrast, evenly_spaced, otsu_threshold, signed_difference)
+from poulbot.vision.background import (
+    CONTRASTS,
+    ImageBackground,
+    MedianBackground,
+    RunningBackground,
+    as_grey,
+    choose_contrast,
+    evenly_spaced,
+    otsu_threshold,
+    signed_difference,
+)
 from poulbot.vision.camera_geometry import CameraGeometry
 
 MODES = ("colour", "background")
@@ -281,8 +290,9 @@ class ForegroundDetector:
             self.contrast_, dark, bright = choose_contrast(greys, background, region)
             self.contrast_tails_ = (dark, bright)
         if self.min_difference is None:
-            self.threshold_ = otsu_threshold([signed_difference(g, background, self.contrast_) for g in greys],
-                                             region)
+            contrast = self.contrast_
+            assert contrast is not None  # the given one, or chosen just above
+            self.threshold_ = otsu_threshold([signed_difference(g, background, contrast) for g in greys], region)
 
     def background_image(self) -> np.ndarray:
         """The background model now, as a full-resolution grey image (0 outside the region worked on), e.g. to
@@ -343,6 +353,7 @@ class ForegroundDetector:
             robots = self.robot_footprint(robot_poses)[self._roi]
         if self.mode == "background":
             grey = as_grey(small)
+            assert self.contrast_ is not None and self.threshold_ is not None  # fitted: both resolved
             difference = signed_difference(grey, self.background_model.background_, self.contrast_)
             _, mask = cv2.threshold(difference, self.threshold_, 255, cv2.THRESH_BINARY)
         else:
@@ -460,7 +471,7 @@ def check_rectangle(roi_px: Sequence[float], width_px: int, height_px: int) -> t
     return x0, y0, x1, y1
 
 
-def check_polygon(corners_px, width_px: int, height_px: int) -> np.ndarray:
+def check_polygon(corners_px, width_px: float, height_px: float) -> np.ndarray:
     """(K, 2) corners of a polygonal region of interest inside the image, or ValueError saying why not."""
     corners = np.asarray(corners_px, dtype=float)
     if corners.ndim == 1 and corners.size % 2 == 0:
@@ -565,7 +576,7 @@ def settings_problem(settings: Mapping[str, Any], width_px: int | None = None,
             return problem
     values = {**{spec.name: spec.default for spec in FOREGROUND_PARAMETERS}, **settings}
     try:
-        if _given(values["roi_px"]) and width_px is not None:
+        if _given(values["roi_px"]) and width_px is not None and height_px is not None:
             check_rectangle(values["roi_px"], width_px, height_px)
         elif _given(values["roi_px"]) and len(values["roi_px"]) != 4:
             return f"roi_px needs 4 values [x0, y0, x1, y1], got {list(values['roi_px'])}"
@@ -599,7 +610,8 @@ def foreground_from_settings(settings: Mapping[str, Any], geometry: CameraGeomet
                              arena: Arena | None = None) -> ForegroundDetector:
     """A detector from a plain dict of foreground settings (FOREGROUND_PARAMETERS' names, the detector node's
     parameters; the missing ones take their defaults), for frames seen through `geometry` on `arena` (if not
-    given: a square of side `arena_size_m`). ValueError names a bad setting. Call `fit(frames)` (or `partial_fit`) when `fitted` is False."""
+    given: a square of side `arena_size_m`). ValueError names a bad setting. Call `fit(frames)` (or `partial_fit`)
+    when `fitted` is False."""
     problem = settings_problem(settings, geometry.width_px, geometry.height_px)
     if problem:
         raise ValueError(problem)
@@ -608,7 +620,8 @@ def foreground_from_settings(settings: Mapping[str, Any], geometry: CameraGeomet
     if v["foreground_mode"] == "background" and v["background_source"] == "file":
         background = read_background_file(v["background_file"], geometry.width_px, geometry.height_px)
     detector = ForegroundDetector(
-        geometry, arena=arena if arena is not None else Arena(size_m=float(v["arena_size_m"])), feature_height_m=float(v["chick_height_m"]),
+        geometry, arena=arena if arena is not None else Arena(size_m=float(v["arena_size_m"])),
+        feature_height_m=float(v["chick_height_m"]),
         downsample=int(v["downsample"]), mode=v["foreground_mode"], min_brightness=int(v["min_brightness"]),
         min_yellowness=int(v["min_yellowness"]), max_colourfulness=int(v["max_colourfulness"]),
         background=background, min_difference=int(v["threshold"]) or None, bin_size_m=float(v["bin_size_m"]),

@@ -25,15 +25,23 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, TextIO
 
 import cv2
 import numpy as np
 
 from poulbot.vision.camera_source import VideoFileSource
+
 # The sidecar's names are importable from here too (the recorder's callers use them with it).
-from poulbot.vision.sidecar import (SIDECAR_HEADER, SIDECAR_SUFFIX, Sidecar, SidecarError,  # noqa: F401
-                                    free_path, read_sidecar, sidecar_path)
+from poulbot.vision.sidecar import (  # noqa: F401
+    SIDECAR_HEADER,
+    SIDECAR_SUFFIX,
+    Sidecar,
+    SidecarError,
+    free_path,
+    read_sidecar,
+    sidecar_path,
+)
 
 CODECS = {"HFYU": True, "FFV1": True, "MJPG": False}  # fourcc -> lossless
 CONTAINERS = (".avi", ".mkv")
@@ -61,8 +69,8 @@ class VideoRecorder:
         self.sidecar = sidecar_path(self.path)
         self.frame_count = 0
         self.frame_size: tuple[int, int] | None = None  # (width, height)
-        self._writer = None
-        self._rows = None
+        self._writer: cv2.VideoWriter | None = None
+        self._rows: TextIO | None = None  # the sidecar
 
     def _open(self, width: int, height: int) -> None:
         for path in (self.path, self.sidecar):
@@ -70,20 +78,19 @@ class VideoRecorder:
                 raise RecorderError(f"{path} exists: not overwriting a recording")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._rows = open(self.sidecar, "x", buffering=1)
+            rows = open(self.sidecar, "x", buffering=1)  # open until close()
         except OSError as error:
             raise RecorderError(f"cannot create {self.sidecar}: {error}") from None
-        writer = cv2.VideoWriter(str(self.path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*self.codec), self.fps,
+        writer = cv2.VideoWriter(str(self.path), cv2.CAP_FFMPEG, cv2.VideoWriter.fourcc(*self.codec), self.fps,
                                  (width, height), True)
         if not writer.isOpened():
-            self._rows.close()
-            self._rows = None
+            rows.close()
             self.sidecar.unlink(missing_ok=True)
             raise RecorderError(f"OpenCV cannot write {self.codec} to {self.path}")
-        self._writer = writer
+        self._writer, self._rows = writer, rows
         self.frame_size = (width, height)
-        self._rows.write(SIDECAR_HEADER + "\n")
-        self._rows.flush()
+        rows.write(SIDECAR_HEADER + "\n")
+        rows.flush()
 
     def write(self, image: np.ndarray, stamp_ns: int, wall_ns: int | None = None) -> int:
         """Appends one frame; returns its index."""
@@ -94,13 +101,16 @@ class VideoRecorder:
             if self._rows is not None or self.frame_count:
                 raise RecorderError(f"{self.path} is closed")
             self._open(width, height)
-        elif (width, height) != self.frame_size:
+        elif self.frame_size is not None and (width, height) != self.frame_size:
             raise RecorderError(f"{self.path}: frame size {width}x{height} differs from the recording's "
                                 f"{self.frame_size[0]}x{self.frame_size[1]}")
-        self._writer.write(np.ascontiguousarray(image))
+        writer, rows = self._writer, self._rows
+        if writer is None or rows is None:  # _open sets both or raises
+            raise RecorderError(f"{self.path} is closed")
+        writer.write(np.ascontiguousarray(image))
         index = self.frame_count
-        self._rows.write(f"{index},{int(stamp_ns)},{int(wall_ns if wall_ns is not None else time.time_ns())}\n")
-        self._rows.flush()
+        rows.write(f"{index},{int(stamp_ns)},{int(wall_ns if wall_ns is not None else time.time_ns())}\n")
+        rows.flush()
         self.frame_count += 1
         return index
 
