@@ -50,8 +50,7 @@ import struct
 from dataclasses import dataclass, field
 from typing import Mapping
 
-from poulbot.robot.aseba_codec import (FIRST_SYSTEM_TYPE, HEADER, HEADER_SIZE, MAX_PAYLOAD_BYTES, Message,
-                                       MessageType)
+from poulbot.robot.aseba_codec import FIRST_SYSTEM_TYPE, HEADER, HEADER_SIZE, MAX_PAYLOAD_BYTES, Message, MessageType
 
 # Payload length rule of each system message: (minimum bytes, maximum bytes, must be even).
 _ANY = (0, MAX_PAYLOAD_BYTES, False)

@@ -12,7 +12,7 @@ memory (address, size, scale) read and written with GET/SET_VARIABLES.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -120,6 +120,7 @@ class AsebaTable:
     sounds: tuple[str, ...]  # SoundCall.sound_name -> its index, the `sound` argument of play_call
     behaviors: tuple[str, ...]  # robot_state's behavior code -> name
     source: str = "<table>"
+    _by_id: dict[int, EventSpec] = field(init=False, repr=False, compare=False)  # event id -> its spec
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_by_id", {e.id: e for e in self.events.values()})

@@ -78,10 +78,11 @@ def check_leds(message: Any) -> tuple[list[tuple[float, float, float]], float, f
     if len(colors) != LED_COUNT:
         raise CommandError(KIND_LEDS, f"colors has {len(colors)} entries, a pattern needs {LED_COUNT} "
                                       "(3 rings of 24); message ignored")
-    rgb = []
+    rgb: list[tuple[float, float, float]] = []
     for index, color in enumerate(colors):
-        rgb.append(tuple(_in_range(KIND_LEDS, f"colors[{index}].{channel}", getattr(color, channel), 0.0, 1.0)
-                         for channel in ("r", "g", "b")))
+        r, g, b = (_in_range(KIND_LEDS, f"colors[{index}].{channel}", getattr(color, channel), 0.0, 1.0)
+                   for channel in ("r", "g", "b"))
+        rgb.append((r, g, b))
     return rgb, intensity, blink_s
 
 
