@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, NoReturn
 
 from poulbot.behavior.conditions import Condition, ConditionError, compile_condition
 from poulbot.behavior.primitives import PRIMITIVES, SETTING_RANGES, parameter_names
@@ -148,7 +148,7 @@ class _Parser:
     def __init__(self, source: str):
         self.source = source
 
-    def fail(self, where: str, problem: str):
+    def fail(self, where: str, problem: str) -> NoReturn:
         raise ExperimentError(f"{self.source}: {where}: {problem}")
 
     def mapping(self, value, where: str) -> dict:

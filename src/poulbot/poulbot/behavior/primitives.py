@@ -427,7 +427,7 @@ def parameter_names(primitive: str) -> list[str]:
 def make_primitive(primitive: str, values: dict, arena: Arena | None = None) -> Primitive:
     cls = PRIMITIVES[primitive]
     if cls is RandomWalkPrimitive:
-        return cls(RandomWalk(**values, **({"arena": arena} if arena is not None else {})))
+        return cls(RandomWalk(**values) if arena is None else RandomWalk(**values, arena=arena))
     return cls(cls.Params(**values))
 
 

@@ -199,8 +199,9 @@ class ExperimentRunner:
 
     def _leave_state(self) -> None:
         for _spec, primitive in self.primitives:
-            if isinstance(primitive, Calling):
-                self._calls.append(primitive.stop_command().call)
+            call = primitive.stop_command().call if isinstance(primitive, Calling) else None
+            if call is not None:
+                self._calls.append(call)
 
     def _enter(self, name: str) -> None:
         previous = self.state.name if self.state else ""
@@ -328,7 +329,7 @@ class ExperimentRunner:
             self._retune(spec, primitive)
         command, active = self._layer_command(observation, flags, dt_s)
         state_motion = None
-        for spec, primitive in self.primitives:
+        for _spec, primitive in self.primitives:
             answer = primitive.step(observation, dt_s)
             if answer.has_motion and state_motion is None:
                 state_motion = answer
@@ -348,12 +349,15 @@ class ExperimentRunner:
         if verdict and verdict.no_advance:
             return self.limiter.stop(keep_angular_radps=command.angular_radps, dt_s=dt_s)
         # Near a chick ahead the forward speed is scaled down; slowing for it is braking, not rate-limited.
-        if command.linear_mps > 0:
-            command.linear_mps *= self.safety.speed_factor(observation)
-            self.limiter.velocity[0] = min(self.limiter.velocity[0], command.linear_mps)
-        return self.limiter.limit(command.linear_mps, command.angular_radps or 0.0, dt_s)
+        linear_mps = command.linear_mps or 0.0  # a command without motion stands still
+        if linear_mps > 0:
+            linear_mps = command.linear_mps = linear_mps * self.safety.speed_factor(observation)
+            self.limiter.velocity[0] = min(self.limiter.velocity[0], linear_mps)
+        return self.limiter.limit(linear_mps, command.angular_radps or 0.0, dt_s)
 
     def _transitions(self, measures: dict[str, float], flags: dict[str, bool]) -> None:
+        if self.state is None:  # not running: no state to leave
+            return
         for transition in self.state.transitions:
             if not transition.when(measures, flags, self.values):
                 continue

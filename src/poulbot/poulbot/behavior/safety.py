@@ -53,13 +53,14 @@ class SafetyLayer:
         `hold_s` (a halt is not replaced by a lesser cause while it is held)."""
         cause = self.cause(observation, emergency_stop)
         self._since_cause_s += dt_s
-        held = self._held is not None and self._since_cause_s < self.params.hold_s
+        held = self._held if self._held is not None and self._since_cause_s < self.params.hold_s else None
         if cause.reason:
-            if not held or cause.halt or not self._held.halt:
+            if held is None or cause.halt or not held.halt:
                 self._held, self._since_cause_s = cause, 0.0
-            return self._held
-        if held:
-            return self._held
+                return cause
+            return held
+        if held is not None:
+            return held
         self._held = None
         return cause
 

@@ -32,7 +32,8 @@ class EventKind(str, Enum):
     def __str__(self) -> str:  # Python 3.11+ would print "EventKind.PAUSE" for a str mix-in otherwise
         return self.value
 
-    __format__ = str.__format__
+    def __format__(self, format_spec: str) -> str:  # the value in f-strings too, as str's
+        return str.__format__(self.value, format_spec)
 
 
 def _default_bearings() -> np.ndarray:
