@@ -12,8 +12,13 @@ import pytest  # noqa: E402
 from poulbot.evaluation.accuracy import score  # noqa: E402
 from poulbot.evaluation.cache import cache_key, cached, load_sequence, save_sequence  # noqa: E402
 from poulbot.evaluation.peers import AnimalSize, StandaloneBayesianMixture, standalone_mixture_tracks  # noqa: E402
-from poulbot.evaluation.real_clips import (FLIES_FOLDER, flies_sequence, read_fly_reference,  # noqa: E402
-                                           read_video_frames, resize_pixels)
+from poulbot.evaluation.real_clips import (  # noqa: E402
+    FLIES_FOLDER,
+    flies_sequence,
+    read_fly_reference,
+    read_video_frames,
+    resize_pixels,
+)
 from poulbot.evaluation.sequences import Observation, Sequence, TruthFrame  # noqa: E402
 
 

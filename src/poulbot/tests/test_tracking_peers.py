@@ -163,8 +163,9 @@ def test_identities_handed_over_in_a_contact_are_given_back_by_the_motion(resolv
     two look-alike animals in one blob, forced here). With `resolve_crossings` the motion before the contact
     gives them back when they part; without, they stay exchanged."""
     rng = np.random.default_rng(0)
-    tracker = ChickTracker(TrackerConfig(resolve_crossings=resolve, contact_distance_m=0.04,
-                                         separate_distance_m=0.07, crossing_margin=0.85))
+    # Contact within 4 cm, apart beyond 7 cm, for a chick of the tracker's default sizes (0.04 m = 0.44 lengths).
+    tracker = ChickTracker(TrackerConfig(resolve_crossings=resolve, contact_distance_lengths=0.44,
+                                         separate_distance_lengths=0.77, crossing_margin=0.85))
     handed_over = False
     for k in range(60):
         t = 0.04 * k
@@ -313,8 +314,9 @@ def test_two_chicks_half_under_the_robots_mask_side_by_side_keep_their_tracks():
 def test_a_hidden_chick_moves_with_the_robot_it_follows(follow):
     """A chick pressed against the robot's far side (away from the camera) vanishes entirely into its shadow
     and follows it for 5 s at 8 cm/s, keeping its pace (so the tracker is told so: `hidden_follow_fraction` 1;
-    a trailing chick, the default's case, is test_a_hidden_chick_trails_the_robot_along_its_bumper's). Moving hidden chicks with the robot, the track stays
-    within 1.5 cm of it; without, its cloud falls back to the shadow's trailing edge, over 3 cm behind."""
+    a trailing chick, the default's case, is test_a_hidden_chick_trails_the_robot_along_its_bumper's). Moving
+    hidden chicks with the robot, the track stays within 1.5 cm of it; without, its cloud falls back to the
+    shadow's trailing edge, over 3 cm behind."""
     rng = np.random.default_rng(3)
     camera = (1.5, 1.5, 2.6)
     away = (np.array([0.8, 0.45]) - 1.5) / np.linalg.norm(np.array([0.8, 0.45]) - 1.5)
@@ -370,11 +372,11 @@ def test_a_chick_sliding_along_the_robot_nearly_all_under_its_mask_is_followed_b
         assert np.median(errors) > 0.04, np.median(errors)
 
 
-@pytest.mark.parametrize("spacing", [0.06, 0.0])
+@pytest.mark.parametrize("spacing", [0.66, 0.0])  # in body lengths: 0.66 is about 6 cm for a chick
 def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spacing):
     """Two chicks cannot overlap. Two chicks pressed side by side against the robot's far side are tracked, then
     both vanish into its shadow; their tracks are put 1 cm apart (as when hidden tracks slide onto one
-    another). With `hidden_spacing_m`, one frame later they are a chick's width apart, each moved half way;
+    another). With `hidden_spacing_lengths`, one frame later they are a chick's width apart, each moved half way;
     without, they stay on top of one another. A third chick in view beside them keeps its track."""
     rng = np.random.default_rng(5)
     camera = (1.5, 1.5, 2.6)
@@ -384,7 +386,7 @@ def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spa
     hidden = [robot[0] + 0.13 * away + 0.035 * s * side for s in (-1, 1)]
     seen = robot[0] + 0.21 * away + 0.08 * side  # outside the shadow
     tracker = ChickTracker(TrackerConfig(camera_position_m=camera, hidden_follow_robot=False,
-                                         hidden_spacing_m=spacing))
+                                         hidden_spacing_lengths=spacing))
     for k in range(10):
         points, weights = chick_points([*hidden, seen], rng)
         tracks = tracker.update(0.1 * k, points, weights, blobs_for([[c] for c in (*hidden, seen)]), robot)

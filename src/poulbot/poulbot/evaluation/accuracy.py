@@ -9,9 +9,15 @@ from typing import Callable
 
 import numpy as np
 
+from poulbot.evaluation.peers import (
+    AnimalSize,
+    BlobNearestNeighbourTracker,
+    FrameTracks,
+    SklearnMixture,
+    StandaloneBayesianMixture,
+    trackpy_tracks,
+)
 from poulbot.evaluation.scoring import TrackingEvaluation, TrackingScore
-from poulbot.evaluation.peers import (AnimalSize, BlobNearestNeighbourTracker, FrameTracks, SklearnMixture,
-                                     StandaloneBayesianMixture, trackpy_tracks)
 from poulbot.evaluation.sequences import Sequence, TruthFrame
 from poulbot.tracking.tracker import COASTING, CONFIRMED, ChickTracker, TrackerConfig
 
@@ -108,7 +114,8 @@ def standard_trackers(config: TrackerConfig | None = None, mixture_options: dict
         return chick_tracker_tracks(sequence, config, SklearnMixture(prior()), ParticleFilterBank(**filter_options))
 
     def nearest_neighbour(sequence):
-        linker = BlobNearestNeighbourTracker(gate_m=link_gate_m, memory_frames=memory_frames, min_pixels=min_blob_pixels)
+        linker = BlobNearestNeighbourTracker(gate_m=link_gate_m, memory_frames=memory_frames,
+                                             min_pixels=min_blob_pixels)
         return [linker.update(frame) for frame in sequence.observations]
 
     def trackpy(sequence):
@@ -252,6 +259,6 @@ def format_table(title: str, results: dict[str, tuple[TrackingScore, TrackingSco
         line = (f"  {name:36s} {every.mota:7.3f} {every.idf1:7.3f} {every.id_switches:6d} {every.misses:7d} "
                 f"{every.false_positives:8d} | {in_view.mota:13.3f} {in_view.idf1:6.3f} {in_view.id_switches:6d}")
         if chicks:
-            line += f"  {switches_per_chick_per_10_min(every, chicks, duration_s):14.2f}"
+            line += f"  {switches_per_chick_per_10_min(every, chicks, duration_s or 0.0):14.2f}"
         lines.append(line)
     return "\n".join(lines)

@@ -11,7 +11,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -49,7 +49,7 @@ def cache_key(builder: str, arguments: dict, sources: Iterable[str | Path] = SOU
 
 def save_sequence(sequence: Sequence, path: str | Path) -> None:
     """Every frame's arrays, concatenated per field with the per-frame lengths beside them (no pickles)."""
-    arrays: dict[str, np.ndarray] = {"name": np.array(sequence.name), "gate_m": np.array(sequence.gate_m),
+    arrays: dict[str, Any] = {"name": np.array(sequence.name), "gate_m": np.array(sequence.gate_m),
                                      "time_s": np.array([o.time_s for o in sequence.observations], dtype=float)}
     for prefix, frames, fields in (("observation", sequence.observations, _OBSERVATION_FIELDS),
                                    ("truth", sequence.truth, _TRUTH_FIELDS)):

@@ -92,7 +92,7 @@ class AnimalSize:
         weight = float(np.median(totals)) / animals
         variances, majors = [], []
         for frame in sequence.observations:
-            for x, y, pixels, major, _ in frame.blobs[(frame.blobs[:, 2] >= weight / 1.5)
+            for x, y, _, major, _ in frame.blobs[(frame.blobs[:, 2] >= weight / 1.5)
                                                       & (frame.blobs[:, 2] <= weight * 1.5)]:
                 near = np.linalg.norm(frame.points - (x, y), axis=1) <= 3.0 * major
                 if near.sum() >= 3:
@@ -184,7 +184,8 @@ def _seeded_bayesian_mixture(seeds: np.ndarray, sigma_m: float, **options):
 
 class SklearnMixture:
     """The VBGMM interface (`fit(points, weights, init_means)`, then `means_`, `covariances_`, `nk_`,
-    `kept_`, `merged_into_`, `predict_proba`) over scikit-learn's BayesianGaussianMixture, with the same priors as a given VBGMM."""
+    `kept_`, `merged_into_`, `predict_proba`) over scikit-learn's BayesianGaussianMixture, with the same priors as
+    a given VBGMM."""
 
     def __init__(self, like, prune_nk: float = 1.0, max_iter: int = 100):
         self.chick_sigma_m = like.chick_sigma_m
@@ -245,7 +246,7 @@ def trackpy_tracks(observations: list[Observation], search_range_m: float = 0.1,
 
     trackpy.quiet()
     logging.getLogger("trackpy").setLevel(logging.WARNING)
-    rows = []
+    rows: list[tuple[int, float, float]] = []
     for index, frame in enumerate(observations):
         blobs = frame.blobs[frame.blobs[:, 2] >= min_pixels]
         rows.extend((index, x, y) for x, y in blobs[:, :2])

@@ -170,10 +170,12 @@ def read_pgm_frames(folder: Path) -> list[np.ndarray]:
     paths = sorted((folder / "frames").glob("*.pgm"))
     if not paths:
         raise FileNotFoundError(f"no frames/*.pgm in {folder}")
-    images = [cv2.imread(str(path), cv2.IMREAD_GRAYSCALE) for path in paths]
-    for path, image in zip(paths, images):
-        if image is None or image.shape != images[0].shape:
+    images: list[np.ndarray] = []
+    for path in paths:
+        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if image is None or (images and image.shape != images[0].shape):
             raise ValueError(f"{path}: unreadable or not the size of the first frame")
+        images.append(image)
     return images
 
 
@@ -233,7 +235,7 @@ def read_video_frames(path: str | Path, frames: int | None = None) -> tuple[list
     if not capture.isOpened():
         raise FileNotFoundError(f"cannot open the video {path}")
     rate_hz = float(capture.get(cv2.CAP_PROP_FPS)) or 0.0
-    images = []
+    images: list[np.ndarray] = []
     while frames is None or len(images) < frames:
         ok, image = capture.read()
         if not ok:
