@@ -74,7 +74,7 @@ def cross_correlation(robot: np.ndarray, group: np.ndarray, max_lag: int) -> tup
     (regularly sampled, NaN-free series)."""
     lags = np.arange(-max_lag, max_lag + 1)
     values = np.array([_pearson(robot[max(0, -k):len(robot) - max(0, k)], group[max(0, k):len(group) - max(0, -k)])
-                       for k in lags])
+                       for k in range(-max_lag, max_lag + 1)])
     return lags, values
 
 

@@ -24,6 +24,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -65,7 +66,7 @@ class Report:
         return self.folder / "index.html"
 
 
-def find_recordings(inputs: list[str | Path]) -> list[Path]:
+def find_recordings(inputs: Sequence[str | Path]) -> list[Path]:
     """Each input as is when it is a recording (a bag folder, a .csv, a .parquet), else the recordings inside
     it (one level down, and the bags two levels down); events side tables are not recordings."""
     found: list[Path] = []
@@ -134,7 +135,7 @@ def _load_labelled(paths, settings: FeatureSettings, skipped: list, progress) ->
 
 
 def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaModel | None = None,
-            train_inputs: list[str | Path] = (), settings: FeatureSettings | None = None, kind: str = "auto",
+            train_inputs: Sequence[str | Path] = (), settings: FeatureSettings | None = None, kind: str = "auto",
             retrack: bool = False, show_progress: bool = False) -> Report:
     """Analyse every recording of `inputs` into the report folder. `train_inputs`: individual-test recordings
     with known classes to fit the classifier on (else `model`, else no classification)."""
@@ -223,7 +224,7 @@ def _classification(report: Report, settings: FeatureSettings) -> None:
                              {"predicted_class": [CLASS_NAMES.get(int(c), "") for c in predicted]})
         shown = predicted if report.model is not None else individual.true_class
         classify.scatter_plot(individual, shown, report.folder / "fig7_dm_vm.png",
-                              title=None if report.model is not None else "individual test: known classes "
+                              title="" if report.model is not None else "individual test: known classes "
                               "(no classifier given)")
 
 
@@ -248,7 +249,7 @@ def _fmt(value, digits: int = 3) -> str:
 
 def _chick_table(report: Report, limit: int = 300) -> str:
     table, predicted = report.chicks, report.predicted
-    if table is None or not len(table):
+    if table is None or predicted is None or not len(table):  # both set together
         return ""
     v = table.values
     rows = ["<table><tr><th>recording</th><th>chick</th><th>d_m (m)</th><th>v_m (m/s)</th><th>&delta;_m (rad)</th>"
@@ -342,6 +343,8 @@ def _html_individual(report: Report) -> list[str]:
 
 def _html_group_test(r: RecordingResult) -> list[str]:
     """One group test: Fig. 8 and the leadership numbers (correlation, lag, dispersion, episodes)."""
+    if r.leadership is None:  # not a group test
+        return []
     e, s = html.escape, r.leadership.summary()
     parts = [f"<h2>Group test: {e(r.name)}</h2><img src='recordings/{e(r.name)}/fig8_diagonal.png' "
              "alt='positions on the A-B diagonal'><table>"

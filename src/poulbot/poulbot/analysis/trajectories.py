@@ -86,6 +86,7 @@ class Trajectories:
         """(T, 2) positions of one robot (NaN when unknown or when there is none)."""
         if not self.robot_ids:
             return np.full((len(self.time_s), 2), np.nan)
+        assert self.robot_xy is not None  # filled in by __post_init__
         return self.robot_xy[:, index]
 
     def session_span(self) -> tuple[float, float] | None:
@@ -100,6 +101,7 @@ class Trajectories:
     def between(self, start_s: float, end_s: float) -> "Trajectories":
         """The frames and events from `start_s` to `end_s` (inclusive)."""
         keep = (self.time_s >= start_s) & (self.time_s <= end_s)
+        assert self.robot_xy is not None and self.robot_heading is not None  # filled in by __post_init__
         return Trajectories(self.time_s[keep], list(self.chick_ids), self.chick_xy[keep], list(self.robot_ids),
                             self.robot_xy[keep], self.robot_heading[keep],
                             [e for e in self.events if start_s <= e.time_s <= end_s], dict(self.chick_classes),
@@ -115,6 +117,7 @@ class Trajectories:
     def long_table(self) -> dict[str, np.ndarray]:
         """One row per animal per frame where it is tracked: the columns of LONG_COLUMNS."""
         parts = []
+        assert self.robot_xy is not None  # filled in by __post_init__
         for agent, ids, xy, heading in (("chick", self.chick_ids, self.chick_xy, None),
                                         ("robot", self.robot_ids, self.robot_xy, self.robot_heading)):
             if not ids:
@@ -456,7 +459,7 @@ def _from_table(path: Path, table, events_path: Path) -> Trajectories:
     names = set(table.column_names)
     columns = {n: table.column(n).to_pylist() for n in table.column_names}
     if {"time_s", "track_id", "x_m", "y_m"} <= names:      # poulbot track's export: chicks only
-        rows = [("chick", str(i), None) for i in columns["track_id"]]
+        rows = [("chick", str(i), "") for i in columns["track_id"]]  # no class
         headings = [np.nan] * len(rows)
     elif set(LONG_COLUMNS[:5]) <= names:
         rows = list(zip(columns["agent"], (str(i) for i in columns["id"]),
@@ -481,8 +484,8 @@ def _from_table(path: Path, table, events_path: Path) -> Trajectories:
         raise RecordingError(f"{path}: agent {sorted(unknown)[0]!r}: expected chick or robot")
     chick = agents == "chick"
     frame_times, inverse = np.unique(t, return_inverse=True)  # a frame with only the robot is still a frame
-    frame_ids = [[] for _ in frame_times]
-    frame_xy = [[] for _ in frame_times]
+    frame_ids: list[list[str]] = [[] for _ in frame_times]
+    frame_xy: list[list[np.ndarray]] = [[] for _ in frame_times]
     for row, k in zip(np.flatnonzero(chick), inverse[chick]):
         frame_ids[k].append(ids[row])
         frame_xy[k].append(xy[row])
