@@ -21,6 +21,8 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "config" / "fastdds.xml")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The tests' simulator is the scenario files' own (a preset exported in the shell must not change it).
+os.environ.pop("POULBOT_SIM_PRESET", None)
 
 # A test run started as a background job of a non-interactive shell (`cmd &`) inherits SIGINT ignored, and so
 # would every process the tests start: their Ctrl-C tests would then wait forever. Give them the default Ctrl-C
