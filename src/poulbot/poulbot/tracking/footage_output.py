@@ -63,7 +63,8 @@ def track_colour(track_id: int) -> tuple[int, int, int]:
     import cv2
 
     hue = int((track_id * 137.508) % 180)
-    return tuple(int(v) for v in cv2.cvtColor(np.uint8([[[hue, 220, 255]]]), cv2.COLOR_HSV2BGR)[0, 0])
+    b, g, r = (int(v) for v in cv2.cvtColor(np.array([[[hue, 220, 255]]], np.uint8), cv2.COLOR_HSV2BGR)[0, 0])
+    return b, g, r
 
 
 class TrackDrawing:
@@ -156,7 +157,7 @@ class OverlayVideo:
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fourcc = cv2.VideoWriter_fourcc(*("mp4v" if self.path.suffix.lower() == ".mp4" else "MJPG"))
+        fourcc = cv2.VideoWriter.fourcc(*("mp4v" if self.path.suffix.lower() == ".mp4" else "MJPG"))
         self.writer = cv2.VideoWriter(str(self.path), fourcc, float(fps), (int(width_px), int(height_px)))
         if not self.writer.isOpened():
             raise OSError(f"cannot write the overlay video {self.path} (no encoder for it here: try a .avi name)")

@@ -29,6 +29,7 @@ import numpy as np
 
 from poulbot.tracking.settings_file import Settings, check_keys
 from poulbot.tracking.tracker import COASTING, CONFIRMED, LOST, TENTATIVE, TrackerConfig
+from poulbot.vision.camera_geometry import CameraGeometry
 from poulbot.vision.footage import PIXEL_CAMERA_NAME, Footage, pixel_camera
 from poulbot.vision.foreground import FOREGROUND_PARAMETERS, foreground_from_settings, settings_of
 
@@ -38,7 +39,8 @@ STATUS_NAMES = {TENTATIVE: "tentative", CONFIRMED: "confirmed", COASTING: "coast
 # the animals' backs on the floor, full resolution; bin_size_m 0 is resolved to one pixel's side on the floor.
 FOOTAGE_DETECTOR = {"foreground_mode": "background", "chick_height_m": 0.0, "downsample": 1, "bin_size_m": 0.0,
                     "robot_mask_radius_m": 0.0}
-DETECTOR_DEFAULTS: dict[str, Any] = {"calibration_file": "", **{spec.name: spec.default for spec in FOREGROUND_PARAMETERS},
+DETECTOR_DEFAULTS: dict[str, Any] = {"calibration_file": "",
+                                     **{spec.name: spec.default for spec in FOREGROUND_PARAMETERS},
                                      **FOOTAGE_DETECTOR}
 # The tracker node's parameters beside TrackerConfig's fields: its particle filters' (their size-dependent noise
 # is TrackerConfig's, in body lengths).
@@ -118,7 +120,7 @@ def parse_roi(text: str, width_px: int, height_px: int) -> list[int]:
     return roi
 
 
-def read_camera(path: str | Path, footage: Footage):
+def read_camera(path: str | Path, footage: Footage) -> tuple[CameraGeometry, bool]:
     """(geometry, calibrated) from a calibration file for this footage's image size."""
     from poulbot.vision.camera_info_yaml import CalibrationFileError, read_calibration
 
@@ -165,8 +167,9 @@ def make_tracker(tracker: dict[str, Any]):
     from poulbot.tracking.tracker import ChickTracker
 
     fields = {f.name for f in dataclasses.fields(TrackerConfig)}
-    config = TrackerConfig(**{key: (tuple(value) if isinstance(value, list) else value)
-                              for key, value in tracker.items() if key in fields})
+    values: dict[str, Any] = {key: (tuple(value) if isinstance(value, list) else value)
+                              for key, value in tracker.items() if key in fields}
+    config = TrackerConfig(**values)
     filters = ParticleFilterBank(n_particles=tracker["particles"], alpha_per_s=tracker["alpha_per_s"],
                                  seed=tracker["seed"])
     return ChickTracker(config, filters=filters)
@@ -204,7 +207,7 @@ class FootageTracking:
             self.tracker_settings["animals"] = int(self.animals)
         if self.animals is None and self.tracker_settings.get("animals"):
             self.animals = int(self.tracker_settings["animals"])
-        self.geometry = None
+        self.geometry: CameraGeometry | None = None  # resolved by prepare()
         self.calibrated = False
         self.animal: AnimalEstimate | None = None
 
@@ -215,13 +218,13 @@ class FootageTracking:
         if d["foreground_mode"] != "background":
             raise FootageTrackingError(f"detector: foreground_mode {d['foreground_mode']!r}: footage is tracked "
                                        f"against its background: set it to 'background'")
-        self._resolve_camera()
+        geometry = self._resolve_camera()
         sample = self._sample_frames()
         if d["background_source"] == "median":
             self._save_median(sample)
         settings = {key: value for key, value in d.items() if key != "calibration_file"}
         try:
-            self.foreground = foreground_from_settings(settings, self.geometry, self._arena())
+            self.foreground = foreground_from_settings(settings, geometry, self._arena())
         except ValueError as error:
             raise FootageTrackingError(f"detector: {error}") from None
         if not self.foreground.fitted:
@@ -230,22 +233,24 @@ class FootageTracking:
         self._learn_animal(sample)
         return Settings(dict(self.detector_settings), dict(self.tracker_settings))
 
-    def _resolve_camera(self) -> None:
+    def _resolve_camera(self) -> CameraGeometry:
         d = self.detector_settings
         if d["calibration_file"]:
-            self.geometry, self.calibrated = read_camera(d["calibration_file"], self.footage)
+            geometry, self.calibrated = read_camera(d["calibration_file"], self.footage)
         else:
             from poulbot.vision.camera_info_yaml import write_calibration
 
-            self.geometry, self.calibrated = pixel_camera(self.footage.width_px, self.footage.height_px), False
-            path = write_calibration(self.output_dir / "pixel_camera.yaml", self.geometry, PIXEL_CAMERA_NAME)
+            geometry, self.calibrated = pixel_camera(self.footage.width_px, self.footage.height_px), False
+            path = write_calibration(self.output_dir / "pixel_camera.yaml", geometry, PIXEL_CAMERA_NAME)
             d["calibration_file"] = str(path.resolve())
         if not self.calibrated and "arena_size_m" in d and "arena_size_m" not in self.settings.detector:
             d["arena_size_m"] = float(max(self.footage.width_px, self.footage.height_px))  # the whole image
         if d["bin_size_m"] == 0:
             centre = np.array([[self.footage.width_px / 2, self.footage.height_px / 2]])
-            ends = self.geometry.back_project(np.vstack([centre, centre + (d["downsample"], 0)]), d["chick_height_m"])
+            ends = geometry.back_project(np.vstack([centre, centre + (d["downsample"], 0)]), d["chick_height_m"])
             d["bin_size_m"] = float(np.linalg.norm(ends[1] - ends[0]))
+        self.geometry = geometry
+        return geometry
 
     def _arena(self):
         """The arena floor: `arena_size_m` when the detector has that setting (resolved by `_resolve_camera`),
@@ -308,7 +313,9 @@ class FootageTracking:
             self.prepare()
         tracker = make_tracker(self.tracker_settings)
         statuses: dict[int, int] = {}
-        frames, confirmed, count = [], set(), 0
+        frames: list[TrackedFrame] = []
+        confirmed: set[int] = set()
+        count = 0
         height = self.detector_settings["chick_height_m"]
         for index, time_s, image in self.footage.frames():
             points, weights, blobs = observation_arrays(self.foreground.detect(image))
@@ -331,6 +338,7 @@ class FootageTracking:
         if not tracks:
             return []
         floor = np.array([t.position for t in tracks], dtype=float)
+        assert self.geometry is not None  # track() prepares first
         pixels = self.geometry.project(np.column_stack([floor, np.full(len(floor), height)]))
         return [TrackPoint(t.track_id, STATUS_NAMES[t.status], float(u), float(v),
                            float(x) if self.calibrated else None, float(y) if self.calibrated else None)
