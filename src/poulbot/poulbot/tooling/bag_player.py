@@ -87,14 +87,15 @@ def _play(options: PlayOptions, reader, path, topics, connections, classes) -> i
             if options.clock_hz else None
         _wait_for_subscribers(publishers, options.wait_for_subscribers_s, stop)
         start_ns = reader.start_time
-        clock_period = 1.0 / options.clock_hz if options.clock_hz else None
+        clock_period = 1.0 / options.clock_hz if options.clock_hz else 0.0  # used only with clock_pub
         _log(f"[play] {path}: {sum(reader.topics[t].msgcount for t in topics)} messages on {len(topics)} "
              f"topics, {reader.duration / 1e9:.3f} s at rate {options.rate:g}")
         while not stop["requested"]:
             clock = PlaybackClock(start_ns, time.monotonic() + options.delay_s, options.rate)
             next_tick = [clock.wall_start_s]
 
-            def wait_until(due: float) -> None:
+            # Bound as defaults: called only in this iteration, the binding says so to the reader (and ruff).
+            def wait_until(due: float, clock: PlaybackClock = clock, next_tick: list[float] = next_tick) -> None:
                 while not stop["requested"]:
                     now = time.monotonic()
                     if clock_pub is not None and next_tick[0] <= min(now, due):

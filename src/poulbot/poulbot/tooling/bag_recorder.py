@@ -8,6 +8,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from poulbot.bag.qos_profiles import matching_qos, offered_qos
 from poulbot.bag.recorder import TopicSelection, status_line
@@ -15,6 +16,9 @@ from poulbot.bag.typestore import UnknownTypeError
 from poulbot.bag.writer import BagError, SplitBagWriter
 from poulbot.tooling.qos import bag_profile
 from poulbot.tooling.ros_context import private_node
+
+if TYPE_CHECKING:
+    from rclpy.subscription import Subscription
 
 DISCOVERY_PERIOD_S = 0.25
 FLUSH_CHECK_PERIOD_S = 0.1
@@ -51,7 +55,7 @@ class Recorder:
         self.options = options
         self.node = node
         self.writer = writer
-        self.subscriptions = {}
+        self.subscriptions: dict[str, Subscription] = {}  # topic -> its subscription
         self.refused: set[str] = set()  # topics that cannot be recorded (reported once)
         self.received = 0  # callbacks so far, to know when a drain is over
         self.started = time.monotonic()

@@ -185,8 +185,8 @@ def _retrack_bag(args: argparse.Namespace) -> int:
 def _footage_settings(args: argparse.Namespace, footage):
     """The settings of a footage run: the --settings file's, then the options given on the command line."""
     from poulbot.tracking.footage_tracking import FootageTrackingError, parse_roi
-    from poulbot.vision.background import CONTRASTS
     from poulbot.tracking.settings_file import Settings, read_settings
+    from poulbot.vision.background import CONTRASTS
 
     settings = read_settings(args.settings) if args.settings else Settings({}, {})
     detector = settings.detector
@@ -257,8 +257,14 @@ def _track_footage(args: argparse.Namespace) -> int:
 
 def _run_with_outputs(tracking, footage, out: Path, overlay_video: str | None):
     """Track with tracks.csv, the progress bar, the contact sheet and the overlay video fed frame by frame."""
-    from poulbot.tracking.footage_output import ContactSheet, OverlayVideo, Progress, TrackDrawing, TracksCsv, \
-        sheet_frame_indices
+    from poulbot.tracking.footage_output import (
+        ContactSheet,
+        OverlayVideo,
+        Progress,
+        TrackDrawing,
+        TracksCsv,
+        sheet_frame_indices,
+    )
 
     drawing = TrackDrawing(trail_frames=max(2, int(round(footage.fps))))  # a second of trail
     sheet = ContactSheet(sheet_frame_indices(footage.frame_count))

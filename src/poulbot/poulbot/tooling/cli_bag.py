@@ -68,9 +68,9 @@ def _default_bag_name() -> str:
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    from poulbot.tooling.bag_recorder import RecordOptions, record
     from poulbot.bag.recorder import TopicSelection
     from poulbot.bag.writer import BagError
+    from poulbot.tooling.bag_recorder import RecordOptions, record
 
     try:
         selection = TopicSelection.from_arguments(args.topics, args.all, args.exclude)

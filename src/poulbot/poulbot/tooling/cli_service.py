@@ -14,13 +14,17 @@ import difflib
 import functools
 import math
 import re
-import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from poulbot.tooling.message_yaml import MessageYamlError
 from poulbot.tooling.ros_graph import GraphError, absolute_name, add_spin_time_argument, graph_session, is_hidden
 from poulbot.tooling.stamps import stamp_from_ns
+
+if TYPE_CHECKING:
+    from rclpy.client import Client
+    from rclpy.guard_condition import GuardCondition
 
 DEFAULT_TIMEOUT_S = 10.0
 EMERGENCY_STOP_SUFFIX = "/behavior/emergency_stop"
@@ -84,12 +88,13 @@ def service_class(type_name: str):
     try:
         return get_interface(type_name, kinds=("srv",))
     except MessageYamlError as error:
+        message = str(error)
         index = _interface_index()
         if package in index and not any(entry.startswith("srv/") for entry in index[package]):
-            error = f"unknown type '{type_name}': package '{package}' defines no services"
+            message = f"unknown type '{type_name}': package '{package}' defines no services"
         close = close_type_names(type_name, installed_service_types())
         hint = f"; did you mean {' or '.join(close)}?" if close else "; see `poulbot interface list -s`"
-        raise MessageYamlError(f"{error}{hint}") from None
+        raise MessageYamlError(f"{message}{hint}") from None
 
 
 def request_from_yaml(srv_class, text: str, now=None):
@@ -282,11 +287,11 @@ class EmergencyStopper:
         self.say = say
         self.answer_timeout_s = answer_timeout_s
         self.discover_period_s = discover_period_s
-        self.clients: dict[str, object] = {}
+        self.clients: dict[str, Client] = {}
         self.presses = 0
         self._round: dict | None = None
         self._pending_press = False
-        self._guard = None
+        self._guard: GuardCondition | None = None
         self._stopping = threading.Event()
         self._ready = threading.Event()
         self._lock = threading.Lock()

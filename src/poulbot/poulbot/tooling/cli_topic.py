@@ -5,8 +5,7 @@ import argparse
 import sys
 import time
 
-from poulbot.tooling.ros_graph import (DEFAULT_SPIN_TIME_S, GraphError, add_spin_time_argument, graph_session,
-                                       topic_name)
+from poulbot.tooling.ros_graph import DEFAULT_SPIN_TIME_S, GraphError, add_spin_time_argument, graph_session, topic_name
 
 RELIABILITY = ("reliable", "best_effort")
 DURABILITY = ("volatile", "transient_local")
@@ -49,7 +48,7 @@ def publisher_qos(args: argparse.Namespace, times: int | None):
     """Reliable and transient local by default, so that every subscriber matches and a late one still gets the
     last message; with --times N (or --once) the history holds all N, so a subscriber that matches late or
     acknowledges slowly still receives every one."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import HistoryPolicy, QoSProfile
 
     return QoSProfile(
         depth=args.qos_depth or max(1, times or 1),

@@ -1,10 +1,10 @@
 """A bound on how long a process may take to end once its work is saved.
 
 The middleware's teardown (rcl_node_fini, then the DDS participant's deletion) now and then blocks for good: about
-one node process in 300 under load (2 in about 630 stops measured), seen stuck in `Node.destroy_node`. It blocks in C holding the GIL, so no
-Python thread or signal handler can run, and rclpy's own SIGTERM handler only shuts down a context that is
-already shut down. A process that has closed its files and stopped its work would then be killed with SIGKILL
-by `poulbot launch`, and reported as failed.
+one node process in 300 under load (2 in about 630 stops measured), seen stuck in `Node.destroy_node`. It blocks
+in C holding the GIL, so no Python thread or signal handler can run, and rclpy's own SIGTERM handler only shuts
+down a context that is already shut down. A process that has closed its files and stopped its work would then be
+killed with SIGKILL by `poulbot launch`, and reported as failed.
 
 `arm_exit_watchdog` starts two timers that need no GIL: faulthandler's, which prints every thread's stack (so
 the log says where the process was stuck), and a POSIX timer whose thread calls libc's `_exit` with the exit

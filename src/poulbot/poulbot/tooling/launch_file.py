@@ -37,8 +37,13 @@ from typing import Any, Sequence
 import yaml
 
 from poulbot.safe_yaml import LineIndex, SafeYamlError, is_finite_number, one_line, read_yaml_file
-from poulbot.tooling.ros_params import (ParamsFileError, check_parameter_mapping, check_params_file, did_you_mean,
-                                        static_parameter_names)
+from poulbot.tooling.ros_params import (
+    ParamsFileError,
+    check_parameter_mapping,
+    check_params_file,
+    did_you_mean,
+    static_parameter_names,
+)
 
 ON_EXIT_CHOICES = ("shutdown", "restart", "ignore")
 _NODE_KEY_ORDER = ("name", "package", "executable", "namespace", "parameters", "remappings", "arguments", "env",
@@ -235,7 +240,8 @@ def _node_module(node: dict) -> str | None:
         return None
     match = re.search(r"EASY-INSTALL-ENTRY-SCRIPT: '([^']+)','console_scripts','([^']+)'", head)
     if match:
-        from importlib.metadata import PackageNotFoundError as DistributionNotFound, distribution
+        from importlib.metadata import PackageNotFoundError as DistributionNotFound
+        from importlib.metadata import distribution
 
         try:
             for entry_point in distribution(match.group(1)).entry_points:
@@ -296,6 +302,7 @@ def _check_node(raw: Any, index: int, check: _Check, context: dict[str, str], do
     name = check.text(resolved, "name", where, _BASE_NAME, "a node name is letters, digits and '_', not starting "
                                                           "with a digit", raw)
     check.text(resolved, "package", where, _BASE_NAME, "a package name is letters, digits and '_'", raw)
+    assert name is not None  # required: checked above
     namespace = check.text(resolved, "namespace", where, _NAMESPACE, "a namespace is names separated by '/', "
                                                                      "e.g. /poulbot1", raw) or ""
     executable = check.text(resolved, "executable", where, _FILE_NAME, "an executable is a file name in the "

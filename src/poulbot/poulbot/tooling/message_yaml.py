@@ -186,7 +186,7 @@ def message_to_csv(message) -> str:
 def get_field(message, path: str):
     """The value at a dotted path such as 'pose.pose.position.x' or 'chicks.0.id' (a number indexes a sequence)."""
     value = message
-    walked = []
+    walked: list[str] = []
     for token in path.split("."):
         if is_message(value):
             if token not in field_names(value):

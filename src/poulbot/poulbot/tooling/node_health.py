@@ -61,7 +61,8 @@ class NodeHealth:
                                   values=[KeyValue(key=kind, value=str(n)) for kind, n in self.refusals.counts.items()])
         diagnostics = DiagnosticArray(status=[status])
         diagnostics.header.stamp = self.node.get_clock().now().to_msg()
-        self._publisher.publish(diagnostics)
+        if self._publisher is not None:  # the timer calling this starts with the publisher
+            self._publisher.publish(diagnostics)
 
 
 def health_of(node) -> NodeHealth:

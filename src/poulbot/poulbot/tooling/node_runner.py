@@ -36,14 +36,19 @@ def guarded_executor_class():
     """rclpy's SingleThreadedExecutor, except that an exception raised by a callback is reported to its node's
     health (logged once per kind, counted in /diagnostics) and the executor goes on: one bad message never stops
     a node. Stop requests (KeyboardInterrupt, ExternalShutdownException) and a shut-down context still end it."""
-    import rclpy
-    from rclpy.executors import (ConditionReachedException, ExternalShutdownException, ShutdownException,
-                                 SingleThreadedExecutor, TimeoutException)
+    from rclpy.executors import (
+        ConditionReachedException,
+        ExternalShutdownException,
+        ShutdownException,
+        SingleThreadedExecutor,
+        TimeoutException,
+    )
 
     from poulbot.tooling.node_health import health_of
 
     class GuardedExecutor(SingleThreadedExecutor):
         def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
+            entity: object
             try:
                 handler, entity, node = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
             except (ShutdownException, TimeoutException, ConditionReachedException):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def sensor_qos(depth: int = 5):
-    from rclpy.qos import qos_profile_sensor_data, QoSProfile
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
     return QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)

@@ -6,15 +6,21 @@ imports without ROS."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # rclpy only for the checker: the library imports without ROS
+    from rclpy.context import Context
+    from rclpy.executors import Executor
+    from rclpy.node import Node
 
 EXECUTOR_SHUTDOWN_TIMEOUT_S = 1.0
 
 
 @dataclass
 class PrivateNode:
-    context: object
-    node: object
-    executor: object | None = None
+    context: Context
+    node: Node
+    executor: Executor | None = None
 
     def close(self) -> None:
         """Executor, node, then the context (always, even if one of the others failed)."""
@@ -39,7 +45,7 @@ def private_node(name: str, with_executor: bool = True, enable_rosout: bool = Tr
     except BaseException:
         context.try_shutdown()
         raise
-    executor = None
+    executor: Executor | None = None
     if with_executor:
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)

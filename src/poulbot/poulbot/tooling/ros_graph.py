@@ -88,6 +88,8 @@ class Graph:
         return max(0.0, self._started + self.spin_time_s - time.monotonic())
 
     def spin_once(self, timeout_s: float = 0.05) -> None:
+        if self.executor is None:
+            raise GraphError("this graph session has no executor to spin")
         self.executor.spin_once(timeout_sec=timeout_s)
 
     def wait_for(self, predicate, timeout_s: float | None = None):

@@ -15,7 +15,6 @@ import inspect
 import os
 import re
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from poulbot.safe_yaml import SafeYamlError, YamlLimits, one_line, read_yaml_file
@@ -116,6 +115,7 @@ def check_parameter_mapping(values: Any, where: Callable[[Any, Any], str], known
         if not isinstance(key, str) or not _PARAMETER_NAME.match(name):
             raise ParamsFileError(f"{where(holder, key)}: {name!r} is not a parameter name (letters, digits and "
                                   f"'_', dots between namespaces)")
+        problem: str | None
         if isinstance(value, dict):
             problem = "is an empty mapping: give the parameters it holds, or remove it"
         else:

@@ -19,9 +19,13 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import IO
+from types import FrameType
+from typing import IO, TYPE_CHECKING, Any, Callable
 
 from poulbot.tooling.launch_file import LaunchFile, NodeSpec, command_for
+
+if TYPE_CHECKING:
+    from poulbot.tooling.cli_service import EmergencyStopper
 
 EMERGENCY_STOP_KEYS = (b"e", b"E")
 KEY_HINT = "press e for the emergency stop, Ctrl-C to stop"
@@ -64,10 +68,10 @@ class TerminalKeys:
         self.fd = fd
         self.on_key = on_key
         self.active = False
-        self._saved = None
+        self._saved: list[Any] | None = None  # termios attributes to restore
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._previous_tstp = None
+        self._previous_tstp: Callable[[int, FrameType | None], Any] | int | None = None
 
     def _in_foreground(self) -> bool:
         try:
@@ -162,7 +166,7 @@ class Supervisor:
         self.launch = launch
         self.keys_fd = keys_fd
         self._keys: TerminalKeys | None = None
-        self._stopper = None
+        self._stopper: EmergencyStopper | None = None
         self._hint_at = -float("inf")
         self.run_dir = run_dir
         self.out = out
@@ -213,7 +217,8 @@ class Supervisor:
 
     def _on_key(self, key: bytes) -> None:
         if key in EMERGENCY_STOP_KEYS:
-            self._stopper.press()
+            if self._stopper is not None:  # keys are read only while the stopper is up
+                self._stopper.press()
         elif key not in (b"\n", b"\r", b" ") and time.monotonic() - self._hint_at > HINT_REPEAT_S:
             # Any other key shows the hint again, once for a burst (a cat on the keyboard, a paste).
             self._hint_at = time.monotonic()
@@ -253,34 +258,34 @@ class Supervisor:
             pass
 
     def _stop_all(self) -> None:
-        running = [p for p in self.processes if p.popen is not None and p.popen.poll() is None]
+        running = [(p, p.popen) for p in self.processes if p.popen is not None and p.popen.poll() is None]
         deadline_int = time.monotonic() + self.launch.stop_timeout_s * 0.6
         deadline_term = time.monotonic() + self.launch.stop_timeout_s
-        for process in running:
+        for process, _popen in running:
             self._signal_group(process, signal.SIGINT)
-        for process in running:
+        for process, popen in running:
             try:
-                process.popen.wait(timeout=max(0.0, deadline_int - time.monotonic()))
+                popen.wait(timeout=max(0.0, deadline_int - time.monotonic()))
             except subprocess.TimeoutExpired:
                 self.say(f"{process.name}: still running after SIGINT, sending SIGTERM")
                 self._signal_group(process, signal.SIGTERM)
-        for process in running:
+        for process, popen in running:
             try:
-                process.popen.wait(timeout=max(0.0, deadline_term - time.monotonic()))
+                popen.wait(timeout=max(0.0, deadline_term - time.monotonic()))
             except subprocess.TimeoutExpired:
                 self.say(f"{process.name}: still running after SIGTERM, sending SIGKILL (its stacks follow)")
                 self._signal_group(process, signal.SIGUSR1, leader_only=True)
                 try:
-                    process.popen.wait(timeout=0.3)
+                    popen.wait(timeout=0.3)
                 except subprocess.TimeoutExpired:
                     pass
                 self._signal_group(process, signal.SIGKILL)
-                process.popen.wait()
+                popen.wait()
         # Whatever the leaders left in their groups (a child that outlived its parent) goes too.
         for process in self.processes:
             self._signal_group(process, signal.SIGKILL)
-        for process in running:
-            code = process.popen.returncode
+        for process, popen in running:
+            code = popen.returncode
             process.exit_codes.append(code)
             self.say(f"{process.name}: stopped ({describe_exit(code)})")
         for process in self.processes:
