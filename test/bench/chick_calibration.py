@@ -111,7 +111,11 @@ def main() -> None:
     parser.add_argument("--chicks", type=int, default=20, help="chicks per series (the paper: 59 over 3 series)")
     parser.add_argument("--duration", type=float, default=45.0, metavar="S", help="length of each individual test")
     parser.add_argument("--dt", type=float, default=0.2, metavar="S", help="time step of the simulation")
+    parser.add_argument("--smoke", action="store_true", help="a short sketch (CI): 2 series of 6 chicks for 10 s")
     args = parser.parse_args()
+    if args.smoke:
+        args.series, args.chicks, args.duration = args.series[:2], 6, 10.0
+        print("smoke sketch (2 series x 6 chicks x 10 s): its figures are NOT the result")
     if len(args.series) < 2:
         parser.error("--series: at least two seeds (train on one, test on the others)")
     tables = simulated_tables(args.series, args.chicks, args.duration, args.dt)

@@ -75,7 +75,11 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=30, help="frames measured per preset")
     parser.add_argument("--time", type=float, default=20.0, metavar="S", help="sim time before the first")
     parser.add_argument("-o", "--output", default="/tmp/presets.png", help="contact sheet PNG")
+    parser.add_argument("--smoke", action="store_true", help="a short sketch (CI): 3 frames after 1 s")
     args = parser.parse_args()
+    if args.smoke:
+        args.frames, args.time = 3, 1.0
+        print("smoke sketch (3 frames a preset): its figures are NOT the result")
     tiles = []
     print(f"{args.scenario.name}, {args.frames} frames after {args.time:g} s; grey levels 0..255 of the bare floor")
     print(f"{'preset':8s} {'centre':>7s} {'corner':>7s} {'noise sd':>9s} {'flicker sd':>11s} "
