@@ -140,7 +140,8 @@ class _BoundedLoader(yaml.SafeLoader):
             try:
                 data.encode("utf-8")
             except UnicodeEncodeError:  # a "\ud800" escape: no file, argument or message can carry it
-                raise self._refuse(node.start_mark, f"{data[:40]!r} holds a lone surrogate, which is not text") from None
+                raise self._refuse(node.start_mark,
+                                   f"{data[:40]!r} holds a lone surrogate, which is not text") from None
         if isinstance(node, MappingNode) and isinstance(data, dict):
             keys: dict[Any, int] = {}
             for key_node, _value_node in node.value:
