@@ -214,7 +214,7 @@ class SplitBagWriter:
         return resource.getrlimit(resource.RLIMIT_FSIZE)[0] != resource.RLIM_INFINITY or \
             shutil.disk_usage(self.path).free < (1 << 20)
 
-    def write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
+    def write(self, record: TopicRecord, timestamp_ns: int, data: bytes | memoryview) -> None:
         if self.failed is not None:
             raise self.failed
         try:
@@ -222,7 +222,7 @@ class SplitBagWriter:
         except (OSError, sqlite3.Error) as error:
             raise self._failure(error) from None
 
-    def _write(self, record: TopicRecord, timestamp_ns: int, data: bytes) -> None:
+    def _write(self, record: TopicRecord, timestamp_ns: int, data: bytes | memoryview) -> None:
         file = self._open()
         if file.start_ns is None:
             file.start_ns = timestamp_ns
