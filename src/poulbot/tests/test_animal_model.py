@@ -143,13 +143,23 @@ def test_with_the_number_known_a_lost_animal_comes_back_under_its_own_identity()
     assert returned[0].track_id == ids[(200.0, 0.0)]
 
 
-def test_the_motion_model_measures_the_velocity_diffusion():
+@pytest.mark.parametrize("jitter", [0.0, 0.01])
+def test_the_motion_model_measures_the_velocity_diffusion_not_the_sightings_jitter(jitter):
     rng = np.random.default_rng(8)
     motion = MotionModel(min_samples=100)
     dt, q = 0.1, 0.5  # a random walk in velocity: per axis, velocity variance grows by q dt each step
     velocity, position = np.zeros((20, 2)), np.zeros((20, 2))
-    for k in range(50):
+    for k in range(100):
         velocity += rng.normal(0.0, np.sqrt(q * dt), velocity.shape)
         position += velocity * dt
-        motion.update(k * dt, range(20), position * 2.0, length=2.0)
-    assert motion.diffusion_ == pytest.approx(q, rel=0.2)
+        seen = position + rng.normal(0.0, jitter, position.shape)  # jitter alone: 6 j^2 / dt^3 = 0.6
+        motion.update(k * dt, range(20), seen * 2.0, length=2.0)
+    assert motion.diffusion_ == pytest.approx(q, rel=0.25)
+
+
+def test_smooth_motion_seen_with_jitter_reads_as_almost_no_diffusion():
+    rng = np.random.default_rng(9)
+    motion = MotionModel(min_samples=100)
+    for k in range(100):  # constant velocity, sightings jittered by 3 % of a body
+        motion.update(k * 0.1, range(20), np.full((20, 2), 0.05 * k) + rng.normal(0.0, 0.03, (20, 2)), length=1.0)
+    assert motion.diffusion_ < 0.1 * 6 * 0.03 ** 2 / 0.1 ** 3  # a tenth of what the jitter alone would read as

@@ -201,18 +201,22 @@ def _log_mode(samples: np.ndarray, by_weight: bool) -> float:
 
 class MotionModel:
     """How unpredictably the animals move: the velocity diffusion `diffusion_` (per axis, in body lengths^2 /
-    s^3), the square change of a track's velocity between consecutive sightings over their interval (a robust
-    mean: from the median), over the last `memory_s` seconds. The particle filters' velocity kick per frame
-    follows sqrt(diffusion x dt): darting fish need many times a chick's. Ready after `min_samples` samples."""
+    s^3) over the last `memory_s` seconds, from the change of each track's velocity between consecutive
+    sightings. The sightings' own jitter (white, of variance s^2) adds 6 s^2 / dt^2 to the variance of that
+    change and -4 s^2 / dt^2 to its covariance with the next one, while a velocity that diffuses adds q dt to the
+    variance alone: so q dt = var + 1.5 cov, and smooth motion measured with jitter gives ~0, not the jitter.
+    The largest tenth of the changes is left out (a filter restarted on a far sighting is a jump, not motion).
+    The particle filters' velocity kick per frame follows sqrt(q dt): darting fish need many times a chick's.
+    Ready after `min_samples` samples."""
 
     def __init__(self, memory_s: float = 30.0, min_samples: int = 50, every: int = 10):
         self.memory_s = float(memory_s)
         self.min_samples = int(min_samples)
-        self.every = int(every)  # updates between estimates once ready (a median over the window each time)
+        self.every = int(every)  # updates between estimates once ready
         self._updates = 0
-        # The tracks seen last frame: (time, ids, positions, velocities (NaN: no interval before)).
-        self._last = (-np.inf, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)))
-        self._samples: deque = deque()  # (time, squared velocity change / interval, per axis)
+        # The tracks seen last frame: (time, ids, positions, velocities, velocity changes; NaN: none yet).
+        self._last = (-np.inf, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
+        self._samples: deque = deque()  # (time, (n, 2): squared change and change x previous change, / dt)
         self._count = 0
         self.diffusion_: float | None = None
 
@@ -221,9 +225,8 @@ class MotionModel:
         A track not seen in the frame before starts again (its gap is not one interval)."""
         ids = np.asarray(ids, dtype=np.int64)
         positions = np.asarray(positions, dtype=float) / length
-        velocities = np.full(positions.shape, np.nan)
-        rates = np.zeros(0)
-        last_time, last_ids, last_positions, last_velocities = self._last
+        velocities, changes = np.full(positions.shape, np.nan), np.full(positions.shape, np.nan)
+        last_time, last_ids, last_positions, last_velocities, last_changes = self._last
         if len(last_ids) and time_s > last_time:
             order = np.argsort(last_ids)
             at = np.minimum(np.searchsorted(last_ids[order], ids), len(order) - 1)
@@ -231,16 +234,19 @@ class MotionModel:
             rows = order[at[found]]
             dt = time_s - last_time
             velocities[found] = (positions[found] - last_positions[rows]) / dt
-            change = velocities[found] - last_velocities[rows]
-            rates = np.mean(change ** 2, axis=1)[~np.isnan(change).any(axis=1)] / dt
-        self._last = (time_s, ids, positions, velocities)
-        if len(rates):
-            self._samples.append((time_s, rates))
-            self._count += len(rates)
-            while len(self._samples) > 1 and self._samples[0][0] < time_s - self.memory_s:
-                self._count -= len(self._samples.popleft()[1])
+            changes[found] = velocities[found] - last_velocities[rows]
+            pairs = np.column_stack([np.mean(changes[found] ** 2, axis=1),
+                                     np.mean(changes[found] * last_changes[rows], axis=1)]) / dt
+            pairs = pairs[~np.isnan(pairs).any(axis=1)]
+            if len(pairs):
+                self._samples.append((time_s, pairs))
+                self._count += len(pairs)
+        self._last = (time_s, ids, positions, velocities, changes)
+        while len(self._samples) > 1 and self._samples[0][0] < time_s - self.memory_s:
+            self._count -= len(self._samples.popleft()[1])
         self._updates += 1
         if self._count >= self.min_samples and (self.diffusion_ is None or self._updates % self.every == 0):
-            # The median, not the mean: a filter restarted on a far sighting is one huge change, not motion.
-            # Per sample the mean of two squared normals is sigma^2 chi2(2) / 2, whose median is sigma^2 ln 2.
-            self.diffusion_ = float(np.median(np.concatenate([s for _, s in self._samples]))) / np.log(2.0)
+            pairs = np.vstack([s for _, s in self._samples])
+            pairs = pairs[pairs[:, 0] <= np.percentile(pairs[:, 0], 90)]
+            # Below its 90th percentile a chi2(2) / 2 keeps 0.744 of its mean: the trimmed means are scaled back.
+            self.diffusion_ = max(float(pairs[:, 0].mean() + 1.5 * pairs[:, 1].mean()) / 0.744, 0.0)
