@@ -39,6 +39,13 @@ def _refusal(path: Path) -> str:
     return message
 
 
+def _assert_refused_at_line(path: Path, line: int, words: str) -> None:
+    """The launch file at `path` is refused in one line naming the file, `line` and `words`."""
+    message = _refusal(path)
+    assert message.startswith(f"{path}:{line}: "), message
+    assert words in message, message
+
+
 # --- the 7 kinds that printed a Python traceback ----------------------------------------------------------
 
 TRACEBACKS = {
@@ -60,10 +67,7 @@ TRACEBACKS = {
 
 @pytest.mark.parametrize("text,line,words", TRACEBACKS.values(), ids=TRACEBACKS.keys())
 def test_files_that_raised_a_traceback_are_refused_with_file_line_and_key(tmp_path, text, line, words):
-    path = _write(tmp_path, text)
-    message = _refusal(path)
-    assert message.startswith(f"{path}:{line}: "), message
-    assert words in message, message
+    _assert_refused_at_line(_write(tmp_path, text), line, words)
 
 
 def test_random_bytes_are_refused_as_not_text(tmp_path):
@@ -123,10 +127,7 @@ SILENT = {
 
 @pytest.mark.parametrize("text,line,words", SILENT.values(), ids=SILENT.keys())
 def test_files_that_were_accepted_silently_are_refused(tmp_path, text, line, words):
-    path = _write(tmp_path, text)
-    message = _refusal(path)
-    assert message.startswith(f"{path}:{line}: "), message
-    assert words in message, message
+    _assert_refused_at_line(_write(tmp_path, text), line, words)
 
 
 def test_zero_duration_still_means_until_stopped(tmp_path):
