@@ -55,6 +55,22 @@ def _wait_http(url: str, monitor, timeout_s: float, log) -> None:
     raise TimeoutError(f"the web monitor did not serve {url} within {timeout_s:g} s (log {log})")
 
 
+def _arena_commands(port: int, token_file, chick_count: int, seed: int) -> dict[str, list[str]]:
+    """The closed-loop graph the control tests drive through the page: the simulated arena (`chick_count`
+    chicks, `seed`), perception, group statistics, the behaviour node and the web monitor on `port`."""
+    sim_time = ["-p", "use_sim_time:=true"]
+    return {
+        "sim": ["poulbot", "run", "poulbot_sim", "arena_sim", "--ros-args", "-p", f"chick_count:={chick_count}",
+                "-p", "publish_rate_hz:=10.0", "-p", f"seed:={seed}"],
+        "perception": ["poulbot", "run", "poulbot_sim", "ground_truth_perception", "--ros-args", *sim_time],
+        "group": ["poulbot", "run", "poulbot_tracking", "group_stats", "--ros-args", *sim_time],
+        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
+                     "experiment:=individual_test", "-p", "pose_timeout_s:=2.0", "-p", "tracking_timeout_s:=2.0"],
+        "monitor": ["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}",
+                    "-p", f"token_file:={token_file}"],
+    }
+
+
 def _set_parameter(browser, name: str, value: str, token: str = TOKEN) -> str:
     """Types the token and `value` into the panel's field for `name`, presses Set, returns the answer shown."""
     row = f'document.querySelector(\'tr[data-parameter="{name}"]\')'
@@ -98,17 +114,7 @@ def test_the_page_shows_the_live_arena_and_steers_the_behaviour_node(tmp_path):
     token_file = tmp_path / "monitor.token"
     token_file.write_text(TOKEN + "\n")
     port = _free_port()
-    sim_time = ["-p", "use_sim_time:=true"]
-    commands = {
-        "sim": ["poulbot", "run", "poulbot_sim", "arena_sim", "--ros-args", "-p", f"chick_count:={CHICKS}",
-                "-p", "publish_rate_hz:=10.0", "-p", "seed:=3"],
-        "perception": ["poulbot", "run", "poulbot_sim", "ground_truth_perception", "--ros-args", *sim_time],
-        "group": ["poulbot", "run", "poulbot_tracking", "group_stats", "--ros-args", *sim_time],
-        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
-                     "experiment:=individual_test", "-p", "pose_timeout_s:=2.0", "-p", "tracking_timeout_s:=2.0"],
-        "monitor": ["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}",
-                    "-p", f"token_file:={token_file}"],
-    }
+    commands = _arena_commands(port, token_file, chick_count=CHICKS, seed=3)
     published: dict[int, dict[int, tuple[float, float]]] = {}
     statuses: list[BehaviorStatus] = []
 
@@ -341,17 +347,7 @@ def test_the_page_emergency_stop_stops_the_robot_within_0_2_s_and_its_release_ne
     token_file = tmp_path / "monitor.token"
     token_file.write_text(TOKEN + "\n")
     port = _free_port()
-    sim_time = ["-p", "use_sim_time:=true"]
-    commands = {
-        "sim": ["poulbot", "run", "poulbot_sim", "arena_sim", "--ros-args", "-p", "chick_count:=8",
-                "-p", "publish_rate_hz:=10.0", "-p", "seed:=5"],
-        "perception": ["poulbot", "run", "poulbot_sim", "ground_truth_perception", "--ros-args", *sim_time],
-        "group": ["poulbot", "run", "poulbot_tracking", "group_stats", "--ros-args", *sim_time],
-        "behavior": ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", *sim_time, "-p",
-                     "experiment:=individual_test", "-p", "pose_timeout_s:=2.0", "-p", "tracking_timeout_s:=2.0"],
-        "monitor": ["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}",
-                    "-p", f"token_file:={token_file}"],
-    }
+    commands = _arena_commands(port, token_file, chick_count=8, seed=5)
     received: list[tuple[float, float, float]] = []  # (wall time of arrival, linear, angular)
     base = f"http://127.0.0.1:{port}/"
     presses = []
