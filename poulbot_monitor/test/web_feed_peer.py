@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
-from poulbot import geometry
-from poulbot.tooling.qos import sensor_qos, state_qos
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from poulbot import geometry  # noqa: E402
+from poulbot.tooling.qos import sensor_qos, state_qos  # noqa: E402
+from test.helpers.ros_testing import spin_until_stopped  # noqa: E402
 
 
 def main() -> None:
@@ -78,13 +81,7 @@ def main() -> None:
         frame[0] += 1
 
     node.create_timer(1.0 / args.rate, tick)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_until_stopped(node)
 
 
 if __name__ == "__main__":
