@@ -5,6 +5,7 @@ exception but BagError escapes; every corruption is either detected (a BagError,
 reports) or harmless: every message handed out is valid CDR of its declared type."""
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
@@ -91,6 +92,15 @@ def _mutate(data: bytes, mutation) -> bytes:
     return bytes(buffer)
 
 
+@contextlib.contextmanager
+def _copy_of(bag: Path):
+    """A copy of the bag folder `bag` in a temporary folder, to mutate one of its files; removed on exit."""
+    with tempfile.TemporaryDirectory() as folder:
+        copy = Path(folder) / bag.name
+        shutil.copytree(bag, copy)
+        yield copy
+
+
 def _read_through_open_path(bag: Path) -> list[bytes] | None:
     """Every message the checked open path hands out, or None when it refused the bag with a BagError."""
     try:
@@ -125,9 +135,7 @@ def test_fuzz_mutated_mcap_is_detected_by_the_integrity_check_or_harmless(tiny_b
 @given(mutation=mutations)
 def test_fuzz_mutated_mcap_through_the_open_path_and_info(tiny_bag, mutation):
     path, original, metadata, _written = tiny_bag
-    with tempfile.TemporaryDirectory() as folder:
-        bag = Path(folder) / "tiny"
-        shutil.copytree(path, bag)
+    with _copy_of(path) as bag:
         (bag / "tiny_0.mcap").write_bytes(_mutate(original, mutation))
         messages = _read_through_open_path(bag)
         if messages is None:
@@ -178,9 +186,7 @@ def _mutate_metadata(text: str, mutation) -> str:
 @given(mutation=metadata_mutations)
 def test_fuzz_mutated_metadata_yaml_is_one_clear_error_or_reads_valid_messages(tiny_bag, mutation):
     path, _original, metadata, _written = tiny_bag
-    with tempfile.TemporaryDirectory() as folder:
-        bag = Path(folder) / "tiny"
-        shutil.copytree(path, bag)
+    with _copy_of(path) as bag:
         (bag / "metadata.yaml").write_text(_mutate_metadata(metadata, mutation), errors="surrogatepass")
         messages = _read_through_open_path(bag)
         if messages is not None:
