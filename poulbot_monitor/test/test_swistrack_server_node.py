@@ -224,6 +224,21 @@ def test_twenty_clients_two_of_which_never_read(tmp_path):
         assert s["closed_by_server"], s
 
 
+def _send_until_the_behaviour_node_answers(ros, sock, reply, line: bytes, command: str, timeout_s: float = 30.0):
+    """Sends `line` and returns `reply(command)`, again every 0.5 s (spinning `ros`) while the server answers
+    "no behaviour node" (its client to the behaviour node's service may still be matching), for `timeout_s`."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        sock.sendall(line)
+        answer = reply(command)
+        if answer.name == "OK" or time.monotonic() > deadline:
+            return answer
+        assert "no behaviour node" in answer.fields[2], answer
+        pause_until = time.monotonic() + 0.5
+        while time.monotonic() < pause_until:
+            ros.executor.spin_once(timeout_sec=0.05)
+
+
 def test_malformed_input_and_control_without_the_token_are_refused_and_run_false_pauses(tmp_path):
     from poulbot_msgs.msg import ExperimentEvent
 
@@ -274,16 +289,7 @@ def test_malformed_input_and_control_without_the_token_are_refused_and_run_false
         sock.sendall(b"$AUTH,correct-horse-battery\r\n")
         assert reply("AUTH").name == "OK"
         # The behaviour node may still be starting: the server says so until its service answers.
-        deadline = time.monotonic() + 30.0
-        while True:
-            sock.sendall(b"$RUN,false\r\n")
-            answer = reply("RUN")
-            if answer.name == "OK" or time.monotonic() > deadline:
-                break
-            assert "no behaviour node" in answer.fields[2], answer
-            pause_until = time.monotonic() + 0.5
-            while time.monotonic() < pause_until:
-                ros.executor.spin_once(timeout_sec=0.05)
+        answer = _send_until_the_behaviour_node_answers(ros, sock, reply, b"$RUN,false\r\n", "RUN")
         assert answer.name == "OK", answer
         ros.spin_until(lambda: any(e.type == ExperimentEvent.TYPE_PAUSE for e in events), 10.0, "the pause event")
         # ... and the stream carries it as an $EVENT.
@@ -378,16 +384,7 @@ def test_estop_from_a_client_without_the_token_stops_the_robot_and_refusals_reac
         assert reply("SUBSCRIBE").name == "OK"
         # No $AUTH on this connection: the stop needs no token. (The server's client to behavior/emergency_stop
         # may still be matching on a loaded machine: it says so, and the test asks again.)
-        deadline = time.monotonic() + 30.0
-        while True:
-            sock.sendall(sentence("ESTOP"))
-            answer = reply("ESTOP")
-            if answer.name == "OK" or time.monotonic() > deadline:
-                break
-            assert "no behaviour node" in answer.fields[2], answer
-            pause_until = time.monotonic() + 0.5
-            while time.monotonic() < pause_until:
-                ros.executor.spin_once(timeout_sec=0.05)
+        answer = _send_until_the_behaviour_node_answers(ros, sock, reply, sentence("ESTOP"), "ESTOP")
         assert answer.name == "OK" and "engaged" in answer.fields[1], answer
         engaged = len(commands)
         ros.spin_until(lambda: len(commands) > engaged + 10, 10.0, "ten commands after the stop")
