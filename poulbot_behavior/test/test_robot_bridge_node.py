@@ -21,6 +21,7 @@ from poulbot.robot.aseba_stream import StreamDecoder
 from poulbot.robot.aseba_table import load_table
 from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, twist_to_wheels
 from test.helpers.ros_testing import process, ros_node
+from test.helpers.ros_testing import rclpy_context as own_rclpy_context
 
 pytestmark = pytest.mark.graph
 
@@ -288,12 +289,8 @@ def _ranged_parameters():
 
 @pytest.fixture
 def rclpy_context():
-    import rclpy
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    context.try_shutdown()
+    with own_rclpy_context() as context:
+        yield context
 
 
 def _out_of_range(spec, above: bool):

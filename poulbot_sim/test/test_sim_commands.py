@@ -12,16 +12,13 @@ from poulbot_msgs.msg import LedPattern, SoundCall
 from std_msgs.msg import ColorRGBA
 
 from poulbot.tooling.node_health import health_of
+from test.helpers.ros_testing import rclpy_context as own_rclpy_context
 
 
 @pytest.fixture
 def rclpy_context():
-    import rclpy
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    context.try_shutdown()
+    with own_rclpy_context() as context:
+        yield context
 
 
 def _twist(linear: float, angular: float) -> Twist:

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import pytest
 
+from test.helpers.ros_testing import rclpy_context as own_rclpy_context
+
 
 @pytest.fixture
 def rclpy_context():
-    import rclpy
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    context.try_shutdown()
+    with own_rclpy_context() as context:
+        yield context
 
 
 def _node(context, **values):

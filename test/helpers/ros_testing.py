@@ -71,6 +71,20 @@ def wait_for(predicate, timeout_s: float, what: str):
 
 
 @contextmanager
+def rclpy_context():
+    """A fresh, initialised rclpy context for nodes built in the test process (their callbacks called directly);
+    shut down on exit."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
+@contextmanager
 def ros_node(name: str):
     node = RosTestNode(name)
     try:
