@@ -10,16 +10,7 @@ import pytest
 from poulbot.robot import aseba_codec as codec
 from poulbot.robot.aseba_link import AsebaLink, Backoff, LinkState, check_port_url
 from poulbot.robot.aseba_stream import FrameRules
-
-
-def _wait_for(predicate, timeout_s=10.0, what="condition"):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        time.sleep(0.01)
-    raise TimeoutError(f"timed out after {timeout_s:g} s waiting for {what}")
+from test.helpers.ros_testing import wait_for
 
 
 def _server(port=0):
@@ -73,21 +64,21 @@ def test_link_greets_first_exchanges_messages_and_reconnects_after_the_peer_retu
         assert _read_exactly(connection, 10) == codec.user_event(5, [7, -7]).encode()
         battery = codec.user_event(16, [3900, 800], source=1)
         connection.sendall(battery.encode())
-        _wait_for(lambda: any(e.message == battery for e in link.poll()), what="the battery event")
+        wait_for(lambda: any(e.message == battery for e in link.poll()), 10.0, "the battery event")
 
         # The peer goes away: the link reports the loss, refuses to send, and retries with back-off.
         connection.close()
         server.close()
-        _wait_for(lambda: link.status.state is LinkState.LOST, what="the loss")
+        wait_for(lambda: link.status.state is LinkState.LOST, 10.0, "the loss")
         assert not link.send(greeting)
-        _wait_for(lambda: link.status.attempt >= 3, what="three failed attempts")
+        wait_for(lambda: link.status.attempt >= 3, 10.0, "three failed attempts")
         assert link.status.retry_in_s == pytest.approx(0.2)  # 0.05 (after the loss), 0.1, 0.2, capped
 
         server = _server(port)
         connection, _ = server.accept()
         connection.settimeout(10)
         assert _read_exactly(connection, 10) == greeting.encode()  # the first thing on the new connection
-        _wait_for(lambda: link.connected, what="connected again")
+        wait_for(lambda: link.connected, 10.0, "connected again")
         assert link.connections == 2
     finally:
         link.close()
@@ -101,7 +92,7 @@ def test_silence_counts_as_a_lost_link():
     try:
         connection, _ = server.accept()
         started = time.monotonic()
-        _wait_for(lambda: link.status.state is LinkState.LOST, what="the silence timeout")
+        wait_for(lambda: link.status.state is LinkState.LOST, 10.0, "the silence timeout")
         assert time.monotonic() - started >= 0.25 and "nothing received for 0.3 s" in link.status.reason
         connection.close()
     finally:
@@ -132,7 +123,7 @@ def test_an_error_in_the_link_thread_is_counted_reported_as_a_loss_and_the_link_
         assert "greeting failed" in link.last_thread_error
         reasons = [e.status.reason for e in link.poll() if e.status is not None]
         assert "internal error in the link thread: RuntimeError: greeting failed" in reasons
-        _wait_for(lambda: link.connected, what="connected again")
+        wait_for(lambda: link.connected, 10.0, "connected again")
         first.close()
         second.close()
     finally:
