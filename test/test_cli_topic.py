@@ -67,6 +67,18 @@ class Streaming:
         self.popen.stderr.close()
 
 
+def read_then_interrupt(args: tuple[str, ...], predicate, timeout_s: float, what: str) -> tuple[str, int, str]:
+    """Runs `poulbot *args` until its output satisfies `predicate`, then stops it with SIGINT: (the output read
+    until then, the exit code, stderr)."""
+    stream = Streaming(*args)
+    try:
+        output = stream.read_until(predicate, timeout_s, what)
+        code, stderr = stream.interrupt()
+    finally:
+        stream.close()
+    return output, code, stderr
+
+
 def peer(*args: str, log: Path):
     return process([sys.executable, "-m", "test.helpers.cli_peer", *args], log, cwd=ROOT)
 
@@ -133,12 +145,8 @@ def test_echo_field_of_a_best_effort_topic_and_truncation(peers):
 
 
 def test_echo_streams_every_message_in_order_and_stops_on_ctrl_c(peers):
-    echo = Streaming("topic", "echo", "cli/counter", *SPIN)
-    try:
-        output = echo.read_until(lambda text: text.count("---\n") >= 5, 60, "five messages")
-        code, stderr = echo.interrupt()
-    finally:
-        echo.close()
+    output, code, stderr = read_then_interrupt(("topic", "echo", "cli/counter", *SPIN),
+                                               lambda text: text.count("---\n") >= 5, 60, "five messages")
     numbers = [int(yaml.safe_load(doc)["data"].split()[1]) for doc in output.split("---\n")[:5]]
     assert numbers == list(range(numbers[0], numbers[0] + 5)), output  # reliable: none lost, none repeated
     assert code == 0 and "Traceback" not in stderr, stderr
@@ -157,12 +165,8 @@ def test_echo_of_a_wrong_field_or_topic_fails_clearly(peers):
 
 
 def test_hz_reports_the_publishers_rate(peers):
-    hz = Streaming("topic", "hz", "cli/counter", *SPIN)
-    try:
-        output = hz.read_until(lambda text: text.count("average rate:") >= 3, 60, "three rate reports")
-        code, stderr = hz.interrupt()
-    finally:
-        hz.close()
+    output, code, stderr = read_then_interrupt(("topic", "hz", "cli/counter", *SPIN),
+                                               lambda text: text.count("average rate:") >= 3, 60, "three rate reports")
     reports = re.findall(r"average rate: (\d+\.\d{3})\n\tmin: (\d+\.\d{3})s max: (\d+\.\d{3})s "
                          r"std dev: (\d+\.\d{5})s window: (\d+)", output)
     assert len(reports) >= 3, output
@@ -288,11 +292,8 @@ def test_pub_refuses_bad_values_types_and_names_before_publishing():
 
 
 def test_pub_at_a_rate_stops_cleanly_on_ctrl_c():
-    pub = Streaming("topic", "pub", "cli/forever", "std_msgs/msg/String", "{data: hi}", "-r", "20")
-    try:
-        pub.read_until(lambda text: "publishing #3:" in text, 60, "three publications")
-        code, stderr = pub.interrupt()
-    finally:
-        pub.close()
+    output, code, stderr = read_then_interrupt(("topic", "pub", "cli/forever", "std_msgs/msg/String", "{data: hi}",
+                                                "-r", "20"), lambda text: "publishing #3:" in text, 60,
+                                               "three publications")
     assert code == 0 and "Traceback" not in stderr, stderr
-    assert "std_msgs.msg.String(data='hi')" in pub.output
+    assert "std_msgs.msg.String(data='hi')" in output
