@@ -7,7 +7,7 @@ import signal
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -84,13 +84,9 @@ def rclpy_context():
         context.try_shutdown()
 
 
-@contextmanager
-def ros_node(name: str):
-    node = RosTestNode(name)
-    try:
-        yield node
-    finally:
-        node.close()
+def ros_node(name: str) -> closing[RosTestNode]:
+    """A RosTestNode for a `with` block, closed on exit."""
+    return closing(RosTestNode(name))
 
 
 def venv_python() -> str:
