@@ -178,21 +178,25 @@ def _runner():
     return runner
 
 
-class _Take:
-    """Converts one message: the value, or the refusal counted (any other exception fails the test)."""
+def _fuzz(**strategies):
+    """Marks a fuzz test (its own examples and time budget in the full run) drawing its arguments from
+    `strategies`."""
+    def decorate(test):
+        return pytest.mark.fuzz(pytest.mark.timeout(FUZZ_TIMEOUT_S)(given(**strategies)(test)))
+    return decorate
 
-    def __init__(self):
-        self.counter, self.accepted = RefusalCounter(), 0
 
-    def __call__(self, convert, *args):
-        try:
-            value = convert(*args)
-        except InputRefused as refused:
-            assert refused.kind and refused.detail
-            self.counter.count(refused.kind)
-            return None
-        self.accepted += 1
-        return value
+def _take(convert, *args):
+    """Converts one message: the value, or None when it is refused with a kind and a detail, and counted (any
+    other exception fails the test)."""
+    counter = RefusalCounter()
+    try:
+        return convert(*args)
+    except InputRefused as refused:
+        assert refused.kind and refused.detail
+        counter.count(refused.kind)
+        assert counter.total == 1
+        return None
 
 
 def _drive(observation: Observation) -> None:
@@ -207,65 +211,50 @@ def _observation() -> Observation:
 
 
 # One fuzz per input, so that each gets its own examples (and time budget) in the full run.
-@pytest.mark.fuzz
-@pytest.mark.timeout(FUZZ_TIMEOUT_S)
-@given(robots=_detections())
+@_fuzz(robots=_detections())
 def test_fuzz_robot_pose_is_accepted_whole_or_refused_and_counted(robots):
-    take, observation = _Take(), _observation()
-    pose = take(robot_pose, robots, "poulbot1")
+    observation = _observation()
+    pose = _take(robot_pose, robots, "poulbot1")
     if pose is not None:
         assert pose.shape == (3,) and np.all(np.isfinite(pose)) and np.all(np.abs(pose[:2]) <= REACH_M)
         observation.pose = pose
-    assert take.accepted + take.counter.total == 1
     _drive(observation)
 
 
-@pytest.mark.fuzz
-@pytest.mark.timeout(FUZZ_TIMEOUT_S)
-@given(group=_groups())
+@_fuzz(group=_groups())
 def test_fuzz_group_measures_are_accepted_whole_or_refused_and_counted(group):
-    take, observation = _Take(), _observation()
-    measures = take(group_measures, group, "poulbot1")
+    observation = _observation()
+    measures = _take(group_measures, group, "poulbot1")
     if measures is not None:
         count, centre, dispersion, distance = measures
         assert count >= 0 and (count == 0 or np.all(np.isfinite(centre)) and math.isfinite(dispersion))
         assert math.isnan(distance) or 0.0 <= distance <= REACH_M
         (observation.group_count, observation.group_centre_m, observation.group_dispersion_m,
          observation.robot_group_distance_m) = measures
-    assert take.accepted + take.counter.total == 1
     _drive(observation)
 
 
-@pytest.mark.fuzz
-@pytest.mark.timeout(FUZZ_TIMEOUT_S)
-@given(proximity=_proximities())
+@_fuzz(proximity=_proximities())
 def test_fuzz_proximity_is_accepted_whole_or_refused_and_counted(proximity):
-    take, observation = _Take(), _observation()
-    arrays = take(proximity_arrays, proximity)
+    observation = _observation()
+    arrays = _take(proximity_arrays, proximity)
     if arrays is not None:
         assert not np.any(np.isnan(arrays[0])) and np.all(arrays[0] >= 0) and np.all(np.isfinite(arrays[1]))
         observation.ir_ranges_m, observation.ir_bearings_rad = arrays
-    assert take.accepted + take.counter.total == 1
     _drive(observation)
 
 
-@pytest.mark.fuzz
-@pytest.mark.timeout(FUZZ_TIMEOUT_S)
-@given(call=_calls())
+@_fuzz(call=_calls())
 def test_fuzz_distress_call_is_a_position_none_or_refused_and_counted(call):
-    take = _Take()
-    position = take(distress_call_position, call)
+    position = _take(distress_call_position, call)
     if position is not None:
         assert position.shape == (2,) and np.all(np.isfinite(position))
-    assert take.accepted + take.counter.total == 1
 
 
 _scalars = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.floats(allow_nan=True), st.text(max_size=8))
 
 
-@pytest.mark.fuzz
-@pytest.mark.timeout(FUZZ_TIMEOUT_S)
-@given(primitive=st.sampled_from(sorted(PRIMITIVES)),
+@_fuzz(primitive=st.sampled_from(sorted(PRIMITIVES)),
        settings=st.dictionaries(st.sampled_from(["speed_mps", "turn_rate_radps", "duration_s", "volume", "side",
                                                  "repetitions", "face_group", "sound_name", "mode", "seed",
                                                  "turn_gain", "target", "nonsense"]), _scalars, max_size=4))
