@@ -75,6 +75,15 @@ def closed_loop_launch(path: Path) -> Path:
     return path
 
 
+def behavior_only_launch(folder: Path, name: str) -> Path:
+    """A launch file `<folder>/<name>.launch.yaml` (run name `name`, until stopped) of the behaviour node alone."""
+    nodes = [{"name": "behavior", "package": "poulbot_behavior", "executable": "behavior",
+              "parameters": [{"experiment": "leadership_test"}]}]
+    path = folder / f"{name}.launch.yaml"
+    path.write_text(yaml.safe_dump({"launch": {"name": name, "duration_s": 0}, "nodes": nodes}))
+    return path
+
+
 class TerminalLaunch:
     """`poulbot launch FILE` on the slave side of a pty, its output read from the master as it comes."""
 
@@ -229,10 +238,7 @@ def test_e_key_engages_the_emergency_stop_and_the_run_goes_on(tmp_path):
 
 
 def test_the_terminal_is_given_back_while_suspended_and_on_sigterm(tmp_path):
-    nodes = [{"name": "behavior", "package": "poulbot_behavior", "executable": "behavior",
-              "parameters": [{"experiment": "leadership_test"}]}]
-    path = tmp_path / "one.launch.yaml"
-    path.write_text(yaml.safe_dump({"launch": {"name": "one", "duration_s": 0}, "nodes": nodes}))
+    path = behavior_only_launch(tmp_path, "one")
     launch = TerminalLaunch(path, tmp_path / "runs")
     try:
         launch.wait_for(r"\[launch\] press e for the emergency stop, Ctrl-C to stop")
@@ -259,10 +265,7 @@ def test_the_terminal_is_given_back_while_suspended_and_on_sigterm(tmp_path):
 
 
 def test_without_a_terminal_there_is_no_key_handling(tmp_path):
-    nodes = [{"name": "behavior", "package": "poulbot_behavior", "executable": "behavior",
-              "parameters": [{"experiment": "leadership_test"}]}]
-    path = tmp_path / "pipe.launch.yaml"
-    path.write_text(yaml.safe_dump({"launch": {"name": "pipe", "duration_s": 0}, "nodes": nodes}))
+    path = behavior_only_launch(tmp_path, "pipe")
     popen = subprocess.Popen([POULBOT, "launch", str(path), "--output-dir", str(tmp_path / "runs")],
                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              start_new_session=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
