@@ -16,6 +16,7 @@ from poulbot.monitor.nmea import (MAX_LINE_BYTES, Particle, SentenceParser, Step
                                   particle_sentence, read_steps, record_sentence, sentence, step_sentences)
 from poulbot.monitor.nmea_client import NmeaClient
 from poulbot.monitor.nmea_server import NmeaServer
+from test.helpers.ros_testing import wait_for
 
 PARTICLES_TXT = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "swistrack-particles" / "Particles.txt"
 
@@ -114,15 +115,6 @@ def test_bad_lines_are_dropped_and_counted_without_unbounded_buffering():
 
 
 # --- the server core -------------------------------------------------------------------------------------------
-def wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.01)
-    raise TimeoutError(f"timed out after {timeout_s} s waiting for {what}")
-
-
 def frame(n: int, count: int = 30):
     return step_sentences(n, [Particle(i, 10.0 * i, 5.0 * i, 0.01 * n, 0.1 * i, 0.01 * n) for i in range(count)])
 
