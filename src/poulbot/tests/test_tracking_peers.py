@@ -225,7 +225,9 @@ def test_a_chick_half_under_the_robots_mask_keeps_its_own_track_beside_a_mate(im
     side = np.array([-away[1], away[0]])
     final = [robot[0] + 0.15 * away, robot[0] + 0.19 * away + 0.045 * side]  # at the bumper, its mate 6 cm off
     occlusion = RobotOcclusion(camera)
-    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, impute_masked=impute))
+    # These chicks are exact Gaussians: the prior's spread is theirs (prior_sigma_scale 1; real chicks, flatter
+    # than a Gaussian, take the default).
+    tracker = ChickTracker(TrackerConfig(camera_position_m=camera, impute_masked=impute, prior_sigma_scale=1.0))
     first_ids, errors = None, []
     for k in range(60):
         approach = max(0.0, 1.0 - k / 20)  # about 10 cm/s, then still from k = 20
@@ -372,7 +374,7 @@ def test_a_chick_sliding_along_the_robot_nearly_all_under_its_mask_is_followed_b
         assert np.median(errors) > 0.04, np.median(errors)
 
 
-@pytest.mark.parametrize("spacing", [0.66, 0.0])  # in body lengths: 0.66 is about 6 cm for a chick
+@pytest.mark.parametrize("spacing", [0.75, 0.0])  # in body lengths: 0.75 is about 6 cm for these chicks
 def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spacing):
     """Two chicks cannot overlap. Two chicks pressed side by side against the robot's far side are tracked, then
     both vanish into its shadow; their tracks are put 1 cm apart (as when hidden tracks slide onto one
@@ -398,8 +400,8 @@ def test_unseen_chicks_beside_the_robot_keep_a_chicks_width_from_their_mates(spa
     points, weights = chick_points([seen], rng)
     tracks = {t.track_id: t for t in tracker.update(1.0, points, weights, blobs_for([[seen]]), robot)}
     a, b = tracks[by_chick[0]].position, tracks[by_chick[1]].position
-    if spacing:
-        assert np.linalg.norm(a - b) > 0.055
+    if spacing:  # the spacing in the body lengths the tracker learnt (these chicks: about 8 cm)
+        assert np.linalg.norm(a - b) > 0.95 * spacing * tracker.length_m, (np.linalg.norm(a - b), tracker.length_m)
         assert np.linalg.norm((a + b) / 2 - middle) < 0.01  # each moved half of the way
         assert (a - b) @ side < 0  # and each kept its side
     else:
