@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 from poulbot_msgs.msg import GroupState, RobotDetection, RobotDetectionArray, TrackedChick, TrackedChickArray
 
+from poulbot.tooling.stamps import stamp_to_s
 from poulbot.tracking.group_stats import GroupStatistics
 from poulbot.tracking.retrack import foreground_arrays  # noqa: F401  (the same fields live and in bags)
 
@@ -41,7 +42,7 @@ def tracked_chicks_message(tracks, header, frame_number: int, feature_height_m: 
     from poulbot import geometry
 
     message = TrackedChickArray(header=header, frame_number=frame_number)
-    now = header.stamp.sec + header.stamp.nanosec * 1e-9
+    now = stamp_to_s(header.stamp)
     for track in tracks:
         chick = TrackedChick(id=track.track_id, status=track.status, age_s=float(now - track.born_s),
                              time_since_seen_s=float(max(0.0, now - track.last_seen_s)),

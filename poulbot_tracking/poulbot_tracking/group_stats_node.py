@@ -7,6 +7,7 @@ from rclpy.node import Node
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.stamps import stamp_to_ns
 from poulbot.tracking.group_stats import group_statistics
 from poulbot_tracking.conversions import group_state_message, robot_positions, tracked_positions
 
@@ -32,8 +33,7 @@ class GroupStatsNode(Node):
     def _fresh_robots(self, stamp) -> RobotDetectionArray | None:
         if self.last_robots is None:
             return None
-        age_s = (stamp.sec - self.last_robots.header.stamp.sec) + (
-            stamp.nanosec - self.last_robots.header.stamp.nanosec) * 1e-9
+        age_s = (stamp_to_ns(stamp) - stamp_to_ns(self.last_robots.header.stamp)) * 1e-9
         return self.last_robots if abs(age_s) <= self.params.values["robot_pose_timeout_s"] else None
 
     def _on_chicks(self, message: TrackedChickArray) -> None:

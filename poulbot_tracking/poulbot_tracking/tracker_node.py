@@ -20,6 +20,7 @@ from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
+from poulbot.tooling.stamps import stamp_to_s
 from poulbot.tracking.group_stats import group_statistics
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.tracker import (CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig,
@@ -173,7 +174,7 @@ class TrackerNode(Node):
 
     def _on_foreground(self, message: Foreground) -> None:
         health = health_of(self)
-        time_s = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        time_s = stamp_to_s(message.header.stamp)
         now_s = self.get_clock().now().nanoseconds * 1e-9
         ahead_s = time_s - now_s
         if now_s > 0 and ahead_s > self.params.values["future_stamp_tolerance_s"]:
@@ -201,7 +202,7 @@ class TrackerNode(Node):
         if action is None:
             response.success, response.message = False, f"unknown action {request.action}: 0 move, 1 swap, 2 delete"
             return response
-        from_s = request.from_time.sec + request.from_time.nanosec * 1e-9
+        from_s = stamp_to_s(request.from_time)
         if from_s == 0.0:
             from_s = self.tracker.time_s if self.tracker.time_s is not None else 0.0
         correction = Correction(action, from_s, int(request.track_id), int(request.other_track_id),

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from poulbot.tooling.stamps import stamp_to_s
 from poulbot.tracking.tracker import LOST, ChickTracker, Correction, Track
 
 ACTIONS = ("move", "swap", "delete")
@@ -54,7 +55,7 @@ def robot_detection_positions(message) -> np.ndarray:
 
 
 def stamp_s(header) -> float:
-    return header.stamp.sec + header.stamp.nanosec * 1e-9
+    return stamp_to_s(header.stamp)
 
 
 def correction_from_mapping(entry: dict, where: str) -> Correction:
