@@ -15,7 +15,7 @@ import numpy as np
 
 from poulbot.review.source import FrameReader, ReviewSource, ReviewSourceError
 from poulbot.review.tracks import TracksTable
-from poulbot.tooling.stamps import stamp_to_s
+from poulbot.tooling.stamps import stamp_to_ns, stamp_to_s
 
 STATUS_NAMES = ("tentative", "confirmed", "coasting", "lost")  # poulbot_msgs/TrackedChick STATUS_*
 ROBOT_STATUS_OK = 0
@@ -61,7 +61,7 @@ def tracks_table(messages: list, video_stamps_ns: np.ndarray) -> tuple[TracksTab
     rows, left_out = [], 0
     for message in messages:
         stamp = message.header.stamp
-        frame = index_of.get(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+        frame = index_of.get(stamp_to_ns(stamp))
         if frame is None:
             left_out += 1
             continue
