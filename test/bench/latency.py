@@ -33,7 +33,6 @@ from rclpy.executors import ExternalShutdownException
 from sensor_msgs.msg import Image
 from poulbot_msgs.msg import BehaviorStatus
 from poulbot.tooling.qos import sensor_qos, state_qos
-from poulbot.tooling.stamps import stamp_to_ns
 rclpy.init()
 node = rclpy.create_node("latency_relay")
 pub = node.create_publisher(BehaviorStatus, "/bench/relay_status", state_qos())
@@ -90,8 +89,7 @@ def main() -> None:
     graph: dict[int, float] = {}
     relay: dict[int, float] = {}
 
-    def stamp_ns(stamp) -> int:
-        return stamp_to_ns(stamp)
+    from poulbot.tooling.stamps import stamp_to_ns as stamp_ns
 
     def on_image(message):
         frames.setdefault(stamp_ns(message.header.stamp), time.monotonic())
