@@ -10,11 +10,12 @@ given. A move needs the camera's calibration (pixel -> metres); without one it i
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from poulbot.review.source import FrameReader, ReviewSource, ReviewSourceError
-from poulbot.review.tracks import TracksTable
+from poulbot.review.tracks import ARRAYS, TracksTable
 from poulbot.tooling.stamps import stamp_to_ns, stamp_to_s
 
 STATUS_NAMES = ("tentative", "confirmed", "coasting", "lost")  # poulbot_msgs/TrackedChick STATUS_*
@@ -68,10 +69,11 @@ def tracks_table(messages: list, video_stamps_ns: np.ndarray) -> tuple[TracksTab
         time_s = stamp_to_s(stamp)
         rows += [(frame, time_s, int(c.id), c.u_px, c.v_px, c.pose.pose.position.x, c.pose.pose.position.y,
                   STATUS_NAMES[min(int(c.status), 3)], float(c.confidence)) for c in message.chicks]
-    columns = list(zip(*rows)) if rows else [[] for _ in COLUMNS]
+    columns: list[tuple] = list(zip(*rows)) if rows else [() for _ in COLUMNS]
     kinds = (int, float, int, float, float, float, float, str, float)
-    arrays = [np.array(values, dtype=kind) for values, kind in zip(columns, kinds)]
-    return TracksTable(*arrays, columns=COLUMNS), left_out
+    arrays: dict[str, Any] = {name: np.array(values, dtype=kind)
+                              for name, values, kind in zip(ARRAYS, columns, kinds)}  # ARRAYS: COLUMNS' fields
+    return TracksTable(**arrays, columns=COLUMNS), left_out
 
 
 def robots_by_frame(table: TracksTable, detections: list) -> dict[int, np.ndarray]:
