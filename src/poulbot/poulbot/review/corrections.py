@@ -22,6 +22,7 @@ import datetime
 import getpass
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,7 @@ def edit_from_mapping(entry: dict, where: str) -> Edit:
     if action not in ACTIONS:
         raise CorrectionError(f"{where}: action {action!r} is not one of {', '.join(ACTIONS)}")
     try:
-        values = {name: kind(entry[name]) for name, kind in (("from_s", float), ("track_id", int))}
+        values: dict[str, Any] = {name: kind(entry[name]) for name, kind in (("from_s", float), ("track_id", int))}
         for name in ("other_track_id", "new_track_id"):
             values[name] = int(entry.get(name, -1))
         for name in ("x_m", "y_m", "x_px", "y_px"):
@@ -100,7 +101,7 @@ def edit_from_mapping(entry: dict, where: str) -> Edit:
     if action == "move" and not np.isfinite([values["x_px"], values["y_px"]]).all() \
             and not np.isfinite([values["x_m"], values["y_m"]]).all():
         raise CorrectionError(f"{where}: a move needs the position: x_px and y_px (or x_m and y_m)")
-    audit = {name: str(entry.get(name) or "") for name in ("who", "when", "why")}
+    audit: dict[str, Any] = {name: str(entry.get(name) or "") for name in ("who", "when", "why")}
     return Edit(action, **values, **audit)
 
 
