@@ -83,13 +83,13 @@ def close_pairs(table: TracksTable, body_length: float, robots: dict[int, np.nda
     frames, first = np.unique(table.frame, return_index=True)
     times = table.time_s[first]
     series = _track_series(table, frames)
-    robots = robot_series(frames, robots) if robots else None
+    robot_xy = robot_series(frames, robots) if robots else None  # (F, R, 2)
     ids = sorted(series)
     pairs = [((a, b), np.linalg.norm(series[a] - series[b], axis=1), "close")
              for i, a in enumerate(ids) for b in ids[i + 1:]]
-    if robots is not None:
-        pairs += [((a, -1 - r), np.linalg.norm(series[a] - robots[:, r], axis=1), "near robot")
-                  for a in ids for r in range(robots.shape[1])]
+    if robot_xy is not None:
+        pairs += [((a, -1 - r), np.linalg.norm(series[a] - robot_xy[:, r], axis=1), "near robot")
+                  for a in ids for r in range(robot_xy.shape[1])]
     moments = []
     for (a, b), distance, reason in pairs:
         near = np.nan_to_num(distance, nan=np.inf) < body_length
