@@ -49,6 +49,7 @@ class ReviewServer(ThreadingHTTPServer):
     @property
     def url(self) -> str:
         host, port = self.server_address[:2]
+        host = host.decode() if isinstance(host, bytes) else host
         return f"http://{host}:{port}/?token={self.token}"
 
     def start(self) -> threading.Thread:
@@ -136,12 +137,14 @@ class ReviewHandler(BaseHTTPRequestHandler):
         if url.path not in actions:
             return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such endpoint")
         try:
-            body = self._body() if url.path == "/api/corrections" else None
-            with session.lock:
-                if body is not None:
+            action = actions[url.path]
+            if action is None:  # /api/corrections: the body is the correction
+                body = self._body()
+                with session.lock:
                     edit = session.add(body)
                     return self._json({"added": edit.describe(), "corrections": session.corrections()})
-                result = actions[url.path]()
+            with session.lock:
+                result = action()
                 if isinstance(result, dict):
                     return self._json(result)
                 return self._json({"changed": result.describe(), "corrections": session.corrections()})
