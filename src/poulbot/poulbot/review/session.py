@@ -31,7 +31,7 @@ class ReviewSession:
         self.corrections_path = source.run_folder / CORRECTIONS_FILE
         if self.corrections_path.is_file():
             self.log.load(self.corrections_path)
-        self._moments = None
+        self._moments: list[dict] | None = None
 
     # -- reading -----------------------------------------------------------------------------------------------
     def info(self) -> dict:
