@@ -12,11 +12,16 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from poulbot.review.tracks import TracksTable, read_tracks_csv
+from poulbot.vision.camera_geometry import CameraGeometry
 from poulbot.vision.footage import Footage, open_footage
+
+if TYPE_CHECKING:
+    import cv2
 
 HEADER_SOURCE = re.compile(r"^# Settings of `poulbot track (.+?)`", re.MULTILINE)
 HEADER_LENGTH = re.compile(r"learnt one animal: [0-9.]+ px of foreground, ([0-9.eE+-]+) (m|px) long")
@@ -68,7 +73,8 @@ class FrameReader:
         self.footage, self.cache_frames, self.quality = footage, cache_frames, jpeg_quality
         self.cache: OrderedDict[int, bytes] = OrderedDict()
         self.lock = threading.Lock()
-        self.capture, self.position = None, 0
+        self.capture: cv2.VideoCapture | None = None
+        self.position = 0
 
     def image(self, index: int) -> np.ndarray:
         from poulbot.vision.camera_source import as_bgr8
@@ -93,11 +99,12 @@ class FrameReader:
             if self.capture is not None:
                 self.capture.release()
             self.capture, self.position = cv2.VideoCapture(str(self.footage.path), cv2.CAP_ANY), 0
+        capture = self.capture
         while self.position < index:
-            if not self.capture.grab():
+            if not capture.grab():
                 raise IndexError(f"{self.footage.path} ends at frame {self.position}")
             self.position += 1
-        ok, image = self.capture.read()
+        ok, image = capture.read()
         if not ok or image is None:
             raise IndexError(f"{self.footage.path} ends at frame {self.position}")
         self.position += 1
@@ -127,7 +134,7 @@ class ReviewSource:
     frames: FrameReader
     body_length: float  # the table's unit
     unit: str  # "m" or "px"
-    geometry: object  # CameraGeometry: pixels <-> the tracker's floor
+    geometry: CameraGeometry | None  # pixels <-> the tracker's floor
     chick_height: float  # the height of the animal's back the tracker positions are at
     robots: dict = field(default_factory=dict)  # frame -> (R, 2) robot positions, the table's unit
     left_out: int = 0  # tracks messages without a frame (a bag's)
