@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ def read_tracks_csv(path: str | Path) -> TracksTable:
                                    f"found {header}")
         rows = list(reader)
     index = {name: header.index(name) for name in header}
-    columns = {name: [] for name in ARRAYS}
+    columns: dict[str, list] = {name: [] for name in ARRAYS}
     for line, row in enumerate(rows, start=2):
         try:
             columns["frame"].append(int(row[index["frame"]]))
@@ -87,7 +88,7 @@ def read_tracks_csv(path: str | Path) -> TracksTable:
         except (ValueError, IndexError) as error:
             raise TracksTableError(f"{path}:{line}: {error} (each row: {', '.join(header)})") from None
     kinds = {"frame": int, "track_id": int, "status": str}
-    arrays = {name: np.array(values, dtype=kinds.get(name, float)) for name, values in columns.items()}
+    arrays: dict[str, Any] = {name: np.array(values, dtype=kinds.get(name, float)) for name, values in columns.items()}
     return TracksTable(**arrays, columns=tuple(header))
 
 
