@@ -12,8 +12,8 @@ a timeline, the ranked moments (tracks born or lost, two tracks closer than a bo
 body length in one frame, low confidence) and the corrections: swap two ids from now on, move a track, delete it
 from now on, split it, join two. Each is saved at once to RUN_FOLDER/corrections.yaml (the file
 `poulbot track BAG --corrections` reads) with who made it, when and why; Apply writes
-RUN_FOLDER/tracks_corrected.csv (`--apply` does that without the page; for a bag, both go to the -o folder; `poulbot track BAG --corrections
-OUT/corrections.yaml` re-tracks the bag with them). Ctrl-C stops the server.
+RUN_FOLDER/tracks_corrected.csv (`--apply` does that without the page; for a bag, both go to the -o folder;
+`poulbot track BAG --corrections OUT/corrections.yaml` re-tracks the bag with them). Ctrl-C stops the server.
 """
 from __future__ import annotations
 
@@ -41,16 +41,16 @@ def _open(args: argparse.Namespace):
 
 
 def _cmd_review(args: argparse.Namespace) -> int:
+    from poulbot.bag.writer import BagError
     from poulbot.review.corrections import CorrectionError
     from poulbot.review.server import ReviewServer
     from poulbot.review.session import ReviewSession
-    from poulbot.bag.writer import BagError
     from poulbot.review.source import ReviewSourceError
-    from poulbot.vision.sidecar import SidecarError
     from poulbot.review.tracks import TracksTableError
     from poulbot.tracking.settings_file import SettingsFileError
     from poulbot.vision.camera_info_yaml import CalibrationFileError
     from poulbot.vision.footage import FootageError
+    from poulbot.vision.sidecar import SidecarError
 
     if args.body_length is not None and not args.body_length > 0:
         print(f"poulbot review: --body-length {args.body_length:g}: give one animal's length (> 0) in the tracks' "
