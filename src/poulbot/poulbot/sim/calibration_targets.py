@@ -21,6 +21,7 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,8 @@ class SimulationConfig:
         if unknown:
             raise CalibrationError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
         try:
-            return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+            values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+            return cls(**values)
         except (TypeError, ValueError) as error:
             raise CalibrationError(f"{where}: {error}") from None
 
@@ -90,7 +92,7 @@ def target_layout(scenario: Scenario, config: SimulationConfig) -> tuple[np.ndar
     geometry = scenario.camera.geometry()
     seen = list(geometry.project(floor))
     clearance = 4.0 * config.disc_radius_m * scenario.camera.focal_px / scenario.camera.height_m + 4.0
-    posts = []
+    posts: list[np.ndarray] = []
     free = list(rng.permutation(len(slots)))
     for height in wanted:
         for position, slot in enumerate(free):
@@ -101,9 +103,9 @@ def target_layout(scenario: Scenario, config: SimulationConfig) -> tuple[np.ndar
                 seen.append(pixel)
                 del free[position]
                 break
-    posts = np.array(posts).reshape(-1, 3)
-    names += [f"post_{k:02d}_{h * 1000:.0f}mm" for k, h in enumerate(posts[:, 2])]
-    return np.vstack([floor, posts]), tuple(names)
+    post_points = np.array(posts).reshape(-1, 3)
+    names += [f"post_{k:02d}_{h * 1000:.0f}mm" for k, h in enumerate(post_points[:, 2])]
+    return np.vstack([floor, post_points]), tuple(names)
 
 
 def _fmt(values) -> str:
@@ -132,12 +134,12 @@ def build_calibration_mjcf(scenario: Scenario, config: SimulationConfig) -> tupl
                          f'rgba="{BLACK if (a + b) % 2 == 0 else WHITE}" group="{BOARD_GROUP}"/>\n')
     x0, x1 = -s - margin, board.columns * s + margin
     y0, y1 = -s - margin, board.rows * s + margin
-    for centre, size in (
+    for rim_centre, size in (
             (((x0 + x1) / 2, y0 + margin / 2), ((x1 - x0) / 2, margin / 2)),
             (((x0 + x1) / 2, y1 - margin / 2), ((x1 - x0) / 2, margin / 2)),
             ((x0 + margin / 2, (y0 + y1) / 2), (margin / 2, (y1 - y0) / 2 - margin)),
             ((x1 - margin / 2, (y0 + y1) / 2), (margin / 2, (y1 - y0) / 2 - margin))):
-        geoms.append(f'      <geom type="box" size="{_fmt(size)} {half_thick}" pos="{_fmt(centre)} {-half_thick}" '
+        geoms.append(f'      <geom type="box" size="{_fmt(size)} {half_thick}" pos="{_fmt(rim_centre)} {-half_thick}" '
                      f'rgba="{WHITE}" group="{BOARD_GROUP}"/>\n')
     parts = ['    <body name="calibration_board" mocap="true" pos="1.5 1.5 0.5">\n', *geoms, "    </body>\n"]
     targets, names = target_layout(scenario, config)
@@ -343,10 +345,12 @@ class SimulatedCalibrationData:
         for index, image in enumerate(self.board_images):
             cv2.imwrite(str(boards / f"board_{index:02d}.png"), image)
         cv2.imwrite(str(folder / "targets.png"), self.target_image)
-        return {"boards": boards, "targets": folder / "targets.png", "points": self.points.to_csv(folder / "points.csv")}
+        return {"boards": boards, "targets": folder / "targets.png",
+                "points": self.points.to_csv(folder / "points.csv")}
 
 
-def simulate_calibration_data(scenario: Scenario, config: SimulationConfig = SimulationConfig()) -> SimulatedCalibrationData:
+def simulate_calibration_data(scenario: Scenario,
+                              config: SimulationConfig = SimulationConfig()) -> SimulatedCalibrationData:
     """Render the board views and the targets, detect the targets, and split them into fit and held out."""
     poses = board_poses(scenario, config)
     with CalibrationRig(scenario, config) as rig:
