@@ -66,7 +66,7 @@ class CameraConfig:
         """The true CameraGeometry (what a perfect calibration finds)."""
         from poulbot.vision.camera_geometry import CameraGeometry
 
-        return CameraGeometry(self.camera_matrix, self.distortion, self.world_to_optical,
+        return CameraGeometry(self.camera_matrix, np.asarray(self.distortion, float), self.world_to_optical,
                               -self.world_to_optical @ self.position_m, self.width_px, self.height_px)
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
