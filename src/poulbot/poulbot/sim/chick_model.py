@@ -58,7 +58,7 @@ ClassValue = Union[float, PerClass, tuple]
 def _by_class(value: ClassValue) -> np.ndarray:
     """A (4,) array indexed by class code (index 0 unused) from a scalar or a 3-sequence."""
     if np.ndim(value) == 0:
-        return np.full(4, float(value))
+        return np.full(4, value, dtype=float)
     values = np.asarray(value, dtype=float)
     if values.shape != (3,):
         raise ValueError(f"a per-class value needs 3 entries (imprinted, non-imprinted, avoiding), got {value!r}")
@@ -445,6 +445,7 @@ class ChickModel:
         self.sleep_left_s[new_sleepers] = bout[new_sleepers]
         woken = self.sleeping & (self.sleep_left_s <= 0.0)
         if step.m:
+            assert seen.still_chosen is not None and seen.calling_chosen is not None  # robots seen: all set
             woken |= self.sleeping & non & (seen.d_near < comfort)
             woken |= self.sleeping & imp & ((seen.d_chosen > 2.0 * comfort) | ~seen.still_chosen
                                             | seen.calling_chosen)
@@ -509,7 +510,7 @@ class ChickModel:
             idx = np.flatnonzero(step.avo)
             heading, urg, go, lane = self._avoider_heading(idx, step.pos, step.vel, step.robots.positions_m)
             urgency[idx] = urg
-            s_flee = seen.s_near[idx] if step.m else np.ones(len(idx))
+            s_flee = seen.s_near[idx] if step.m and seen.s_near is not None else np.ones(len(idx))
             speed = (v_pref[idx] * s_flee + (v_top[idx] - v_pref[idx]) * urg) if step.m else 0.5 * v_pref[idx]
             drive[idx] = heading * (speed * go)[:, None]
             moving[idx] = go
@@ -524,6 +525,7 @@ class ChickModel:
         """The imprinted drive (N, 2), and whether it moves the chick (N,): approach to the comfort distance,
         faster when far (distress) and when the robot calls or shows its pattern; back off when closer; trail
         the robot's own velocity when near it."""
+        assert seen.dir_chosen is not None and seen.v_chosen is not None and seen.still_chosen is not None  # robots
         v_pref, comfort = self.preferred_speed_mps, self.comfort_distance_m
         gap = seen.d_chosen - comfort
         # (twice as steep inside the comfort distance: mates beyond the robot must not squeeze it onto it)
@@ -562,6 +564,7 @@ class ChickModel:
     def _keep_off_robots(self, step: _Step, seen: _Perception, repulsion: np.ndarray) -> np.ndarray:
         """Nobody climbs on a robot; non-imprinted chicks step aside from one closer than their comfort
         distance. Subtracts both pushes from `repulsion` in place; returns which chicks step aside (N,)."""
+        assert seen.distance is not None and seen.direction is not None  # called with robots only
         p, v_top, comfort = self.population, self.max_speed_mps, self.comfort_distance_m
         contact = p.robot_radius_m + p.body_radius_m
         bump = np.clip((contact + _ROBOT_CLEARANCE_M - seen.distance) / _ROBOT_CLEARANCE_M, 0.0, 1.0)
