@@ -194,7 +194,7 @@ class Lighting:
         gain = self.static
         if self.flicker is not None:
             gain = gain * self.flicker.gain(time_s)[:, None]
-        if self.shadows is not None:
+        if self.shadows is not None and self._floor is not None:  # both or neither
             shadow = self.shadows.gain(time_s, *self._floor)
             if shadow is not None:
                 gain = gain * shadow
@@ -212,7 +212,8 @@ def add_noise(image: np.ndarray, read_sigma: float, shot_sigma_at_white: float,
     sigma_by_level = np.sqrt(read_sigma**2 + shot_sigma_at_white**2 * np.arange(256, dtype=np.float32) / 255.0)
     noisy = np.empty(image.shape, dtype=np.float32)  # in place from here
     cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
-    cv2.randn(noisy.reshape(image.shape[0], -1), 0.0, 1.0)  # one channel: randn's scalar sigma is per channel
+    # One channel: randn's scalar sigma is per channel. OpenCV takes scalars here; its stubs list arrays only.
+    cv2.randn(noisy.reshape(image.shape[0], -1), 0.0, 1.0)  # type: ignore[call-overload]
     noisy *= cv2.LUT(image, sigma_by_level)
     noisy += image
     np.rint(noisy, out=noisy)
@@ -227,4 +228,7 @@ def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:
     ok, encoded = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise RuntimeError("OpenCV could not JPEG-encode the frame")
-    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    if decoded is None:
+        raise RuntimeError("OpenCV could not decode the JPEG frame it encoded")
+    return decoded
