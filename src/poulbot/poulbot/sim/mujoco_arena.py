@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -104,10 +105,14 @@ def _mjcf_world(scenario: Scenario) -> str:
     <light directional="true" pos="{size / 2} {size / 2} 4" dir="0 0 -1" castshadow="false" diffuse="0.6 0.6 0.6"/>
     <geom name="floor" type="plane" pos="{size / 2} {size / 2} 0" size="{size / 2 + 0.5} {size / 2 + 0.5} 0.1"
           rgba="0.04 0.04 0.04 1" contype="0" conaffinity="0"/>
-    <geom name="wall_south" type="box" pos="{size / 2} {-t} {wall_h / 2}" size="{size / 2 + 2 * t} {t} {wall_h / 2}" rgba="0.55 0.55 0.55 1"/>
-    <geom name="wall_north" type="box" pos="{size / 2} {size + t} {wall_h / 2}" size="{size / 2 + 2 * t} {t} {wall_h / 2}" rgba="0.55 0.55 0.55 1"/>
-    <geom name="wall_west" type="box" pos="{-t} {size / 2} {wall_h / 2}" size="{t} {size / 2} {wall_h / 2}" rgba="0.5 0.5 0.5 1"/>
-    <geom name="wall_east" type="box" pos="{size + t} {size / 2} {wall_h / 2}" size="{t} {size / 2} {wall_h / 2}" rgba="0.5 0.5 0.5 1"/>
+    <geom name="wall_south" type="box" pos="{size / 2} {-t} {wall_h / 2}" size="{size / 2 + 2 * t} {t} {wall_h / 2}"
+          rgba="0.55 0.55 0.55 1"/>
+    <geom name="wall_north" type="box" pos="{size / 2} {size + t} {wall_h / 2}"
+          size="{size / 2 + 2 * t} {t} {wall_h / 2}" rgba="0.55 0.55 0.55 1"/>
+    <geom name="wall_west" type="box" pos="{-t} {size / 2} {wall_h / 2}" size="{t} {size / 2} {wall_h / 2}"
+          rgba="0.5 0.5 0.5 1"/>
+    <geom name="wall_east" type="box" pos="{size + t} {size / 2} {wall_h / 2}" size="{t} {size / 2} {wall_h / 2}"
+          rgba="0.5 0.5 0.5 1"/>
     <camera name="overhead" pos="{_fmt(cam.position_m)}" xyaxes="1 0 0 0 1 0" fovy="{cam.fovy_deg:.6g}"/>
 """
 
@@ -198,7 +203,7 @@ class RobotSound:
 
 @dataclass
 class SimRobot:
-    spec: object
+    spec: RobotSpec
     drive: DiffDriveBase
     battery: Battery = field(default_factory=Battery)
     sound: RobotSound = field(default_factory=RobotSound)
@@ -265,7 +270,9 @@ class MujocoArena:
             self.data.qpos[self._chick_qpos[:, 1]] = start[:, 1]
             self.data.qpos[self._chick_qpos[:, 2]] = rng.uniform(-np.pi, np.pi, scenario.chick_count)
         mujoco.mj_forward(self.model, self.data)
-        self._renderer, self._exposure_data = None, None
+        # mujoco.Renderer and MjData, made at the first render (mujoco has no type information)
+        self._renderer: Any = None
+        self._exposure_data: Any = None
         self._effects = ImageEffects(scenario.camera, seed=scenario.seed, imaging=scenario.imaging,
                                      arena_size_m=scenario.arena.size_m) if render else None
 
@@ -444,6 +451,7 @@ class MujocoArena:
             self._renderer.update_scene(scratch, camera="overhead", scene_option=self._scene_option)
             frame = self._renderer.render()
             total = frame.astype(np.float32) if total is None else np.add(total, frame, out=total)
+        assert total is not None  # motion_blur_samples >= 1
         total /= imaging.motion_blur_samples
         return total
 
