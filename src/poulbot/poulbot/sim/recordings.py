@@ -227,6 +227,7 @@ class _RecordingMessages:
     def robots(self, h, k: int):
         """Frame `k`'s robot detections: found where the pose is known, not found elsewhere."""
         T, tr = self.T, self.trajectories
+        assert tr.robot_xy is not None and tr.robot_heading is not None  # Trajectories fills them in
         point = T["geometry_msgs/msg/Point"]
         robots = []
         for j, rid in enumerate(tr.robot_ids):
