@@ -179,7 +179,7 @@ def _robots_from(entries: list, where: str) -> list[RobotSpec]:
             raise ScenarioError(f"{where}: robots[{index}].markers must be three RGB triples in 0..1")
         robots.append(RobotSpec(str(entry["id"]), (float(entry.get("x_m", 0.3)), float(entry.get("y_m", 0.3))),
                                 float(entry.get("heading_rad", np.pi / 4)),
-                                tuple(tuple(float(v) for v in c) for c in markers)))
+                                tuple((float(c[0]), float(c[1]), float(c[2])) for c in markers)))
     return robots
 
 
