@@ -94,7 +94,7 @@ class AnimalModel:
         major = self.major_sigma_
         if major is None:
             return None
-        if self._major_var is None:
+        if self._major_var is None or self._minor_var is None:  # learnt together
             return major  # a given length, nothing learnt yet: taken round
         return major * float(np.sqrt(self._minor_var / self._major_var))
 
@@ -108,7 +108,7 @@ class AnimalModel:
     def sigma_(self) -> float | None:
         """The isotropic spread of one animal, sqrt(major sigma x minor sigma)."""
         major, minor = self.major_sigma_, self.minor_sigma_
-        return None if major is None else float(np.sqrt(major * minor))
+        return None if major is None or minor is None else float(np.sqrt(major * minor))
 
     def animals_in(self, weight) -> np.ndarray:
         """How many animals' weight `weight` holds (not rounded)."""
@@ -167,6 +167,8 @@ class AnimalModel:
         """No lone animal seen yet (a group in one clump): one animal taken round, of the area its weight covers.
         The points are bins on a grid (their spacing, the median step between distinct coordinates) holding
         pixels (a full bin holds its area over one pixel's: the 95th percentile of the bins' weights)."""
+        if self.weight_ is None:  # called once the weight is known
+            return
         steps = []
         for axis in range(2):
             values = np.unique(points[:, axis])
@@ -215,7 +217,8 @@ class MotionModel:
         self.every = int(every)  # updates between estimates once ready
         self._updates = 0
         # The tracks seen last frame: (time, ids, positions, velocities, velocity changes; NaN: none yet).
-        self._last = (-np.inf, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
+        self._last: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray] = (
+            -np.inf, np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
         self._samples: deque = deque()  # (time, (n, 2): squared change and change x previous change, / dt)
         self._count = 0
         self.diffusion_: float | None = None
