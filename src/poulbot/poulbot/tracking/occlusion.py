@@ -9,7 +9,7 @@ the robot's shadow, where a chick is hidden from the camera.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,8 @@ class RobotOcclusion:
     robot_radius_m: float = ROBOT_RADIUS_M + 0.001  # as the foreground detector masks it (1 mm beyond)
     robot_height_m: float = ROBOT_TOP_HEIGHT_M
     feature_height_m: float = 0.04  # the plane the detector maps the image onto (a chick's back)
+    _camera_xy: np.ndarray = field(init=False, repr=False, compare=False)  # set by __post_init__
+    _scales: tuple[float, ...] = field(init=False, repr=False, compare=False)  # foot ring's, top ring's
 
     def __post_init__(self) -> None:
         camera = np.asarray(self.camera_position_m, dtype=float)
