@@ -99,7 +99,7 @@ class ParticleFilterBank:
         self.initial_speed_sigma_mps = float(initial_speed_sigma_mps)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
-        self.particles = np.zeros((0, self.n_particles, 4))
+        self.particles: np.ndarray = np.zeros((0, self.n_particles, 4))
         self.ids = np.zeros(0, dtype=np.int64)
         self.ess = np.zeros(0)
 
