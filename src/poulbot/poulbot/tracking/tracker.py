@@ -173,11 +173,12 @@ class _Frame:
     robots: np.ndarray
     active: list
     predicted: np.ndarray
-    observed: np.ndarray = None
-    corrected: np.ndarray = None
-    component_weight: np.ndarray = None
-    component_cov: np.ndarray = None
-    alone: np.ndarray = None  # the row's component holds no other track
+    # Per row, made by __post_init__:
+    observed: np.ndarray = field(init=False)
+    corrected: np.ndarray = field(init=False)
+    component_weight: np.ndarray = field(init=False)
+    component_cov: np.ndarray = field(init=False)
+    alone: np.ndarray = field(init=False)  # the row's component holds no other track
     births: list = field(default_factory=list)  # (mean, weight, covariance)
 
     def __post_init__(self):
@@ -241,10 +242,11 @@ class ChickTracker:
         self._robot_velocities: np.ndarray = np.zeros((0, 2))
         # Per track, (time, position relative to the nearest robot) while seen, over `hidden_relative_window_s`.
         self._relative: dict[int, deque] = {}
-        self._occlusion = None
+        self._occlusion: RobotOcclusion | None = None
         if cfg.camera_position_m is not None:
             # The detector masks 1 mm beyond the robot's radius.
-            self._occlusion = RobotOcclusion(tuple(cfg.camera_position_m), ROBOT_RADIUS_M + 0.001,
+            x, y, z = cfg.camera_position_m
+            self._occlusion = RobotOcclusion((x, y, z), ROBOT_RADIUS_M + 0.001,
                                              ROBOT_TOP_HEIGHT_M, cfg.animal_height_m)
         if self.animal.ready:
             self._resize()
@@ -253,6 +255,14 @@ class ChickTracker:
     def typical_weight(self) -> float | None:
         """One animal's foreground weight (the animal model's)."""
         return self.animal.weight_
+
+    @property
+    def _weight(self) -> float:
+        """One animal's foreground weight, in the phases that run once the animal model has one."""
+        weight = self.animal.weight_
+        if weight is None:
+            raise RuntimeError("the tracker needs one animal's weight here: the animal model has none yet")
+        return weight
 
     def retune(self) -> None:
         """After the config changed (a node's parameters): the animal model takes the given sizes, the number
@@ -274,9 +284,12 @@ class ChickTracker:
     def _resize(self) -> None:
         """Set the sizes from the animal model: the tracker's own, the mixture's prior, the filters' noise."""
         cfg, animal = self.config, self.animal
-        self.length_m = animal.length_
-        self.sigma_m = animal.sigma_ * cfg.prior_sigma_scale
-        weight, aspect = animal.weight_, (animal.minor_sigma_ / animal.major_sigma_) ** 2
+        length, sigma, major, minor = animal.length_, animal.sigma_, animal.major_sigma_, animal.minor_sigma_
+        if length is None or sigma is None or major is None or minor is None:
+            raise RuntimeError("the tracker's sizes follow the animal model once it is ready")
+        self.length_m = length
+        self.sigma_m = sigma * cfg.prior_sigma_scale
+        weight, aspect = self._weight, (minor / major) ** 2
         if hasattr(self.mixture, "resize"):
             self.mixture.resize(self.sigma_m, nu0=max(cfg.prior_strength * aspect * weight, 1.01),
                                 prune_nk=cfg.prune_fraction * weight,
@@ -346,6 +359,7 @@ class ChickTracker:
         cloud = self.filters.particles[rows, :, :2]  # (h, P, 2)
         nearest = np.linalg.norm(cloud.mean(axis=1)[:, None, :] - robots[None, :, :], axis=2).argmin(axis=1)
         robot = robots[nearest][:, None, :]  # (h, 1, 2)
+        assert self._occlusion is not None  # called only with the camera's position
         _, _, shadow, shadow_radius = self._occlusion.discs(robots[nearest])  # the top rings
         shadow, shadow_radius = shadow[:, None, :], shadow_radius[:, None, None]
         body = ROBOT_RADIUS_M + 1.5 * self.sigma_m  # an animal's centre keeps this far from the robot's
@@ -445,8 +459,9 @@ class ChickTracker:
         if not near.any():
             return np.zeros((0, 2)), np.zeros(0)
         points = self._animal_nodes(predicted[near])
+        assert self._occlusion is not None  # called only with the camera's position
         hidden = self._occlusion.hidden(points, robots)
-        weights = cfg.impute_fraction * self.typical_weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
+        weights = cfg.impute_fraction * self._weight * np.broadcast_to(_IMPUTE_DENSITY, hidden.shape)
         return points[hidden], weights[hidden]
 
     def _owners(self, predicted: np.ndarray, real: np.ndarray) -> np.ndarray:
@@ -499,7 +514,7 @@ class ChickTracker:
         some without a track, those go to the components with the most weight unexplained (at least half an
         animal each). Beside a robot an animal weighs less, by the part of it the robot
         masks that is not imputed."""
-        cfg, typical = self.config, self.typical_weight
+        cfg, typical = self.config, self._weight
         unseen = 1.0 - (cfg.impute_fraction if cfg.impute_masked else 0.0)
         shown = 1.0 - unseen * self._masked_fraction(self.mixture.means_, frame.robots)
         members, member_weight = self._component_members(frame.active)
@@ -534,7 +549,7 @@ class ChickTracker:
                 continue
             if responsibility is None:
                 responsibility = self.mixture.predict_proba(points).argmax(axis=1)
-            seeds += list(self._clump_seeds(j, int(extra[j]), points[responsibility == j],
+            seeds += list(self._clump_seeds(int(j), int(extra[j]), points[responsibility == j],
                                             weights[responsibility == j]))
         return np.array(seeds, dtype=float).reshape(-1, 2)
 
@@ -620,7 +635,7 @@ class ChickTracker:
                 if len(real_points) and len(origin) else np.zeros(len(origin))
         else:
             real_nk = self.mixture.nk_
-        return origin, real_nk >= cfg.min_real_fraction * self.typical_weight
+        return origin, real_nk >= cfg.min_real_fraction * self._weight
 
     def _impute(self, frame: _Frame, real_points: np.ndarray, real_weights: np.ndarray,
                 origin: np.ndarray) -> np.ndarray:
@@ -652,7 +667,7 @@ class ChickTracker:
                 frame.corrected[row] = mixture.means_[j]
                 frame.component_weight[row] = nk
                 frame.component_cov[row] = mixture.covariances_[j]
-            elif seed >= len(frame.active) and nk >= cfg.birth_min_fraction * self.typical_weight:
+            elif seed >= len(frame.active) and nk >= cfg.birth_min_fraction * self._weight:
                 frame.births.append((mixture.means_[j], nk, mixture.covariances_[j]))
 
     def _correct_filters(self, frame: _Frame) -> None:
