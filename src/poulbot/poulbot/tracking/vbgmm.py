@@ -109,6 +109,11 @@ def _ln_wishart_norm(ln_det_w, nu):
 class VBGMM:
     """Variational Bayesian Gaussian mixture over weighted 2-D points, seeded with given means (see module doc)."""
 
+    # Set by resize() and the fits, declared for the type checker.
+    nu0: float
+    _coef: np.ndarray  # (6, K) coefficients of each component's log responsibility
+    _buffers: tuple[np.ndarray, np.ndarray] | None = None  # scratch arrays of _work
+
     def __init__(self, chick_sigma_m: float = 0.02, nu0: float = 150.0, beta0: float = 1.0, alpha0: float = 1e-3,
                  weight_scale: float = 1.0, mean_prior=None, prune_nk: float = 1.0, merge: bool = True,
                  merge_tol: float = 1e-3, tol: float = 1e-5, max_iter: int = 100, merge_radius_m: float | None = None):
@@ -261,7 +266,7 @@ class VBGMM:
         """Two (k, n) float arrays and a (k, n) bool array, reused from fit to fit (grown when too small): a fresh
         large array costs more in page faults than the arithmetic on it."""
         size = k * n
-        if getattr(self, "_buffers", None) is None or self._buffers[1].size < size:
+        if self._buffers is None or self._buffers[1].size < size:
             self._buffers = (np.empty((2, size)), np.empty(size, dtype=bool))
         floats, flags = self._buffers
         return floats[0, :size].reshape(k, n), floats[1, :size].reshape(k, n), flags[:size].reshape(k, n)
