@@ -248,6 +248,11 @@ class Bag:
             raise self._failure(f"holds a message that is not valid {msgtype}", error) from None
 
 
+def connections_on(connections, topic: str) -> list:
+    """The connections of a bag on `topic` (relative: "/topic" or any namespace's ".../topic")."""
+    return [c for c in connections if c.topic == "/" + topic or c.topic.endswith("/" + topic)]
+
+
 def open_bag(path: Path | str, check_cdr: bool = True, typestore=None) -> Bag:
     """A checked bag, to use as `with open_bag(path) as bag:` (BagError: one line, what is wrong and what to do)."""
     path = check_bag_dir(path)

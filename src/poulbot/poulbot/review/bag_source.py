@@ -28,22 +28,18 @@ def is_bag(path: Path) -> bool:
     return path.suffix.lower() in (".mcap", ".db3") or (path.is_dir() and (path / "metadata.yaml").is_file())
 
 
-def _topic(connections, suffix: str) -> list:
-    return [c for c in connections if c.topic == "/" + suffix or c.topic.endswith("/" + suffix)]
-
-
 def read_bag(bag: Path) -> tuple[list, list]:
     """(tracks messages, robot detections (stamp_s, (R, 2) metres)) of a bag, in recording order."""
-    from poulbot.bag.reading import open_bag
+    from poulbot.bag.reading import connections_on, open_bag
 
     checked = open_bag(bag)
     chicks_messages, robots = [], []
     with checked as reader:
-        chicks = _topic(reader.connections, "tracking/chicks")
+        chicks = connections_on(reader.connections, "tracking/chicks")
         if not chicks:
             raise ReviewSourceError(f"{bag}: no tracking/chicks topic to review; it has "
                                     f"{', '.join(sorted({c.topic for c in reader.connections})) or 'no topic'}")
-        detections = _topic(reader.connections, "vision/robots")
+        detections = connections_on(reader.connections, "vision/robots")
         for connection, _, raw in reader.messages(connections=chicks + detections):
             message = reader.deserialize(raw, connection.msgtype)
             if connection in chicks:

@@ -113,30 +113,25 @@ class RetrackResult:
     skipped: list[tuple[int, str]] = field(default_factory=list)  # (frame number, why): unusable frames
 
 
-def _topic_of(connections, suffix: str):
-    chosen = [c for c in connections if c.topic == "/" + suffix or c.topic.endswith("/" + suffix)]
-    return chosen
-
-
 def retrack(bag: str | Path, corrections: list[Correction] | None = None, use_recorded_corrections: bool = False,
             tracker: ChickTracker | None = None) -> RetrackResult:
     """Run `tracker` (a default ChickTracker when None) over the bag's foreground in time order, with the
     latest robot detections before each frame; apply the corrections at their times."""
     import copy
 
-    from poulbot.bag.reading import open_bag
+    from poulbot.bag.reading import connections_on, open_bag
 
     checked = open_bag(bag)  # a broken bag: a BagError saying what is wrong and what to do
     path = checked.path
     tracker = tracker if tracker is not None else ChickTracker()
     applied = list(corrections or [])
     with checked as reader:
-        foreground = _topic_of(reader.connections, "vision/foreground")
+        foreground = connections_on(reader.connections, "vision/foreground")
         if not foreground:
             raise RetrackError(f"{path}: no vision/foreground topic; it has "
                                f"{', '.join(sorted({c.topic for c in reader.connections}))}")
-        robots = _topic_of(reader.connections, "vision/robots")
-        events = _topic_of(reader.connections, "experiment/events") if use_recorded_corrections else []
+        robots = connections_on(reader.connections, "vision/robots")
+        events = connections_on(reader.connections, "experiment/events") if use_recorded_corrections else []
         if use_recorded_corrections:
             for connection, _, raw in reader.messages(connections=events):
                 found = correction_from_event(reader.deserialize(raw, connection.msgtype))
