@@ -157,13 +157,16 @@ def test_a_recording_replays_with_its_frames_stamps_and_timing(tmp_path):
 
 
 def assert_timing_follows_stamps(arrivals, stamps_ns) -> None:
-    """The replay waits for each frame's time: relative to the first frame, none arrived before its stamp says
-    (1 ms allowance for the clocks' resolution). Lateness is not judged: a loaded machine delivers late, and
-    the replay's timing error is the record bench's figure, not a test's."""
+    """The replay waits for each frame's time: relative to the first frame, none arrived much before its stamp
+    says. The allowance (25 ms) is for the first frame's own delivery delay, which shifts every later frame
+    "early" by as much (CI measured 1.3 ms on a loaded machine); a replay that did not wait, or ran even 10 %
+    fast, would deliver the last frame hundreds of ms (or over 40 ms) early. Lateness is not judged: a loaded
+    machine delivers late, and the replay's timing error is the record bench's figure, not a test's."""
     arrival_s = np.asarray(arrivals) - arrivals[0]
     stamp_s = (np.asarray(stamps_ns) - stamps_ns[0]) * 1e-9
+    assert stamp_s[-1] > 0.4, "the recording must span long enough for a pacing error to show"
     early_ms = (stamp_s - arrival_s) * 1e3
-    assert early_ms.max() < 1.0, np.round(early_ms, 2)
+    assert early_ms.max() < 25.0, np.round(early_ms, 2)
 
 
 def test_a_replay_follows_irregular_recorded_timing(tmp_path):
