@@ -89,17 +89,20 @@ DEFAULT_SCENARIO = Path(__file__).resolve().parents[4] / "poulbot_sim" / "config
 
 
 def simulated_sequence(chicks: int, duration_s: float, seed: int = 1, scenario_path: str | Path | None = None,
-                       robot_speed_mps: float = 0.08, release_radius_m: float | None = None) -> Sequence:
+                       robot_speed_mps: float = 0.08, release_radius_m: float | None = None,
+                       preset: str | None = None) -> Sequence:
     """Render `duration_s` of the group test with `chicks` chicks (imprinted, as in the scenario's mix)
     released around the robot's corner (within `release_radius_m` of one point, by default a disc that grows
     with the group; the simulator keeps chicks a body apart, so a tight disc is widened as much as that
-    needs), the robot shuttling along the wall, and run the real detectors on every frame."""
+    needs), the robot shuttling along the wall, and run the real detectors on every frame. `preset` (easy, lab,
+    hard: poulbot.sim.presets) as in load_scenario; pass it here rather than by $POULBOT_SIM_PRESET so that the
+    sequence cache, keyed by the arguments, tells the presets apart."""
     from poulbot.sim.mujoco_arena import MujocoArena
     from poulbot.sim.scenario import load_scenario
     from poulbot.vision.foreground import ForegroundDetector
     from poulbot.vision.robot_markers import STATUS_OK, RobotMarkerDetector, RobotModel
 
-    scenario = load_scenario(DEFAULT_SCENARIO if scenario_path is None else scenario_path)
+    scenario = load_scenario(DEFAULT_SCENARIO if scenario_path is None else scenario_path, preset)
     if release_radius_m is None:
         release_radius_m = 0.12 + 0.04 * np.sqrt(chicks)
     scenario = dataclasses.replace(scenario, seed=seed, chick_count=chicks, chick_classes=None,
