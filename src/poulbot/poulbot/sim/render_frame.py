@@ -41,3 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--time", type=float, default=0.0, metavar="S", help="sim time before the frame")
     parser.add_argument("--linear", type=float, default=0.0, metavar="M_PER_S", help="robots' forward speed")
     parser.add_argument("--angular", type=float, default=0.0, metavar="RAD_PER_S", help="robots' turn rate")
+    from poulbot.sim.presets import PRESETS
+
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                        help="simulator preset (default: the scenario's, or $POULBOT_SIM_PRESET)")

@@ -69,7 +69,7 @@ def _cmd_sim_render(args: argparse.Namespace) -> int:
     from poulbot.sim.scenario import ScenarioError
 
     try:
-        path = render_frame(args.scenario, args.output, args.time, args.linear, args.angular)
+        path = render_frame(args.scenario, args.output, args.time, args.linear, args.angular, args.preset)
     except (ScenarioError, OSError) as error:
         print(f"poulbot sim render: {error}", file=sys.stderr)
         return 2
