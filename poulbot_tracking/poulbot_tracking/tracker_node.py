@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import KeyValue
 from poulbot_msgs.msg import ExperimentEvent, Foreground, GroupState, RobotDetectionArray, TrackedChickArray
 from poulbot_msgs.srv import CorrectTrack
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
@@ -22,10 +23,9 @@ from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
 from poulbot.tooling.stamps import stamp_to_s
 from poulbot.tracking.group_stats import group_statistics
-from poulbot.tracking.particle_filter import ParticleFilterBank
-from poulbot.tracking.tracker import (CONFIRMED, COASTING, LOST, ChickTracker, Correction, TrackerConfig,
-                                     TrackerInputError)
-from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
+from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, Correction, TrackerInputError
+from poulbot.tracking.tracker_configuration import (CONFIG_TOPIC, TrackerConfigurationError,
+                                                    configuration_from_parameters)
 from poulbot_tracking.conversions import (foreground_arrays, group_state_message, robot_positions,
                                           tracked_chicks_message)
 
@@ -144,15 +144,13 @@ class TrackerNode(Node):
         super().__init__("tracker", **node_kwargs)
         self.params = ParameterTable(PARAMETERS, validate=check_rules)
         p = self.params.declare(self)
-        camera_position = None
-        if p["calibration_file"]:
-            try:
-                camera_position = tuple(float(v) for v in read_arena_geometry(p["calibration_file"]).centre_m)
-            except CalibrationFileError as error:
-                raise ParameterError(str(error)) from None
-        self.tracker = ChickTracker(
-            TrackerConfig(camera_position_m=camera_position, **{name: p[name] for name in CONFIG_PARAMETERS}),
-            filters=ParticleFilterBank(n_particles=p["particles"], alpha_per_s=p["alpha_per_s"], seed=p["seed"]))
+        try:  # the whole configuration (calibration included), published for the recording: re-tracking uses it
+            self.configuration = configuration_from_parameters(dict(p))
+        except TrackerConfigurationError as error:
+            raise ParameterError(str(error)) from None
+        self.tracker = self.configuration.build_tracker()
+        self.config_pub = self.create_publisher(String, CONFIG_TOPIC, event_qos(depth=10))
+        self.config_pub.publish(String(data=self.configuration.to_yaml()))
         self.add_post_set_parameters_callback(self._retune)
         self.last_robots: RobotDetectionArray | None = None
         self.chicks_pub = self.create_publisher(TrackedChickArray, "tracking/chicks", state_qos())
@@ -168,6 +166,8 @@ class TrackerNode(Node):
             setattr(tracker.config, name, p[name])
         tracker.filters.alpha_per_s = p["alpha_per_s"]
         tracker.retune()
+        self.configuration.parameters = dict(p)
+        self.config_pub.publish(String(data=self.configuration.to_yaml()))
 
     def _on_robots(self, message: RobotDetectionArray) -> None:
         self.last_robots = message
@@ -220,6 +220,8 @@ class TrackerNode(Node):
                                       KeyValue(key="other_track_id", value=str(request.other_track_id)),
                                       KeyValue(key="x_m", value=repr(request.position.x)),
                                       KeyValue(key="y_m", value=repr(request.position.y))])
+        if self.tracker.time_s is not None and from_s <= self.tracker.time_s:  # applied now, before the next frame
+            event.data.append(KeyValue(key="applied_after_s", value=f"{self.tracker.time_s:.9f}"))
         event.header.stamp = self.get_clock().now().to_msg()
         self.event_pub.publish(event)
         response.success, response.message = True, event.description
