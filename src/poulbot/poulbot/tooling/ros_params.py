@@ -214,9 +214,15 @@ def check_params_files_in_arguments(argv: Sequence[str]) -> None:
         check_params_file(path)
 
 
+# A table built from the module's PARAMETERS list as is: `ParameterTable(PARAMETERS` or, in a ParameterNode,
+# `super().__init__("name", PARAMETERS`.
+_TABLE_FROM_PARAMETERS = re.compile(
+    r"(ParameterTable\(|super\(\)\.__init__\(\s*[\"'][^\"']*[\"']\s*,)\s*PARAMETERS\s*[,)]")
+
+
 def static_parameter_names(module_name: str) -> frozenset[str] | None:
     """The parameter names of the node defined in `module_name`, without starting it: its module-level
-    PARAMETERS list, if its ParameterTable is built from that list as is (`ParameterTable(PARAMETERS`).
+    PARAMETERS list, if its ParameterTable is built from that list as is (see _TABLE_FROM_PARAMETERS).
     None when that cannot be told (a table built at start-up, as the behaviour node's from its experiment,
     or a module that does not import): the node then checks the names itself, in ParameterTable.declare."""
     try:
@@ -225,7 +231,7 @@ def static_parameter_names(module_name: str) -> frozenset[str] | None:
     except Exception:  # noqa: BLE001 - any import failure: the node will say more when it starts
         return None
     specs = getattr(module, "PARAMETERS", None)
-    if not re.search(r"ParameterTable\(\s*PARAMETERS\s*[,)]", source) or not isinstance(specs, (list, tuple)):
+    if not _TABLE_FROM_PARAMETERS.search(source) or not isinstance(specs, (list, tuple)):
         return None
     if not all(isinstance(spec, ParamSpec) for spec in specs):
         return None
@@ -364,3 +370,25 @@ class ParameterTable:
         for parameter in parameters:
             if parameter.name in self._by_name:
                 self.values[parameter.name] = parameter.value
+
+
+class ParameterNode:
+    """What every PoulBot node does first: declare its one ParameterTable, so that a bad value (out of range, not
+    a choice, an unknown name, a broken cross-parameter rule) stops it before it creates anything. A mixin for
+    rclpy's Node, which the core does not import at module level:
+
+        class TrackerNode(ParameterNode, Node):
+            def __init__(self, **node_kwargs):
+                super().__init__("tracker", PARAMETERS, validate=check_rules, **node_kwargs)
+                p = self.params.values
+
+    `self.params.values` follows every accepted change (a node that must act on one adds its own post-set
+    callback)."""
+
+    params: ParameterTable
+
+    def __init__(self, name: str, parameters: Sequence[ParamSpec], validate: Validator | None = None,
+                 **node_kwargs: Any) -> None:
+        super().__init__(name, **node_kwargs)  # type: ignore[call-arg]  # rclpy's Node, after this in the MRO
+        self.params = ParameterTable(parameters, validate=validate)
+        self.params.declare(self)
