@@ -171,6 +171,28 @@ class ChickPopulation:
     pattern_boost: ClassValue = PerClass(0.5, 0.0, 0.3)
     boost_spread: ClassValue = 0.3
 
+    # --- Calibrated behaviour (the `lab` and `hard` presets, poulbot.sim.presets; issue 24): all off by default,
+    # so that the default population stays the simulator it was. Drawn from a generator of their own, so that
+    # turning them on leaves every other draw as it was.
+    # Strength of each imprinted chick's attachment to the robot (a log-normal factor of mean 1 on its approach
+    # drive, clipped at 2 sigma). Imprinting is graded, not all-or-none: the strength of following varies widely
+    # between chicks exposed alike (Bateson 1966, Biol. Rev. 41:177; Bolhuis 1991, Biol. Rev. 66:303), so weakly
+    # imprinted chicks sit between the paper's classes (its Fig. 7 clusters overlap). Spread 0 = all alike.
+    imprinting_strength_spread: float = 0.0
+    # Intermittent locomotion: a chick walks in bouts and stops between them (to peck, look about, preen), as
+    # most small animals do (Kramer & McLaughlin 2001, Am. Zool. 41:137, "The behavioral ecology of intermittent
+    # locomotion"); mean bout and pause durations (s, exponential). 0 = no pauses. Per class; estimates of
+    # seconds-long bouts, the scale of the paper's "time intervals when their speed was above a threshold".
+    move_bout_s: ClassValue = 0.0
+    pause_s: ClassValue = 0.0
+    # Isolation distress: a chick with no mate (nor, if imprinted, its robot) within `isolation_distance_m` is
+    # distressed: chicks separated from companions call and run about seeking them (social reinstatement:
+    # Suarez & Gallup 1983, Anim. Learn. Behav. 11:119; distress calls rise with isolation: Marx, Leppelt &
+    # Ellendorff 2001, Appl. Anim. Behav. Sci. 75:61). A distressed chick does not pause, and walks faster by
+    # this fraction (0 = no distress). Per class: avoiders' fear already sets their pace. Estimates.
+    isolation_distance_m: float = 0.6
+    distress_speed_gain: ClassValue = 0.0
+
     def __post_init__(self) -> None:
         if not (0.0 <= self.imprinted_fraction <= 1.0 and 0.0 <= self.avoiding_fraction <= 1.0
                 and self.imprinted_fraction + self.avoiding_fraction <= 1.0 + 1e-12):
@@ -338,6 +360,23 @@ class ChickModel:
         self._heading_noise = self.rng.standard_normal(n) * p.heading_noise_rad
         self._drift = self.rng.standard_normal((n, 2))
         self._activity = np.array([0, _FOLLOWING, _EXPLORING, _FLEEING])[c]  # by class until the first update
+        self._start_calibrated_behaviour(seed)
+
+    def _start_calibrated_behaviour(self, seed) -> None:
+        """Imprinting strength, walking bouts and pauses, distress (ChickPopulation's calibrated fields): their
+        own generator, so that the draws above are the same whether they are on or off."""
+        n, p, c = self.count, self.population, self.classes
+        self._bout_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(24,)))
+        s = p.imprinting_strength_spread
+        self.imprinting_strength = np.exp(s * np.clip(self._bout_rng.standard_normal(n), -2.0, 2.0) - 0.5 * s * s)
+        self.move_bout_s = _by_class(p.move_bout_s)[c] if n else np.zeros(0)
+        self.pause_s = _by_class(p.pause_s)[c] if n else np.zeros(0)
+        self.distress_speed_gain = _by_class(p.distress_speed_gain)[c] if n else np.zeros(0)
+        share = self.pause_s / np.maximum(self.move_bout_s + self.pause_s, 1e-12)
+        self.paused = self._bout_rng.random(n) < share
+        self._bout_left_s = np.where(self.paused, self.pause_s, self.move_bout_s) * self._bout_rng.exponential(1.0, n)
+        self.distressed = np.zeros(n, dtype=bool)
+        self._calibrated = bool(np.any(self.pause_s > 0) or np.any(self.distress_speed_gain > 0))
 
     # ------------------------------------------------------------------ construction helpers
     def _draw_classes(self) -> np.ndarray:
@@ -384,6 +423,10 @@ class ChickModel:
         explorer, to_target, target_distance = self._update_targets(step)
         drive, moving, explore, urgency = self._class_drives(step, seen, explorer, to_target, target_distance)
         cohesion, repulsion = self._mates(step)
+        if self._calibrated:  # (else the sum as it always was, to the last bit)
+            active = self._update_bouts(step, seen, urgency)
+            drive, cohesion = self._paced(drive, active), self._paced(cohesion, active)
+            moving &= active
         if step.m:
             moving |= self._keep_off_robots(step, seen, repulsion)
         desired = self._desired(step, drive + cohesion + repulsion)
@@ -521,6 +564,29 @@ class ChickModel:
             drive[idx] += lane
         return drive, moving, explore, urgency
 
+    def _update_bouts(self, step: _Step, seen: _Perception, urgency: np.ndarray) -> np.ndarray:
+        """Walking bouts and pauses, and isolation distress: which chicks walk now (N,). Advances `paused` and
+        `distressed`. A distressed chick does not pause, nor does an avoider with a robot inside its flight
+        distance."""
+        n, radius = self.count, self.population.isolation_distance_m
+        if n > 1:
+            gaps = np.linalg.norm(step.pos[:, None, :] - step.pos[None, :, :], axis=2) + np.diag(np.full(n, np.inf))
+            nearest_mate = gaps.min(axis=1)
+        else:
+            nearest_mate = np.full(n, np.inf)
+        companion = np.where(step.imp, np.minimum(nearest_mate, seen.d_chosen), nearest_mate)
+        self.distressed = (companion > radius) & (self.distress_speed_gain > 0) & ~self.sleeping
+        self._bout_left_s -= step.dt
+        switch = (self._bout_left_s <= 0.0) & (self.pause_s > 0)
+        self.paused[switch] = ~self.paused[switch]
+        fresh = np.where(self.paused, self.pause_s, self.move_bout_s) * self._bout_rng.exponential(1.0, n)
+        self._bout_left_s[switch] = fresh[switch]
+        return ~self.paused | self.distressed | (urgency > 0)
+
+    def _paced(self, velocity: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """A drive (N, 2) stopped during a pause and quickened by distress."""
+        return velocity * (active * (1.0 + self.distress_speed_gain * self.distressed))[:, None]
+
     def _follow_drive(self, seen: _Perception) -> tuple[np.ndarray, np.ndarray]:
         """The imprinted drive (N, 2), and whether it moves the chick (N,): approach to the comfort distance,
         faster when far (distress) and when the robot calls or shows its pattern; back off when closer; trail
@@ -529,9 +595,10 @@ class ChickModel:
         v_pref, comfort = self.preferred_speed_mps, self.comfort_distance_m
         gap = seen.d_chosen - comfort
         # (twice as steep inside the comfort distance: mates beyond the robot must not squeeze it onto it)
-        approach = v_pref * seen.s_chosen * (np.clip(gap / _APPROACH_RAMP_M, 0.0, 1.0)
-                                             + np.clip(2.0 * gap / _APPROACH_RAMP_M, -1.0, 0.0)
-                                             + np.clip(gap / _DISTRESS_RAMP_M, 0.0, 1.0))
+        strength = v_pref * seen.s_chosen * self.imprinting_strength
+        approach = strength * (np.clip(gap / _APPROACH_RAMP_M, 0.0, 1.0)
+                               + np.clip(2.0 * gap / _APPROACH_RAMP_M, -1.0, 0.0)
+                               + np.clip(gap / _DISTRESS_RAMP_M, 0.0, 1.0))
         near = np.clip(2.0 - seen.d_chosen / comfort, 0.0, 1.0)
         follow = (approach[:, None] * seen.dir_chosen
                   + self.population.follow_velocity_matching * near[:, None] * seen.v_chosen)
