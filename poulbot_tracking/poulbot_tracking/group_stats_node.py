@@ -6,7 +6,7 @@ from rclpy.node import Node
 
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterNode
 from poulbot.tooling.stamps import stamp_to_ns
 from poulbot.tracking.group_stats import group_statistics
 from poulbot_tracking.conversions import group_state_message, robot_positions, tracked_positions
@@ -17,11 +17,9 @@ PARAMETERS = [
 ]
 
 
-class GroupStatsNode(Node):
+class GroupStatsNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("group_stats", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        self.params.declare(self)
+        super().__init__("group_stats", PARAMETERS, **node_kwargs)
         self.last_robots: RobotDetectionArray | None = None
         self.group_pub = self.create_publisher(GroupState, "tracking/group", state_qos())
         self.create_subscription(RobotDetectionArray, "vision/robots", self._on_robots, sensor_qos())
