@@ -5,6 +5,7 @@
     poulbot sim render SCENARIO [-o frame.png] [--time S]   write a PNG of a simulated camera frame
     poulbot calibrate --images DIR_OR_GLOB --board 9x6 --square-mm 30 --floor-points points.csv -o calibration.yaml
     poulbot calibrate --simulate SCENARIO -o calibration.yaml   calibrate the camera (error in mm on held-out points)
+    poulbot calibrate --image PHOTO --targets targets.yaml     calibrate from printed markers in one photo
     poulbot track VIDEO|FOLDER [--animals N] [--contrast dark|bright|auto] -o OUT/
                                                             track a video or image folder: tracks.csv, settings.yaml,
                                                             contact_sheet.png in OUT/
@@ -79,6 +80,10 @@ def _cmd_sim_render(args: argparse.Namespace) -> int:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from poulbot.sim.scenario import ScenarioError
+    from poulbot.tooling import cli_calibrate_photo
+
+    if cli_calibrate_photo.wanted(args):  # printed markers in one photo (poulbot.vision.marker_targets)
+        return cli_calibrate_photo.run(args)
     from poulbot.vision.calibration import BoardSpec, CalibrationError, calibrate_from_files, parse_image_size
     from poulbot.vision.camera_info_yaml import write_calibration
 
@@ -348,6 +353,9 @@ def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera-name", default="overhead")
     parser.add_argument("--max-error-mm", type=float, default=None,
                         help="exit with status 1 if the held-out mean error is above this")
+    from poulbot.tooling import cli_calibrate_photo
+
+    cli_calibrate_photo.add_arguments(parser)
 
 
 def _add_track_arguments(track: argparse.ArgumentParser) -> None:
@@ -442,9 +450,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+NEGATIVE_VALUE_OPTIONS = ("--sim-distortion",)  # their values may start with '-' (e.g. -0.25,0,0,0,0)
+
+
+def _attach_negative_values(argv: list[str]) -> list[str]:
+    """`--opt -0.25,...` as `--opt=-0.25,...`: argparse takes a value that starts with '-' for an option."""
+    joined: list[str] = []
+    for item in argv:
+        if joined and joined[-1] in NEGATIVE_VALUE_OPTIONS and item.startswith("-") and item[1:2].isdigit():
+            joined[-1] = f"{joined[-1]}={item}"
+        else:
+            joined.append(item)
+    return joined
+
+
 def main(argv: list[str] | None = None) -> None:
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
         sys.exit(args.handler(args))
     except KeyboardInterrupt:  # Ctrl-C before a verb installs its own handling (e.g. while importing)
         sys.exit(130)
