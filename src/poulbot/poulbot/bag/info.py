@@ -50,7 +50,7 @@ def bag_info_text(path: Path | str, check: bool = True, typestore=None) -> str:
     start = bag.info["starting_time"]["nanoseconds_since_epoch"]
     checks = []
     if check:
-        checks = [check_file(file, typestore) for file in bag.files]
+        checks = [check_file(file, typestore, bag.info.get("compression_mode")) for file in bag.files]
         located = first_damage(checks, start)
         if located:
             raise BagError(f"{bag.path}: damaged: {located}; restore the bag from a copy")
@@ -60,6 +60,8 @@ def bag_info_text(path: Path | str, check: bool = True, typestore=None) -> str:
         lines = _field("Files", [p.name for p in files])
         lines += _field("Bag size", [_size(sum(p.stat().st_size for p in files))])
         lines += _field("Storage id", [info["storage_identifier"]])
+        if info.get("compression_mode"):
+            lines += _field("Compression", [f"{info.get('compression_format')} ({info['compression_mode']})"])
         lines += _field("ROS Distro", [str(info.get("ros_distro", "unknown"))])
         count = reader.message_count
         duration = reader.duration if count else 0

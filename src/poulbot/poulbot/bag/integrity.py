@@ -14,7 +14,7 @@ from __future__ import annotations
 import sqlite3
 import struct
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -127,11 +127,12 @@ class _CdrChecker:
     """Deserializes messages as their declared type: installed types from the project's type store, others from
     the definition the file carries."""
 
-    def __init__(self, typestore=None):
+    def __init__(self, typestore=None, zstd_messages: bool = False):
         from poulbot.bag.typestore import BagTypestore
 
         self.store = typestore or BagTypestore()
         self.failed_types: dict[str, str] = {}
+        self.zstd_messages = zstd_messages  # each message a zstd frame (rosbag2's compression_mode MESSAGE)
 
     def learn(self, msgtype: str, definition: str) -> None:
         from poulbot.bag.typestore import UnknownTypeError
@@ -157,6 +158,13 @@ class _CdrChecker:
         """None if `data` is valid CDR of `msgtype`, else why not."""
         if msgtype in self.failed_types:
             return f"type {msgtype}: {self.failed_types[msgtype]}"
+        if self.zstd_messages:
+            from poulbot.bag.storage import decompress_message
+
+            try:
+                data = decompress_message(data)
+            except Exception as error:  # noqa: BLE001 - any failure: not a zstd frame
+                return f"not a zstd frame, as compression_mode MESSAGE says ({type(error).__name__}: {error})"
         try:
             self.store.store.deserialize_cdr(data, msgtype)
         except Exception as error:  # noqa: BLE001 - rosbags raises several kinds for bad bytes
@@ -540,7 +548,7 @@ def sqlite_cut_short(path: Path) -> bool:
     return Path(path).stat().st_size < page_size * pages
 
 
-def check_sqlite3(path: Path, typestore=None) -> FileCheck:
+def check_sqlite3(path: Path, typestore=None, cdr: _CdrChecker | None = None) -> FileCheck:
     """SQLite's own integrity check, then every message as CDR of its topic's type."""
     path = Path(path)
     check = FileCheck(path.name)
@@ -555,7 +563,7 @@ def check_sqlite3(path: Path, typestore=None) -> FileCheck:
         check.complete = False
         check.damage("the database", "is cut short (shorter than its header says)")
         return check
-    cdr = _CdrChecker(typestore)
+    cdr = cdr or _CdrChecker(typestore)
     try:
         connection = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
         try:
@@ -591,6 +599,27 @@ def check_sqlite3(path: Path, typestore=None) -> FileCheck:
     return check
 
 
-def check_file(path: Path, typestore=None) -> FileCheck:
+def check_file(path: Path, typestore=None, compression_mode: str | None = "") -> FileCheck:
+    """Every problem of one bag file; `compression_mode` is metadata.yaml's (FILE: the file is zstd-compressed
+    and checked decompressed, MESSAGE: each message is a zstd frame)."""
+    import tempfile
+
+    from poulbot.bag.storage import ZSTD_SUFFIX, decompressed_copy
+
     path = Path(path)
-    return check_sqlite3(path, typestore) if path.suffix == ".db3" else check_mcap(path, typestore)
+    mode = str(compression_mode or "").lower()
+    if mode == "file" and path.name.endswith(ZSTD_SUFFIX):
+        with tempfile.TemporaryDirectory(prefix="poulbot_check_") as folder:
+            try:
+                inner = decompressed_copy(path, Path(folder))
+            except Exception as error:  # noqa: BLE001 - any failure: the compressed file is damaged
+                check = FileCheck(path.name)
+                check.complete = False
+                check.damage("the file", f"cannot be decompressed ({type(error).__name__}: {error})")
+                return check
+            check = check_file(inner, typestore)
+            check.file = path.name
+            check.damages = [replace(d, file=f"{path.name} (decompressed)") for d in check.damages]
+            return check
+    cdr = _CdrChecker(typestore, zstd_messages=mode == "message")
+    return check_sqlite3(path, typestore, cdr) if path.suffix == ".db3" else check_mcap(path, typestore, cdr)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from poulbot.bag.integrity import MCAP_MAGIC, SQLITE_MAGIC, _CdrChecker, check_file, sqlite_cut_short
 from poulbot.bag.player import check_bag_dir
+from poulbot.bag.storage import ZSTD_MAGIC
 from poulbot.bag.writer import BagError
 
 if TYPE_CHECKING:
@@ -109,6 +110,12 @@ def bag_files(path: Path, info: dict) -> list[Path]:
             head = stream.read(len(SQLITE_MAGIC))
             stream.seek(max(0, size - len(MCAP_MAGIC)))
             tail = stream.read(len(MCAP_MAGIC))
+        if file_compressed(info):
+            if not head.startswith(ZSTD_MAGIC):
+                raise BagError(f"{file}: not a zstd file, but metadata.yaml says compression_mode FILE (its first "
+                               f"bytes are {head[:8].hex()}): restore it from a copy")
+            files.append(file)
+            continue
         kind = "mcap" if head.startswith(MCAP_MAGIC) else "sqlite3" if head == SQLITE_MAGIC else None
         if kind is None:
             raise BagError(f"{file}: neither an MCAP file nor an SQLite database (its first bytes are "
@@ -126,6 +133,16 @@ def bag_files(path: Path, info: dict) -> list[Path]:
     return files
 
 
+def file_compressed(info: dict) -> bool:
+    """Each file of the bag is zstd-compressed as a whole (rosbag2's compression_mode FILE)."""
+    return str(info.get("compression_mode") or "").lower() == "file"
+
+
+def messages_compressed(info: dict) -> bool:
+    """Each message of the bag is a zstd frame (rosbag2's compression_mode MESSAGE)."""
+    return str(info.get("compression_mode") or "").lower() == "message"
+
+
 def first_damage(checks, start_ns: int | None = None) -> str | None:
     """The first damage of the files' integrity.FileChecks, as one line; None if they are whole."""
     for check in checks:
@@ -135,11 +152,12 @@ def first_damage(checks, start_ns: int | None = None) -> str | None:
     return None
 
 
-def locate_damage(files: list[Path], start_ns: int | None = None, typestore=None) -> str | None:
+def locate_damage(files: list[Path], start_ns: int | None = None, typestore=None,
+                  compression_mode: str | None = "") -> str | None:
     """The first damage integrity.check_file finds in `files`, file by file, as one line; None if none."""
     for file in files:
         try:
-            located = first_damage([check_file(file, typestore)], start_ns)
+            located = first_damage([check_file(file, typestore, compression_mode)], start_ns)
         except OSError:
             continue
         if located:
@@ -188,7 +206,7 @@ class Bag:
 
     def _failure(self, what: str, error: BaseException, after_ns: int | None = None) -> BagError:
         start = self.info["starting_time"]["nanoseconds_since_epoch"]
-        located = locate_damage(self.files, start)
+        located = locate_damage(self.files, start, compression_mode=self.info.get("compression_mode"))
         if located:
             return BagError(f"{self.path}: damaged: {located}; restore the bag from a copy")
         when = f" after the message at {(after_ns - start) / 1e9:.3f} s into the bag" if after_ns is not None else ""
@@ -265,4 +283,4 @@ def verify_bag(path: Path | str, typestore=None) -> list:
     """Every file's integrity.FileCheck (every chunk and message read and checked)."""
     path = check_bag_dir(path)
     info = read_metadata(path)
-    return [check_file(file, typestore) for file in bag_files(path, info)]
+    return [check_file(file, typestore, info.get("compression_mode")) for file in bag_files(path, info)]

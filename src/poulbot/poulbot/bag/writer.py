@@ -1,4 +1,5 @@
-"""A rosbag2 bag (version 9) written with rosbags, split into files by duration, and safe against a crash.
+"""A rosbag2 bag (version 9) written with rosbags, split into files by duration or size, optionally compressed as
+rosbag2 compresses (bag.storage), and safe against a crash.
 
 Layout, as rosbag2's: DIR/metadata.yaml listing DIR/DIR_0.mcap, DIR/DIR_1.mcap, ... Each file is written by one
 rosbags Writer; metadata.yaml merges theirs and is rewritten whenever a file is closed, so a bag killed during
@@ -29,6 +30,7 @@ from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from ruamel.yaml import YAML
 
+from poulbot.bag.storage import COMPRESSION_FORMATS, COMPRESSION_MODES, compress_file, open_writer, rosbag2_information
 from poulbot.bag.typestore import BagTypestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -102,22 +104,43 @@ class _OpenFile:
     stage_dir: Path
     final_path: Path
     start_ns: int | None = None
+    bytes: int = 0  # message bytes written (before compression), for --max-bag-size
     chunk_count: int = 0
     chunk_opened: float | None = None  # monotonic time the pending chunk got its first message
     last_commit: float = field(default_factory=time.monotonic)
 
 
+@dataclass(frozen=True)
+class Compression:
+    """rosbag2's --compression-mode none|file|message with --compression-format zstd."""
+
+    mode: str = "none"
+    format: str = "zstd"
+
+    def __post_init__(self) -> None:
+        if self.mode not in COMPRESSION_MODES:
+            raise BagError(f"--compression-mode {self.mode!r}: choose one of {', '.join(COMPRESSION_MODES)}")
+        if self.format not in COMPRESSION_FORMATS:
+            raise BagError(f"--compression-format {self.format!r}: choose one of {', '.join(COMPRESSION_FORMATS)}")
+
+
 class SplitBagWriter:
     """One bag: topics added as they are discovered, messages written in arrival order, a new file every
-    `max_duration_s` of receive time (0: one file). The flush policy reaches into rosbags 0.11.9's storage
-    writers (the pending MCAP chunk, its file object, the SQLite connection); the kill tests pin that down."""
+    `max_duration_s` of receive time or `max_size_bytes` of messages (0: no limit). The flush policy reaches
+    into rosbags 0.11.9's storage writers (the pending MCAP chunk, its file object, the SQLite connection); the
+    kill tests pin that down."""
 
     def __init__(self, path: Path | str, storage: str = "mcap", max_duration_s: float = 0.0,
-                 flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S, typestore: BagTypestore | None = None):
+                 flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S, typestore: BagTypestore | None = None,
+                 max_size_bytes: int = 0, compression: Compression | None = None):
         if storage not in STORAGES:
             raise BagError(f"unknown storage '{storage}': choose one of {', '.join(STORAGES)}")
         if max_duration_s < 0:
             raise BagError(f"--max-bag-duration {max_duration_s:g}: must be >= 0 (0 = one file)")
+        if max_size_bytes < 0:
+            raise BagError(f"--max-bag-size {max_size_bytes}: must be >= 0 bytes (0 = no size limit)")
+        self.compression = compression or Compression()
+        self.max_size_bytes = int(max_size_bytes)
         if flush_interval_s <= 0:
             raise BagError(f"flush interval {flush_interval_s:g} s: must be > 0")
         self.path = Path(path)
@@ -139,8 +162,7 @@ class SplitBagWriter:
         index = len(self.closed_files)
         name = f"{self.path.name}_{index}"
         stage = self.path / name
-        writer = Writer(stage, version=9, storage_plugin=STORAGES[self.storage])
-        writer.open()
+        writer = open_writer(stage, STORAGES[self.storage], self.compression.mode)
         with_chunk_crcs(writer)
         final = self.path / f"{name}{EXTENSIONS[self.storage]}"
         if self.storage == "mcap":
@@ -171,6 +193,9 @@ class SplitBagWriter:
         if stage_file.exists():
             os.replace(stage_file, file.final_path)
         shutil.rmtree(file.stage_dir)
+        info = rosbag2_information(info)
+        if self.compression.mode == "file":
+            info = compress_file(file.final_path, info)
         self.closed_files.append(info)
         self._write_metadata()
 
@@ -226,7 +251,8 @@ class SplitBagWriter:
         file = self._open()
         if file.start_ns is None:
             file.start_ns = timestamp_ns
-        elif self.max_duration_ns and timestamp_ns - file.start_ns >= self.max_duration_ns:
+        elif (self.max_duration_ns and timestamp_ns - file.start_ns >= self.max_duration_ns) or \
+                (self.max_size_bytes and file.bytes + len(data) > self.max_size_bytes and file.bytes):
             self._close_file()
             self._open_file()
             file = self._open()
@@ -234,6 +260,7 @@ class SplitBagWriter:
         if record.connection is None:
             raise BagError(f"topic {record.topic} has no connection in {file.final_path.name}: add it with add_topic")
         file.writer.write(record.connection, timestamp_ns, data)
+        file.bytes += len(data)
         record.messages += 1
         record.bytes += len(data)
         if self.storage == "mcap":
