@@ -385,16 +385,44 @@ def _add_track_arguments(track: argparse.ArgumentParser) -> None:
                             "corrected tracks (default tracks.csv)")
 
 
+class LazyVerbs(argparse._SubParsersAction):
+    """Verbs that finish their parser (a description from a module's docstring, arguments from its constants) only
+    when chosen: `poulbot node list` must not import SciPy and OpenCV to describe `track` and `calibrate`."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._on_choice: dict[str, list] = {}
+
+    def on_choice(self, name: str, finish) -> None:
+        """Call finish(parser) before verb `name`'s own arguments are parsed."""
+        self._on_choice.setdefault(name, []).append(finish)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if values:
+            for finish in self._on_choice.pop(values[0], []):
+                finish(self.choices[values[0]])
+        super().__call__(parser, namespace, values, option_string)
+
+
+def _described_by(module_name: str, prefix: str = ""):
+    """A finish(parser) for LazyVerbs: the parser's description is `prefix` and the module's docstring."""
+    def finish(parser) -> None:
+        import importlib
+
+        parser.description = prefix + (importlib.import_module(module_name).__doc__ or "")
+
+    return finish
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="poulbot", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    verbs = parser.add_subparsers(dest="verb", metavar="VERB")
+    verbs = parser.add_subparsers(dest="verb", metavar="VERB", action=LazyVerbs)
     verbs.required = True
 
-    from poulbot.tooling import launch_file
-
     launch = verbs.add_parser("launch", help="start the nodes of a YAML launch file",
-                              description=launch_file.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs.on_choice("launch", _described_by("poulbot.tooling.launch_file"))
     launch.add_argument("file", type=Path, help="the experiment's launch YAML")
     launch.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds (overrides the file's duration_s; 0 = until Ctrl-C)")
@@ -416,22 +444,20 @@ def build_parser() -> argparse.ArgumentParser:
     render_frame.add_arguments(render)
     render.set_defaults(handler=_cmd_sim_render)
 
-    from poulbot.vision import calibration
-
     calibrate = verbs.add_parser("calibrate", help="calibrate the overhead camera (intrinsics, distortion, pose "
                                  "over the floor) and report its error in mm on held-out points",
-                                 description=calibration.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_calibrate_arguments(calibrate)
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs.on_choice("calibrate", _described_by("poulbot.vision.calibration"))
+    verbs.on_choice("calibrate", _add_calibrate_arguments)
     calibrate.set_defaults(handler=_cmd_calibrate)
 
     # The ros2 CLI's introspection verbs (topic, node, param, interface) and the recorder (bag) live in their
     # own modules; each adds its verbs here.
     from poulbot.tooling import cli_analyze, cli_bag, cli_ros
-    from poulbot.tracking import retrack as retrack_module
 
     track = verbs.add_parser("track", help="track a video or an image folder, or re-track a recording (bag)",
-                             description=TRACK_DESCRIPTION + retrack_module.__doc__,
                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs.on_choice("track", _described_by("poulbot.tracking.retrack", TRACK_DESCRIPTION))
     track.add_argument("input", metavar="VIDEO|FOLDER|BAG",
                        help="a video file or a folder of images to track; or a recording's bag folder (.mcap) with "
                             "vision/foreground and vision/robots to re-track")
