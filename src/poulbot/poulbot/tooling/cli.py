@@ -146,8 +146,8 @@ def _is_bag(path: Path) -> bool:
 def _cmd_track(args: argparse.Namespace) -> int:
     path = Path(args.input)
     footage_only = {"--animals": args.animals, "--contrast": args.contrast, "--background": args.background,
-                    "--roi": args.roi, "--calibration": args.calibration, "--settings": args.settings,
-                    "--fps": args.fps, "--threshold": args.threshold}
+                    "--roi": args.roi, "--calibration": args.calibration, "--fps": args.fps,
+                    "--threshold": args.threshold}
     if _is_bag(path):
         given = [name for name, value in footage_only.items() if value is not None] + \
             (["--overlay-video"] if args.overlay_video else [])
@@ -156,35 +156,19 @@ def _cmd_track(args: argparse.Namespace) -> int:
                   f"(re-tracked from its recorded foreground)", file=sys.stderr)
             return 2
         return _retrack_bag(args)
-    if args.corrections or args.recorded_corrections:
-        print(f"poulbot track: --corrections and --recorded-corrections apply to a bag; {path} is not one",
-              file=sys.stderr)
+    from poulbot.tooling.cli_retrack import after_footage, check_footage_corrections
+
+    problem = check_footage_corrections(args)
+    if problem:
+        print(f"poulbot track: {problem}", file=sys.stderr)
         return 2
-    return _track_footage(args)
+    return after_footage(args, _track_footage(args))
 
 
 def _retrack_bag(args: argparse.Namespace) -> int:
-    from poulbot.bag.writer import BagError
-    from poulbot.tracking.retrack import RetrackError, read_corrections, retrack, write_tracks_csv
+    from poulbot.tooling.cli_retrack import retrack_bag
 
-    try:
-        corrections = read_corrections(args.corrections) if args.corrections else []
-        result = retrack(args.input, corrections, use_recorded_corrections=args.recorded_corrections)
-    except (RetrackError, BagError, OSError) as error:
-        print(f"poulbot track: {error}", file=sys.stderr)
-        return 2
-    path = write_tracks_csv(result.frames, args.output or "tracks.csv")
-    ids = {t.track_id for frame in result.frames for t in frame.tracks}
-    print(f"re-tracked {len(result.frames)} frames: {len(ids)} tracks; {len(result.applied)} corrections applied")
-    if result.skipped:
-        number, reason = result.skipped[0]
-        print(f"poulbot track: skipped {len(result.skipped)} unusable frames (the first, frame {number}: {reason})",
-              file=sys.stderr)
-    for correction, reason in result.refused:
-        print(f"poulbot track: correction {correction.action} of track {correction.track_id} from "
-              f"{correction.from_s:.3f} s not applied: {reason}", file=sys.stderr)
-    print(f"wrote {path}")
-    return 1 if result.refused else 0
+    return retrack_bag(args)
 
 
 def _footage_settings(args: argparse.Namespace, footage):
@@ -372,12 +356,17 @@ def _add_track_arguments(track: argparse.ArgumentParser) -> None:
     footage.add_argument("--calibration", default=None, metavar="FILE",
                          help="camera_info YAML with arena_to_camera (`poulbot calibrate`): positions in metres too")
     footage.add_argument("--settings", default=None, metavar="FILE",
-                         help="a settings.yaml a run wrote: reproduce it (options given here override it)")
+                         help="a settings.yaml a run wrote: reproduce it (options given here override it); for a "
+                              "bag, the tracker's params file to re-track with (default: the bag's tracking/config)")
     footage.add_argument("--fps", type=float, default=None, help="frame rate (required for an image folder)")
     footage.add_argument("--overlay-video", default=None, metavar="FILE",
                          help="also write the clip with the tracks drawn (.avi: MJPG, .mp4: mp4v)")
     bag = track.add_argument_group("a bag")
-    bag.add_argument("--corrections", default=None, metavar="YAML", help="corrections to apply (format above)")
+    bag.add_argument("--corrections", default=None, metavar="YAML",
+                     help="corrections to apply (format above): a bag is re-tracked with them; a video's table is "
+                          "corrected into OUT/tracks_corrected.csv (a review's corrections.yaml)")
+    bag.add_argument("--all-frames", action="store_true",
+                     help="replay every foreground frame, also those the live tracker gave no tracks for")
     bag.add_argument("--recorded-corrections", action="store_true",
                      help="also apply the corrections recorded in the bag's experiment/events")
     track.add_argument("-o", "--output", default=None, metavar="OUT",
@@ -396,6 +385,17 @@ class LazyVerbs(argparse._SubParsersAction):
     def on_choice(self, name: str, finish) -> None:
         """Call finish(parser) before verb `name`'s own arguments are parsed."""
         self._on_choice.setdefault(name, []).append(finish)
+
+    def add_module_verb(self, name: str, help_text: str, add_verbs) -> None:
+        """Verb `name`, whose parser add_verbs(self) builds (importing what it needs) only when it is chosen."""
+        self.add_parser(name, help=help_text)
+
+        def rebuild(_) -> None:
+            del self._name_parser_map[name]
+            self._choices_actions = [action for action in self._choices_actions if action.dest != name]
+            add_verbs(self)
+
+        self.on_choice(name, rebuild)
 
     def __call__(self, parser, namespace, values, option_string=None):
         if values:
@@ -469,7 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_service.add_verbs(verbs, cli_ros.guarded)
     cli_bag.add_verbs(verbs)
-    cli_analyze.add_verbs(verbs)
+    verbs.add_module_verb("analyze", "turn recordings into behavioural measures, classification and leadership "
+                          "plots (an HTML report)", cli_analyze.add_verbs)
     from poulbot.tooling import cli_review
 
     cli_review.add_verbs(verbs)
