@@ -6,14 +6,15 @@ import argparse
 import re
 import sys
 
-from poulbot.tooling.ros_graph import GraphError, add_spin_time_argument, graph_session, is_hidden
+from poulbot.tooling.ros_graph import GraphError, add_spin_time_argument, graph_session, node_name
 
 # ------------------------------------------------------------------------------------------------------ node
 
 
 def cmd_node_list(args: argparse.Namespace) -> int:
-    with graph_session(args.spin_time) as graph:
-        names = graph.settle(lambda: tuple(graph.node_names(include_hidden=args.all)))
+    from poulbot.tooling.daemon import graph_answer
+
+    names = graph_answer(args, "node_names", include_hidden=args.all)
     if args.count_nodes:
         print(len(names))
     else:
@@ -22,34 +23,14 @@ def cmd_node_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _node_interfaces(graph, name: str, namespace: str, include_hidden: bool):
-    from rclpy.action import get_action_client_names_and_types_by_node, get_action_server_names_and_types_by_node
-    from rclpy.node import NodeNameNonExistentError
-
-    node = graph.node
-    try:
-        sections = (
-            ("Subscribers", node.get_subscriber_names_and_types_by_node(name, namespace)),
-            ("Publishers", node.get_publisher_names_and_types_by_node(name, namespace)),
-            ("Service Servers", node.get_service_names_and_types_by_node(name, namespace)),
-            ("Service Clients", node.get_client_names_and_types_by_node(name, namespace)),
-            ("Action Servers", get_action_server_names_and_types_by_node(node, name, namespace)),
-            ("Action Clients", get_action_client_names_and_types_by_node(node, name, namespace)),
-        )
-    except NodeNameNonExistentError:
-        return None
-    return tuple((label, tuple(sorted((n, tuple(t)) for n, t in items if include_hidden or not is_hidden(n))))
-                 for label, items in sections)
-
-
 def cmd_node_info(args: argparse.Namespace) -> int:
-    with graph_session(args.spin_time) as graph:
-        fq = graph.wait_for_node(args.node_name)
-        name, namespace = graph.split_node_name(fq)
-        # The node is known before all of its endpoints are: wait until they stop arriving.
-        sections = graph.settle(lambda: _node_interfaces(graph, name, namespace, args.include_hidden))
+    from poulbot.tooling.daemon import graph_answer
+
+    fq = node_name(args.node_name)
+    sections = graph_answer(args, "node_interfaces", fq=fq, include_hidden=args.include_hidden)
     if sections is None:
-        raise GraphError(f"node '{fq}' left the graph; see `poulbot node list`")
+        raise GraphError(f"node '{fq}' not found within {args.spin_time:g} s; see `poulbot node list` (or wait "
+                         f"longer with --spin-time)")
     print(fq)
     for label, items in sections:
         print(f"  {label}:")
@@ -129,7 +110,9 @@ def _value_text(value) -> str:
 def cmd_param_list(args: argparse.Namespace) -> int:
     pattern = re.compile(args.filter) if args.filter else None
     with graph_session(args.spin_time) as graph:
-        nodes = [args.node_name] if args.node_name else list(graph.settle(lambda: tuple(graph.node_names())))
+        if not args.node_name:
+            graph.wait_discovered()
+        nodes = [args.node_name] if args.node_name else graph.node_names()
         unanswered = 0
         for node_name in nodes:
             try:
@@ -303,18 +286,19 @@ def _add_node_verbs(verbs, run) -> None:
     node_verbs = node.add_subparsers(dest="node_verb", metavar="VERB")
     node_verbs.required = True
     node_list = node_verbs.add_parser("list", help="the nodes in the graph",
-                                      description="Print every node's fully qualified name, once discovery has "
-                                                  "settled (at most --spin-time).")
+                                      description="Print every node's fully qualified name, as the graph daemon "
+                                                  "sees it (or, with --no-daemon, once discovery has settled, at "
+                                                  "most --spin-time).")
     node_list.add_argument("-a", "--all", action="store_true", help="also hidden nodes (names starting with '_')")
     node_list.add_argument("-c", "--count-nodes", action="store_true", help="only print how many nodes there are")
-    add_spin_time_argument(node_list)
+    add_spin_time_argument(node_list, daemon=True)
     node_list.set_defaults(handler=run(cmd_node_list, "node list"))
     node_info = node_verbs.add_parser("info", help="a node's topics, services and actions",
                                       description="Print the subscribers, publishers, service servers and clients, "
                                                   "action servers and clients of NODE.")
     node_info.add_argument("node_name", metavar="NODE", help="node name, e.g. /group_stats or poulbot1/behavior")
     node_info.add_argument("--include-hidden", action="store_true", help="also hidden topics and services")
-    add_spin_time_argument(node_info)
+    add_spin_time_argument(node_info, daemon=True)
     node_info.set_defaults(handler=run(cmd_node_info, "node info"))
 
 

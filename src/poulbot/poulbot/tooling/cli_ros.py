@@ -10,11 +10,12 @@ import sys
 
 
 def add_verbs(verbs) -> None:
-    from poulbot.tooling import cli_interface, cli_node_param, cli_topic
+    from poulbot.tooling import cli_interface, cli_node_param, cli_topic, daemon
 
     cli_topic.add_verbs(verbs, guarded)
     cli_node_param.add_verbs(verbs, guarded)
     cli_interface.add_verbs(verbs, guarded)
+    daemon.add_verbs(verbs)
 
 
 def guarded(handler, name: str):

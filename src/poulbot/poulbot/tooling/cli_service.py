@@ -19,7 +19,7 @@ import time
 from typing import TYPE_CHECKING
 
 from poulbot.tooling.message_yaml import MessageYamlError
-from poulbot.tooling.ros_graph import GraphError, absolute_name, add_spin_time_argument, graph_session, is_hidden
+from poulbot.tooling.ros_graph import GraphError, absolute_name, add_spin_time_argument, graph_session, services
 from poulbot.tooling.stamps import stamp_from_ns
 
 if TYPE_CHECKING:
@@ -125,8 +125,7 @@ def service_type_name(srv_class) -> str:
 
 
 def _services(graph, include_hidden: bool = True) -> dict[str, list[str]]:
-    return {name: types for name, types in sorted(graph.node.get_service_names_and_types())
-            if include_hidden or not is_hidden(name)}
+    return services(graph.node, include_hidden)
 
 
 def _unknown_service(graph, name: str, waited_s: float) -> GraphError:
@@ -143,9 +142,9 @@ def _unknown_service(graph, name: str, waited_s: float) -> GraphError:
 # ------------------------------------------------------------------------------------------------------ verbs
 
 def cmd_list(args: argparse.Namespace) -> int:
-    with graph_session(args.spin_time) as graph:
-        listing = graph.settle(lambda: tuple((name, tuple(types)) for name, types in
-                                             _services(graph, args.include_hidden_services).items()))
+    from poulbot.tooling.daemon import graph_answer
+
+    listing = graph_answer(args, "service_listing", include_hidden=args.include_hidden_services)
     if args.count_services:
         print(len(listing))
         return 0
@@ -166,11 +165,10 @@ def cmd_type(args: argparse.Namespace) -> int:
 
 
 def cmd_find(args: argparse.Namespace) -> int:
+    from poulbot.tooling.daemon import graph_answer
+
     wanted = service_type_name(service_class(args.service_type))
-    with graph_session(args.spin_time) as graph:
-        # Settled on the whole graph, not on the matches: none yet is no sign that discovery is over.
-        services = graph.settle(lambda: tuple((name, tuple(types)) for name, types in
-                                              _services(graph, args.include_hidden_services).items()))
+    services = graph_answer(args, "service_listing", include_hidden=args.include_hidden_services)
     listing = [name for name, types in services if wanted in types]
     if args.count_services:
         print(len(listing))
@@ -232,12 +230,12 @@ def add_verbs(verbs, run) -> None:
     sub.required = True
 
     listing = sub.add_parser("list", help="the services in the graph", description="Print the services of the "
-                             "graph, once discovery has settled (the graph unchanged for a moment, at most "
-                             "--spin-time).")
+                             "graph, as the graph daemon sees it (or, with --no-daemon, once discovery has settled, "
+                             "at most --spin-time).")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each service's type")
     listing.add_argument("-c", "--count-services", action="store_true", help="only print how many there are")
     listing.add_argument("--include-hidden-services", action="store_true", help="also services with a '_' token")
-    add_spin_time_argument(listing)
+    add_spin_time_argument(listing, daemon=True)
     listing.set_defaults(handler=run(cmd_list, "service list"))
 
     type_ = sub.add_parser("type", help="a service's type")
@@ -249,7 +247,7 @@ def add_verbs(verbs, run) -> None:
     find.add_argument("service_type", metavar="TYPE", help="e.g. std_srvs/srv/SetBool")
     find.add_argument("-c", "--count-services", action="store_true", help="only print how many there are")
     find.add_argument("--include-hidden-services", action="store_true", help="also services with a '_' token")
-    add_spin_time_argument(find)
+    add_spin_time_argument(find, daemon=True)
     find.set_defaults(handler=run(cmd_find, "service find"))
 
     call = sub.add_parser("call", help="call a service once and print its response",

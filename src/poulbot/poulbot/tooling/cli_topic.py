@@ -89,13 +89,9 @@ def _one_type(topic: str, types: list[str]) -> str:
 # ------------------------------------------------------------------------------------------------------- list
 
 def cmd_list(args: argparse.Namespace) -> int:
-    with graph_session(args.spin_time) as graph:
-        def snapshot():
-            topics = graph.topics(include_hidden=args.include_hidden_topics)
-            return tuple((name, tuple(types), graph.node.count_publishers(name), graph.node.count_subscribers(name))
-                         for name, types in topics.items())
+    from poulbot.tooling.daemon import graph_answer
 
-        listing = graph.settle(snapshot)
+    listing = graph_answer(args, "topic_listing", include_hidden=args.include_hidden_topics)
     if args.count_topics:
         print(len(listing))
     elif args.verbose:
@@ -195,21 +191,17 @@ def cmd_hz(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------------- info
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from poulbot.tooling.daemon import graph_answer
+
     topic = topic_name(args.topic)
-    with graph_session(args.spin_time) as graph:
-        types = graph.wait_for_topic(topic)
-
-        def snapshot():
-            publishers, subscriptions = graph.topic_endpoints(topic)
-            return tuple(bytes(e.endpoint_gid) for e in publishers), tuple(bytes(e.endpoint_gid) for e in subscriptions)
-
-        graph.settle(snapshot)
-        types = graph.topics(include_hidden=True).get(topic, types)
-        publishers, subscriptions = graph.topic_endpoints(topic)
-    print(f"Type: {', '.join(types)}")
+    info = graph_answer(args, "topic_info", topic=topic)
+    if info is None:
+        raise GraphError(f"topic '{topic}' is not published or subscribed by any node discovered within "
+                         f"{args.spin_time:g} s; see `poulbot topic list` (or wait longer with --spin-time)")
+    print(f"Type: {', '.join(info['types'])}")
     if args.verbose:
         print()
-    for label, endpoints in (("Publisher count", publishers), ("Subscription count", subscriptions)):
+    for label, endpoints in (("Publisher count", info["publishers"]), ("Subscription count", info["subscriptions"])):
         print(f"{label}: {len(endpoints)}")
         if args.verbose:
             print()
@@ -285,12 +277,13 @@ def add_verbs(verbs, run) -> None:
 def _add_list(sub, run) -> None:
     """`topic list`: the topics of the graph, once discovery has settled."""
     listing = sub.add_parser("list", help="the topics in the graph", description="Print the topics of the graph, "
-                             "once discovery has settled (the graph unchanged for a moment, at most --spin-time).")
+                             "as the graph daemon sees it (or, with --no-daemon, once discovery has settled, at most "
+                             "--spin-time).")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each topic's type")
     listing.add_argument("-c", "--count-topics", action="store_true", help="only print how many topics there are")
     listing.add_argument("-v", "--verbose", action="store_true", help="publishers and subscribers per topic")
     listing.add_argument("--include-hidden-topics", action="store_true", help="also topics with a '_' token")
-    add_spin_time_argument(listing)
+    add_spin_time_argument(listing, daemon=True)
     listing.set_defaults(handler=run(cmd_list, "topic list"))
 
 
@@ -344,7 +337,7 @@ def _add_info(sub, run) -> None:
                                       "with -v, each endpoint's node, type hash, GID and QoS.")
     info.add_argument("topic")
     info.add_argument("-v", "--verbose", action="store_true", help="each endpoint's node, GID and QoS profile")
-    add_spin_time_argument(info)
+    add_spin_time_argument(info, daemon=True)
     info.set_defaults(handler=run(cmd_info, "topic info"))
 
 

@@ -1,30 +1,43 @@
-"""The CLI's view of the ROS graph. Each `poulbot topic|node|param` command is a fresh DDS participant that
-knows nothing at first (there is no ros2 daemon here), so it spins until the graph shows what was asked for,
-or, for the list verbs, until the graph has stopped changing, always within --spin-time seconds."""
+"""The CLI's view of the ROS graph. The list and info verbs ask the graph daemon (tooling/daemon.py), a
+participant that has been watching the graph for a while; with --no-daemon (or when no daemon can be reached),
+the command is a fresh DDS participant that knows nothing at first, and waits until discovery is over (see
+DiscoveryWatch), always within --spin-time seconds. The graph queries below serve both."""
 from __future__ import annotations
 
 import os
 import signal
 import time
 from contextlib import contextmanager
+from typing import Any, Callable
 
 DEFAULT_SPIN_TIME_S = 5.0
-# A listing is taken once the graph has not changed for this long after the first peer appeared: endpoints
-# arrive a few hundred milliseconds after their participant, and on a loaded machine participants trickle in
-# over a second or more (PLATFORM.md, "Discovery"). Without a ros2 daemon there is no better sign of "done".
-SETTLE_S = 1.0
+# Discovery is taken as over once the graph (the participants seen through their endpoints, the nodes, topics
+# and services) has not changed for a quiet period, and every endpoint's node is known. Participants trickle in
+# for longer on a loaded machine (PLATFORM.md, "Discovery"), so the quiet period grows with the time the current
+# burst of changes has taken: half of it, at least QUIET_MIN_S. A fresh participant waits at least
+# DISCOVERY_MIN_S: its own announcements (the profile's 10 x 100 ms) must have been answered.
+QUIET_MIN_S = 1.0
+QUIET_FRACTION = 0.5
+DISCOVERY_MIN_S = 2.0
+# Fast DDS names an endpoint's node only once the participant's ros_discovery_info has arrived.
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
-SPIN_TIME_HELP = (f"how long to wait for discovery, in seconds (default {DEFAULT_SPIN_TIME_S:g}). This command is a "
-                  "new DDS participant: it waits until the graph shows what it needs (a list: until the graph "
-                  f"has not changed for {SETTLE_S:g} s), at most this long")
+SPIN_TIME_HELP = (f"how long to wait for discovery, in seconds (default {DEFAULT_SPIN_TIME_S:g}). Without the daemon "
+                  "this command is a new DDS participant: it waits until the graph shows what it needs (a list: "
+                  "until the participants, nodes and endpoints have stopped arriving), at most this long")
+NO_DAEMON_HELP = ("do not ask the graph daemon (`poulbot daemon status`): join the graph as a new participant and "
+                  "wait for discovery (slower)")
 
 
 class GraphError(LookupError):
     """Something asked for is not in the graph (or did not answer): the text names it and what to run."""
 
 
-def add_spin_time_argument(parser) -> None:
+def add_spin_time_argument(parser, daemon: bool = False) -> None:
+    """--spin-time, and with `daemon` (the verbs the graph daemon answers) --no-daemon."""
     parser.add_argument("--spin-time", type=float, default=DEFAULT_SPIN_TIME_S, metavar="S", help=SPIN_TIME_HELP)
+    if daemon:
+        parser.add_argument("--no-daemon", action="store_true", help=NO_DAEMON_HELP)
 
 
 def absolute_name(name: str) -> str:
@@ -64,6 +77,126 @@ def node_name(name: str) -> str:
 def is_hidden(name: str) -> bool:
     """A name with a token starting with '_' is hidden (the ros2 CLI's rule), e.g. '/_action/...'."""
     return any(token.startswith("_") for token in name.split("/") if token)
+
+
+# ------------------------------------------------------------------------------------- discovery, queries
+# The queries take an rclpy node and return plain lists and dicts: the daemon sends them as JSON, and a fresh
+# participant (--no-daemon) prints them the same way.
+
+def _own(node) -> str:
+    return node.get_fully_qualified_name()
+
+
+def node_names(node, include_hidden: bool = False) -> list[str]:
+    """The fully qualified names of the graph's nodes (not the asking node's own)."""
+    names = []
+    for name, namespace in node.get_node_names_and_namespaces():
+        fq = namespace.rstrip("/") + "/" + name
+        if fq != _own(node) and (include_hidden or not is_hidden(fq)):
+            names.append(fq)
+    return sorted(names)
+
+
+def topics(node, include_hidden: bool = False) -> dict[str, list[str]]:
+    return {name: types for name, types in sorted(node.get_topic_names_and_types())
+            if include_hidden or not is_hidden(name)}
+
+
+def services(node, include_hidden: bool = True) -> dict[str, list[str]]:
+    return {name: types for name, types in sorted(node.get_service_names_and_types())
+            if include_hidden or not is_hidden(name)}
+
+
+def topic_listing(node, include_hidden: bool = False) -> list[list]:
+    """[name, types, publisher count, subscriber count] per topic."""
+    return [[name, types, node.count_publishers(name), node.count_subscribers(name)]
+            for name, types in topics(node, include_hidden).items()]
+
+
+def service_listing(node, include_hidden: bool = False) -> list[list]:
+    """[name, types] per service."""
+    return [[name, types] for name, types in services(node, include_hidden).items()]
+
+
+def node_interfaces(node, fq: str, include_hidden: bool = False) -> list[list] | None:
+    """[label, [[name, types], ...]] per kind of endpoint of node `fq` (ros2's `node info` sections), or None if
+    there is no such node."""
+    from rclpy.action import get_action_client_names_and_types_by_node, get_action_server_names_and_types_by_node
+    from rclpy.node import NodeNameNonExistentError
+
+    namespace, _, name = fq.rpartition("/")
+    namespace = namespace or "/"
+    try:
+        sections = (
+            ("Subscribers", node.get_subscriber_names_and_types_by_node(name, namespace)),
+            ("Publishers", node.get_publisher_names_and_types_by_node(name, namespace)),
+            ("Service Servers", node.get_service_names_and_types_by_node(name, namespace)),
+            ("Service Clients", node.get_client_names_and_types_by_node(name, namespace)),
+            ("Action Servers", get_action_server_names_and_types_by_node(node, name, namespace)),
+            ("Action Clients", get_action_client_names_and_types_by_node(node, name, namespace)),
+        )
+    except NodeNameNonExistentError:
+        return None
+    return [[label, sorted([n, list(t)] for n, t in items if include_hidden or not is_hidden(n))]
+            for label, items in sections]
+
+
+def topic_info(node, topic: str) -> dict | None:
+    """The topic's types and its endpoints (each as ros2 prints it), or None if the graph does not have it."""
+    types = topics(node, include_hidden=True).get(topic)
+    if not types:
+        return None
+    return {"types": types,
+            "publishers": [str(e) for e in node.get_publishers_info_by_topic(topic)],
+            "subscriptions": [str(e) for e in node.get_subscriptions_info_by_topic(topic)]}
+
+
+QUERIES: dict[str, Callable[..., Any]] = {
+    "node_names": node_names, "topic_listing": topic_listing, "service_listing": service_listing,
+    "node_interfaces": node_interfaces, "topic_info": topic_info}
+
+
+def discovery_signature(node) -> tuple:
+    """What discovery still changes: the participants seen through their endpoints (a GID's first 12 bytes are its
+    participant's), the nodes, topics and services, and how many endpoints have no node name yet. Hidden nodes
+    (other CLI commands, which come and go) do not count."""
+    participants = set()
+    unnamed = 0
+    for name in node.get_topic_names_and_types():
+        for endpoint in (*node.get_publishers_info_by_topic(name[0]), *node.get_subscriptions_info_by_topic(name[0])):
+            if endpoint.node_name == UNKNOWN_NODE_NAME:
+                unnamed += 1
+            elif not is_hidden(endpoint.node_namespace.rstrip("/") + "/" + endpoint.node_name):
+                participants.add(bytes(endpoint.endpoint_gid)[:12])
+    return (frozenset(participants), tuple(node_names(node)), tuple(topics(node, include_hidden=True)),
+            tuple(services(node)), unnamed)
+
+
+class DiscoveryWatch:
+    """Follows discovery_signature() over time: settled() once every endpoint's node is known and nothing has
+    changed for the quiet period (QUIET_FRACTION of the current burst of changes, at least QUIET_MIN_S), and at
+    least `minimum_s` after `started_s` (monotonic seconds)."""
+
+    def __init__(self, started_s: float, minimum_s: float = 0.0):
+        self.started_s = started_s
+        self.minimum_s = minimum_s
+        self.signature: tuple | None = None
+        self.burst_start_s = started_s
+        self.changed_s = started_s
+        self._was_settled = False
+
+    def observe(self, signature: tuple, now_s: float) -> None:
+        if signature != self.signature:
+            if self._was_settled:  # a new burst: the quiet period is measured on it alone
+                self.burst_start_s = now_s
+            self.signature, self.changed_s = signature, now_s
+        self._was_settled = self.settled(now_s)
+
+    def settled(self, now_s: float) -> bool:
+        if self.signature is None or self.signature[-1] > 0 or now_s - self.started_s < self.minimum_s:
+            return False
+        quiet_s = max(QUIET_MIN_S, QUIET_FRACTION * (self.changed_s - self.burst_start_s))
+        return now_s - self.changed_s >= quiet_s
 
 
 class Graph:
@@ -108,42 +241,25 @@ class Graph:
         while time.monotonic() < deadline:
             self.spin_once(min(0.05, max(0.0, deadline - time.monotonic())))
 
-    def settle(self, snapshot, settle_s: float = SETTLE_S):
-        """Spin until snapshot() (a comparable view of the graph) has peers in it and has stayed the same for
-        settle_s, or the spin time is over; returns the last snapshot."""
-        last = snapshot()
-        changed = time.monotonic()
+    def wait_discovered(self) -> bool:
+        """Spin until discovery is over (DiscoveryWatch) or the spin time is; True if it settled."""
+        watch = DiscoveryWatch(self._started, minimum_s=DISCOVERY_MIN_S)
         while True:
             now = time.monotonic()
-            if self.has_peers() and now - changed >= settle_s:
-                return last
+            watch.observe(discovery_signature(self.node), now)
+            if watch.settled(now):
+                return True
             if self.remaining_s() <= 0:
-                return last
+                return False
             self.spin_once()
-            current = snapshot()
-            if current != last:
-                last, changed = current, time.monotonic()
-
-    def has_peers(self) -> bool:
-        # Hidden nodes (other CLI commands, which start and stop all the time) do not count: a listing that
-        # settled on them alone would leave out the nodes being asked about.
-        return bool(self.node_names(include_hidden=False))
 
     # ------------------------------------------------------------------------------------------------- the graph
 
     def node_names(self, include_hidden: bool = False) -> list[str]:
-        names = []
-        for name, namespace in self.node.get_node_names_and_namespaces():
-            fq = namespace.rstrip("/") + "/" + name
-            if fq == self.node.get_fully_qualified_name():
-                continue
-            if include_hidden or not is_hidden(fq):
-                names.append(fq)
-        return sorted(names)
+        return node_names(self.node, include_hidden)
 
     def topics(self, include_hidden: bool = False) -> dict[str, list[str]]:
-        return {name: types for name, types in sorted(self.node.get_topic_names_and_types())
-                if include_hidden or not is_hidden(name)}
+        return topics(self.node, include_hidden)
 
     def topic_endpoints(self, topic: str):
         return self.node.get_publishers_info_by_topic(topic), self.node.get_subscriptions_info_by_topic(topic)
