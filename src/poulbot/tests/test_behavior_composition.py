@@ -11,6 +11,7 @@ from poulbot.behavior.experiment import Experiment, ExperimentError
 from poulbot.behavior.runner import ExperimentRunner
 from poulbot.behavior.types import IR_SENSOR_COUNT, Observation
 from poulbot.sim.kinematic_arena import ChickPopulation, KinematicArena
+from poulbot.sim.recordings import apply_decision
 from poulbot.tracking.group_stats import group_statistics
 
 EXPERIMENTS = Path(__file__).resolve().parents[3] / "poulbot_behavior" / "config" / "experiments"
@@ -209,12 +210,7 @@ def _lead(imprinted_fraction, seconds, **values):
             group_centre_m=stats.centre_m, group_dispersion_m=stats.dispersion_m,
             robot_group_distance_m=float(stats.robot_group_distance_m[0])), DT)
         events += decision.events
-        arena.robot.command(decision.linear_mps, decision.angular_radps)
-        for call in decision.calls:
-            arena.robot_calling = call.play
-        if decision.leds is not None:
-            arena.robot_pattern_intensity = decision.leds.intensity
-        arena.step(DT)
+        apply_decision(arena, decision, DT)
         if not runner.running:
             break
     return runner, events

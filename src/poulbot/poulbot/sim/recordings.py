@@ -51,6 +51,17 @@ def _runner(name: str, seed: int, **values):
     return runner
 
 
+def apply_decision(arena: KinematicArena, decision, dt_s: float) -> None:
+    """What the behaviour node does with the runner's decision, on the kinematic arena: the robot's speeds, its
+    calling and its pattern's intensity; then the arena steps dt_s."""
+    arena.robot.command(decision.linear_mps, decision.angular_radps)
+    for call in decision.calls:
+        arena.robot_calling = call.play
+    if decision.leds is not None:
+        arena.robot_pattern_intensity = decision.leds.intensity
+    arena.step(dt_s)
+
+
 def _run(arena: KinematicArena, runner, duration_s: float, dt_s: float, start_s: float):
     """Closed loop at dt_s: observation from the arena, the runner's decision applied. Returns times, chick
     positions, robot poses and the events (times in recording time, from start_s)."""
@@ -71,12 +82,7 @@ def _run(arena: KinematicArena, runner, duration_s: float, dt_s: float, start_s:
             dt_s)
         events += [RecordedEvent(float(times[k]), RUNNER_EVENT_KINDS.get(e.kind, e.kind), e.description, dict(e.data))
                    for e in decision.events]
-        arena.robot.command(decision.linear_mps, decision.angular_radps)
-        for call in decision.calls:
-            arena.robot_calling = call.play
-        if decision.leds is not None:
-            arena.robot_pattern_intensity = decision.leds.intensity
-        arena.step(dt_s)
+        apply_decision(arena, decision, dt_s)
         chicks[k + 1], poses[k + 1] = arena.positions_m, arena.robot.pose
         if not runner.running:
             times, chicks, poses = times[:k + 2], chicks[:k + 2], poses[:k + 2]
