@@ -11,7 +11,7 @@ from rclpy.node import Node
 
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterNode
 from poulbot.tooling.stamps import stamp_to_s
 
 PARAMETERS = [
@@ -22,11 +22,10 @@ COLUMNS = ["stamp_s", "count", "centre_x_m", "centre_y_m", "dispersion_m", "max_
            "robot_id", "robot_group_distance_m"]
 
 
-class GroupLoggerNode(Node):
+class GroupLoggerNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("group_logger", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        p = self.params.declare(self)
+        super().__init__("group_logger", PARAMETERS, **node_kwargs)
+        p = self.params.values
         path = Path(p["output_csv"] or Path(os.environ.get("POULBOT_RUN_DIR", ".")) / "group.csv")
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
