@@ -12,7 +12,7 @@ from sensor_msgs.msg import Image
 
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode
 from poulbot.vision.video_recorder import CODECS, RecorderError, VideoRecorder, free_path
 from poulbot_vision.conversions import image_to_bgr, stamp_to_ns
 
@@ -29,11 +29,10 @@ PARAMETERS = [
 ]
 
 
-class VideoRecorderNode(Node):
+class VideoRecorderNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("video_recorder", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        p = self.params.declare(self)
+        super().__init__("video_recorder", PARAMETERS, **node_kwargs)
+        p = self.params.values
         path = Path(p["record_path"]).expanduser()
         if not path.is_absolute():
             path = Path(os.environ.get("POULBOT_RUN_DIR", ".")) / path
