@@ -21,7 +21,7 @@ from poulbot.sim.kinematic_arena import KinematicArena
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import command_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterNode
 from poulbot.tooling.stamps import split_ns
 from poulbot_sim.conversions import ground_truth_message, robot_state_message
 
@@ -46,11 +46,10 @@ PARAMETERS = [
 ]
 
 
-class ArenaSimNode(Node):
+class ArenaSimNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("arena_sim", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        p = self.params.declare(self)
+        super().__init__("arena_sim", PARAMETERS, **node_kwargs)
+        p = self.params.values
         limits = DiffDriveLimits(max_linear_mps=p["max_linear_mps"], max_angular_radps=p["max_angular_radps"],
                                  max_linear_accel_mps2=p["max_linear_accel_mps2"],
                                  command_timeout_s=p["command_timeout_s"])
