@@ -17,7 +17,7 @@ from poulbot.audio.calls import microphone_ring
 from poulbot.audio.simulation import ArrayRenderer, CallPolicy, room_impulse_responses, synthesise_call
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterNode
 from poulbot_audio.conversions import audio_frame_message, scene_from_ground_truth, stamp_from_ns, stamp_to_ns
 
 PARAMETERS = [
@@ -53,11 +53,10 @@ def _validate(values) -> str | None:
     return None
 
 
-class SimAudioNode(Node):
+class SimAudioNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("sim_audio", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS, validate=_validate)
-        p = self.params.declare(self)
+        super().__init__("sim_audio", PARAMETERS, validate=_validate, **node_kwargs)
+        p = self.params.values
         self.mics = np.asarray(p["microphone_positions"], float).reshape(-1, 3)
         self.fs, self.block_size = p["sample_rate_hz"], p["block_size"]
         self.policy = CallPolicy(isolation_distance_m=p["isolation_distance_m"],
