@@ -20,7 +20,7 @@ from poulbot.audio.recording import AudioRecorder, read_recording
 from poulbot.audio.calls import microphone_ring
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterNode
 from poulbot_audio.conversions import audio_frame_message
 
 PARAMETERS = [
@@ -56,11 +56,10 @@ def _validate(values) -> str | None:
     return None
 
 
-class AudioCaptureNode(Node):
+class AudioCaptureNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("audio_capture", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS, validate=_validate)
-        p = self.params.declare(self)
+        super().__init__("audio_capture", PARAMETERS, validate=_validate, **node_kwargs)
+        p = self.params.values
         self.fs, self.channels, self.block_size = p["sample_rate_hz"], p["channel_count"], p["block_size"]
         self.mics = np.asarray(p["microphone_positions"], float).reshape(-1, 3)
         qos = state_qos(depth=50) if p["reliable"] else sensor_qos(depth=20)
