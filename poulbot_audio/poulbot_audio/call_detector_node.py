@@ -21,7 +21,7 @@ from poulbot.audio.pipeline import CallPipeline
 from poulbot.audio.calls import CALL_TYPE_NAMES, SPEED_OF_SOUND_MPS
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterNode
 from poulbot_audio.conversions import (FrameMessageError, audio_block, chick_call_message, stamp_to_ns,
                                        track_estimates, with_calling)
 
@@ -59,11 +59,9 @@ def _validate(values) -> str | None:
     return None
 
 
-class CallDetectorNode(Node):
+class CallDetectorNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("call_detector", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS, validate=_validate)
-        self.params.declare(self)
+        super().__init__("call_detector", PARAMETERS, validate=_validate, **node_kwargs)
         self.fusion = CallFusion()
         self._retune(None)
         self.add_post_set_parameters_callback(self._retune)
