@@ -118,7 +118,7 @@ def test_the_command_writes_the_csv_and_refuses_an_unknown_track(tmp_path):
                           "--corrections", str(tmp_path / "fix.yaml"), "-o", str(out)],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 1, run.stderr
-    assert "not applied: no track 42" in run.stderr
+    assert "not applied: delete 42 at" in run.stderr and "no track 42" in run.stderr
     rows = list(csv.DictReader(out.open()))
     assert {r["track_id"] for r in rows} == {"0", "1"}
     assert len({r["frame"] for r in rows}) == FRAMES

@@ -37,6 +37,13 @@ def source_named_in(settings_path: Path) -> str | None:
 
 
 def find_source(run_folder: Path, named: str | None) -> Path:
+    """The footage of a run folder: the absolute path its run.yaml records, else the one its settings' header
+    names (as typed: looked up as given, beside the run folder, inside it)."""
+    from poulbot.tracking.footage_output import RUN_FILE, read_run_file
+
+    recorded = read_run_file(run_folder / RUN_FILE).get("source")
+    if recorded and Path(recorded).exists():
+        return Path(recorded)
     if named is None:
         raise ReviewSourceError(f"{run_folder / 'settings.yaml'} does not name the footage it tracked: give it "
                                 f"with --source VIDEO|FOLDER")
@@ -154,6 +161,21 @@ class ReviewSource:
         return times[frame] if frame in times else frame / self.footage.fps
 
 
+def tracked_run_of(video: Path) -> Path:
+    """The run folder of `poulbot track VIDEO` (its default -o, in the current folder or beside the video) whose
+    run.yaml names this video; else a ReviewSourceError with the exact command to run first."""
+    from poulbot.tracking.footage_output import RUN_FILE, read_run_file
+
+    video = video.resolve()
+    for folder in (Path.cwd() / f"{video.stem}_tracks", video.with_name(f"{video.stem}_tracks")):
+        if read_run_file(folder / RUN_FILE).get("source") == str(video) and (folder / "tracks.csv").is_file():
+            return folder
+    out = video.with_name(f"{video.stem}_tracks")
+    raise ReviewSourceError(f"{video} is not tracked yet: run `poulbot track {video} -o {out}` (add --animals N, "
+                            f"--calibration FILE as needed), then `poulbot review {out}`; a bag is reviewed with "
+                            f"--video")
+
+
 def open_run_folder(run_folder: str | Path, source: str | Path | None = None,
                     body_length: float | None = None) -> ReviewSource:
     from poulbot.tracking.settings_file import read_settings
@@ -161,8 +183,7 @@ def open_run_folder(run_folder: str | Path, source: str | Path | None = None,
 
     run_folder = Path(run_folder)
     if run_folder.is_file():
-        raise ReviewSourceError(f"{run_folder} is a file: track it first (`poulbot track {run_folder} -o OUT/`), "
-                                f"then review OUT/; a bag is reviewed with --video")
+        run_folder = tracked_run_of(run_folder)
     if not run_folder.is_dir():
         raise ReviewSourceError(f"{run_folder} is not a folder: give the output folder of "
                                 f"`poulbot track VIDEO -o OUT/`")

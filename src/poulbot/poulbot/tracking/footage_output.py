@@ -196,3 +196,28 @@ class Progress:
         line = (f"tracked {self.done} frames in {elapsed:.1f} s ({self.done / max(elapsed, 1e-9):.1f} frames/s)")
         print(line, file=self.stream)
         return line
+
+
+RUN_FILE = "run.yaml"
+
+
+def write_run_file(path: str | Path, source: str | Path, fps: float | None) -> Path:
+    """OUT/run.yaml: the footage a run tracked, by its absolute path (and the frame rate given for an image
+    folder), so that `poulbot review OUT/` opens it from any folder."""
+    import yaml
+
+    path = Path(path)
+    document = {"source": str(Path(source).resolve()), "fps": fps, "written_by": "poulbot track"}
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def read_run_file(path: str | Path) -> dict:
+    """The run file's mapping ({} when the folder has none: older runs name the footage in settings.yaml)."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        return {}
+    document = yaml.safe_load(path.read_text())
+    return document if isinstance(document, dict) else {}
