@@ -29,7 +29,13 @@ def skip_reason() -> str | None:
     made = subprocess.run(["ip", "netns", "add", probe], check=False, capture_output=True, text=True)
     if made.returncode != 0:
         return f"`ip netns add` failed here: {made.stderr.strip()} (a container without CAP_SYS_ADMIN?)"
-    subprocess.run(["ip", "netns", "delete", probe], check=False, capture_output=True)
+    try:
+        veth = subprocess.run(["ip", "-n", probe, "link", "add", "pbprobe0", "type", "veth", "peer", "name",
+                               "pbprobe1"], check=False, capture_output=True, text=True)
+        if veth.returncode != 0:
+            return f"a veth pair cannot be made here: {veth.stderr.strip()} (no veth support in this kernel?)"
+    finally:
+        subprocess.run(["ip", "netns", "delete", probe], check=False, capture_output=True)
     return None
 
 
