@@ -436,3 +436,90 @@ def compare_with_truth(result, data: SimulatedCalibrationData) -> str:
     if data.missed:
         lines.append(f"targets not detected: {', '.join(data.missed)}")
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# A photo of printed ArUco markers (calibration from one photo, `poulbot.vision.marker_targets`)
+# ---------------------------------------------------------------------------------------------------------
+MARKER_DICTIONARY = "DICT_4X4_100"
+MARKER_SIZE_M = 0.15  # the printed marker's black square; a white quiet zone of one cell goes round it
+
+
+def marker_mjcf(marker_id: int, centre_m: np.ndarray, size_m: float, dictionary: str = MARKER_DICTIONARY,
+                yaw_rad: float = 0.0) -> str:
+    """MJCF geoms of one printed ArUco marker lying flat, its face at centre_m[2], turned by `yaw_rad`: a white
+    square (the marker and its quiet zone) and a black box per black cell, as seen from above (image rows along
+    -y, columns along +x before the turn)."""
+    import cv2
+
+    from poulbot.vision.marker_targets import aruco_dictionary
+
+    cells = aruco_dictionary(dictionary).markerSize + 2  # the data bits and the black border
+    bits = cv2.aruco.generateImageMarker(aruco_dictionary(dictionary), marker_id, cells)
+    cell = size_m / cells
+    x, y, z = (float(v) for v in centre_m)
+    half = 0.00025
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    turn = f'euler="0 0 {yaw_rad:.6g}"'
+    parts = [f'    <geom class="deco" type="box" size="{(size_m / 2 + cell):.6g} {(size_m / 2 + cell):.6g} {half}" '
+             f'pos="{x:.6g} {y:.6g} {z - 3 * half:.6g}" {turn} rgba="{WHITE}" group="{TARGET_GROUP}"/>\n']
+    for row, column in zip(*np.nonzero(bits < 128)):
+        dx, dy = (column - (cells - 1) / 2) * cell, -(row - (cells - 1) / 2) * cell
+        cx, cy = x + c * dx - s * dy, y + s * dx + c * dy
+        parts.append(f'    <geom class="deco" type="box" size="{cell / 2:.6g} {cell / 2:.6g} {half}" '
+                     f'pos="{cx:.6g} {cy:.6g} {z - half:.6g}" {turn} rgba="{BLACK}" group="{TARGET_GROUP}"/>\n')
+    if z > 0.01:  # a grey post under a raised marker
+        post_half = (z - 4 * half) / 2
+        parts.append(f'    <geom class="deco" type="box" size="{size_m / 2:.6g} {size_m / 2:.6g} {post_half:.6g}" '
+                     f'pos="{x:.6g} {y:.6g} {post_half:.6g}" {turn} rgba="0.3 0.3 0.3 1" '
+                     f'group="{TARGET_GROUP}"/>\n')
+    return "".join(parts)
+
+
+def marker_layout(scenario: Scenario, config: SimulationConfig, size_m: float = MARKER_SIZE_M) -> np.ndarray:
+    """(N, 3) marker centres: the config's floor grid (at most 7 x 7: a 15 cm marker on a post needs about
+    45 cm between grid nodes to stand clear of them in the image) and posts, clear of each other."""
+    spaced = dataclasses.replace(config, disc_radius_m=0.4 * size_m, grid=min(config.grid, 7),
+                                 grid_margin_m=max(config.grid_margin_m, size_m))
+    targets, _ = target_layout(scenario, spaced)
+    targets[:, 2] = np.where(targets[:, 2] < 0.01, FLOOR_DISC_TOP_M, targets[:, 2])
+    return targets
+
+
+def render_marker_photo(scenario: Scenario, config: SimulationConfig = SimulationConfig(),
+                        size_m: float = MARKER_SIZE_M, dictionary: str = MARKER_DICTIONARY):
+    """One photo of printed markers at surveyed points (the scenario's camera and renderer settings), and the
+    targets file that goes with it: (BGR image, TargetsFile). No held-out flags: the tool draws them."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    from poulbot.sim.camera_model import ImageEffects
+    from poulbot.sim.mujoco_arena import build_mjcf
+    from poulbot.vision.marker_targets import MarkerTarget, TargetsFile, aruco_dictionary
+
+    centres = marker_layout(scenario, config, size_m)
+    if len(centres) > aruco_dictionary(dictionary).bytesList.shape[0]:
+        raise CalibrationError(f"{len(centres)} markers, but {dictionary} has fewer ids: a smaller grid")
+    xml = build_mjcf(dataclasses.replace(scenario, robots=[], chick_count=0, chick_classes=None))
+    # Laid by hand, each at its own angle (which also keeps the render's aliased edges from all falling on
+    # the same pixel phase).
+    yaws = np.random.default_rng(config.seed + 202).uniform(-np.pi, np.pi, len(centres))
+    body = "".join(marker_mjcf(i, c, size_m, dictionary, yaw) for i, (c, yaw) in enumerate(zip(centres, yaws)))
+    xml = xml.replace("  </worldbody>\n", body + "  </worldbody>\n", 1)
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    cam = scenario.camera
+    renderer = mujoco.Renderer(model, cam.height_px, cam.width_px)
+    try:
+        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_HAZE"):  # as MujocoArena
+            renderer.scene.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        option = mujoco.MjvOption()
+        option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = 0
+        option.geomgroup[TARGET_GROUP] = 1
+        mujoco.mj_forward(model, data)
+        renderer.update_scene(data, camera="overhead", scene_option=option)
+        image = ImageEffects(cam, seed=scenario.seed).apply(renderer.render())
+    finally:
+        renderer.close()
+    markers = tuple(MarkerTarget(i, (float(x), float(y), float(z))) for i, (x, y, z) in enumerate(centres))
+    return image, TargetsFile("simulated", dictionary, markers)
