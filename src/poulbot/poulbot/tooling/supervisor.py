@@ -257,30 +257,38 @@ class Supervisor:
         except ProcessLookupError:
             pass
 
+    @staticmethod
+    def _wait_then(running, deadline_s: float, then) -> None:
+        """Wait for each (process, popen) until the monotonic time deadline_s; `then(process, popen)` for each
+        one still running by then."""
+        for process, popen in running:
+            try:
+                popen.wait(timeout=max(0.0, deadline_s - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                then(process, popen)
+
+    def _terminate(self, process, _popen) -> None:
+        self.say(f"{process.name}: still running after SIGINT, sending SIGTERM")
+        self._signal_group(process, signal.SIGTERM)
+
+    def _kill(self, process, popen) -> None:
+        self.say(f"{process.name}: still running after SIGTERM, sending SIGKILL (its stacks follow)")
+        self._signal_group(process, signal.SIGUSR1, leader_only=True)
+        try:
+            popen.wait(timeout=0.3)
+        except subprocess.TimeoutExpired:
+            pass
+        self._signal_group(process, signal.SIGKILL)
+        popen.wait()
+
     def _stop_all(self) -> None:
         running = [(p, p.popen) for p in self.processes if p.popen is not None and p.popen.poll() is None]
         deadline_int = time.monotonic() + self.launch.stop_timeout_s * 0.6
         deadline_term = time.monotonic() + self.launch.stop_timeout_s
         for process, _popen in running:
             self._signal_group(process, signal.SIGINT)
-        for process, popen in running:
-            try:
-                popen.wait(timeout=max(0.0, deadline_int - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                self.say(f"{process.name}: still running after SIGINT, sending SIGTERM")
-                self._signal_group(process, signal.SIGTERM)
-        for process, popen in running:
-            try:
-                popen.wait(timeout=max(0.0, deadline_term - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                self.say(f"{process.name}: still running after SIGTERM, sending SIGKILL (its stacks follow)")
-                self._signal_group(process, signal.SIGUSR1, leader_only=True)
-                try:
-                    popen.wait(timeout=0.3)
-                except subprocess.TimeoutExpired:
-                    pass
-                self._signal_group(process, signal.SIGKILL)
-                popen.wait()
+        self._wait_then(running, deadline_int, self._terminate)
+        self._wait_then(running, deadline_term, self._kill)
         # Whatever the leaders left in their groups (a child that outlived its parent) goes too.
         for process in self.processes:
             self._signal_group(process, signal.SIGKILL)
