@@ -91,8 +91,9 @@ def _run(arena: KinematicArena, runner, duration_s: float, dt_s: float, start_s:
 
 
 def individual_test(chick_class: int, seed: int, duration_s: float = 45.0, dt_s: float = 0.2,
-                    population: ChickPopulation | None = None, name: str = "") -> Trajectories:
-    """One chick of the given class alone with the random-walking robot, for `duration_s`."""
+                    population: ChickPopulation | None = None, name: str = "", **values) -> Trajectories:
+    """One chick of the given class alone with the random-walking robot, for `duration_s` (`values` override
+    the experiment's parameters)."""
     base = population or ChickPopulation()
     imprinted, avoiding = FORCED_CLASS[chick_class]
     from dataclasses import replace
@@ -102,7 +103,7 @@ def individual_test(chick_class: int, seed: int, duration_s: float = 45.0, dt_s:
     arena = KinematicArena(chick_count=1, seed=seed, release_point_m=release,
                            population=replace(base, imprinted_fraction=imprinted, avoiding_fraction=avoiding))
     arena.robot.pose = np.array([*rng.uniform(0.6, 2.4, 2), rng.uniform(-np.pi, np.pi)])
-    runner = _runner("individual_test", seed, experiment_duration_s=duration_s + 1.0)
+    runner = _runner("individual_test", seed, **{**values, "experiment_duration_s": duration_s + 1.0})
     times, chicks, poses, events = _run(arena, runner, duration_s, dt_s, 0.0)
     chick_id = "1"
     return Trajectories(times, [chick_id], chicks, ["poulbot1"], poses[:, None, :2], poses[:, None, 2], events,
