@@ -465,9 +465,6 @@ def build_parser() -> argparse.ArgumentParser:
     track.set_defaults(handler=_cmd_track)
 
     cli_ros.add_verbs(verbs)
-    from poulbot.tooling import cli_service
-
-    cli_service.add_verbs(verbs, cli_ros.guarded)
     cli_bag.add_verbs(verbs)
     verbs.add_module_verb("analyze", "turn recordings into behavioural measures, classification and leadership "
                           "plots (an HTML report)", cli_analyze.add_verbs)
