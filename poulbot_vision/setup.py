@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "camera=poulbot_vision.camera_node:main",
             "detector=poulbot_vision.detector_node:main",
+            "image_compressor=poulbot_vision.image_compressor_node:main",
             "video_recorder=poulbot_vision.video_recorder_node:main",
         ],
     },
