@@ -13,6 +13,7 @@
     poulbot topic|node|param|interface ...                  look at the running graph, as the ros2 CLI does
     poulbot service list|type|find|call ...                 list and call services (e.g. the emergency stop)
     poulbot bag record|play|info|reindex ...                record and replay bags, as `ros2 bag` does
+    poulbot series run SERIES.yaml [-o DIR]                 run a test series (trials, animals' records), resumable
 """
 from __future__ import annotations
 
@@ -471,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
     from poulbot.tooling import cli_review
 
     cli_review.add_verbs(verbs)
+    from poulbot.tooling import cli_series
+
+    cli_series.add_verbs(verbs)
     return parser
 
 
