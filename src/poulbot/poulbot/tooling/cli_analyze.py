@@ -7,6 +7,7 @@
                                                           classify and score series 2 and 3
     poulbot analyze new_chicks/ --model lda.json -o report   classify with a saved model
     poulbot analyze --simulate-series 3 -o sim_series     write simulated individual-test series (CSV) to try it
+    poulbot analyze runs/week_51 -o report                a `poulbot series run` folder: the report per animal
 
 Open report/index.html. A recording that cannot be read is named in the report and skipped; the exit status is
 non-zero only when nothing could be analysed.
@@ -45,6 +46,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     except (ModelError, ValueError) as error:
         print(f"poulbot analyze: {error}", file=sys.stderr)
         return 2
+    from poulbot.series.analysis import is_series_folder
+
+    if len(args.inputs) == 1 and is_series_folder(args.inputs[0]):  # `poulbot series run`'s folder: per animal
+        from poulbot.tooling.cli_series import analyze_series_folder
+
+        return analyze_series_folder(args, model, settings)
     report = analyze(args.inputs, args.output, model=model, train_inputs=args.train or [], settings=settings,
                      kind=args.kind, retrack=args.retrack, show_progress=not args.quiet)
     for name, why in report.skipped:
