@@ -7,7 +7,9 @@ lag, their moves and stops do not), and the group's
 dispersion (RMS distance to its centre, as `tracking/group`) and distance to the robot over time.
 
 By default the measures cover the experiment session (session_start to session_end events) when the recording
-has one. Lag convention: a positive lag is the group behind the robot (the group's position at t + lag best matches the
+has one. When there is too little to correlate (no robot pose, too few frames with both, a robot or group that
+did not move along the diagonal), the correlation is NaN and `no_correlation_why` says which.
+Lag convention: a positive lag is the group behind the robot (the group's position at t + lag best matches the
 robot's at t).
 """
 from __future__ import annotations
@@ -21,6 +23,8 @@ from poulbot.analysis.trajectories import RecordedEvent, Trajectories
 from poulbot.arena import Arena
 
 EPISODE_COLOURS = {"waiting": "#f2a93b", "fetching": "#9b59b6", "resting": "#bbbbbb"}
+MIN_CORRELATED_FRAMES = 3  # a Pearson correlation needs at least three pairs
+MIN_DIAGONAL_SPREAD_M = 1e-3  # below a millimetre of movement along the diagonal, a position is a constant
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,14 @@ class Leadership:
     lag_correlation: float             # the velocities' correlation at that lag
     lags_s: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
     correlations: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))  # velocities, per lag
+    no_correlation_why: str = ""  # when `correlation` is NaN: why there is too little data
+
+    def headline(self) -> str:
+        """The figure's and the report's one line: the correlation and lag, or why there is none."""
+        if not np.isfinite(self.correlation):
+            return f"no correlation: {self.no_correlation_why or 'too little data'}"
+        lag = f", group {self.lag_s:.1f} s behind the robot" if np.isfinite(self.lag_s) else ", no following lag"
+        return f"correlation {self.correlation:.2f}{lag}"
 
     def summary(self) -> dict:
         by_state: dict[str, dict] = {}
@@ -124,7 +136,7 @@ class Leadership:
         return {
             "duration_s": float(self.time_s[-1] - self.time_s[0]) if len(self.time_s) > 1 else 0.0,
             "correlation_zero_lag": self.correlation, "following_lag_s": self.lag_s,
-            "velocity_correlation_at_lag": self.lag_correlation,
+            "velocity_correlation_at_lag": self.lag_correlation, "no_correlation_why": self.no_correlation_why,
             "dispersion_mean_m": float(dispersion.mean()) if len(dispersion) else float("nan"),
             "dispersion_max_m": float(dispersion.max()) if len(dispersion) else float("nan"),
             "robot_group_distance_mean_m": float(distance.mean()) if len(distance) else float("nan"),
@@ -166,7 +178,8 @@ def leadership_from_series(times_s, robot_xy, group_xy, dispersion_m=None, event
     both = np.isfinite(robot_diag) & np.isfinite(group_diag)
     correlation = lag_s = peak = float("nan")
     lags_s = correlations = np.empty(0)
-    if both.sum() >= 3:
+    why = _why_no_correlation(robot_diag, group_diag, both)
+    if not why:
         grid = np.arange(t[both][0], t[both][-1], period_s)
         r = np.interp(grid, t[both], robot_diag[both])
         g = np.interp(grid, t[both], group_diag[both])
@@ -181,7 +194,25 @@ def leadership_from_series(times_s, robot_xy, group_xy, dispersion_m=None, event
     episodes = [Episode(e.state, e.start_s - t0, e.end_s - t0)  # on the plot's time axis, from the start
                 for e in state_episodes(list(events), float(t[-1]) if len(t) else 0.0)]
     return Leadership(t - t0, robot_diag, group_diag, dispersion, distance, episodes, correlation, lag_s, peak,
-                      lags_s, correlations)
+                      lags_s, correlations, why)
+
+
+def _why_no_correlation(robot_diag: np.ndarray, group_diag: np.ndarray, both: np.ndarray) -> str:
+    """Why the two diagonal positions cannot be correlated ("" when they can)."""
+    robot_frames, group_frames, frames = int(np.isfinite(robot_diag).sum()), int(np.isfinite(group_diag).sum()), \
+        int(both.sum())
+    if robot_frames == 0:
+        return f"no robot position in the {len(robot_diag)} frames (was the robot's pose recorded?)"
+    if group_frames == 0:
+        return f"no chick tracked in the {len(group_diag)} frames"
+    if frames < MIN_CORRELATED_FRAMES:
+        return (f"only {frames} frames with both the robot and the group (robot in {robot_frames}, group in "
+                f"{group_frames}; at least {MIN_CORRELATED_FRAMES} needed)")
+    for who, series in (("robot", robot_diag[both]), ("group centre", group_diag[both])):
+        spread = float(np.ptp(series))
+        if spread < MIN_DIAGONAL_SPREAD_M:
+            return f"the {who} did not move along the diagonal ({spread * 1000:.1f} mm over {frames} frames)"
+    return ""
 
 
 def plot_diagonal(result: Leadership, path: str | Path, title: str = "", arena: Arena | None = None) -> Path:
@@ -210,8 +241,7 @@ def plot_diagonal(result: Leadership, path: str | Path, title: str = "", arena: 
     top.plot(result.time_s, result.group_diagonal_m, color="#d03030", lw=1.5, label="group centre")
     top.set_ylim(0, arena.size_m * np.sqrt(2))
     top.set_ylabel("position on A->B diagonal (m)")
-    top.set_title(title or f"group test (Fig. 8): correlation {result.correlation:.2f}, group {result.lag_s:.1f} s "
-                           f"behind the robot")
+    top.set_title(title or f"group test (Fig. 8): {result.headline()}")
     top.legend(fontsize=8, loc="upper left", ncol=5)
     top.grid(alpha=0.3)
     bottom.plot(result.time_s, result.dispersion_m, color="#444444", lw=1.2, label="group dispersion (RMS)")

@@ -193,8 +193,7 @@ def _analyse_one(trajectories: Trajectories, path: Path, name: str, folder: Path
     if result.kind == "group":
         lead = leadership(trajectories)
         result.leadership = lead
-        plot_diagonal(lead, out / "fig8_diagonal.png", title=f"{name}: correlation {lead.correlation:.2f}, "
-                      f"group {lead.lag_s:.1f} s behind the robot")
+        plot_diagonal(lead, out / "fig8_diagonal.png", title=f"{name}: {lead.headline()}")
         _write_rows(out / "leadership.csv",
                     [{"time_s": float(t), "robot_diagonal_m": float(r), "group_diagonal_m": float(g),
                       "dispersion_m": float(d), "robot_group_distance_m": float(q)}
@@ -349,7 +348,8 @@ def _html_group_test(r: RecordingResult) -> list[str]:
     parts = [f"<h2>Group test: {e(r.name)}</h2><img src='recordings/{e(r.name)}/fig8_diagonal.png' "
              "alt='positions on the A-B diagonal'><table>"
              f"<tr><th class='l'>correlation robot / group centre on the diagonal (zero lag)</th>"
-             f"<td>{_fmt(s['correlation_zero_lag'])}</td></tr>"
+             f"<td>{_fmt(s['correlation_zero_lag'])}"
+             f"{' (' + e(s['no_correlation_why']) + ')' if s['no_correlation_why'] else ''}</td></tr>"
              f"<tr><th class='l'>following lag (group behind robot, s)</th><td>{_fmt(s['following_lag_s'], 1)}"
              f"</td></tr><tr><th class='l'>velocity correlation at that lag</th>"
              f"<td>{_fmt(s['velocity_correlation_at_lag'])}</td></tr>"

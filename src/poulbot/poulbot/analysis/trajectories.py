@@ -22,7 +22,7 @@ from __future__ import annotations
 import csv
 import json
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -214,8 +214,19 @@ def from_frames(times, frame_ids, frame_xy, robot_samples=None, events=(), chick
         robot_xy[valid, j] = poses[latest[valid], :2]
         robot_heading[valid, j] = poses[latest[valid], 2]
     return Trajectories(times, ids, chick_xy, robot_ids, robot_xy, robot_heading,
-                        sorted(events, key=lambda e: e.time_s),
+                        events_from(events, float(times[0])) if len(times) else sorted(events, key=lambda e: e.time_s),
                         dict(chick_classes or {}), source, corrections_applied)
+
+
+def events_from(events, start_s: float) -> list[RecordedEvent]:
+    """The events from the recording's first frame on, in time order. A recorder started in the middle of an
+    experiment gets the session's earlier events too (the events topic is transient local): the sessions,
+    trials and corrections before its first frame are cut away; only the behaviour's state in force at the start
+    (its last behavior_change before it) is kept, moved to the start, so that the first episode is known."""
+    ordered = sorted(events, key=lambda e: e.time_s)
+    kept = [e for e in ordered if e.time_s >= start_s]
+    states = [e for e in ordered if e.time_s < start_s and e.kind == "behavior_change" and e.data.get("to")]
+    return ([replace(states[-1], time_s=start_s)] if states else []) + kept
 
 
 def _natural_key(text: str):
