@@ -54,7 +54,8 @@ class TrackTable:
 
 def co_present(retracked: TrackTable, reference: TrackTable, start_s: float, end_s: float):
     """Per (reference id, re-tracked id) present in the same frames of [start_s, end_s): their distances."""
-    lo, hi = stamp_key(start_s), stamp_key(end_s)
+    lo = stamp_key(start_s) if np.isfinite(start_s) else -np.inf
+    hi = stamp_key(end_s) if np.isfinite(end_s) else np.inf
     distances: dict[tuple[int, int], list[float]] = {}
     for key, ours in retracked.frames.items():
         theirs = reference.frames.get(key)

@@ -245,6 +245,7 @@ class _Replay:
         self.table = TrackTable()
         self.frames: list[RetrackedFrame] = []
         self.refused: list[tuple[Correction, str]] = []
+        self.placed: list[Pending] = []
         self.skipped: list[tuple[int, str]] = []
         self.not_answered = 0
         self.last_file_change_s = -np.inf
@@ -338,6 +339,7 @@ class _Replay:
         except (KeyError, ValueError) as error:
             self.refused.append((c, f"{p.describe()}: {error.args[0] if error.args else error}"))
             return
+        self.placed.append(p)
         if not p.recorded and self.target is not None:
             self.target.apply(c.action, c.from_s, c.track_id, c.other_track_id)
             self.last_file_change_s = time_s
@@ -353,8 +355,28 @@ class _Replay:
             for frame in self.frames:
                 for track in frame.tracks:
                     track.track_id = result.relabelled[track.track_id]
+            self.fix_late_swaps()
             result.live_id_agreement = id_agreement(self.frames, self.target, distance)
         return result
+
+    def fix_late_swaps(self) -> None:
+        """A live swap made for a time already past was applied by the tracker at once: the frames between its
+        time and then still carry the exchanged ids, in the live tracks as in this replay; both are fixed (as
+        `poulbot analyze` fixes the live tracks), on the live ids the table now carries."""
+        for p in self.placed:
+            c = p.correction
+            if not (p.recorded and p.after and c.action == "swap" and c.from_s < p.due_s):
+                continue
+            if self.target is not None:
+                late = self.target.copy()
+                late.apply("swap", c.from_s, c.track_id, c.other_track_id)
+                late.apply("swap", p.due_s + 1e-6, c.track_id, c.other_track_id)
+                self.target = late
+            for frame in self.frames:
+                if c.from_s <= frame.time_s <= p.due_s:
+                    for track in frame.tracks:
+                        if track.track_id in (c.track_id, c.other_track_id):
+                            track.track_id = c.other_track_id if track.track_id == c.track_id else c.track_id
 
 
 def recorded_or_undone(recording: _Recording, use_recorded: bool, target: TrackTable | None) -> list[Pending]:
