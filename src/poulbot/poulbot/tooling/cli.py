@@ -21,6 +21,7 @@ import argparse
 import os
 import signal
 import sys
+import typing
 from pathlib import Path
 
 
@@ -418,7 +419,7 @@ def _described_by(module_name: str, prefix: str = ""):
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="poulbot", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    verbs = parser.add_subparsers(dest="verb", metavar="VERB", action=LazyVerbs)
+    verbs = typing.cast(LazyVerbs, parser.add_subparsers(dest="verb", metavar="VERB", action=LazyVerbs))
     verbs.required = True
 
     launch = verbs.add_parser("launch", help="start the nodes of a YAML launch file",
