@@ -137,29 +137,24 @@ def cmd_package(args: argparse.Namespace) -> int:
 
 
 def add_verbs(verbs, run) -> None:
-    interface = verbs.add_parser("interface", help="message, service and action definitions (like `ros2 interface`)",
-                                 description="Show the definitions of the installed interface types.")
-    sub = interface.add_subparsers(dest="interface_verb", metavar="VERB")
-    sub.required = True
-    show = sub.add_parser("show", help="a type's definition, nested types expanded",
-                          description="Print the definition of TYPE (e.g. geometry_msgs/msg/Twist, "
-                                      "poulbot_msgs/msg/GroupState, std_srvs/srv/Trigger); each field of a message "
-                                      "type is followed by that type's fields, indented by a tab.")
+    from poulbot.tooling.cli_ros import add_verb, add_verb_group
+
+    group = add_verb_group(verbs, "interface", "message, service and action definitions (like `ros2 interface`)",
+                           "Show the definitions of the installed interface types.")
+    show = add_verb(group, run, "interface show", cmd_show, "a type's definition, nested types expanded",
+                    description="Print the definition of TYPE (e.g. geometry_msgs/msg/Twist, "
+                                "poulbot_msgs/msg/GroupState, std_srvs/srv/Trigger); each field of a message type is "
+                                "followed by that type's fields, indented by a tab.")
     show.add_argument("type", metavar="TYPE", help="package/msg|srv|action/Name (or package/Name)")
     comments = show.add_mutually_exclusive_group()
     comments.add_argument("--all-comments", action="store_true", help="keep the nested types' comments too")
     comments.add_argument("--no-comments", action="store_true", help="drop every comment")
-    show.set_defaults(handler=run(cmd_show, "interface show"))
 
-    listing = sub.add_parser("list", help="every installed interface type")
+    listing = add_verb(group, run, "interface list", cmd_list, "every installed interface type")
     listing.add_argument("-m", "--only-msgs", action="store_true", help="messages only")
     listing.add_argument("-s", "--only-srvs", action="store_true", help="services only")
     listing.add_argument("-a", "--only-actions", action="store_true", help="actions only")
-    listing.set_defaults(handler=run(cmd_list, "interface list"))
 
-    packages = sub.add_parser("packages", help="the packages that define interfaces")
-    packages.set_defaults(handler=run(cmd_packages, "interface packages"))
-
-    package = sub.add_parser("package", help="the interfaces of one package")
+    add_verb(group, run, "interface packages", cmd_packages, "the packages that define interfaces")
+    package = add_verb(group, run, "interface package", cmd_package, "the interfaces of one package")
     package.add_argument("package", metavar="PACKAGE")
-    package.set_defaults(handler=run(cmd_package, "interface package"))

@@ -12,15 +12,10 @@ from poulbot.tooling.ros_graph import GraphError, add_spin_time_argument, graph_
 
 
 def cmd_node_list(args: argparse.Namespace) -> int:
+    from poulbot.tooling.cli_ros import print_names
     from poulbot.tooling.daemon import graph_answer
 
-    names = graph_answer(args, "node_names", include_hidden=args.all)
-    if args.count_nodes:
-        print(len(names))
-    else:
-        for name in names:
-            print(name)
-    return 0
+    return print_names(graph_answer(args, "node_names", include_hidden=args.all), args.count_nodes)
 
 
 def cmd_node_info(args: argparse.Namespace) -> int:
@@ -270,86 +265,75 @@ def cmd_param_load(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs, run) -> None:
     """`node` and `param`; `run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling."""
-    _add_node_verbs(verbs, run)
-    param = verbs.add_parser("param", help="a node's parameters (like `ros2 param`)",
-                             description="Read and change nodes' parameters through their parameter services.")
-    param_verbs = param.add_subparsers(dest="param_verb", metavar="VERB")
-    param_verbs.required = True
-    _add_param_list_and_get(param_verbs, run)
-    _add_param_set_describe_dump_load(param_verbs, run)
+    from poulbot.tooling.cli_ros import add_verb_group
+
+    node = add_verb_group(verbs, "node", "the nodes in the graph (like `ros2 node`)",
+                          "List nodes and show their topics and services.")
+    _add_node_verbs(node, run)
+    param = add_verb_group(verbs, "param", "a node's parameters (like `ros2 param`)",
+                           "Read and change nodes' parameters through their parameter services.")
+    _add_param_list_and_get(param, run)
+    _add_param_set_describe_dump_load(param, run)
 
 
-def _add_node_verbs(verbs, run) -> None:
+def _add_node_verbs(group, run) -> None:
     """`node list` and `node info`."""
-    node = verbs.add_parser("node", help="the nodes in the graph (like `ros2 node`)",
-                            description="List nodes and show their topics and services.")
-    node_verbs = node.add_subparsers(dest="node_verb", metavar="VERB")
-    node_verbs.required = True
-    node_list = node_verbs.add_parser("list", help="the nodes in the graph",
-                                      description="Print every node's fully qualified name, as the graph daemon "
-                                                  "sees it (or, with --no-daemon, once discovery has settled, at "
-                                                  "most --spin-time).")
+    from poulbot.tooling.cli_ros import add_verb
+
+    node_list = add_verb(group, run, "node list", cmd_node_list, "the nodes in the graph",
+                         description="Print every node's fully qualified name, as the graph daemon sees it (or, "
+                                     "with --no-daemon, once discovery has settled, at most --spin-time).")
     node_list.add_argument("-a", "--all", action="store_true", help="also hidden nodes (names starting with '_')")
     node_list.add_argument("-c", "--count-nodes", action="store_true", help="only print how many nodes there are")
     add_spin_time_argument(node_list, daemon=True)
-    node_list.set_defaults(handler=run(cmd_node_list, "node list"))
-    node_info = node_verbs.add_parser("info", help="a node's topics, services and actions",
-                                      description="Print the subscribers, publishers, service servers and clients, "
-                                                  "action servers and clients of NODE.")
+    node_info = add_verb(group, run, "node info", cmd_node_info, "a node's topics, services and actions",
+                         description="Print the subscribers, publishers, service servers and clients, action "
+                                     "servers and clients of NODE.")
     node_info.add_argument("node_name", metavar="NODE", help="node name, e.g. /group_stats or poulbot1/behavior")
     node_info.add_argument("--include-hidden", action="store_true", help="also hidden topics and services")
     add_spin_time_argument(node_info, daemon=True)
-    node_info.set_defaults(handler=run(cmd_node_info, "node info"))
 
 
-def _add_param_list_and_get(param_verbs, run) -> None:
+def _add_param_list_and_get(group, run) -> None:
     """`param list` and `param get`."""
-    listing = param_verbs.add_parser("list", help="parameter names of a node (or of every node)")
+    from poulbot.tooling.cli_ros import add_verb
+
+    listing = add_verb(group, run, "param list", cmd_param_list, "parameter names of a node (or of every node)")
     listing.add_argument("node_name", nargs="?", default=None, metavar="NODE", help="default: every node")
     listing.add_argument("--param-type", action="store_true", help="also show each parameter's type")
     listing.add_argument("--param-prefixes", nargs="+", default=[], metavar="PREFIX",
                          help="only parameters under these prefixes")
     listing.add_argument("--filter", default=None, metavar="REGEX", help="only names matching this expression")
     add_spin_time_argument(listing)
-    listing.set_defaults(handler=run(cmd_param_list, "param list"))
 
-    get = param_verbs.add_parser("get", help="a parameter's value")
+    get = add_verb(group, run, "param get", cmd_param_get, "a parameter's value")
     get.add_argument("node_name", metavar="NODE")
     get.add_argument("parameter_name", metavar="NAME")
     get.add_argument("--hide-type", action="store_true", help="print the value only")
     add_spin_time_argument(get)
-    get.set_defaults(handler=run(cmd_param_get, "param get"))
 
 
-def _add_param_set_describe_dump_load(param_verbs, run) -> None:
+def _add_param_set_describe_dump_load(group, run) -> None:
     """`param set`, `param describe`, `param dump` and `param load`."""
-    set_ = param_verbs.add_parser("set", help="change a parameter while the node runs",
-                                  description="Set NAME to VALUE (read as YAML: 1.5, 3, true, [1, 2], text). The "
-                                              "node may refuse (out of range, read-only, a rule between parameters): "
-                                              "its reason is printed and the status is 1.")
+    from poulbot.tooling.cli_ros import add_verb
+
+    set_ = add_verb(group, run, "param set", cmd_param_set, "change a parameter while the node runs",
+                    description="Set NAME to VALUE (read as YAML: 1.5, 3, true, [1, 2], text). The node may refuse "
+                                "(out of range, read-only, a rule between parameters): its reason is printed and the "
+                                "status is 1.")
     set_.add_argument("node_name", metavar="NODE")
     set_.add_argument("parameter_name", metavar="NAME")
     set_.add_argument("value", metavar="VALUE")
-    add_spin_time_argument(set_)
-    set_.set_defaults(handler=run(cmd_param_set, "param set"))
-
-    describe = param_verbs.add_parser("describe", help="a parameter's type, description and range")
+    describe = add_verb(group, run, "param describe", cmd_param_describe, "a parameter's type, description and range")
     describe.add_argument("node_name", metavar="NODE")
     describe.add_argument("parameter_names", nargs="+", metavar="NAME")
-    add_spin_time_argument(describe)
-    describe.set_defaults(handler=run(cmd_param_describe, "param describe"))
-
-    dump = param_verbs.add_parser("dump", help="all parameters of a node, as a params file",
-                                  description="Print the node's parameters as a YAML params file "
-                                              "(/node: ros__parameters: ...), which --ros-args --params-file or "
-                                              "`poulbot param load` reads back.")
+    dump = add_verb(group, run, "param dump", cmd_param_dump, "all parameters of a node, as a params file",
+                    description="Print the node's parameters as a YAML params file (/node: ros__parameters: ...), "
+                                "which --ros-args --params-file or `poulbot param load` reads back.")
     dump.add_argument("node_name", metavar="NODE")
-    add_spin_time_argument(dump)
-    dump.set_defaults(handler=run(cmd_param_dump, "param dump"))
-
-    load = param_verbs.add_parser("load", help="set a node's parameters from a params file",
-                                  description="Set the parameters that FILE gives for NODE (or for /**).")
+    load = add_verb(group, run, "param load", cmd_param_load, "set a node's parameters from a params file",
+                    description="Set the parameters that FILE gives for NODE (or for /**).")
     load.add_argument("node_name", metavar="NODE")
     load.add_argument("parameter_file", metavar="FILE")
-    add_spin_time_argument(load)
-    load.set_defaults(handler=run(cmd_param_load, "param load"))
+    for verb in (set_, describe, dump, load):
+        add_spin_time_argument(verb)

@@ -165,17 +165,12 @@ def cmd_type(args: argparse.Namespace) -> int:
 
 
 def cmd_find(args: argparse.Namespace) -> int:
+    from poulbot.tooling.cli_ros import print_names
     from poulbot.tooling.daemon import graph_answer
 
     wanted = service_type_name(service_class(args.service_type))
     services = graph_answer(args, "service_listing", include_hidden=args.include_hidden_services)
-    listing = [name for name, types in services if wanted in types]
-    if args.count_services:
-        print(len(listing))
-    else:
-        for name in listing:
-            print(name)
-    return 0
+    return print_names([name for name, types in services if wanted in types], args.count_services)
 
 
 def _system_time():
@@ -223,45 +218,36 @@ def cmd_call(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs, run) -> None:
     """`run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling (cli_ros.guarded)."""
-    service = verbs.add_parser("service", help="list and call services (like `ros2 service`)",
-                               description="List, inspect and call the graph's services. Every command first "
-                                           "waits for DDS discovery.")
-    sub = service.add_subparsers(dest="service_verb", metavar="VERB")
-    sub.required = True
+    from poulbot.tooling.cli_ros import add_listing_options, add_verb, add_verb_group
 
-    listing = sub.add_parser("list", help="the services in the graph", description="Print the services of the "
-                             "graph, as the graph daemon sees it (or, with --no-daemon, once discovery has settled, "
-                             "at most --spin-time).")
+    group = add_verb_group(verbs, "service", "list and call services (like `ros2 service`)",
+                           "List, inspect and call the graph's services. Every command first waits for DDS "
+                           "discovery; list and find ask the graph daemon.")
+    listing = add_verb(group, run, "service list", cmd_list, "the services in the graph",
+                       description="Print the services of the graph, as the graph daemon sees it (or, with "
+                                   "--no-daemon, once discovery has settled, at most --spin-time).")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each service's type")
-    listing.add_argument("-c", "--count-services", action="store_true", help="only print how many there are")
-    listing.add_argument("--include-hidden-services", action="store_true", help="also services with a '_' token")
-    add_spin_time_argument(listing, daemon=True)
-    listing.set_defaults(handler=run(cmd_list, "service list"))
+    add_listing_options(listing, "services")
 
-    type_ = sub.add_parser("type", help="a service's type")
+    type_ = add_verb(group, run, "service type", cmd_type, "a service's type")
     type_.add_argument("service_name", metavar="NAME", help="e.g. /behavior/emergency_stop")
     add_spin_time_argument(type_)
-    type_.set_defaults(handler=run(cmd_type, "service type"))
 
-    find = sub.add_parser("find", help="the services of a given type")
+    find = add_verb(group, run, "service find", cmd_find, "the services of a given type")
     find.add_argument("service_type", metavar="TYPE", help="e.g. std_srvs/srv/SetBool")
-    find.add_argument("-c", "--count-services", action="store_true", help="only print how many there are")
-    find.add_argument("--include-hidden-services", action="store_true", help="also services with a '_' token")
-    add_spin_time_argument(find, daemon=True)
-    find.set_defaults(handler=run(cmd_find, "service find"))
+    add_listing_options(find, "services")
 
-    call = sub.add_parser("call", help="call a service once and print its response",
-                          formatter_class=argparse.RawDescriptionHelpFormatter,
-                          description="Send one request to NAME and print the request and the response, as "
-                                      "`ros2 service call` does. Status 0 when it answered, 1 when it did not "
-                                      "(or answered success: false), 2 for bad arguments. Examples:\n"
-                                      "  poulbot service call /behavior/emergency_stop std_srvs/srv/SetBool "
-                                      "'{data: true}'\n"
-                                      "  poulbot service call /behavior/pause std_srvs/srv/SetBool '{data: false}'\n"
-                                      "  poulbot service call /behavior/set_behavior poulbot_msgs/srv/SetBehavior "
-                                      "'{robot_id: poulbot1, behavior: wait}'\n"
-                                      "  poulbot service call /tracking/correct poulbot_msgs/srv/CorrectTrack "
-                                      "'{action: 2, track_id: 3}'")
+    call = add_verb(group, run, "service call", cmd_call, "call a service once and print its response",
+                    formatter_class=argparse.RawDescriptionHelpFormatter,
+                    description="Send one request to NAME and print the request and the response, as `ros2 service "
+                                "call` does. Status 0 when it answered, 1 when it did not (or answered success: "
+                                "false), 2 for bad arguments. Examples:\n"
+                                "  poulbot service call /behavior/emergency_stop std_srvs/srv/SetBool '{data: true}'\n"
+                                "  poulbot service call /behavior/pause std_srvs/srv/SetBool '{data: false}'\n"
+                                "  poulbot service call /behavior/set_behavior poulbot_msgs/srv/SetBehavior "
+                                "'{robot_id: poulbot1, behavior: wait}'\n"
+                                "  poulbot service call /tracking/correct poulbot_msgs/srv/CorrectTrack "
+                                "'{action: 2, track_id: 3}'")
     call.add_argument("service_name", metavar="NAME", help="e.g. /behavior/emergency_stop")
     call.add_argument("service_type", metavar="TYPE", help="e.g. std_srvs/srv/SetBool (see `poulbot service "
                                                             "type NAME`)")
@@ -271,7 +257,6 @@ def add_verbs(verbs, run) -> None:
     call.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
                       help=f"wait at most S seconds for the service to be discovered, then as long for its "
                            f"answer (default {DEFAULT_TIMEOUT_S:g})")
-    call.set_defaults(handler=run(cmd_call, "service call"))
 
 
 # ----------------------------------------------------------------------------------------- the launch's key

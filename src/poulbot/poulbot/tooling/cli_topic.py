@@ -155,22 +155,25 @@ def cmd_echo(args: argparse.Namespace) -> int:
     return 0
 
 
-# --------------------------------------------------------------------------------------------------------- hz
+# ------------------------------------------------------------------------------------------- hz, bw, delay
 
-def cmd_hz(args: argparse.Namespace) -> int:
+def _report_every_second(args: argparse.Namespace, on_message, report, raw: bool = True) -> int:
+    """Subscribe to args.topic (once it has a publisher) with on_message(message, info), and print report() every
+    second until Ctrl-C: 'no new messages' when none came since the last report, nothing before the first."""
     from poulbot.tooling.message_yaml import get_message
-    from poulbot.tooling.topic_rate import RateWindow
 
     topic = topic_name(args.topic)
-    rates = RateWindow(args.window)
     with graph_session(args.spin_time) as graph:
         types = graph.wait_for_topic(topic, need_publisher=True)
         message_class = get_message(_one_type(topic, types))
         qos = adapted_qos(graph.node.get_publishers_info_by_topic(topic), args)
-        # The middleware's receive time, not the callback's (which waits for the executor), and raw bytes: the
-        # rate of 2 MB images is measured without paying for their deserialisation.
-        graph.node.create_subscription(message_class, topic,
-                                       lambda _, info: rates.add(info["received_timestamp"] * 1e-9), qos, raw=True)
+        received = [0]
+
+        def count(message, info) -> None:
+            received[0] += 1
+            on_message(message, info)
+
+        graph.node.create_subscription(message_class, topic, count, qos, raw=raw)
         reported = 0
         next_report = time.monotonic() + 1.0
         while True:
@@ -178,14 +181,53 @@ def cmd_hz(args: argparse.Namespace) -> int:
             if time.monotonic() < next_report:
                 continue
             next_report += 1.0
-            statistics = rates.statistics()
-            if statistics is None:
-                continue  # nothing to report before the second message
-            if rates.received == reported:
-                print("no new messages", flush=True)
+            text = report()
+            if text is None:
                 continue
-            reported = rates.received
-            print(statistics.report(), flush=True)
+            print("no new messages" if received[0] == reported else text, flush=True)
+            reported = received[0]
+
+
+def _received_s(info) -> float:
+    # The middleware's receive time, not the callback's (which waits for the executor).
+    return info["received_timestamp"] * 1e-9
+
+
+def cmd_hz(args: argparse.Namespace) -> int:
+    from poulbot.tooling.topic_rate import RateWindow
+
+    rates = RateWindow(args.window)
+
+    def report():
+        statistics = rates.statistics()
+        return None if statistics is None else statistics.report()
+
+    # Raw bytes: the rate of 2 MB images is measured without paying for their deserialisation.
+    return _report_every_second(args, lambda _, info: rates.add(_received_s(info)), report)
+
+
+def cmd_bw(args: argparse.Namespace) -> int:
+    from poulbot.tooling.topic_rate import BandwidthWindow
+
+    window = BandwidthWindow(args.window)
+    print(f"Subscribed to [{topic_name(args.topic)}]", flush=True)
+    return _report_every_second(args, lambda data, info: window.add(_received_s(info), len(data)),
+                                lambda: window.report(time.time()))
+
+
+def cmd_delay(args: argparse.Namespace) -> int:
+    from poulbot.tooling.stamps import stamp_to_ns
+    from poulbot.tooling.topic_rate import DelayWindow
+
+    delays = DelayWindow(args.window)
+
+    def on_message(message, info) -> None:
+        header = getattr(message, "header", None)
+        if header is None:
+            raise GraphError(f"{type(message).__name__} messages have no header: `topic delay` needs a stamp")
+        delays.add((info["received_timestamp"] - stamp_to_ns(header.stamp)) * 1e-9)
+
+    return _report_every_second(args, on_message, delays.report, raw=False)
 
 
 # ------------------------------------------------------------------------------------------------------- info
@@ -209,6 +251,18 @@ def cmd_info(args: argparse.Namespace) -> int:
                 print(endpoint)
                 print()
     return 0
+
+
+# ------------------------------------------------------------------------------------------------------- find
+
+def cmd_find(args: argparse.Namespace) -> int:
+    from poulbot.tooling.cli_ros import print_names
+    from poulbot.tooling.daemon import graph_answer
+
+    parts = args.topic_type.strip("/").split("/")
+    wanted = "/".join((parts[0], "msg", parts[1])) if len(parts) == 2 else "/".join(parts)
+    listing = graph_answer(args, "topic_listing", include_hidden=args.include_hidden_topics)
+    return print_names([name for name, types, _, _ in listing if wanted in types], args.count_topics)
 
 
 # -------------------------------------------------------------------------------------------------------- pub
@@ -265,38 +319,49 @@ def cmd_pub(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs, run) -> None:
     """`run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling."""
-    topic = verbs.add_parser("topic", help="inspect and publish topics (like `ros2 topic`)",
-                             description="Inspect and publish topics. Every command first waits for DDS discovery "
-                                         "(see --spin-time).")
-    sub = topic.add_subparsers(dest="topic_verb", metavar="VERB")
-    sub.required = True
-    for add_verb in (_add_list, _add_echo, _add_hz, _add_info, _add_pub):
-        add_verb(sub, run)
+    from poulbot.tooling.cli_ros import add_verb_group
+
+    group = add_verb_group(verbs, "topic", "inspect and publish topics (like `ros2 topic`)",
+                           "Inspect and publish topics. Every command first waits for DDS discovery (see "
+                           "--spin-time); list, info and find ask the graph daemon.")
+    for add in (_add_list, _add_find, _add_echo, _add_statistics, _add_info, _add_pub):
+        add(group, run)
 
 
-def _add_list(sub, run) -> None:
-    """`topic list`: the topics of the graph, once discovery has settled."""
-    listing = sub.add_parser("list", help="the topics in the graph", description="Print the topics of the graph, "
-                             "as the graph daemon sees it (or, with --no-daemon, once discovery has settled, at most "
-                             "--spin-time).")
+def _add_list(group, run) -> None:
+    """`topic list`: the topics of the graph."""
+    from poulbot.tooling.cli_ros import add_listing_options, add_verb
+
+    listing = add_verb(group, run, "topic list", cmd_list, "the topics in the graph",
+                       description="Print the topics of the graph, as the graph daemon sees it (or, with "
+                                   "--no-daemon, once discovery has settled, at most --spin-time).")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each topic's type")
-    listing.add_argument("-c", "--count-topics", action="store_true", help="only print how many topics there are")
     listing.add_argument("-v", "--verbose", action="store_true", help="publishers and subscribers per topic")
-    listing.add_argument("--include-hidden-topics", action="store_true", help="also topics with a '_' token")
-    add_spin_time_argument(listing, daemon=True)
-    listing.set_defaults(handler=run(cmd_list, "topic list"))
+    add_listing_options(listing, "topics")
 
 
-def _add_echo(sub, run) -> None:
+def _add_find(group, run) -> None:
+    """`topic find`: the topics of a type."""
+    from poulbot.tooling.cli_ros import add_listing_options, add_verb
+
+    find = add_verb(group, run, "topic find", cmd_find, "the topics of a given type",
+                    description="Print the topics that carry TYPE (e.g. sensor_msgs/msg/Image).")
+    find.add_argument("topic_type", metavar="TYPE", help="package/msg/Name (or package/Name)")
+    add_listing_options(find, "topics")
+
+
+def _add_echo(group, run) -> None:
     """`topic echo`: print the messages of a topic."""
-    raw = argparse.RawDescriptionHelpFormatter
-    echo = sub.add_parser("echo", help="print the messages of a topic", formatter_class=raw,
-                          description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the "
-                                      "first one with --once).\nThe QoS connects to every discovered publisher: "
-                                      "best effort unless they are all reliable, transient local if they all are.\n"
-                                      "Without TYPE, the topic must be discovered within --spin-time; with TYPE, "
-                                      "it also waits for a publisher that starts later.\n"
-                                      "Example: poulbot topic echo tracking/group --field centre.x")
+    from poulbot.tooling.cli_ros import add_verb
+
+    echo = add_verb(group, run, "topic echo", cmd_echo, "print the messages of a topic",
+                    formatter_class=argparse.RawDescriptionHelpFormatter,
+                    description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the first "
+                                "one with --once).\nThe QoS connects to every discovered publisher: best effort "
+                                "unless they are all reliable, transient local if they all are.\nWithout TYPE, the "
+                                "topic must be discovered within --spin-time; with TYPE, it also waits for a "
+                                "publisher that starts later.\nExample: poulbot topic echo tracking/group --field "
+                                "centre.x")
     echo.add_argument("topic", help="topic name (relative names are resolved from '/')")
     echo.add_argument("message_type", nargs="?", default=None, metavar="TYPE",
                       help="e.g. std_msgs/msg/String (default: the type discovered on the topic)")
@@ -314,41 +379,55 @@ def _add_echo(sub, run) -> None:
                       help="exit with status 1 if no message arrives within S seconds")
     add_qos_arguments(echo, "subscription", "default: adapted to the publishers")
     add_spin_time_argument(echo)
-    echo.set_defaults(handler=run(cmd_echo, "topic echo"))
 
 
-def _add_hz(sub, run) -> None:
-    """`topic hz`: the rate of a topic."""
-    hz = sub.add_parser("hz", help="print the rate of a topic",
-                        description="Print the average rate of TOPIC every second (receive times, over the last "
-                                    "--window messages), until Ctrl-C.")
-    hz.add_argument("topic")
-    hz.add_argument("-w", "--window", type=int, default=10000, metavar="N",
-                    help="messages in the averaging window (default 10000)")
-    add_qos_arguments(hz, "subscription", "default: adapted to the publishers")
-    add_spin_time_argument(hz)
-    hz.set_defaults(handler=run(cmd_hz, "topic hz"))
+# name, handler, help, description, default window
+STATISTICS_VERBS = (
+    ("hz", cmd_hz, "print the rate of a topic", "Print the average rate of TOPIC every second (receive times, over "
+     "the last --window messages), until Ctrl-C.", 10000),
+    ("bw", cmd_bw, "print the bandwidth of a topic", "Print the bytes per second TOPIC carries and its messages' "
+     "sizes every second (serialised sizes, over the last --window messages), until Ctrl-C.", 100),
+    ("delay", cmd_delay, "print the delay of a topic's messages from their header stamps", "Print the average "
+     "delay between each message's header stamp and its arrival every second (over the last --window messages), "
+     "until Ctrl-C. The publisher's stamps must be on this machine's clock (not sim time).", 10000),
+)
 
 
-def _add_info(sub, run) -> None:
+def _add_statistics(group, run) -> None:
+    """`topic hz`, `topic bw`, `topic delay`: a statistic of a topic, every second."""
+    from poulbot.tooling.cli_ros import add_verb
+
+    for name, handler, help_text, description, window in STATISTICS_VERBS:
+        verb = add_verb(group, run, f"topic {name}", handler, help_text, description=description)
+        verb.add_argument("topic")
+        verb.add_argument("-w", "--window", type=int, default=window, metavar="N",
+                          help=f"messages in the window (default {window})")
+        add_qos_arguments(verb, "subscription", "default: adapted to the publishers")
+        add_spin_time_argument(verb)
+
+
+def _add_info(group, run) -> None:
     """`topic info`: the type and endpoints of a topic."""
-    info = sub.add_parser("info", help="type and endpoints of a topic",
-                          description="Print the type of TOPIC and how many publishers and subscriptions it has; "
-                                      "with -v, each endpoint's node, type hash, GID and QoS.")
+    from poulbot.tooling.cli_ros import add_verb
+
+    info = add_verb(group, run, "topic info", cmd_info, "type and endpoints of a topic",
+                    description="Print the type of TOPIC and how many publishers and subscriptions it has; with -v, "
+                                "each endpoint's node, type hash, GID and QoS.")
     info.add_argument("topic")
     info.add_argument("-v", "--verbose", action="store_true", help="each endpoint's node, GID and QoS profile")
     add_spin_time_argument(info, daemon=True)
-    info.set_defaults(handler=run(cmd_info, "topic info"))
 
 
-def _add_pub(sub, run) -> None:
+def _add_pub(group, run) -> None:
     """`topic pub`: publish messages on a topic."""
-    raw = argparse.RawDescriptionHelpFormatter
-    pub = sub.add_parser("pub", help="publish messages on a topic", formatter_class=raw,
-                         description="Publish a message given in YAML, at --rate Hz until Ctrl-C, or --once, or "
-                                     "--times N.\nA Header given as 'auto' and a Time given as 'now' are stamped "
-                                     "with the current time.\nExample: poulbot topic pub poulbot1/cmd_vel "
-                                     "geometry_msgs/msg/Twist '{linear: {x: 0.08}}' --rate 10")
+    from poulbot.tooling.cli_ros import add_verb
+
+    pub = add_verb(group, run, "topic pub", cmd_pub, "publish messages on a topic",
+                   formatter_class=argparse.RawDescriptionHelpFormatter,
+                   description="Publish a message given in YAML, at --rate Hz until Ctrl-C, or --once, or --times N."
+                               "\nA Header given as 'auto' and a Time given as 'now' are stamped with the current "
+                               "time.\nExample: poulbot topic pub poulbot1/cmd_vel geometry_msgs/msg/Twist "
+                               "'{linear: {x: 0.08}}' --rate 10")
     pub.add_argument("topic")
     pub.add_argument("message_type", metavar="TYPE", help="e.g. geometry_msgs/msg/Twist")
     pub.add_argument("values", nargs="?", default="{}", help="the message's fields in YAML (default: all defaults)")
@@ -364,4 +443,3 @@ def _add_pub(sub, run) -> None:
     pub.add_argument("-p", "--print", type=int, default=1, metavar="N",
                      help="print every N-th message published (0: none; default 1)")
     add_qos_arguments(pub, "publisher", "default: reliable, transient local, depth 1 or the --times count")
-    pub.set_defaults(handler=run(cmd_pub, "topic pub"))

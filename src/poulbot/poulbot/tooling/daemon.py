@@ -30,6 +30,7 @@ ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEE
 IDLE_EXIT_S = 2 * 3600.0
 START_TIMEOUT_S = 30.0  # the daemon's own start (imports, rclpy.init) on a loaded machine
 REPLY_MARGIN_S = 10.0   # beyond the wait asked for: a daemon slower than this is taken as hung
+STATUS_TIMEOUT_S = 3.0  # a daemon that takes longer to say its status is hung: it is replaced
 SAMPLE_PERIOD_S = 0.1
 MAX_REQUEST_BYTES = 1 << 16
 
@@ -64,7 +65,10 @@ def socket_path(env: dict[str, str] | None = None) -> Path:
 
 
 def _private_dir(path: Path) -> Path:
-    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError as error:
+        raise DaemonUnavailable(f"cannot create the daemon's folder {path.parent}: {error.strerror}") from None
     if path.parent.stat().st_uid != os.getuid():
         raise DaemonUnavailable(f"{path.parent} belongs to another user: remove it, or set XDG_RUNTIME_DIR")
     return path
@@ -97,7 +101,7 @@ def request(message: dict, timeout_s: float, path: Path | None = None) -> dict:
     return answer
 
 
-def status(timeout_s: float = 5.0) -> dict | None:
+def status(timeout_s: float = STATUS_TIMEOUT_S) -> dict | None:
     """The running daemon's status, or None if there is none that answers."""
     try:
         return request({"op": "status"}, timeout_s)
@@ -122,8 +126,8 @@ def ensure_running() -> dict:
         found = status()
         if _usable(found):
             return found  # type: ignore[return-value]
-        if found is not None:  # another version of the code: it goes
-            stop()
+        if found is not None or _daemon_pid(path) is not None:  # another version of the code, or hung: it goes
+            stop(timeout_s=1.0)
         with contextlib.suppress(FileNotFoundError):
             path.unlink()  # a dead daemon's socket
         return _spawn(path)
@@ -152,7 +156,7 @@ def stop(timeout_s: float = 5.0) -> bool:
     path = socket_path()
     pid = _daemon_pid(path)
     with contextlib.suppress(DaemonUnavailable):
-        request({"op": "stop"}, timeout_s=2.0, path=path)
+        request({"op": "stop"}, timeout_s=min(timeout_s, 2.0), path=path)
     if pid is None:
         return False
     for signal_number in (15, 9):  # SIGTERM, then SIGKILL
@@ -221,7 +225,7 @@ class GraphDaemon:
 
     def __init__(self, path: Path):
         from poulbot.tooling.ros_context import private_node
-        from poulbot.tooling.ros_graph import DISCOVERY_MIN_S, DiscoveryWatch
+        from poulbot.tooling.ros_graph import DiscoveryWatch
 
         self.path = path
         self.started = time.monotonic()
@@ -230,7 +234,7 @@ class GraphDaemon:
         self._ros = private_node(f"_poulbot_daemon_{os.getpid()}", with_executor=False, enable_rosout=False)
         self.node = self._ros.node
         self.lock = threading.Lock()
-        self.watch = DiscoveryWatch(self.started, minimum_s=DISCOVERY_MIN_S)
+        self.watch = DiscoveryWatch(self.started)
         self.settled = threading.Condition(self.lock)
         self.last_request = time.monotonic()
         self.stopping = threading.Event()

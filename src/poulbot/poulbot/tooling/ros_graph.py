@@ -11,20 +11,23 @@ from contextlib import contextmanager
 from typing import Any, Callable
 
 DEFAULT_SPIN_TIME_S = 5.0
+# The list and info verbs wait for discovery to settle (below), which takes FIRST_QUIET_S and more: a longer bound.
+LISTING_SPIN_TIME_S = 10.0
 # Discovery is taken as over once the graph (the participants seen through their endpoints, the nodes, topics
-# and services) has not changed for a quiet period, and every endpoint's node is known. Participants trickle in
-# for longer on a loaded machine (PLATFORM.md, "Discovery"), so the quiet period grows with the time the current
-# burst of changes has taken: half of it, at least QUIET_MIN_S. A fresh participant waits at least
-# DISCOVERY_MIN_S: its own announcements (the profile's 10 x 100 ms) must have been answered.
+# and services) has not changed for a quiet period, and every endpoint's node is known. The quiet period grows
+# with the time the current burst of changes has taken (half of it, at least QUIET_MIN_S): on a loaded machine
+# participants trickle in for longer (PLATFORM.md, "Discovery"). A participant's first discovery waits at least
+# FIRST_QUIET_S: Fast DDS announces participants and repeats lost endpoint data every 3 s (its default
+# announcement and heartbeat periods), so a peer whose first announcement was lost under load comes within it.
 QUIET_MIN_S = 1.0
 QUIET_FRACTION = 0.5
-DISCOVERY_MIN_S = 2.0
+FIRST_QUIET_S = 3.5
 # Fast DDS names an endpoint's node only once the participant's ros_discovery_info has arrived.
 UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
-SPIN_TIME_HELP = (f"how long to wait for discovery, in seconds (default {DEFAULT_SPIN_TIME_S:g}). Without the daemon "
-                  "this command is a new DDS participant: it waits until the graph shows what it needs (a list: "
-                  "until the participants, nodes and endpoints have stopped arriving), at most this long")
+SPIN_TIME_HELP = ("how long to wait for discovery, in seconds (default {default:g}). Without the daemon this command is "
+                  "a new DDS participant: it waits until the graph shows what it needs (a list: until the "
+                  "participants, nodes and endpoints have stopped arriving), at most this long")
 NO_DAEMON_HELP = ("do not ask the graph daemon (`poulbot daemon status`): join the graph as a new participant and "
                   "wait for discovery (slower)")
 
@@ -35,7 +38,9 @@ class GraphError(LookupError):
 
 def add_spin_time_argument(parser, daemon: bool = False) -> None:
     """--spin-time, and with `daemon` (the verbs the graph daemon answers) --no-daemon."""
-    parser.add_argument("--spin-time", type=float, default=DEFAULT_SPIN_TIME_S, metavar="S", help=SPIN_TIME_HELP)
+    default = LISTING_SPIN_TIME_S if daemon else DEFAULT_SPIN_TIME_S
+    parser.add_argument("--spin-time", type=float, default=default, metavar="S",
+                        help=SPIN_TIME_HELP.format(default=default))
     if daemon:
         parser.add_argument("--no-daemon", action="store_true", help=NO_DAEMON_HELP)
 
@@ -174,12 +179,12 @@ def discovery_signature(node) -> tuple:
 
 class DiscoveryWatch:
     """Follows discovery_signature() over time: settled() once every endpoint's node is known and nothing has
-    changed for the quiet period (QUIET_FRACTION of the current burst of changes, at least QUIET_MIN_S), and at
-    least `minimum_s` after `started_s` (monotonic seconds)."""
+    changed for the quiet period (QUIET_FRACTION of the current burst of changes, at least QUIET_MIN_S; at least
+    first_quiet_s in the first burst, from `started_s`, the participant's creation, in monotonic seconds)."""
 
-    def __init__(self, started_s: float, minimum_s: float = 0.0):
+    def __init__(self, started_s: float, first_quiet_s: float = FIRST_QUIET_S):
         self.started_s = started_s
-        self.minimum_s = minimum_s
+        self.first_quiet_s = first_quiet_s
         self.signature: tuple | None = None
         self.burst_start_s = started_s
         self.changed_s = started_s
@@ -193,9 +198,10 @@ class DiscoveryWatch:
         self._was_settled = self.settled(now_s)
 
     def settled(self, now_s: float) -> bool:
-        if self.signature is None or self.signature[-1] > 0 or now_s - self.started_s < self.minimum_s:
+        if self.signature is None or self.signature[-1] > 0:
             return False
-        quiet_s = max(QUIET_MIN_S, QUIET_FRACTION * (self.changed_s - self.burst_start_s))
+        shortest_s = self.first_quiet_s if self.burst_start_s == self.started_s else QUIET_MIN_S
+        quiet_s = max(shortest_s, QUIET_FRACTION * (self.changed_s - self.burst_start_s))
         return now_s - self.changed_s >= quiet_s
 
 
@@ -243,7 +249,7 @@ class Graph:
 
     def wait_discovered(self) -> bool:
         """Spin until discovery is over (DiscoveryWatch) or the spin time is; True if it settled."""
-        watch = DiscoveryWatch(self._started, minimum_s=DISCOVERY_MIN_S)
+        watch = DiscoveryWatch(self._started)
         while True:
             now = time.monotonic()
             watch.observe(discovery_signature(self.node), now)

@@ -1,4 +1,5 @@
-"""Message rate over a sliding window of receive times, reported as `ros2 topic hz` reports it."""
+"""Statistics of a topic over a sliding window of messages, reported as ros2 reports them: the rate of receive
+times (`topic hz`), the bandwidth and message sizes (`topic bw`), the delay from header stamps (`topic delay`)."""
 from __future__ import annotations
 
 import math
@@ -36,7 +37,65 @@ class RateWindow:
             return None
         times = list(self.times)
         intervals = [b - a for a, b in zip(times, times[1:])]
-        mean = sum(intervals) / len(intervals)
-        std_dev = math.sqrt(sum((d - mean) ** 2 for d in intervals) / len(intervals))
+        mean, std_dev = _mean_and_std_dev(intervals)
         rate = 1.0 / mean if mean > 0 else math.inf
         return RateStatistics(rate, min(intervals), max(intervals), std_dev, len(times))
+
+
+def _mean_and_std_dev(values: list[float]) -> tuple[float, float]:
+    mean = sum(values) / len(values)
+    return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
+
+
+def bytes_text(count: float) -> str:
+    """ros2's sizes: B, KB, MB (powers of 1000), two decimals above bytes."""
+    if count < 1000:
+        return f"{count:.0f} B"
+    if count < 1000 ** 2:
+        return f"{count / 1000:.2f} KB"
+    return f"{count / 1000 ** 2:.2f} MB"
+
+
+class BandwidthWindow:
+    """Receive times and sizes of the last `window` messages: `topic bw`'s report."""
+
+    def __init__(self, window: int = 100):
+        if window < 1:
+            raise ValueError(f"the window must hold at least 1 message, got {window}")
+        self.samples: deque[tuple[float, int]] = deque(maxlen=window)
+        self.received = 0
+
+    def add(self, time_s: float, size_bytes: int) -> None:
+        self.samples.append((time_s, size_bytes))
+        self.received += 1
+
+    def report(self, now_s: float) -> str | None:
+        """Bytes per second from the window's first message until `now_s` (on the same clock); None before one."""
+        if not self.samples or now_s <= self.samples[0][0]:
+            return None
+        sizes = [size for _, size in self.samples]
+        rate = sum(sizes) / (now_s - self.samples[0][0])
+        return (f"{bytes_text(rate)}/s from {len(sizes)} messages\n\tMessage size mean: "
+                f"{bytes_text(sum(sizes) / len(sizes))} min: {bytes_text(min(sizes))} max: {bytes_text(max(sizes))}")
+
+
+class DelayWindow:
+    """Delays (receive time minus header stamp, seconds) of the last `window` messages: `topic delay`'s report."""
+
+    def __init__(self, window: int = 10000):
+        if window < 1:
+            raise ValueError(f"the window must hold at least 1 message, got {window}")
+        self.delays: deque[float] = deque(maxlen=window)
+        self.received = 0
+
+    def add(self, delay_s: float) -> None:
+        self.delays.append(delay_s)
+        self.received += 1
+
+    def report(self) -> str | None:
+        if not self.delays:
+            return None
+        delays = list(self.delays)
+        mean, std_dev = _mean_and_std_dev(delays)
+        return (f"average delay: {mean:.3f}\n\tmin: {min(delays):.3f}s max: {max(delays):.3f}s "
+                f"std dev: {std_dev:.5f}s window: {len(delays)}")
