@@ -25,8 +25,8 @@ FIRST_QUIET_S = 3.5
 # Fast DDS names an endpoint's node only once the participant's ros_discovery_info has arrived.
 UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
-SPIN_TIME_HELP = ("how long to wait for discovery, in seconds (default {default:g}). Without the daemon this command is "
-                  "a new DDS participant: it waits until the graph shows what it needs (a list: until the "
+SPIN_TIME_HELP = ("how long to wait for discovery, in seconds (default {default:g}). Without the daemon this command "
+                  "is a new DDS participant: it waits until the graph shows what it needs (a list: until the "
                   "participants, nodes and endpoints have stopped arriving), at most this long")
 NO_DAEMON_HELP = ("do not ask the graph daemon (`poulbot daemon status`): join the graph as a new participant and "
                   "wait for discovery (slower)")
