@@ -25,14 +25,16 @@ def chick_b(t):  # right to left along y = 1.6: the two never meet
     return np.array([1.6 - 0.1 * t, 1.6])
 
 
-def write_bag(path, swap_event_at_s=None, broken_frames=()):
+def write_bag(path, swap_event_at_s=None, broken_frames=(), live_ids=None, phantom_frames=()):
+    """Two chicks' foreground; with `live_ids` ({"a": id, "b": id}) also the live tracks under those ids, and a
+    live track 9 on nothing (away from both chicks) in `phantom_frames`."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from poulbot.bag.typestore import BagTypestore
 
     bag = BagTypestore()
     for name in ("poulbot_msgs/msg/Foreground", "poulbot_msgs/msg/RobotDetectionArray",
-                 "poulbot_msgs/msg/ExperimentEvent"):
+                 "poulbot_msgs/msg/ExperimentEvent", "poulbot_msgs/msg/TrackedChickArray"):
         bag.ensure(name)
     types = bag.store.types
     Time, Header = types["builtin_interfaces/msg/Time"], types["std_msgs/msg/Header"]
@@ -46,6 +48,7 @@ def write_bag(path, swap_event_at_s=None, broken_frames=()):
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         fg = writer.add_connection("/vision/foreground", "poulbot_msgs/msg/Foreground", typestore=bag.store)
         events = writer.add_connection("/experiment/events", "poulbot_msgs/msg/ExperimentEvent", typestore=bag.store)
+        chicks = writer.add_connection("/tracking/chicks", "poulbot_msgs/msg/TrackedChickArray", typestore=bag.store)
         for frame in range(FRAMES):
             t = 0.1 * frame
             centres = [chick_a(t), chick_b(t)]
@@ -61,6 +64,12 @@ def write_bag(path, swap_event_at_s=None, broken_frames=()):
                 message.x_m[::7] = np.nan
             stamp_ns = (START_S * 10 + frame) * 100_000_000
             writer.write(fg, stamp_ns, bag.store.serialize_cdr(message, "poulbot_msgs/msg/Foreground"))
+            if live_ids is not None:
+                places = [(live_ids["a"], chick_a(t)), (live_ids["b"], chick_b(t))]
+                places += [(9, np.array([0.2, 0.2]))] if frame in phantom_frames else []
+                tracks = types["poulbot_msgs/msg/TrackedChickArray"](
+                    header=header(t), frame_number=frame, chicks=[live_chick(types, i, xy) for i, xy in places])
+                writer.write(chicks, stamp_ns + 1, bag.store.serialize_cdr(tracks, "poulbot_msgs/msg/TrackedChickArray"))
         if swap_event_at_s is not None:
             KeyValue, Event = types["diagnostic_msgs/msg/KeyValue"], types["poulbot_msgs/msg/ExperimentEvent"]
             values = {"action": "swap", "from_s": f"{START_S + swap_event_at_s:.9f}", "track_id": "0",
@@ -71,6 +80,25 @@ def write_bag(path, swap_event_at_s=None, broken_frames=()):
                           data=[KeyValue(key=k, value=v) for k, v in values.items()])
             writer.write(events, (START_S * 10 + FRAMES) * 100_000_000,
                          bag.store.serialize_cdr(event, "poulbot_msgs/msg/ExperimentEvent"))
+
+
+def live_chick(types, track_id, xy):
+    """A TrackedChick (rosbags' class) at `xy`, confirmed."""
+    import dataclasses
+
+    Chick = types["poulbot_msgs/msg/TrackedChick"]
+    fields = {f.name: f for f in dataclasses.fields(Chick)}
+    Pose, PoseCov = types["geometry_msgs/msg/Pose"], types["geometry_msgs/msg/PoseWithCovariance"]
+    Point, Quaternion = types["geometry_msgs/msg/Point"], types["geometry_msgs/msg/Quaternion"]
+    Twist, TwistCov, Vector3 = (types["geometry_msgs/msg/Twist"], types["geometry_msgs/msg/TwistWithCovariance"],
+                                types["geometry_msgs/msg/Vector3"])
+    values = {"id": track_id, "status": 1, "confidence": 1.0, "calling": False,
+              "pose": PoseCov(pose=Pose(position=Point(x=float(xy[0]), y=float(xy[1]), z=0.04),
+                                        orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                              covariance=np.zeros(36)),
+              "velocity": TwistCov(twist=Twist(linear=Vector3(x=0.0, y=0.0, z=0.0),
+                                               angular=Vector3(x=0.0, y=0.0, z=0.0)), covariance=np.zeros(36))}
+    return Chick(**{name: values.get(name, 0.0) for name in fields})
 
 
 def owners(result):
@@ -147,3 +175,77 @@ def test_unusable_frames_are_skipped_and_said(tmp_path):
                            str(tmp_path / "tracks.csv")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "skipped 2 unusable frames (the first, frame 12:" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_the_live_ids_are_kept_and_a_correction_on_them_lands_on_its_chick(tmp_path):
+    """The live tracker called the chicks 7 and 3 (the re-tracker calls them 0 and 1): the table carries 7 and 3,
+    and a swap of 7 and 3 from 1.5 s exchanges the two chicks from then on."""
+    write_bag(tmp_path / "bag", live_ids={"a": 7, "b": 3})
+    plain = retrack(tmp_path / "bag")
+    assert plain.relabelled == {0: 7, 1: 3} and plain.live_id_agreement > 0.99
+    assert owners(plain)[5] == {7: "a", 3: "b"} and owners(plain)[-1] == {7: "a", 3: "b"}
+    (tmp_path / "fix.yaml").write_text(
+        f"corrections:\n  - {{action: swap, from_s: {START_S + 1.5}, track_id: 7, other_track_id: 3}}\n")
+    result = retrack(tmp_path / "bag", read_corrections(tmp_path / "fix.yaml"))
+    assert not result.refused
+    seen = owners(result)
+    before = [s for f, s in zip(result.frames, seen) if 0.4 < f.time_s - START_S < 1.45]
+    after = [s for f, s in zip(result.frames, seen) if f.time_s - START_S >= 1.5]
+    assert before and all(s == {7: "a", 3: "b"} for s in before)
+    assert after and all(s == {7: "b", 3: "a"} for s in after)
+
+
+def test_a_recorded_swap_of_ids_the_live_tracks_did_not_have_is_refused_not_applied_elsewhere(tmp_path):
+    """The live tracker's ids are 7 and 3; an event swapping 0 and 1 (the re-tracker's own ids) names no live
+    chick: it is reported with its time and ids, and the re-tracker's 0 and 1 are left alone."""
+    write_bag(tmp_path / "bag", swap_event_at_s=1.5, live_ids={"a": 7, "b": 3})
+    result = retrack(tmp_path / "bag", use_recorded_corrections=True)
+    assert len(result.refused) == 1
+    reason = result.refused[0][1]
+    assert "swap 0 <-> 1 at" in reason and f"{START_S + 1.5:.3f}" in reason and "live track 0" in reason
+    assert owners(result)[-1] == {7: "a", 3: "b"}
+
+
+def test_a_correction_on_a_live_track_with_no_retracked_twin_is_reported(tmp_path):
+    write_bag(tmp_path / "bag", live_ids={"a": 7, "b": 3}, phantom_frames=range(8, 16))
+    (tmp_path / "fix.yaml").write_text(
+        f"corrections:\n  - {{action: swap, from_s: {START_S + 1.5}, track_id: 9, other_track_id: 7}}\n")
+    out = tmp_path / "tracks.csv"
+    run = subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "bag"),
+                          "--corrections", str(tmp_path / "fix.yaml"), "-o", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run.stderr
+    assert f"not applied: swap 9 <-> 7 at {START_S + 1.5:.3f} s: live track 9 matches no re-tracked track" in run.stderr
+    rows = list(csv.DictReader(out.open()))
+    late = {r["track_id"] for r in rows if float(r["time_s"]) > START_S + 2.0}
+    assert late == {"7", "3"}  # nothing swapped, no track 9
+
+
+@pytest.mark.parametrize("entry, words", [
+    ("{action: delete, from_s: %s, track_id: 42}" % (START_S + 1.0), "no track 42 in the recording's live tracks"),
+    ("{action: delete, from_s: %s, track_id: 7}" % (START_S + 60.0), "outside the recording's live tracks"),
+], ids=["unknown id", "time outside"])
+def test_a_correction_the_recording_cannot_hold_exits_2_writing_nothing(tmp_path, entry, words):
+    write_bag(tmp_path / "bag", live_ids={"a": 7, "b": 3})
+    (tmp_path / "fix.yaml").write_text(f"corrections:\n  - {entry}\n")
+    out = tmp_path / "tracks.csv"
+    run = subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "bag"),
+                          "--corrections", str(tmp_path / "fix.yaml"), "-o", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and words in run.stderr and "Traceback" not in run.stderr, run.stderr
+    assert not out.exists()
+
+
+def test_a_bag_without_foreground_exits_2(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from poulbot.bag.typestore import BagTypestore
+
+    store = BagTypestore()
+    store.ensure("poulbot_msgs/msg/ExperimentEvent")
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        writer.add_connection("/experiment/events", "poulbot_msgs/msg/ExperimentEvent", typestore=store.store)
+    run = subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "bag"), "-o",
+                          str(tmp_path / "tracks.csv")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "no vision/foreground topic" in run.stderr
+    assert not (tmp_path / "tracks.csv").exists()

@@ -221,6 +221,8 @@ def _read_recording(reader, path: Path) -> _Recording:
             if found is not None:
                 recorded.append(found)
     robots.sort(key=lambda pair: pair[0])
+    if live is not None and not live.frames:  # the topic without a message: no live tracks to match
+        live = None
     if configuration is None:
         source = f"the defaults: {path} has no {CONFIG_TOPIC} (give the live run's settings with --settings)"
     return _Recording(foreground, configs, robots, live, recorded, configuration, source)
