@@ -405,6 +405,24 @@ class LazyVerbs(argparse._SubParsersAction):
                 finish(self.choices[values[0]])
         super().__call__(parser, namespace, values, option_string)
 
+    def finish_all(self) -> None:
+        """Every verb's parser finished now, and the action a plain one again (argcomplete walks the parsers
+        before any verb is chosen, and only into plain subparser actions)."""
+        for name in list(self._on_choice):
+            for finish in self._on_choice.pop(name):
+                finish(self.choices[name])
+        self.__class__ = argparse._SubParsersAction  # type: ignore[assignment]
+
+
+COMPLETION_SHELLS = ("bash", "zsh", "fish", "tcsh", "powershell")
+
+
+def _cmd_completion(args: argparse.Namespace) -> int:
+    import argcomplete
+
+    print(argcomplete.shellcode(["poulbot"], shell=args.shell), end="")
+    return 0
+
 
 def _described_by(module_name: str, prefix: str = ""):
     """A finish(parser) for LazyVerbs: the parser's description is `prefix` and the module's docstring."""
@@ -476,6 +494,14 @@ def build_parser() -> argparse.ArgumentParser:
     from poulbot.tooling import cli_series
 
     cli_series.add_verbs(verbs)
+    completion = verbs.add_parser("completion", help="print the shell code of poulbot's tab completion",
+                                  description='Print the shell code that completes poulbot\'s verbs and options '
+                                              'with the Tab key (argcomplete). In ~/.bashrc, after sourcing env.sh: '
+                                              'eval "$(poulbot completion bash)"')
+    completion.add_argument("shell", nargs="?", default="bash", choices=COMPLETION_SHELLS)
+    completion.set_defaults(handler=_cmd_completion)
+    if "_ARGCOMPLETE" in os.environ:  # completing: argcomplete needs every parser now
+        verbs.finish_all()
     return parser
 
 
@@ -493,10 +519,27 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
     return joined
 
 
+def _quiet_stdout() -> None:
+    """The reader of stdout went away (`poulbot topic list | head -1`): nothing more to say, and no second error
+    when Python flushes stdout at exit."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+
+
 def main(argv: list[str] | None = None) -> None:
     try:
-        args = build_parser().parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
-        sys.exit(args.handler(args))
+        parser = build_parser()
+        if "_ARGCOMPLETE" in os.environ:
+            import argcomplete
+
+            argcomplete.autocomplete(parser)  # answers the shell and exits
+        args = parser.parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
+        status = args.handler(args)
+        sys.stdout.flush()  # a closed pipe shows here, where it is handled
+        sys.exit(status)
+    except BrokenPipeError:
+        _quiet_stdout()
+        sys.exit(0)
     except KeyboardInterrupt:  # Ctrl-C before a verb installs its own handling (e.g. while importing)
         sys.exit(130)
 
