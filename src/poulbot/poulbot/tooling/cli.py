@@ -67,12 +67,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0  # not reached
 
 
+def scenario_file(value: str) -> Path:
+    """A scenario as the nodes' `scenario` parameter takes it: a path, or a name of poulbot_sim's
+    config/scenarios/ (group_test), installed or in this source tree."""
+    from poulbot.tooling.config_files import named_config_file
+
+    source_tree_node = Path(__file__).resolve().parents[4] / "poulbot_sim" / "poulbot_sim" / "node.py"
+    return named_config_file(value, "poulbot_sim", "scenarios", source_tree_node)
+
+
 def _cmd_sim_render(args: argparse.Namespace) -> int:
     from poulbot.sim.render_frame import render_frame
     from poulbot.sim.scenario import ScenarioError
 
     try:
-        path = render_frame(args.scenario, args.output, args.time, args.linear, args.angular, args.preset)
+        path = render_frame(scenario_file(args.scenario), args.output, args.time, args.linear, args.angular,
+                            args.preset)
     except (ScenarioError, OSError) as error:
         print(f"poulbot sim render: {error}", file=sys.stderr)
         return 2
@@ -100,8 +110,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                 except ValueError:
                     raise CalibrationError(f"--sim-distortion {args.sim_distortion!r}: expected five numbers "
                                            f"K1,K2,P1,P2,K3") from None
-            scenario, config = load_simulation(args.simulate, views=args.views, holdout=args.holdout, seed=args.seed,
-                                               board=args.board, square_mm=args.square_mm, distortion=distortion)
+            scenario, config = load_simulation(scenario_file(args.simulate), views=args.views, holdout=args.holdout,
+                                               seed=args.seed, board=args.board, square_mm=args.square_mm,
+                                               distortion=distortion)
             result, data = calibrate_simulated(scenario, config, args.method, args.distortion_model, args.save_data)
             print(f"simulated: {len(data.board_images)} board views ({config.board} inner corners, "
                   f"{config.board_spec.square_m * 1000:g} mm squares), {len(data.points)} surveyed targets detected")
