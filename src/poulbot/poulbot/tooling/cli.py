@@ -70,10 +70,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def scenario_file(value: str) -> Path:
     """A scenario as the nodes' `scenario` parameter takes it: a path, or a name of poulbot_sim's
     config/scenarios/ (group_test), installed or in this source tree."""
+    from poulbot.sim.scenario import ScenarioError
     from poulbot.tooling.config_files import named_config_file
 
     source_tree_node = Path(__file__).resolve().parents[4] / "poulbot_sim" / "poulbot_sim" / "node.py"
-    return named_config_file(value, "poulbot_sim", "scenarios", source_tree_node)
+    path = named_config_file(value, "poulbot_sim", "scenarios", source_tree_node)
+    if not path.exists() and Path(value).suffix not in (".yaml", ".yml"):
+        known = sorted(p.stem for p in path.parent.glob("*.yaml"))
+        raise ScenarioError(f"no scenario file or name '{value}': give a YAML file, or one of poulbot_sim's "
+                            f"scenarios: {', '.join(known) or 'none installed (make build)'}")
+    return path
 
 
 def _cmd_sim_render(args: argparse.Namespace) -> int:
