@@ -10,9 +10,16 @@ over three experimental series; imprinted chicks follow the robot, non-imprinted
 released and sometimes sleep, avoiding chicks run along the walls keeping as far from the robot as they can; the
 LDA trained on one series classifies the two others 97 % correctly. It prints no per-class numbers: Fig. 7 plots
 the d_m - v_m clusters without a table, so the per-class targets are its qualitative description, and the check
-that matters is the classifier's figure (within 3 points of 97 %, not at 100 %). Nothing here changes the model.
+that matters is the classifier's figure (within 3 points of 97 %, not at 100 %), with the directions the paper's
+description and the definition of delta_m imply (heading at random gives 90 degrees).
 
-    python test/bench/chick_calibration.py [--series 1 2 3] [--chicks 20] [--duration 45] [--dt 0.2]
+Then the group test (VI-B, Fig. 8): the leadership test's behaviour leading a group of imprinted chicks of the same
+preset from corner A to B and back (recordings' closed loop, ideal perception); the waiting and fetching episodes
+counted, and the Fig. 8 measures (poulbot.analysis.leadership: correlation of the robot's and the group centre's
+positions on the diagonal, and the following lag) printed beside the paper's description of its Fig. 8.
+
+    python test/bench/chick_calibration.py [--preset lab] [--series 1 2 3] [--chicks 20] [--duration 45] [--dt 0.2]
+                                           [--group-chicks 8] [--group-seeds 1 2 3] [--group-duration 400]
 """
 from __future__ import annotations
 
@@ -22,20 +29,72 @@ import itertools
 import numpy as np
 
 PAPER_CLASS_TEXT = {
-    "imprinted": "follow the robot: d_m small, delta_m small",
-    "non_imprinted": "stay on the spot, sometimes sleep: v_m low",
-    "avoiding": "run along the walls, far from the robot: d_m large, v_m high",
+    "imprinted": "follow the robot: d_m small, delta_m small (< 90 deg)",
+    "non_imprinted": "stay on the spot, sometimes sleep: v_m low, delta_m ~90 deg (no attention to the robot)",
+    "avoiding": "run along the walls, far from the robot: d_m large, v_m high, delta_m > 90 deg",
 }
+PAPER_FIG8 = ("after some initial time the group demonstrates a stable following behaviour; horizontal sections of "
+              "the robot's trace (not in the corners) are the robot stopped, waiting until the chicks join it")
 PAPER_CHICKS, PAPER_SERIES, PAPER_ACCURACY = 59, 3, 0.97
 COLUMNS = (("d_m", "d_m m", 1.0), ("v_m", "v_m cm/s", 100.0), ("delta_m_rad", "delta_m deg", 180.0 / np.pi))
 
 
-def simulated_tables(seeds, chicks: int, duration_s: float, dt_s: float):
+def simulated_tables(seeds, chicks: int, duration_s: float, dt_s: float, preset: str):
     from poulbot.analysis.features import FeatureTable, recording_features
+    from poulbot.sim.presets import preset_population
     from poulbot.sim.recordings import individual_series
 
-    return [FeatureTable.concatenate([recording_features(t) for t in individual_series(seed, chicks, duration_s, dt_s)])
+    population = preset_population(preset)
+    return [FeatureTable.concatenate([recording_features(t) for t in
+                                      individual_series(seed, chicks, duration_s, dt_s, population)])
             for seed in seeds]
+
+
+def group_run(seed: int, chicks: int, duration_s: float, preset: str, imprinted_fraction: float = 1.0,
+              dt_s: float = 0.1):
+    """The leadership test with `chicks` chicks of `preset`, `imprinted_fraction` of them imprinted and the rest
+    non-imprinted (as recordings.group_test, which has no population argument: its closed loop is used
+    directly)."""
+    from poulbot.analysis.trajectories import Trajectories
+    from poulbot.sim import recordings
+    from poulbot.sim.kinematic_arena import KinematicArena
+    from poulbot.sim.presets import preset_population
+
+    arena = KinematicArena(chick_count=chicks, seed=seed,
+                           population=preset_population(preset, imprinted_fraction=imprinted_fraction,
+                                                             avoiding_fraction=0.0))
+    arena.robot.pose = np.array([0.3, 0.3, np.pi / 4])
+    runner = recordings._runner("leadership_test", seed)
+    times, xy, poses, events = recordings._run(arena, runner, duration_s, dt_s, 0.0)
+    ids = [str(i + 1) for i in range(chicks)]
+    return Trajectories(times, ids, xy, ["poulbot1"], poses[:, None, :2], poses[:, None, 2], events,
+                        {i: int(c) for i, c in zip(ids, arena.classes)}, f"group_{preset}_seed{seed}")
+
+
+def leadership_lines(seeds, chicks: int, duration_s: float, preset: str, imprinted_fraction: float = 1.0) -> list[str]:
+    """Per group run: trials done, waiting and fetching episodes (count, total time), the Fig. 8 measures."""
+    from poulbot.analysis.leadership import leadership
+
+    lines, totals = [], {"waiting": 0, "fetching": 0}
+    for seed in seeds:
+        trajectories = group_run(seed, chicks, duration_s, preset, imprinted_fraction)
+        result = leadership(trajectories)
+        summary = result.summary()
+        trials = sum(e.kind == "trial_end" for e in trajectories.events)
+        episodes = summary["episodes"]
+        counts = {state: episodes.get(state, {"count": 0, "total_s": 0.0}) for state in ("waiting", "fetching")}
+        for state in totals:
+            totals[state] += counts[state]["count"]
+        lines.append(f"seed {seed}: {summary['duration_s']:.0f} s, {trials} trials; waiting {counts['waiting']['count']} "
+                     f"({counts['waiting']['total_s']:.0f} s), fetching {counts['fetching']['count']} "
+                     f"({counts['fetching']['total_s']:.0f} s); robot-group distance mean "
+                     f"{summary['robot_group_distance_mean_m']:.2f} m, dispersion mean {summary['dispersion_mean_m']:.2f} m; "
+                     f"diagonal correlation {result.correlation:.2f}, following lag {result.lag_s:.1f} s "
+                     f"(velocity correlation {result.lag_correlation:.2f})")
+    lines.append(f"total over {len(seeds)} runs: waiting {totals['waiting']}, fetching {totals['fetching']}"
+                 + ("" if totals["waiting"] + totals["fetching"] else "  (the robot never had to wait or fetch)"))
+    lines.append(f"the paper (Fig. 8): {PAPER_FIG8}")
+    return lines
 
 
 def class_table(table) -> list[str]:
@@ -105,23 +164,32 @@ def rotation_lines(tables, seeds) -> tuple[list[str], list[float]]:
 
 def main() -> None:
     from poulbot.analysis.features import FeatureTable
+    from poulbot.sim.presets import PRESETS
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--series", type=int, nargs="+", default=[1, 2, 3], help="simulator seeds, one per series")
     parser.add_argument("--chicks", type=int, default=20, help="chicks per series (the paper: 59 over 3 series)")
     parser.add_argument("--duration", type=float, default=45.0, metavar="S", help="length of each individual test")
     parser.add_argument("--dt", type=float, default=0.2, metavar="S", help="time step of the simulation")
-    parser.add_argument("--smoke", action="store_true", help="a short sketch (CI): 2 series of 6 chicks for 10 s")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="lab", help="the chicks' preset (default lab)")
+    parser.add_argument("--group-chicks", type=int, default=8, help="imprinted chicks in the group test")
+    parser.add_argument("--group-seeds", type=int, nargs="*", default=[1, 2, 3],
+                        help="one group test each (none: skip the group test)")
+    parser.add_argument("--group-duration", type=float, default=400.0, metavar="S",
+                        help="longest group test (it ends after the leadership test's trials)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="a short sketch (CI): 2 series of 6 chicks for 10 s, one 30 s group test")
     args = parser.parse_args()
     if args.smoke:
         args.series, args.chicks, args.duration = args.series[:2], 6, 10.0
-        print("smoke sketch (2 series x 6 chicks x 10 s): its figures are NOT the result")
+        args.group_seeds, args.group_duration = args.group_seeds[:1], 30.0
+        print("smoke sketch (2 series x 6 chicks x 10 s, one 30 s group test): its figures are NOT the result")
     if len(args.series) < 2:
         parser.error("--series: at least two seeds (train on one, test on the others)")
-    tables = simulated_tables(args.series, args.chicks, args.duration, args.dt)
+    tables = simulated_tables(args.series, args.chicks, args.duration, args.dt, args.preset)
     everything = FeatureTable.concatenate(tables)
-    print(f"simulated: {len(args.series)} series x {args.chicks} chicks, {args.duration:g} s individual tests "
-          f"(dt {args.dt:g} s); the paper: {PAPER_CHICKS} chicks over {PAPER_SERIES} series")
+    print(f"preset {args.preset}; simulated: {len(args.series)} series x {args.chicks} chicks, {args.duration:g} s "
+          f"individual tests (dt {args.dt:g} s); the paper: {PAPER_CHICKS} chicks over {PAPER_SERIES} series")
     print("\n".join(class_table(everything)))
     print("class overlap (all series together):")
     print("\n".join("  " + line for line in overlap_lines(everything)))
@@ -135,6 +203,11 @@ def main() -> None:
                + ("(the classes overlap less than the paper's)" if perfect else "(none perfect)"))
     print(f"  mean {mean:.1%} (range {min(accuracies):.1%}-{max(accuracies):.1%}); the paper: "
           f"{PAPER_ACCURACY:.0%} (one training series, two validation series): {verdict}")
+    if args.group_seeds:
+        print(f"group test (leadership_test.yaml, {args.group_chicks} imprinted chicks of preset {args.preset}, "
+              f"up to {args.group_duration:g} s):")
+        print("\n".join("  " + line for line in leadership_lines(args.group_seeds, args.group_chicks,
+                                                                 args.group_duration, args.preset)))
 
 
 if __name__ == "__main__":

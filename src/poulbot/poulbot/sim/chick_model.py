@@ -192,11 +192,25 @@ class ChickPopulation:
     # this fraction (0 = no distress). Per class: avoiders' fear already sets their pace. Estimates.
     isolation_distance_m: float = 0.6
     distress_speed_gain: ClassValue = 0.0
+    # Freezing on release: placed in a novel open field a young chick first freezes, then moves and calls (the
+    # open-field test: Gallup & Suarez 1980, Anim. Behav. 28:368), over seconds to minutes. Mean of each chick's
+    # (exponential) freezing time after the start (s); 0 = none. Estimates. Behind the paper's Fig. 8 remark
+    # "after some initial time the group demonstrates a stable following behaviour".
+    freeze_s: ClassValue = 0.0
+    # Share (0..1) of the freezing time common to the whole group (the rest each chick's own): chicks of a group
+    # tend to stay still and set off together. An ASSUMPTION (no measured value); 0 = independent chicks.
+    freeze_synchrony: float = 0.0
+    # Mean time (s) a sleeping chick takes to wake when a robot disturbs it (moves off, calls, comes close);
+    # 0 = at once. Chicks of the first week sleep deeply in many short episodes and with both eyes shut part of
+    # the time (Mascetti & Vallortigara 2001, above): some are left behind when the group moves. Estimates.
+    wake_latency_s: ClassValue = 0.0
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.imprinted_fraction <= 1.0 and 0.0 <= self.avoiding_fraction <= 1.0
                 and self.imprinted_fraction + self.avoiding_fraction <= 1.0 + 1e-12):
             raise ValueError("imprinted_fraction and avoiding_fraction must be in [0, 1] and sum to at most 1")
+        if not 0.0 <= self.freeze_synchrony <= 1.0:
+            raise ValueError(f"freeze_synchrony must be in [0, 1], got {self.freeze_synchrony!r}")
         if self.max_speed_mps <= 0 or self.body_radius_m <= 0:
             raise ValueError("max_speed_mps and body_radius_m must be positive")
         for f in fields(self):
@@ -376,7 +390,12 @@ class ChickModel:
         self.paused = self._bout_rng.random(n) < share
         self._bout_left_s = np.where(self.paused, self.pause_s, self.move_bout_s) * self._bout_rng.exponential(1.0, n)
         self.distressed = np.zeros(n, dtype=bool)
-        self._calibrated = bool(np.any(self.pause_s > 0) or np.any(self.distress_speed_gain > 0))
+        shared = p.freeze_synchrony * self._bout_rng.exponential(1.0)
+        self.freeze_until_s = ((_by_class(p.freeze_s)[c] if n else np.zeros(0))
+                               * (shared + (1.0 - p.freeze_synchrony) * self._bout_rng.exponential(1.0, n)))
+        self.wake_latency_s = _by_class(p.wake_latency_s)[c] if n else np.zeros(0)
+        self._calibrated = bool(np.any(self.pause_s > 0) or np.any(self.distress_speed_gain > 0)
+                                or np.any(self.freeze_until_s > 0))
 
     # ------------------------------------------------------------------ construction helpers
     def _draw_classes(self) -> np.ndarray:
@@ -489,10 +508,9 @@ class ChickModel:
         woken = self.sleeping & (self.sleep_left_s <= 0.0)
         if step.m:
             assert seen.still_chosen is not None and seen.calling_chosen is not None  # robots seen: all set
-            woken |= self.sleeping & non & (seen.d_near < comfort)
-            woken |= self.sleeping & imp & ((seen.d_chosen > 2.0 * comfort) | ~seen.still_chosen
-                                            | seen.calling_chosen)
-            woken |= self.sleeping & avo
+            disturbed = ((non & (seen.d_near < comfort))
+                         | (imp & ((seen.d_chosen > 2.0 * comfort) | ~seen.still_chosen | seen.calling_chosen)) | avo)
+            woken |= self.sleeping & self._roused(disturbed, step.dt)
             may_sleep = (non & (seen.d_near >= comfort)) | (imp & (seen.d_chosen <= 2.0 * comfort)
                                                             & seen.still_chosen & ~seen.calling_chosen)
         else:
@@ -502,6 +520,13 @@ class ChickModel:
                  & (step.uniform[:, 0] < -np.expm1(-self.sleep_probability_per_s * step.dt)))
         self.sleeping |= onset
         self.sleep_left_s[onset] = bout[onset]
+
+    def _roused(self, disturbed: np.ndarray, dt_s: float) -> np.ndarray:
+        """Which of the `disturbed` sleepers wake in this step: all of them, or at the rate 1 / wake latency."""
+        if not np.any(self.wake_latency_s > 0):
+            return disturbed
+        chance = -np.expm1(-dt_s / np.maximum(self.wake_latency_s, 1e-9))
+        return disturbed & (self._bout_rng.random(self.count) < chance)
 
     def _update_targets(self, step: _Step) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exploration targets, renewed at each chick's interval: which chicks explore (N,), the unit direction
@@ -565,9 +590,9 @@ class ChickModel:
         return drive, moving, explore, urgency
 
     def _update_bouts(self, step: _Step, seen: _Perception, urgency: np.ndarray) -> np.ndarray:
-        """Walking bouts and pauses, and isolation distress: which chicks walk now (N,). Advances `paused` and
-        `distressed`. A distressed chick does not pause, nor does an avoider with a robot inside its flight
-        distance."""
+        """Freezing after release, walking bouts and pauses, and isolation distress: which chicks walk now (N,).
+        Advances `paused` and `distressed`. A distressed chick does not pause, nor does an avoider with a robot
+        inside its flight distance (which does not freeze either)."""
         n, radius = self.count, self.population.isolation_distance_m
         if n > 1:
             gaps = np.linalg.norm(step.pos[:, None, :] - step.pos[None, :, :], axis=2) + np.diag(np.full(n, np.inf))
@@ -581,7 +606,8 @@ class ChickModel:
         self.paused[switch] = ~self.paused[switch]
         fresh = np.where(self.paused, self.pause_s, self.move_bout_s) * self._bout_rng.exponential(1.0, n)
         self._bout_left_s[switch] = fresh[switch]
-        return ~self.paused | self.distressed | (urgency > 0)
+        frozen = self.time_s < self.freeze_until_s
+        return ((~self.paused | self.distressed) & ~frozen) | (urgency > 0)
 
     def _paced(self, velocity: np.ndarray, active: np.ndarray) -> np.ndarray:
         """A drive (N, 2) stopped during a pause and quickened by distress."""

@@ -1,5 +1,6 @@
 """Scenario presets: how far the simulated arena departs from an ideal one. A scenario file names one with
-`preset:`; its own `camera:`, `imaging:` and `chicks.appearance:` keys override the preset's values.
+`preset:`; its own `camera:`, `imaging:`, `chicks.appearance:` and `chicks.population:` keys override the preset's
+values.
 
 - `easy`: today's simulator, bit for bit (identical chicks, steady even light, no noise): the default.
 - `lab`: the paper's arena as far as it is known: a global-shutter CCD camera (the Basler scA1000-30gc) at
@@ -19,6 +20,26 @@ import os
 PRESET_ENV = "POULBOT_SIM_PRESET"  # benches and tools: run any scenario on another preset
 DEFAULT_PRESET = "easy"
 
+# The chicks' behaviour (poulbot.sim.chick_model.ChickPopulation fields; a triple is per class: imprinted,
+# non-imprinted, avoiding). `lab`: chicks that differ from one another and from the default's tidy classes as the
+# paper's do (its Fig. 7 clusters overlap; in its Fig. 8 the robot stops and waits for the group): graded
+# imprinting, a wider spread of pace and following distance, walking in bouts with pauses, distress when
+# isolated, sleep bouts of minutes and slow waking, freezing for a while after release. Sources in chick_model's
+# field comments; the values are ESTIMATES, checked against the paper's figures by test/bench/chick_calibration.py.
+LAB_POPULATION: dict = {
+    "imprinting_strength_spread": 0.5,
+    "preferred_speed_spread": 0.35, "comfort_distance_m": (0.2, 0.25, 0.8), "comfort_distance_spread": 0.3,
+    "follow_velocity_matching": 0.5, "cohesion_gain_spread": 0.4, "exploration_radius_spread": 0.5,
+    "move_bout_s": (6.0, 4.0, 8.0), "pause_s": (3.0, 8.0, 2.0), "distress_speed_gain": (0.5, 0.5, 0.0),
+    "sleep_probability_per_s": (0.01, 0.01, 0.0), "sleep_bout_s": (60.0, 120.0, 20.0), "wake_latency_s": 10.0,
+    "freeze_s": (40.0, 40.0, 10.0), "freeze_synchrony": 0.7,
+}
+# `hard`: a flock more varied than most (wider spreads, longer pauses).
+HARD_POPULATION: dict = {
+    **LAB_POPULATION, "imprinting_strength_spread": 0.7, "preferred_speed_spread": 0.45,
+    "comfort_distance_spread": 0.45, "pause_s": (5.0, 10.0, 3.0), "wall_affinity_spread": 0.4,
+}
+
 PRESETS: dict[str, dict[str, dict]] = {
     "easy": {},
     "lab": {
@@ -37,6 +58,7 @@ PRESETS: dict[str, dict[str, dict]] = {
             "jpeg_quality": 90,
         },
         "appearance": {"size_cv": 0.03, "brightness_cv": 0.06, "dark_fraction": 0.1},
+        "population": LAB_POPULATION,
     },
     "hard": {
         "camera": {"noise_sigma": 5.0, "blur_sigma_px": 1.0},
@@ -48,6 +70,7 @@ PRESETS: dict[str, dict[str, dict]] = {
             "shadow_rate_per_min": 2.0, "shadow_duration_s": 6.0, "shadow_depth_fraction": 0.5, "shadow_size_m": 0.8,
         },
         "appearance": {"size_cv": 0.08, "brightness_cv": 0.12, "dark_fraction": 0.3},
+        "population": HARD_POPULATION,
     },
 }
 
@@ -66,9 +89,19 @@ def chosen_preset(argument: str | None, in_file: str | None, where: str) -> str:
 
 
 def with_preset(name: str, section: str, raw: dict | None) -> dict:
-    """The `section` mapping of a scenario (camera, imaging, appearance) over the preset's defaults."""
+    """The `section` mapping of a scenario (camera, imaging, appearance, population) over the preset's
+    defaults."""
     if raw is not None and not isinstance(raw, dict):
         return raw  # left for the section's reader to refuse, naming it
     merged = dict(PRESETS[name].get(section, {}))
     merged.update(raw or {})
     return merged
+
+
+def preset_population(name: str, **overrides):
+    """The chick population (ChickPopulation) of preset `name`, with `overrides` (fields) on top."""
+    from poulbot.sim.chick_model import ChickPopulation
+
+    if name not in PRESETS:
+        raise PresetError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return ChickPopulation(**{**PRESETS[name].get("population", {}), **overrides})
