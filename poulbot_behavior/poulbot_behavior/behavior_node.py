@@ -168,7 +168,7 @@ def _with_experiment_defaults(experiment: Experiment) -> list[ParamSpec]:
                                  f"range {list(spec.range)}") from None
     for extra in experiment.extra_parameters.values():
         specs.append(ParamSpec(extra.name, extra.value, extra.description or f"parameter of {experiment.name}",
-                               range=extra.range))
+                               range=extra.range, choices=extra.choices))
     return specs
 
 
