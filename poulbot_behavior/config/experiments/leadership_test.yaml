@@ -7,14 +7,16 @@ experiment:
   name: leadership_test
   description: lead the group from corner A to corner B and back; wait, call or fetch when it lags or spreads
   trials: $trials
-  start: corner_a
-  goal: corner_b
+  start: $start_point        # each robot its own: a robot released in B starts with start_point: corner_b
+  goal: $goal_point
   alternate: true            # trial 2 goes from B back to A, and so on
   corner_inset_m: $corner_inset_m
   require_tracking: true
 
 parameters:
   trials: 4
+  start_point: {value: corner_a, description: "where trial 1 starts (corner_a, corner_b, centre)"}
+  goal_point: {value: corner_b, description: "where trial 1 leads the group (corner_a, corner_b, centre)"}
   corner_inset_m: 0.3
   speed_mps: 0.08
   fetch_speed_mps: 0.08

@@ -31,6 +31,7 @@ key but `states` optional; see poulbot_behavior/config/experiments/ for the pape
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -62,6 +63,7 @@ class ExtraParameter:
     value: Any
     range: tuple[float, float] | None
     description: str
+    choices: tuple[str, ...] | None = None  # a text naming one of these (e.g. the point a trial starts from)
 
 
 @dataclass
@@ -206,11 +208,17 @@ class _Parser:
                     or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in xy)):
                 self.fail(f"points.{point}", f"expected [x, y] in metres, got {xy!r}")
             points[str(point)] = (float(xy[0]), float(xy[1]))
+        known = set(points) | {"corner_a", "corner_b", "centre"}
         for key in ("start", "goal"):
-            if not isinstance(settings[key], str) or settings[key] not in set(points) | {"corner_a", "corner_b",
-                                                                                        "centre"}:
-                self.fail(f"experiment.{key}", f"'{settings[key]}' is not a point (corner_a, corner_b, centre, "
+            value = settings[key]
+            name = value[1:] if isinstance(value, str) and value.startswith("$") else None
+            if name is not None:  # a parameter naming the point, e.g. each robot its own start and goal
+                value = self.parameters.get(name)
+            if not isinstance(value, str) or value not in known:
+                self.fail(f"experiment.{key}", f"'{value}' is not a point (corner_a, corner_b, centre, "
                                                f"or one under points:)")
+            if name is not None and name in self.extras:  # live changes limited to the points
+                self.extras[name] = dataclasses.replace(self.extras[name], choices=tuple(sorted(known)))
         return points
 
     def layer(self, layer, where: str) -> LayerSpec:
