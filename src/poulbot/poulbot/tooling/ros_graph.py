@@ -10,9 +10,9 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable
 
-DEFAULT_SPIN_TIME_S = 5.0
-# The list and info verbs wait for discovery to settle (below), which takes FIRST_QUIET_S and more: a longer bound.
-LISTING_SPIN_TIME_S = 10.0
+# A bound: the verbs go on as soon as the graph shows what they need; a list waits for discovery to settle
+# (below), which takes FIRST_QUIET_S and more.
+DEFAULT_SPIN_TIME_S = 10.0
 # Discovery is taken as over once the graph (the participants seen through their endpoints, the nodes, topics
 # and services) has not changed for a quiet period, and every endpoint's node is known. The quiet period grows
 # with the time the current burst of changes has taken (half of it, at least QUIET_MIN_S): on a loaded machine
@@ -38,9 +38,8 @@ class GraphError(LookupError):
 
 def add_spin_time_argument(parser, daemon: bool = False) -> None:
     """--spin-time, and with `daemon` (the verbs the graph daemon answers) --no-daemon."""
-    default = LISTING_SPIN_TIME_S if daemon else DEFAULT_SPIN_TIME_S
-    parser.add_argument("--spin-time", type=float, default=default, metavar="S",
-                        help=SPIN_TIME_HELP.format(default=default))
+    parser.add_argument("--spin-time", type=float, default=DEFAULT_SPIN_TIME_S, metavar="S",
+                        help=SPIN_TIME_HELP.format(default=DEFAULT_SPIN_TIME_S))
     if daemon:
         parser.add_argument("--no-daemon", action="store_true", help=NO_DAEMON_HELP)
 
