@@ -143,13 +143,14 @@ def live_owners(live, truth) -> dict[int, dict[int, int]]:
 
 
 def check_the_swap(ours: dict[int, dict[int, int]], swapped, truth_keys):
-    """Before the swap frame, the two ids sit on chicks 0 and 2; after it, exchanged: the imprinted chick 0 and
-    the non-imprinted chick 2 traded names, and the other imprinted chick (1) kept its own."""
+    """Before the swap's frame (the swap is from that frame on), the two ids sit on chicks 0 and 2; from it on,
+    exchanged: the imprinted chick 0 and the non-imprinted chick 2 traded names, and the other imprinted chick
+    (1) kept its own."""
     keys = sorted(truth_keys)
-    before, after = ours[keys[SWAP_AT_FRAME]], ours[keys[-1]]
+    before, at, after = ours[keys[SWAP_AT_FRAME - 1]], ours[keys[SWAP_AT_FRAME]], ours[keys[-1]]
     a, b = swapped
     assert (before[a], before[b]) == (0, 2)
-    assert (after[a], after[b]) == (2, 0)
+    assert (at[a], at[b]) == (2, 0) and (after[a], after[b]) == (2, 0)
     others = [i for i in after if i not in swapped]
     assert sorted(after[i] for i in others) == [1, 3]
 
@@ -169,6 +170,18 @@ def test_retracking_the_bag_gives_the_live_ids_and_the_swap_lands_on_its_chicks(
           f"({result.live_id_agreement:.4f}); live swap {swapped}")
     assert same / total >= 0.99 and result.live_id_agreement >= 0.99
     check_the_swap(ours, swapped, truth)
+
+
+def test_the_per_chick_features_of_the_retracking_are_the_live_ones(live_run):
+    from poulbot.analysis.features import recording_features
+    from poulbot.analysis.trajectories import load_recording
+
+    bag = live_run[0]
+    live, again = (recording_features(load_recording(bag, retrack=flag)) for flag in (False, True))
+    assert live.chick_id == again.chick_id and len(live.chick_id) == 4
+    for name in ("d_m", "v_m", "delta_m_rad"):
+        print(f"{name}: live {np.round(live.values[name], 4)}, re-tracked {np.round(again.values[name], 4)}")
+        np.testing.assert_allclose(again.values[name], live.values[name], rtol=0, atol=1e-6)
 
 
 def test_without_its_recorded_swap_the_retracking_keeps_the_chicks_named_as_before(live_run):

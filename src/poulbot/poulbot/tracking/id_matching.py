@@ -20,9 +20,12 @@ def stamp_key(time_s: float) -> int:
 class TrackTable:
     """Per frame key, {track id: (x, y)}, with the frames' times in order."""
     frames: dict[int, dict[int, np.ndarray]] = field(default_factory=dict)
+    answers: dict[int, int] = field(default_factory=dict)  # per frame key, how many times it was added
 
     def add(self, time_s: float, positions: dict[int, np.ndarray]) -> None:
-        self.frames[stamp_key(time_s)] = positions
+        key = stamp_key(time_s)
+        self.frames[key] = positions
+        self.answers[key] = self.answers.get(key, 0) + 1
 
     def ids(self) -> set[int]:
         return {i for frame in self.frames.values() for i in frame}
@@ -33,7 +36,7 @@ class TrackTable:
         return set(self.frames[max(keys)]) if keys else set()
 
     def copy(self) -> TrackTable:
-        return TrackTable({k: dict(v) for k, v in self.frames.items()})
+        return TrackTable({k: dict(v) for k, v in self.frames.items()}, dict(self.answers))
 
     def apply(self, action: str, from_s: float, track_id: int, other_track_id: int = -1) -> None:
         """A correction as a table sees it: a swap exchanges the two ids from `from_s` on, a delete drops the

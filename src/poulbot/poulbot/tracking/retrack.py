@@ -281,6 +281,7 @@ class _Replay:
 
         configs = self.recording.configs
         first_config = True
+        replayed: dict[int, int] = {}  # per frame key, the copies replayed (as many as the live tracker answered)
         for connection, _, raw in reader.messages(connections=self.recording.foreground + configs):
             message = reader.deserialize(raw, connection.msgtype)
             if connection in configs:
@@ -289,9 +290,12 @@ class _Replay:
                 first_config = False
                 continue
             time_s = stamp_s(message.header)
-            if self.live is not None and not self.all_frames and stamp_key(time_s) not in self.live.frames:
-                self.not_answered += 1
-                continue
+            key = stamp_key(time_s)
+            if self.live is not None and not self.all_frames:
+                if replayed.get(key, 0) >= self.live.answers.get(key, 0):  # the live tracker never took this copy
+                    self.not_answered += 1
+                    continue
+                replayed[key] = replayed.get(key, 0) + 1
             self.place_due(time_s)
             try:
                 points, weights, blobs = foreground_arrays(message)
@@ -367,7 +371,7 @@ class _Replay:
         `poulbot analyze` fixes the live tracks), on the live ids the table now carries."""
         for p in self.placed:
             c = p.correction
-            if not (p.recorded and p.after and c.action == "swap" and c.from_s < p.due_s):
+            if not (p.recorded and p.after and c.action == "swap" and c.from_s <= p.due_s):
                 continue
             if self.target is not None:
                 late = self.target.copy()
