@@ -1,10 +1,16 @@
 """robot_bridge: the real PoulBot behind the simulator's topic interface, so that the behaviour node cannot tell
 them apart. It talks ASEBA over a serial link (pyserial URL: a Bluetooth serial device, or socket://host:port)
-with the event table of a YAML file (poulbot.robot.aseba_table).
+with the event table of a YAML file (poulbot.robot.aseba_table), which the robot's program
+(poulbot_behavior/aseba/*.aesl, written from the same table) implements.
 
 In the robot's namespace: subscribes `cmd_vel` (-> set_speed, capped), `leds` (-> set_leds, one per ring),
 `call` (-> play_call / stop_call); publishes `state` (link, behaviour, battery, measured velocity), `battery`,
 `proximity` from the robot's events. Also `experiment/events` on link loss and recovery.
+
+The program sends a heartbeat every HEARTBEAT_MS (the table's constants), so a quiet robot that is alive
+keeps the link up under `link_timeout_s`; the heartbeat also carries the program's speed limit (which the
+bridge sets with set_speed_limit and checks) and the count of its own watchdog's stops: the program stops the
+wheels when no set_speed came for WATCHDOG_MS, e.g. when the bridge was killed.
 
 Safety: the robot is sent a stop (speed 0) as the first message of every connection (it may still run the last
 command it heard before the link broke, and the behaviour node's commands are stale by then), when no cmd_vel
@@ -32,8 +38,9 @@ from sensor_msgs.msg import BatteryState
 from poulbot.robot import aseba_codec as codec
 from poulbot.robot.commands import KIND_CALL, KIND_LEDS, CommandError, check_call, check_leds, check_twist
 from poulbot.robot.aseba_link import AsebaLink, Backoff, LinkState, check_port_url
-from poulbot.robot.aseba_table import TableError, check_bridge_events, load_table
+from poulbot.robot.aseba_table import FROM_ROBOT, TableError, check_bridge_events, load_table
 from poulbot.robot.body import IR_RANGE_M, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, WHEEL_BASE_M
+from poulbot.robot.led_patterns import check_ring_rotations
 from poulbot.robot.wheels import cap_wheels, twist_to_wheels, wheels_to_twist
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
@@ -54,15 +61,17 @@ PARAMETERS = [
               range=(0.01, 10.0)),
     ParamSpec("reconnect_max_s", 5.0, "longest delay between reconnection attempts", range=(0.1, 120.0),
               constraints="reconnect_initial_s <= reconnect_max_s"),
-    ParamSpec("link_timeout_s", 2.0, "the link counts as lost when nothing arrived for this long (0 = only on a "
-              "port error; a dead Bluetooth link may give none)", range=(0.0, 60.0), read_only=True),
+    ParamSpec("link_timeout_s", 2.0, "the link counts as lost when nothing arrived for this long (the robot's "
+              "program sends a heartbeat every HEARTBEAT_MS; 0 = only on a port error, and a dead Bluetooth link may "
+              "give none)", range=(0.0, 60.0), read_only=True),
     ParamSpec("cmd_timeout_s", 0.5, "the robot is stopped when no cmd_vel arrived for this long",
               range=(0.05, 5.0)),
     ParamSpec("max_linear_mps", MAX_LINEAR_MPS, "cap on the commanded linear speed", range=(0.0, 0.5)),
     ParamSpec("max_angular_radps", MAX_ANGULAR_RADPS, "cap on the commanded angular speed",
               range=(0.0, 10.0)),
     ParamSpec("max_wheel_mps", MAX_LINEAR_MPS, "cap on each treel's speed (both scaled together, so the "
-              "path's curvature is kept); also written to the robot's speed_limit variable", range=(0.0, 0.5)),
+              "path's curvature is kept); also sent as the robot program's own limit (set_speed_limit)",
+              range=(0.0, 0.5)),
     ParamSpec("wheel_base_m", WHEEL_BASE_M, "distance between the treels", range=(0.05, 0.5),
               read_only=True),
     ParamSpec("ir_range_max_m", IR_RANGE_M, "IR readings at or beyond this distance mean nothing in range",
@@ -76,6 +85,15 @@ def _check_rules(values) -> str | None:
         return (f"reconnect_initial_s ({values['reconnect_initial_s']}) must not exceed reconnect_max_s "
                 f"({values['reconnect_max_s']})")
     return None
+
+
+def _check_heartbeat(link_timeout_s: float, table) -> None:
+    """A link timeout shorter than three heartbeats would drop a robot that is alive but has nothing to say."""
+    heartbeat_s = table.constants.get("HEARTBEAT_MS", 0) / 1000.0
+    if 0 < link_timeout_s < 3 * heartbeat_s:
+        raise ValueError(f"link_timeout_s = {link_timeout_s:g} s is shorter than three of the robot's heartbeats "
+                         f"(HEARTBEAT_MS = {heartbeat_s * 1000:g} in {table.source}): use at least "
+                         f"{3 * heartbeat_s:g} s, or 0")
 
 
 def _table_path(value: str) -> Path:
@@ -101,6 +119,7 @@ class RobotBridgeNode(Node):
             check_port_url(p["port_url"])
             self.table = load_table(_table_path(p["table_file"]))
             check_bridge_events(self.table)
+            _check_heartbeat(p["link_timeout_s"], self.table)
         except (ValueError, TableError) as error:
             raise ParameterError(str(error)) from None
         self.stop_message = self.table.encode("set_speed", left=0.0, right=0.0)
@@ -112,6 +131,7 @@ class RobotBridgeNode(Node):
         self.counts = {"unknown_events": 0, "malformed_events": 0, "commands_dropped": 0, "watchdog_stops": 0}
         self.last_command_time = None  # monotonic time of the last cmd_vel acted on; None = stopped
         self.speed_limit_confirmed = None
+        self.robot_watchdog_stops = 0  # as the robot's heartbeat last said
         self.dropped_reported = (0, 0, 0, 0)
         self.line_drops_counted: dict[str, int] = {}
 
@@ -180,8 +200,9 @@ class RobotBridgeNode(Node):
     def _on_leds(self, message: LedPattern) -> None:
         try:
             _rgb, _intensity, blink_s = check_leds(message)
-            events = [self.table.encode("set_leds", ring=ring, blink_period=blink_s, rgb=values)
-                      for ring, values in enumerate(led_ring_values(message))]
+            rotations = check_ring_rotations(message)
+            events = [self.table.encode("set_leds", ring=ring, blink_period=blink_s, rotation=rotation, rgb=values)
+                      for ring, (values, rotation) in enumerate(zip(led_ring_values(message), rotations))]
         except (CommandError, TableError) as error:  # (TableError: a table whose words cannot carry the values)
             self._refuse(KIND_LEDS, str(error))
             return
@@ -212,13 +233,9 @@ class RobotBridgeNode(Node):
             self.counts["commands_dropped"] += 1
 
     def _speed_limit_messages(self) -> list[codec.Message]:
-        """Write the wheel cap to the robot's own speed_limit variable (if the table has one) and read it back."""
-        spec = self.table.variables.get("speed_limit")
-        if spec is None:
-            return []
-        raw = round(self.params.values["max_wheel_mps"] * spec.scale)
-        return [codec.set_variables(self.table.node_id, spec.address, [raw] * spec.size),
-                codec.get_variables(self.table.node_id, spec.address, spec.size)]
+        """The wheel cap as the robot program's own limit (its heartbeat says it back)."""
+        self.speed_limit_confirmed = None
+        return [self.table.encode("set_speed_limit", limit=self.params.values["max_wheel_mps"])]
 
     def _retune(self, parameters) -> None:
         # rclpy runs post-set callbacks newest first, so the table's own update of `values` comes after this.
@@ -261,15 +278,12 @@ class RobotBridgeNode(Node):
                 node, version = codec.parse_node_present(message)
                 self.get_logger().info(f"{self.robot_id}: ASEBA node {node} present (protocol {version})")
                 return
-            if message.type == codec.MessageType.VARIABLES:
-                self._on_variables(codec.parse_variables(message))
-                return
             event = self.table.decode(message)
         except (codec.CodecError, TableError) as error:
             self.counts["malformed_events"] += 1
             self._refuse("aseba message malformed", str(error))
             return
-        if event is None or event.name not in ("battery", "proximity", "robot_state"):
+        if event is None or event.name not in FROM_ROBOT:
             self.counts["unknown_events"] += 1
             self._refuse("aseba message unexpected", f"message type 0x{message.type:04x} from node "
                          f"{message.source} ({event.name if event else 'not in ' + self.table.source}) is not one "
@@ -283,23 +297,29 @@ class RobotBridgeNode(Node):
         elif event.name == "proximity":
             self.proximity_pub.publish(bridge_proximity_message(self.robot_id, stamp, values["ranges"],
                                                                 self.params.values["ir_range_max_m"]))
+        elif event.name == "heartbeat":
+            self._on_heartbeat(values)
         else:
             self.behavior = self.table.behavior_name(values["behavior"])
             self.motors_enabled = bool(values["motors_enabled"])
             self.measured_twist = wheels_to_twist(values["left"], values["right"], self.params.values["wheel_base_m"])
 
-    def _on_variables(self, variables: codec.Variables) -> None:
-        spec = self.table.variables.get("speed_limit")
-        if spec is None or variables.start != spec.address or not variables.values:
-            return
-        limit_mps = variables.values[0] / spec.scale
-        wanted = self.params.values["max_wheel_mps"]
-        self.speed_limit_confirmed = abs(limit_mps - wanted) <= 1.0 / spec.scale
-        if self.speed_limit_confirmed:
-            self.get_logger().info(f"{self.robot_id}: robot speed_limit = {limit_mps:g} m/s, as set")
-        else:
-            self.get_logger().warning(f"{self.robot_id}: robot speed_limit = {limit_mps:g} m/s, not the "
-                                      f"{wanted:g} m/s written: check the table's variables")
+    def _on_heartbeat(self, values) -> None:
+        """The robot's speed limit checked against ours (logged when that changes), and its watchdog's stops."""
+        limit_mps, wanted = values["speed_limit"], self.params.values["max_wheel_mps"]
+        confirmed = abs(limit_mps - wanted) <= 1.5 / self.table.event("heartbeat").arguments[1].scale
+        if confirmed != self.speed_limit_confirmed:
+            self.speed_limit_confirmed = confirmed
+            if confirmed:
+                self.get_logger().info(f"{self.robot_id}: robot speed limit = {limit_mps:g} m/s, as set")
+            else:
+                self.get_logger().warning(f"{self.robot_id}: robot speed limit = {limit_mps:g} m/s, not the "
+                                          f"{wanted:g} m/s sent: is the robot running poulbot_behavior/aseba's program?")
+        stops = int(values["watchdog_stops"])
+        if stops > self.robot_watchdog_stops:
+            self.get_logger().warning(f"{self.robot_id}: the robot's own watchdog stopped the wheels ({stops} time(s) "
+                                      "so far): no set_speed reached it for WATCHDOG_MS")
+        self.robot_watchdog_stops = stops
 
     def _event(self, kind: int, description: str, stamp) -> None:
         event = ExperimentEvent(type=kind, source=self.get_fully_qualified_name(), robot_id=self.robot_id,

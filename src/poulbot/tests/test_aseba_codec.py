@@ -55,9 +55,16 @@ def test_table_encodes_si_values_as_scaled_words(table):
     check_bridge_events(table)
     message = table.encode("set_speed", left=0.1234, right=-0.05)
     assert message.type == table.event("set_speed").id and message.signed_words == (123, -50)
-    colours = [0.5] * 72
-    message = table.encode("set_leds", ring=2, blink_period=0.25, rgb=colours)
-    assert message.signed_words == (2, 250, *([50] * 72))
+    colours = [1.0, 0.5, 0.0] * 24  # 5 bits a channel, r g b high to low in one word
+    message = table.encode("set_leds", ring=2, blink_period=0.25, rotation=-0.5, rgb=colours)
+    assert message.signed_words == (2, 250, -500, *([(31 << 10) | (16 << 5)] * 24))
+    decoded = table.decode(codec.Message(1, message.type, message.payload)).values["rgb"]
+    assert decoded == pytest.approx(colours, abs=0.5 / 31)
+
+
+def test_packed_values_outside_their_bits_are_refused(table):
+    with pytest.raises(TableError, match=r"set_leds.rgb: packed values must lie in \[0, 1\] \(5 bits"):
+        table.encode("set_leds", ring=0, blink_period=0.0, rotation=0.0, rgb=[1.2] + [0.0] * 71)
 
 
 def test_table_decodes_robot_events_to_si_units_and_no_reading_to_inf(table):
@@ -77,9 +84,9 @@ def test_values_that_do_not_fit_the_table_are_refused_with_the_range(table):
     with pytest.raises(TableError, match=r"set_speed.left = 40 .* values must lie in \[-32.768, 32.767\]"):
         table.encode("set_speed", left=40.0, right=0.0)
     with pytest.raises(TableError, match="takes 72 value"):
-        table.encode("set_leds", ring=0, blink_period=0.0, rgb=[0.0] * 3)
+        table.encode("set_leds", ring=0, blink_period=0.0, rotation=0.0, rgb=[0.0] * 3)
     with pytest.raises(TableError, match="takes 72 values, got the single value 0.5"):
-        table.encode("set_leds", ring=0, blink_period=0.0, rgb=0.5)
+        table.encode("set_leds", ring=0, blink_period=0.0, rotation=0.0, rgb=0.5)
     with pytest.raises(TableError, match=r"takes arguments \['left', 'right'\]"):
         table.encode("set_speed", left=0.0)
     with pytest.raises(TableError, match="no 'none' value"):
@@ -91,13 +98,16 @@ def _doc():
 
 
 @pytest.mark.parametrize("edit, problem", [
-    (lambda d: d["events"]["battery"].update(id=0), r"event ids \[0\] are used by more than one event"),
+    (lambda d: d["events"]["battery"].update(id=0), r"event ids must be 0, 1, 2... in the order the events are "
+                                                    r"listed .* got \[0, 1, 2, 3, 4, 0, 6, 7, 8\]"),
     (lambda d: d["events"]["battery"].update(id=40000), r"events.battery.id must be an integer in \[0, 32767\]"),
     (lambda d: d["events"]["battery"].update(direction="up"), "direction must be one of to_robot, from_robot"),
     (lambda d: d["events"]["battery"]["args"][0].update(scale=0), "scale must be a positive number"),
     (lambda d: d["events"]["battery"]["args"][0].update(colour=1), "unknown keys"),
     (lambda d: d.update(node_id="one"), r"node_id must be an integer in \[1, 65534\]"),
-    (lambda d: d["variables"]["speed_limit"].update(address=-1), r"address must be an integer in \[0, 65535\]"),
+    (lambda d: d["variables"].update(speed_limit={"address": -1}), r"address must be an integer in \[0, 65535\]"),
+    (lambda d: d["events"]["set_leds"]["args"][3].update(count=71), r"multiple of pack \(3\)"),
+    (lambda d: d["constants"].update(TICK_MS=1.5), r"constants.TICK_MS must be an integer"),
     (lambda d: d["events"]["battery"]["args"][0].update(range=[5, 1]),
      r"battery.args\[0\].range must be \[low, high\]"),
     (lambda d: d["events"]["battery"]["args"][0].update(range=[0, ".nan"]),
@@ -112,7 +122,13 @@ def test_malformed_tables_are_refused_naming_the_entry(edit, problem):
 
 def test_the_bridge_refuses_a_table_without_its_events_or_arguments(tmp_path):
     doc = _doc()
+    del doc["events"]["heartbeat"]  # (the last: the others keep their ids)
+    with pytest.raises(TableError, match="no event 'heartbeat'"):
+        check_bridge_events(table_from_dict(doc))
+    doc = _doc()
     del doc["events"]["proximity"]
+    for later in ("robot_state", "heartbeat"):
+        doc["events"][later]["id"] -= 1
     with pytest.raises(TableError, match="no event 'proximity'"):
         check_bridge_events(table_from_dict(doc))
     doc = _doc()
@@ -151,11 +167,11 @@ def test_frame_rules_read_one_direction_from_the_speakers_with_the_tables_ranges
     assert not rules.plausible_payload(battery, codec.pack_words([3700, 1001]))
     assert rules.plausible_payload(proximity, codec.pack_words([-1] * 23 + [2000]))
     assert not rules.plausible_payload(proximity, codec.pack_words([-1] * 23 + [2001]))
-    address = table.variables["speed_limit"].address
-    assert rules.plausible_frame(codec.Message(1, codec.MessageType.VARIABLES, codec.pack_words([address, 300]))
-                                 .encode())
+    heartbeat = table.event("heartbeat").id
+    assert rules.plausible_payload(heartbeat, codec.pack_words([-5, 300, 2]))
+    assert not rules.plausible_payload(heartbeat, codec.pack_words([1, 1300, 0]))  # a limit above 1 m/s
     assert not rules.plausible_frame(codec.Message(1, codec.MessageType.VARIABLES, codec.pack_words([0, 300]))
-                                     .encode())
+                                     .encode())  # the table reads no variables
     assert not rules.plausible_frame(codec.Message(1, codec.MessageType.NODE_PRESENT, codec.pack_words([900]))
                                      .encode())
     to_robot = table.frame_rules("to_robot")

@@ -157,8 +157,8 @@ def test_unknown_events_are_garbage_by_default_and_when_allowed_pass_in_sync_but
 # --- the robot's own traffic under the bridge's table (issue 21: 50 truncated frames gave 14 phantoms) ------
 
 def _robot_traffic(rng, count):
-    """What a robot sends the bridge, under the reference table: battery, proximity, state, the speed_limit
-    read back, node presence; in plausible values."""
+    """What a robot sends the bridge, under the reference table: battery, proximity, state, the heartbeat,
+    node presence; in plausible values."""
     from poulbot.robot.aseba_table import load_table
     from test.helpers.ros_testing import ROOT
 
@@ -175,7 +175,8 @@ def _robot_traffic(rng, count):
             message = table.encode("robot_state", behavior=rng.integers(4), motors_enabled=rng.integers(2),
                                    left=rng.uniform(-0.3, 0.3), right=rng.uniform(-0.3, 0.3))
         elif kind == 3:
-            message = codec.Message(0, codec.MessageType.VARIABLES, codec.pack_words([2, rng.integers(0, 500)]))
+            message = table.encode("heartbeat", count=rng.integers(-32768, 32768), speed_limit=rng.uniform(0, 0.5),
+                                   watchdog_stops=rng.integers(0, 100))
         else:
             message = codec.Message(0, codec.MessageType.NODE_PRESENT, codec.pack_words([5]))
         frames.append(codec.Message(table.node_id, message.type, message.payload))

@@ -51,7 +51,8 @@ def robot_traffic(seed: int, count: int) -> list[codec.Message]:
             message = TABLE.encode("robot_state", behavior=rng.integers(4), motors_enabled=rng.integers(2),
                                    left=rng.uniform(-0.3, 0.3), right=rng.uniform(-0.3, 0.3))
         elif kind == 3:
-            message = codec.Message(NODE, codec.MessageType.VARIABLES, codec.pack_words([2, rng.integers(0, 500)]))
+            message = TABLE.encode("heartbeat", count=rng.integers(-32768, 32768), speed_limit=rng.uniform(0, 0.5),
+                                   watchdog_stops=rng.integers(0, 100))
         else:
             message = codec.Message(NODE, codec.MessageType.NODE_PRESENT, codec.pack_words([5]))
         frames.append(codec.Message(NODE, message.type, message.payload))
@@ -179,7 +180,7 @@ def test_led_patterns_are_refused_or_encode_for_every_ring(pattern):
     assert len(rgb) == 72 and all(0 <= c <= 1 for triple in rgb for c in triple) and 0 <= intensity <= 1
     for ring in range(3):
         values = [c * intensity for triple in rgb[ring * 24:(ring + 1) * 24] for c in triple]
-        TABLE.encode("set_leds", ring=ring, blink_period=blink_s, rgb=values)
+        TABLE.encode("set_leds", ring=ring, blink_period=blink_s, rotation=0.0, rgb=values)
 
 
 @given(calls)

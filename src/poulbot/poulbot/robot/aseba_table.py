@@ -6,8 +6,14 @@ in order; an argument is `count` int16 words holding `round(value * scale)` of a
 with scale 1000 puts mm/s on the wire). An argument may name a raw `none` value that stands for "no reading"
 (decoded as +inf, encoded from any non-finite value), and a `range: [low, high]` (SI units) of the values it
 can plausibly carry: the stream decoder drops a frame whose words fall outside (`frame_rules`), since with no
-checksum on the line that is how a truncated or corrupted frame shows. Variables are slices of the node's
-memory (address, size, scale) read and written with GET/SET_VARIABLES.
+checksum on the line that is how a truncated or corrupted frame shows. An argument may `pack` 2 or 3 values
+in each word (15 // pack bits each, the first value in the high bits): the LED colours, so that one ring fits the
+32-word event buffer of small Aseba nodes. Variables are slices of the node's memory (address, size, scale) read
+and written with GET/SET_VARIABLES.
+
+The ids are the events' positions in the robot program's `<event>` list (Aseba numbers user events in the order
+they are declared), so they run 0, 1, 2... in the table's order: poulbot.robot.aesl writes the program's list
+from this table and checks a program against it.
 """
 from __future__ import annotations
 
@@ -26,13 +32,16 @@ DIRECTIONS = ("to_robot", "from_robot")
 # What the bridge needs from the table: event -> argument names, in order.
 BRIDGE_EVENTS = {
     "set_speed": ("left", "right"),
-    "set_leds": ("ring", "blink_period", "rgb"),
+    "set_leds": ("ring", "blink_period", "rotation", "rgb"),
+    "set_speed_limit": ("limit",),
     "play_call": ("sound", "frequency", "duration", "repetition_rate", "repetitions", "volume"),
     "stop_call": (),
     "battery": ("voltage", "percentage"),
     "proximity": ("ranges",),
     "robot_state": ("behavior", "motors_enabled", "left", "right"),
+    "heartbeat": ("count", "speed_limit", "watchdog_stops"),
 }
+FROM_ROBOT = ("battery", "proximity", "robot_state", "heartbeat")
 
 
 class TableError(ValueError):
@@ -47,9 +56,21 @@ class ArgumentSpec:
     unit: str = ""
     none: int | None = None  # raw word meaning "no reading"
     range: tuple[float, float] | None = None  # plausible values (SI units), checked on what the robot sends
+    pack: int = 1  # values per word
+
+    @property
+    def words(self) -> int:
+        return self.count // self.pack
+
+    @property
+    def bits(self) -> int:
+        """Bits of one packed value (15 // pack: the word stays positive)."""
+        return 15 // self.pack
 
     def word_range(self) -> WordRange:
         """(low, high, extra) of one raw word: int16 bounds from `range`, and the `none` value."""
+        if self.pack > 1:
+            return 0, (1 << (self.bits * self.pack)) - 1, None
         if self.range is None:
             return INT16_MIN, INT16_MAX, self.none
         low, high = (round(v * self.scale) for v in self.range)
@@ -75,9 +96,25 @@ class ArgumentSpec:
                                  f"[{INT16_MIN}, {INT16_MAX}] (scale {self.scale:g}): "
                                  f"values must lie in [{INT16_MIN / self.scale:g}, {INT16_MAX / self.scale:g}]")
             words.append(raw)
+        return words if self.pack == 1 else self._packed(words, event)
+
+    def _packed(self, raws: list[int], event: str) -> list[int]:
+        top = (1 << self.bits) - 1
+        if not all(0 <= raw <= top for raw in raws):
+            raise TableError(f"{event}.{self.name}: packed values must lie in [0, {top / self.scale:g}] "
+                             f"({self.bits} bits, scale {self.scale:g})")
+        words = []
+        for index in range(0, len(raws), self.pack):
+            word = 0
+            for raw in raws[index:index + self.pack]:
+                word = (word << self.bits) | raw
+            words.append(word)
         return words
 
     def decode(self, words: Sequence[int]) -> float | tuple[float, ...]:
+        if self.pack > 1:
+            top = (1 << self.bits) - 1
+            words = [(w >> (self.bits * (self.pack - 1 - k))) & top for w in words for k in range(self.pack)]
         values = tuple(math.inf if self.none is not None and w == self.none else w / self.scale for w in words)
         return values[0] if self.count == 1 else values
 
@@ -91,7 +128,7 @@ class EventSpec:
 
     @property
     def word_count(self) -> int:
-        return sum(a.count for a in self.arguments)
+        return sum(a.words for a in self.arguments)
 
 
 @dataclass(frozen=True)
@@ -120,6 +157,7 @@ class AsebaTable:
     sounds: tuple[str, ...]  # SoundCall.sound_name -> its index, the `sound` argument of play_call
     behaviors: tuple[str, ...]  # robot_state's behavior code -> name
     source: str = "<table>"
+    constants: Mapping[str, int] = field(default_factory=dict)  # the robot program's named constants
     _by_id: dict[int, EventSpec] = field(init=False, repr=False, compare=False)  # event id -> its spec
 
     def __post_init__(self) -> None:
@@ -151,8 +189,8 @@ class AsebaTable:
                              f"{len(message.payload)} bytes")
         values, index = {}, 0
         for argument in spec.arguments:
-            values[argument.name] = argument.decode(words[index:index + argument.count])
-            index += argument.count
+            values[argument.name] = argument.decode(words[index:index + argument.words])
+            index += argument.words
         return Event(spec.name, message.source, values)
 
     def frame_rules(self, direction: str = "from_robot") -> FrameRules:
@@ -167,7 +205,7 @@ class AsebaTable:
                           system_direction=NODE_TO_HOST if direction == "from_robot" else HOST_TO_NODE,
                           sources=frozenset({self.node_id, HOST_SOURCE} if direction == "from_robot"
                                             else {HOST_SOURCE}),
-                          word_ranges={e.id: tuple(a.word_range() for a in e.arguments for _ in range(a.count))
+                          word_ranges={e.id: tuple(a.word_range() for a in e.arguments for _ in range(a.words))
                                        for e in events},
                           variable_slices=frozenset((v.address, v.size) for v in self.variables.values())
                           if direction == "from_robot" else None)
@@ -201,14 +239,19 @@ def _scale(value: Any, where: str) -> float:
 def _argument(doc: Any, where: str) -> ArgumentSpec:
     if not isinstance(doc, Mapping) or not isinstance(doc.get("name"), str):
         raise TableError(f"{where} must be a mapping with a 'name', got {doc!r}")
-    unknown = set(doc) - {"name", "count", "scale", "unit", "none", "range"}
+    unknown = set(doc) - {"name", "count", "scale", "unit", "none", "range", "pack"}
     if unknown:
-        raise TableError(f"{where}: unknown keys {sorted(unknown)} (allowed: name, count, scale, unit, none, range)")
-    none = doc.get("none")
-    return ArgumentSpec(name=doc["name"], count=_int(doc.get("count", 1), f"{where}.count", 1, MAX_PAYLOAD_BYTES // 2),
-                        scale=_scale(doc.get("scale", 1.0), f"{where}.scale"), unit=str(doc.get("unit", "")),
+        raise TableError(f"{where}: unknown keys {sorted(unknown)} (allowed: name, count, scale, unit, none, range, "
+                         "pack)")
+    none, pack = doc.get("none"), _int(doc.get("pack", 1), f"{where}.pack", 1, 3)
+    count = _int(doc.get("count", 1), f"{where}.count", 1, pack * MAX_PAYLOAD_BYTES // 2)
+    if count % pack or (pack > 1 and none is not None):
+        raise TableError(f"{where}: a packed argument needs a count that is a multiple of pack ({pack}) and no "
+                         f"'none', got count {count}")
+    return ArgumentSpec(name=doc["name"], count=count, scale=_scale(doc.get("scale", 1.0), f"{where}.scale"),
+                        unit=str(doc.get("unit", "")),
                         none=None if none is None else _int(none, f"{where}.none", INT16_MIN, INT16_MAX),
-                        range=_range(doc.get("range"), f"{where}.range"))
+                        range=_range(doc.get("range"), f"{where}.range"), pack=pack)
 
 
 def _range(value: Any, where: str) -> tuple[float, float] | None:
@@ -245,7 +288,7 @@ def _names(doc: Any, where: str) -> tuple[str, ...]:
 def table_from_dict(doc: Any, source: str = "<table>") -> AsebaTable:
     if not isinstance(doc, Mapping):
         raise TableError(f"{source}: expected a mapping with node_id, events, variables, sounds, behaviors")
-    unknown = set(doc) - {"node_id", "events", "variables", "sounds", "behaviors"}
+    unknown = set(doc) - {"node_id", "events", "variables", "sounds", "behaviors", "constants"}
     if unknown:
         raise TableError(f"{source}: unknown keys {sorted(unknown)}")
     events_doc = doc.get("events")
@@ -253,9 +296,9 @@ def table_from_dict(doc: Any, source: str = "<table>") -> AsebaTable:
         raise TableError(f"{source}: 'events' must be a mapping of event name -> id, direction, args")
     events = {name: _event(name, e, f"{source}: events.{name}") for name, e in events_doc.items()}
     ids = [e.id for e in events.values()]
-    duplicates = sorted({i for i in ids if ids.count(i) > 1})
-    if duplicates:
-        raise TableError(f"{source}: event ids {duplicates} are used by more than one event")
+    if ids != list(range(len(ids))):
+        raise TableError(f"{source}: event ids must be 0, 1, 2... in the order the events are listed (Aseba numbers "
+                         f"a program's events by their position), got {ids}")
     variables = {}
     for name, v in (doc.get("variables") or {}).items():
         where = f"{source}: variables.{name}"
@@ -266,7 +309,14 @@ def table_from_dict(doc: Any, source: str = "<table>") -> AsebaTable:
                                        _scale(v.get("scale", 1.0), f"{where}.scale"), str(v.get("unit", "")))
     return AsebaTable(node_id=_int(doc.get("node_id"), f"{source}: node_id", 1, 0xFFFE), events=events,
                       variables=variables, sounds=_names(doc.get("sounds", []), f"{source}: sounds"),
-                      behaviors=_names(doc.get("behaviors", []), f"{source}: behaviors"), source=source)
+                      behaviors=_names(doc.get("behaviors", []), f"{source}: behaviors"), source=source,
+                      constants=_constants(doc.get("constants") or {}, f"{source}: constants"))
+
+
+def _constants(doc: Any, where: str) -> dict[str, int]:
+    if not isinstance(doc, Mapping) or not all(isinstance(n, str) and n.isidentifier() for n in doc):
+        raise TableError(f"{where} must map names (letters, digits, _) to integers, got {doc!r}")
+    return {name: _int(value, f"{where}.{name}", INT16_MIN, INT16_MAX) for name, value in doc.items()}
 
 
 def load_table(path: str | Path) -> AsebaTable:
@@ -281,11 +331,11 @@ def check_bridge_events(table: AsebaTable) -> None:
         if got != arguments:
             raise TableError(f"{table.source}: event {name} must have arguments {list(arguments)} in this order, "
                              f"has {list(got)}")
-        expected_direction = "from_robot" if name in ("battery", "proximity", "robot_state") else "to_robot"
+        expected_direction = "from_robot" if name in FROM_ROBOT else "to_robot"
         if spec.direction != expected_direction:
             raise TableError(f"{table.source}: event {name} must be {expected_direction}, is {spec.direction}")
     if table.event("proximity").word_count != IR_SENSOR_COUNT:
         raise TableError(f"{table.source}: proximity must carry {IR_SENSOR_COUNT} values (one per IR sensor)")
-    if table.event("set_leds").arguments[2].count != 3 * LEDS_PER_RING:
+    if table.event("set_leds").arguments[3].count != 3 * LEDS_PER_RING:
         raise TableError(f"{table.source}: set_leds.rgb must carry {3 * LEDS_PER_RING} values ({LEDS_PER_RING} LEDs x "
                          "r, g, b of one ring)")
