@@ -48,6 +48,7 @@ class RecordingResult:
     corrections_applied: int
     features: FeatureTable
     leadership: Leadership | None = None
+    following: list[dict] = field(default_factory=list)  # several robots: who followed whom (analysis.following)
 
 
 @dataclass
@@ -203,6 +204,11 @@ def _analyse_one(trajectories: Trajectories, path: Path, name: str, folder: Path
         _write_rows(out / "episodes.csv", lead.episodes_rows(), ["state", "start_s", "end_s", "duration_s"])
         _write_json(out / "leadership.json", {**lead.summary(), "cross_correlation": {
             "lags_s": lead.lags_s.tolist(), "correlation": lead.correlations.tolist()}})
+    if len(trajectories.robot_ids) > 1:  # several robots: which one each chick followed
+        from poulbot.analysis.following import COLUMNS, following_table
+
+        result.following = following_table(trajectories)
+        _write_rows(out / "who_follows_whom.csv", result.following, list(COLUMNS))
     return result
 
 
@@ -362,4 +368,6 @@ def _html_group_test(r: RecordingResult) -> list[str]:
     parts.append(f"</table><p><a href='recordings/{e(r.name)}/leadership.csv'>series</a>, "
                  f"<a href='recordings/{e(r.name)}/episodes.csv'>episodes</a>, "
                  f"<a href='recordings/{e(r.name)}/leadership.json'>numbers</a></p>")
-    return parts
+    from poulbot.analysis.following import html_table
+
+    return parts + html_table(r.following, r.name)
