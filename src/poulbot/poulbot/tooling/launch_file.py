@@ -19,6 +19,19 @@
         max_restarts: 3          # with on_exit: restart
         process: vision          # optional: nodes naming the same process share one (with `plugin`)
         plugin: poulbot_vision.camera_node:CameraNode
+        robots: each             # optional, with a top-level `robots:` list (below): one node per robot
+    robots:                      # optional: several robots as one setting
+      - poulbot1                 # a name: its marker colour set is its place in the list
+      - {id: poulbot2, start: corner_b, goal: corner_a, markers: 1, parameters: {speed_mps: 0.1}}
+
+Several robots: a node with `robots: each` runs once per robot, in the robot's namespace (/poulbot2/behavior),
+with `robot_id` set, the robot's `start`/`goal` as the leadership test's start_point/goal_point and its
+`parameters`; its remappings are derived: the shared topics (vision/robots, tracking/..., experiment/events,
+audio/calls, sim/ground_truth, camera/...) stay global, the robot's own (cmd_vel, leds, call, state, battery,
+proximity) go to /ROBOT/..., and its status and services stay in the namespace (/poulbot2/behavior/status,
+/poulbot2/behavior/emergency_stop, /poulbot2/experiment/start ...). A node with `robots: all` gets
+`robot_ids` (and `marker_colours`, where it has that parameter) for every robot; `robot: ID` names one robot's
+node (it gets `robot_id`). Two robots with one id or one marker colour set, and an unknown robot, are refused.
 
 Substitutions in strings: $(find-pkg-share PKG), $(env NAME) or $(env NAME default), $(dirname) (the launch
 file's folder), $(run_dir). Inline parameters are written to a params file in the run folder, so every node
@@ -47,7 +60,7 @@ from poulbot.tooling.ros_params import (
 
 ON_EXIT_CHOICES = ("shutdown", "restart", "ignore")
 _NODE_KEY_ORDER = ("name", "package", "executable", "namespace", "parameters", "remappings", "arguments", "env",
-                   "on_exit", "max_restarts", "restart_delay_s", "process", "plugin")
+                   "on_exit", "max_restarts", "restart_delay_s", "process", "plugin", "robots", "robot")
 _LAUNCH_KEY_ORDER = ("name", "duration_s", "output_dir", "stop_timeout_s")
 _NODE_KEYS = set(_NODE_KEY_ORDER)
 _LAUNCH_KEYS = set(_LAUNCH_KEY_ORDER)
@@ -86,6 +99,8 @@ class NodeSpec:
     restart_delay_s: float = 1.0
     process: str = ""
     plugin: str = ""
+    robots: str = ""  # "each" | "all" | "" (see the module's doc)
+    robot: str = ""
 
     @property
     def fully_qualified_name(self) -> str:
@@ -112,6 +127,7 @@ class LaunchFile:
     duration_s: float = 0.0
     output_dir: str = "runs"
     stop_timeout_s: float = 4.0
+    robots: list["RobotEntry"] = field(default_factory=list)
 
     def processes(self) -> dict[str, list[NodeSpec]]:
         """Process name -> the nodes it runs: one node per process, named after the node's namespace and name
@@ -337,12 +353,20 @@ def _check_node(raw: Any, index: int, check: _Check, context: dict[str, str], do
         if not _is_argument(value):
             raise check.fail(raw.get("env"), key, where, f"env: {key} must be a string or a number, got "
                                                          f"{_shown(value)}")
+    robots = check.text(resolved, "robots", where, re.compile("each|all"), "each (one node per robot) or all "
+                                                                          "(one node given every robot)", raw) or ""
+    robot = check.text(resolved, "robot", where, _BASE_NAME, "a robot id from the top-level robots: list", raw) or ""
+    if robots and robot:
+        raise check.fail(raw, "robot", where, "give 'robots: each|all' or 'robot: ID', not both")
+    if robots == "each" and (namespace.strip("/") or process):
+        raise check.fail(raw, "robots", where, "a node run once per robot takes the robot's namespace: leave out "
+                                               "'namespace' and 'process'")
     node = NodeSpec(
         name=name, package=resolved["package"], executable=executable, namespace=namespace,
         remappings=_remappings(resolved.get("remappings"), check, raw, where),
         arguments=[str(a) for a in arguments], env={k: str(v) for k, v in env.items()},
         on_exit=on_exit, max_restarts=max_restarts, restart_delay_s=restart_delay_s,
-        process=process, plugin=plugin,
+        process=process, plugin=plugin, robots=robots, robot=robot,
     )
     node.parameters = _check_parameters(raw, resolved, check, where, node.fully_qualified_name)
     return node
@@ -364,7 +388,7 @@ def load_launch_file(path: str | os.PathLike, run_dir: str | os.PathLike = "") -
     if not isinstance(document, dict) or not isinstance(document.get("nodes"), list) or not document["nodes"]:
         raise LaunchFileError(f"{check.at(document, 'nodes')}: expected a mapping with a non-empty 'nodes' list "
                               f"(see `poulbot launch -h`)")
-    check.keys(document, ("launch", "nodes"), "top level")
+    check.keys(document, ("launch", "nodes", "robots"), "top level")
     header = document.get("launch")
     if header is None:
         header = {}
@@ -378,12 +402,15 @@ def load_launch_file(path: str | os.PathLike, run_dir: str | os.PathLike = "") -
     stop_timeout_s = check.number(header, "stop_timeout_s", "launch", 4.0, strictly_above=True)
     context = {"dirname": str(path.parent), "run_dir": str(run_dir)}
     nodes = [_check_node(raw, index, check, context, document["nodes"]) for index, raw in enumerate(document["nodes"])]
+    robots = _robots(document, check)
+    nodes = _for_robots(nodes, robots, check, document["nodes"])
     names = [n.fully_qualified_name for n in nodes]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise LaunchFileError(f"{path}: node names must be unique, repeated: {duplicates}")
     launch = LaunchFile(path=path, name=name or path.stem.split(".")[0], nodes=nodes, duration_s=duration_s,
-                        output_dir=output_dir if output_dir is not None else "runs", stop_timeout_s=stop_timeout_s)
+                        output_dir=output_dir if output_dir is not None else "runs", stop_timeout_s=stop_timeout_s,
+                        robots=robots)
     for process, members in launch.processes().items():
         if len(members) > 1 and any(m.on_exit == "restart" for m in members):
             raise LaunchFileError(f"{path}: process '{process}' holds several nodes: on_exit: restart is not "
@@ -418,3 +445,126 @@ def command_for(process_nodes: list[NodeSpec], params_dir: Path) -> list[str]:
     members = [{"plugin": n.plugin, "arguments": n.ros_arguments(write_inline_parameters(n, params_dir))}
                for n in process_nodes]
     return [sys.executable, "-m", "poulbot.tooling.container", json.dumps(members)]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Several robots as one setting
+# ---------------------------------------------------------------------------------------------------------
+SHARED_TOPICS = ("vision/robots", "vision/foreground", "tracking/chicks", "tracking/group", "audio/calls",
+                 "experiment/events", "sim/ground_truth", "camera/image_raw", "camera/camera_info")
+ROBOT_TOPICS = ("cmd_vel", "leds", "call", "state", "battery", "proximity")
+_ROBOT_KEYS = ("id", "start", "goal", "markers", "parameters")
+_POINTS = ("corner_a", "corner_b", "centre")
+
+
+@dataclass(frozen=True)
+class RobotEntry:
+    robot_id: str
+    markers: int  # index into poulbot.robot.body.MARKER_COLOUR_SETS
+    start: str = ""
+    goal: str = ""
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+    def behaviour_parameters(self) -> dict[str, Any]:
+        """What a node run for this robot is given: its id, its trials' start and goal, its own parameters."""
+        points = {k: v for k, v in (("start_point", self.start), ("goal_point", self.goal)) if v}
+        return {"robot_id": self.robot_id, **points, **self.parameters}
+
+
+def _robot_entry(raw: Any, index: int, check: _Check, holder: list) -> RobotEntry:
+    where = f"robots[{index}]"
+    if not isinstance(raw, (str, dict)):
+        raise check.fail(holder, index, where, "a robot is its id (e.g. poulbot2) or {id, start, goal, markers, "
+                                               "parameters}")
+    entry = {"id": raw} if isinstance(raw, str) else raw
+
+    def fail(key: str, problem: str) -> LaunchFileError:  # the line of the key, or of the list item
+        if entry is raw:
+            return check.fail(entry, key, where, problem)
+        return check.fail(holder, index, where, problem)
+
+    check.keys(entry, _ROBOT_KEYS, where)
+    robot_id = entry.get("id")
+    if not isinstance(robot_id, str) or not _BASE_NAME.fullmatch(robot_id):
+        raise fail("id", f"a robot id is letters, digits and '_' (its namespace), e.g. poulbot2; got "
+                         f"{_shown(robot_id)}")
+    from poulbot.robot.body import MARKER_COLOUR_SETS
+
+    markers = entry.get("markers", index)
+    if isinstance(markers, bool) or not isinstance(markers, int) or not 0 <= markers < len(MARKER_COLOUR_SETS):
+        raise fail("markers", f"markers must be a colour set 0..{len(MARKER_COLOUR_SETS) - 1} "
+                              f"(poulbot.robot.body.MARKER_COLOUR_SETS), got {_shown(markers)}")
+    points = {}
+    for key in ("start", "goal"):
+        value = entry.get(key, "")
+        if value and value not in _POINTS:
+            raise fail(key, f"{key} {value!r} is not one of {', '.join(_POINTS)}")
+        points[key] = str(value or "")
+    if points["start"] and points["start"] == points["goal"]:
+        raise fail("goal", f"start and goal are both {points['start']}: a trial would end as it starts (in 0.0 s)")
+    parameters = entry.get("parameters") or {}
+    if not isinstance(parameters, dict) or not all(_is_argument(v) or isinstance(v, bool) for v in parameters.values()):
+        raise fail("parameters", "parameters must be a mapping of names to numbers, texts or booleans")
+    return RobotEntry(robot_id, markers, points["start"], points["goal"], dict(parameters))
+
+
+def _robots(document: dict, check: _Check) -> list[RobotEntry]:
+    """The top-level `robots:` list, checked: unique ids, one marker colour set each."""
+    raw = document.get("robots")
+    if raw is None:
+        return []
+    if not isinstance(raw, list) or not raw:
+        raise check.fail(document, "robots", "robots", "robots must be a non-empty list of robot ids or mappings")
+    robots = [_robot_entry(item, index, check, raw) for index, item in enumerate(raw)]
+    for index, robot in enumerate(robots):
+        for other_index, other in enumerate(robots[:index]):
+            if robot.robot_id == other.robot_id:
+                raise check.fail(raw, index, f"robots[{index}]", f"robot {robot.robot_id!r} is listed twice "
+                                                                 f"(robots[{other_index}])")
+            if robot.markers == other.markers:
+                raise check.fail(raw, index, f"robots[{index}].markers",
+                                 f"{robot.robot_id} has the same marker colours (set {robot.markers}) as "
+                                 f"{other.robot_id} (robots[{other_index}]): the detector could not tell them "
+                                 f"apart; give each robot its own 'markers' set")
+    return robots
+
+
+def derived_remappings(robot_id: str) -> list[tuple[str, str]]:
+    """A node in the robot's namespace: the shared topics stay global, the robot's own go to /ROBOT/..."""
+    return ([(topic, f"/{topic}") for topic in SHARED_TOPICS]
+            + [(f"{robot_id}/{topic}", f"/{robot_id}/{topic}") for topic in ROBOT_TOPICS])
+
+
+def _for_robots(nodes: list[NodeSpec], robots: list[RobotEntry], check: _Check, raw_nodes: list) -> list[NodeSpec]:
+    """The nodes with `robots: each` expanded, one per robot; `robots: all` and `robot: ID` given theirs."""
+    import dataclasses
+
+    from poulbot.robot.body import MARKER_COLOUR_SETS
+
+    ids = [r.robot_id for r in robots]
+    expanded: list[NodeSpec] = []
+    for index, node in enumerate(nodes):
+        where = f"nodes[{index}]"
+        if (node.robots or node.robot) and not robots:
+            raise check.fail(raw_nodes[index], "robots" if node.robots else "robot", where,
+                             "needs a top-level 'robots:' list (e.g. robots: [poulbot1, poulbot2])")
+        if node.robot and node.robot not in ids:
+            raise check.fail(raw_nodes[index], "robot", where, f"unknown robot {node.robot!r}"
+                                                               f"{did_you_mean(node.robot, ids)}; the robots are "
+                                                               f"{', '.join(ids)}")
+        if node.robots == "each":
+            for robot in robots:
+                expanded.append(dataclasses.replace(
+                    node, namespace=robot.robot_id, remappings=node.remappings + derived_remappings(robot.robot_id),
+                    parameters=[*node.parameters, robot.behaviour_parameters()], robots="", robot=robot.robot_id))
+            continue
+        if node.robots == "all":
+            colours = [float(v) for r in robots for marker in MARKER_COLOUR_SETS[r.markers] for v in marker]
+            module = _node_module({"package": node.package, "executable": node.executable, "plugin": node.plugin})
+            known = static_parameter_names(module) if module else None
+            given = {"robot_ids": ids, **({"marker_colours": colours} if known and "marker_colours" in known else {})}
+            node = dataclasses.replace(node, parameters=[*node.parameters, given])
+        elif node.robot:
+            node = dataclasses.replace(node, parameters=[*node.parameters, {"robot_id": node.robot}])
+        expanded.append(node)
+    return expanded
