@@ -27,11 +27,11 @@ from poulbot.robot.commands import CommandError, check_call, check_leds, check_t
 from poulbot.sim.mujoco_arena import IR_RANGE_M, MujocoArena
 from poulbot.sim.presets import PRESETS
 from poulbot.sim.scenario import ScenarioError, load_scenario
+from poulbot.tooling.config_files import named_config_file
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
-from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode
 from poulbot_sim.conversions import (battery_message, call_duration_s, camera_info_message, ground_truth_message,
                                      image_message, led_colours, proximity_message, robot_state_message,
                                      stamp_from_ns)
@@ -78,20 +78,13 @@ LIMIT_PARAMETERS = ("max_linear_mps", "max_angular_radps", "max_linear_accel_mps
 
 
 def _scenario_path(value: str) -> Path:
-    path = Path(value)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return path
-    try:
-        return package_share("poulbot_sim") / "config" / "scenarios" / f"{value}.yaml"
-    except PackageNotFoundError:
-        return Path(__file__).resolve().parents[1] / "config" / "scenarios" / f"{value}.yaml"
+    return named_config_file(value, "poulbot_sim", "scenarios", __file__)
 
 
-class MujocoSimNode(Node):
+class MujocoSimNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("mujoco_sim", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        p = self.params.declare(self)
+        super().__init__("mujoco_sim", PARAMETERS, **node_kwargs)
+        p = self.params.values
         try:
             scenario = load_scenario(_scenario_path(p["scenario"]), preset=p["preset"] or None)
             scenario = self._override(scenario, p)
