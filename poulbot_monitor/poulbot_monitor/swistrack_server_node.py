@@ -45,7 +45,7 @@ from poulbot.monitor.nmea import FIELD_ORDERS, iso_date, sentence, step_sentence
 from poulbot.monitor.nmea_server import NmeaServer
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterNode
 from poulbot_monitor.conversions import (behavior_sentence, chick_particles, event_sentence, group_sentence,
                                          robot_particles, robot_sentence, stamp_to_s)
 
@@ -94,11 +94,10 @@ def read_token(path: Path) -> str:
     return token
 
 
-class SwisTrackServerNode(Node):
+class SwisTrackServerNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("swistrack_server", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        p = self.params.declare(self)
+        super().__init__("swistrack_server", PARAMETERS, **node_kwargs)
+        p = self.params.values
         token = None
         if p["token_file"]:
             path = Path(p["token_file"]).expanduser()
