@@ -35,7 +35,7 @@ from poulbot.monitor.web_state import ArenaMonitor
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode
 from poulbot_monitor.conversions import (battery_fields, behavior_view, chick_views, event_view, group_view,
                                          led_fields, parameter_info, parameter_message, parameter_python_value,
                                          robot_poses, robot_state_fields, stamp_to_s)
@@ -88,11 +88,10 @@ def default_web_root() -> Path:
         return source
 
 
-class WebMonitorNode(Node):
+class WebMonitorNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("web_monitor", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS)
-        p = self.params.declare(self)
+        super().__init__("web_monitor", PARAMETERS, **node_kwargs)
+        p = self.params.values
         web_root = self._web_root(p, self.get_logger())
         self.token = ControlToken.from_file(p["token_file"])
         self.gate = RequestGate(self.token, TokenBackoff(first_delay_s=min(0.5, p["token_max_delay_s"]),
