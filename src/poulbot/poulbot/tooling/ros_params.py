@@ -291,6 +291,14 @@ class ParamSpec:
 Validator = Callable[[Mapping[str, Any]], "str | None"]
 
 
+def not_above(values: Mapping[str, Any], name: str, limit: str) -> str | None:
+    """The rule `name <= limit` between two parameters (e.g. a first retry delay and the longest one): None when
+    it holds, else a message naming both and their values."""
+    if values[name] > values[limit]:
+        return f"{name} ({values[name]}) must not exceed {limit} ({values[limit]})"
+    return None
+
+
 @dataclass
 class ParameterTable:
     """The parameters of one node. `declare(node)` declares them all; `values` then follows every accepted
