@@ -6,6 +6,7 @@ import argparse
 import re
 from pathlib import Path
 
+from poulbot.tooling.cli_ros import add_verb, add_verb_group
 from poulbot.tooling.message_yaml import MessageYamlError, split_type_name
 
 PRIMITIVE_TYPES = {
@@ -137,8 +138,6 @@ def cmd_package(args: argparse.Namespace) -> int:
 
 
 def add_verbs(verbs, run) -> None:
-    from poulbot.tooling.cli_ros import add_verb, add_verb_group
-
     group = add_verb_group(verbs, "interface", "message, service and action definitions (like `ros2 interface`)",
                            "Show the definitions of the installed interface types.")
     show = add_verb(group, run, "interface show", cmd_show, "a type's definition, nested types expanded",

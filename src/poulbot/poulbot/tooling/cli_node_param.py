@@ -6,13 +6,13 @@ import argparse
 import re
 import sys
 
+from poulbot.tooling.cli_ros import AS_THE_DAEMON_SEES_IT, add_listing_options, add_verb, add_verb_group, print_names
 from poulbot.tooling.ros_graph import GraphError, add_spin_time_argument, graph_session, node_name
 
 # ------------------------------------------------------------------------------------------------------ node
 
 
 def cmd_node_list(args: argparse.Namespace) -> int:
-    from poulbot.tooling.cli_ros import print_names
     from poulbot.tooling.daemon import graph_answer
 
     return print_names(graph_answer(args, "node_names", include_hidden=args.all), args.count_nodes)
@@ -265,8 +265,6 @@ def cmd_param_load(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs, run) -> None:
     """`node` and `param`; `run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling."""
-    from poulbot.tooling.cli_ros import add_verb_group
-
     node = add_verb_group(verbs, "node", "the nodes in the graph (like `ros2 node`)",
                           "List nodes and show their topics and services.")
     _add_node_verbs(node, run)
@@ -278,14 +276,9 @@ def add_verbs(verbs, run) -> None:
 
 def _add_node_verbs(group, run) -> None:
     """`node list` and `node info`."""
-    from poulbot.tooling.cli_ros import add_verb
-
     node_list = add_verb(group, run, "node list", cmd_node_list, "the nodes in the graph",
-                         description="Print every node's fully qualified name, as the graph daemon sees it (or, "
-                                     "with --no-daemon, once discovery has settled, at most --spin-time).")
-    node_list.add_argument("-a", "--all", action="store_true", help="also hidden nodes (names starting with '_')")
-    node_list.add_argument("-c", "--count-nodes", action="store_true", help="only print how many nodes there are")
-    add_spin_time_argument(node_list, daemon=True)
+                         description=f"Print every node's fully qualified name, {AS_THE_DAEMON_SEES_IT}.")
+    add_listing_options(node_list, "nodes", hidden_flags=("-a", "--all"))
     node_info = add_verb(group, run, "node info", cmd_node_info, "a node's topics, services and actions",
                          description="Print the subscribers, publishers, service servers and clients, action "
                                      "servers and clients of NODE.")
@@ -296,8 +289,6 @@ def _add_node_verbs(group, run) -> None:
 
 def _add_param_list_and_get(group, run) -> None:
     """`param list` and `param get`."""
-    from poulbot.tooling.cli_ros import add_verb
-
     listing = add_verb(group, run, "param list", cmd_param_list, "parameter names of a node (or of every node)")
     listing.add_argument("node_name", nargs="?", default=None, metavar="NODE", help="default: every node")
     listing.add_argument("--param-type", action="store_true", help="also show each parameter's type")
@@ -315,8 +306,6 @@ def _add_param_list_and_get(group, run) -> None:
 
 def _add_param_set_describe_dump_load(group, run) -> None:
     """`param set`, `param describe`, `param dump` and `param load`."""
-    from poulbot.tooling.cli_ros import add_verb
-
     set_ = add_verb(group, run, "param set", cmd_param_set, "change a parameter while the node runs",
                     description="Set NAME to VALUE (read as YAML: 1.5, 3, true, [1, 2], text). The node may refuse "
                                 "(out of range, read-only, a rule between parameters): its reason is printed and the "

@@ -23,6 +23,10 @@ def add_verbs(verbs) -> None:
     daemon.add_verbs(verbs)
 
 
+AS_THE_DAEMON_SEES_IT = ("as the graph daemon sees it (or, with --no-daemon, once discovery has settled, at most "
+                         "--spin-time)")
+
+
 def add_verb_group(verbs, name: str, help_text: str, description: str):
     """A verb with verbs of its own (`topic`, `node` ...): the action to add them to (one is required)."""
     parser = verbs.add_parser(name, help=help_text, description=description)
@@ -31,19 +35,25 @@ def add_verb_group(verbs, name: str, help_text: str, description: str):
     return group
 
 
-def add_verb(group, run, name: str, handler, help_text: str, **parser_options):
-    """Verb `name` ('topic hz') of `group`, its handler wrapped by `run` (guarded) under that name."""
-    parser = group.add_parser(name.split()[-1], help=help_text, **parser_options)
+def add_verb(group, run, name: str, handler, help_text: str, description: str | None = None):
+    """Verb `name` ('topic hz') of `group`, its handler wrapped by `run` (guarded) under that name; a description
+    with line breaks keeps them."""
+    import argparse
+
+    formatter = argparse.RawDescriptionHelpFormatter if description and "\n" in description else argparse.HelpFormatter
+    parser = group.add_parser(name.split()[-1], help=help_text, description=description, formatter_class=formatter)
     parser.set_defaults(handler=run(handler, name))
     return parser
 
 
-def add_listing_options(parser, noun: str) -> None:
-    """A listing's -c/--count-NOUN, --include-hidden-NOUN, and the daemon's and discovery's options."""
+def add_listing_options(parser, noun: str, hidden_flags: tuple[str, ...] = ()) -> None:
+    """A listing's -c/--count-NOUN, its hidden ones' option (--include-hidden-NOUN unless `hidden_flags`), and
+    the daemon's and discovery's options."""
     from poulbot.tooling.ros_graph import add_spin_time_argument
 
     parser.add_argument("-c", f"--count-{noun}", action="store_true", help=f"only print how many {noun} there are")
-    parser.add_argument(f"--include-hidden-{noun}", action="store_true", help=f"also {noun} with a '_' token")
+    parser.add_argument(*(hidden_flags or (f"--include-hidden-{noun}",)), action="store_true",
+                        help=f"also hidden {noun} (with a name token starting with '_')")
     add_spin_time_argument(parser, daemon=True)
 
 

@@ -18,6 +18,7 @@ import threading
 import time
 from typing import TYPE_CHECKING
 
+from poulbot.tooling.cli_ros import AS_THE_DAEMON_SEES_IT, add_listing_options, add_verb, add_verb_group, print_names
 from poulbot.tooling.message_yaml import MessageYamlError
 from poulbot.tooling.ros_graph import GraphError, absolute_name, add_spin_time_argument, graph_session, services
 from poulbot.tooling.stamps import stamp_from_ns
@@ -165,7 +166,6 @@ def cmd_type(args: argparse.Namespace) -> int:
 
 
 def cmd_find(args: argparse.Namespace) -> int:
-    from poulbot.tooling.cli_ros import print_names
     from poulbot.tooling.daemon import graph_answer
 
     wanted = service_type_name(service_class(args.service_type))
@@ -218,14 +218,11 @@ def cmd_call(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs, run) -> None:
     """`run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling (cli_ros.guarded)."""
-    from poulbot.tooling.cli_ros import add_listing_options, add_verb, add_verb_group
-
     group = add_verb_group(verbs, "service", "list and call services (like `ros2 service`)",
                            "List, inspect and call the graph's services. Every command first waits for DDS "
                            "discovery; list and find ask the graph daemon.")
     listing = add_verb(group, run, "service list", cmd_list, "the services in the graph",
-                       description="Print the services of the graph, as the graph daemon sees it (or, with "
-                                   "--no-daemon, once discovery has settled, at most --spin-time).")
+                       description=f"Print the services of the graph, {AS_THE_DAEMON_SEES_IT}.")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each service's type")
     add_listing_options(listing, "services")
 
@@ -238,7 +235,6 @@ def add_verbs(verbs, run) -> None:
     add_listing_options(find, "services")
 
     call = add_verb(group, run, "service call", cmd_call, "call a service once and print its response",
-                    formatter_class=argparse.RawDescriptionHelpFormatter,
                     description="Send one request to NAME and print the request and the response, as `ros2 service "
                                 "call` does. Status 0 when it answered, 1 when it did not (or answered success: "
                                 "false), 2 for bad arguments. Examples:\n"

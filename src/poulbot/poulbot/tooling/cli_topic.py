@@ -5,6 +5,7 @@ import argparse
 import sys
 import time
 
+from poulbot.tooling.cli_ros import AS_THE_DAEMON_SEES_IT, add_listing_options, add_verb, add_verb_group, print_names
 from poulbot.tooling.ros_graph import DEFAULT_SPIN_TIME_S, GraphError, add_spin_time_argument, graph_session, topic_name
 
 RELIABILITY = ("reliable", "best_effort")
@@ -256,7 +257,6 @@ def cmd_info(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------------------- find
 
 def cmd_find(args: argparse.Namespace) -> int:
-    from poulbot.tooling.cli_ros import print_names
     from poulbot.tooling.daemon import graph_answer
 
     parts = args.topic_type.strip("/").split("/")
@@ -319,8 +319,6 @@ def cmd_pub(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs, run) -> None:
     """`run(handler, name)` wraps a handler with the CLI's error and Ctrl-C handling."""
-    from poulbot.tooling.cli_ros import add_verb_group
-
     group = add_verb_group(verbs, "topic", "inspect and publish topics (like `ros2 topic`)",
                            "Inspect and publish topics. Every command first waits for DDS discovery (see "
                            "--spin-time); list, info and find ask the graph daemon.")
@@ -330,11 +328,8 @@ def add_verbs(verbs, run) -> None:
 
 def _add_list(group, run) -> None:
     """`topic list`: the topics of the graph."""
-    from poulbot.tooling.cli_ros import add_listing_options, add_verb
-
     listing = add_verb(group, run, "topic list", cmd_list, "the topics in the graph",
-                       description="Print the topics of the graph, as the graph daemon sees it (or, with "
-                                   "--no-daemon, once discovery has settled, at most --spin-time).")
+                       description=f"Print the topics of the graph, {AS_THE_DAEMON_SEES_IT}.")
     listing.add_argument("-t", "--show-types", action="store_true", help="also show each topic's type")
     listing.add_argument("-v", "--verbose", action="store_true", help="publishers and subscribers per topic")
     add_listing_options(listing, "topics")
@@ -342,8 +337,6 @@ def _add_list(group, run) -> None:
 
 def _add_find(group, run) -> None:
     """`topic find`: the topics of a type."""
-    from poulbot.tooling.cli_ros import add_listing_options, add_verb
-
     find = add_verb(group, run, "topic find", cmd_find, "the topics of a given type",
                     description="Print the topics that carry TYPE (e.g. sensor_msgs/msg/Image).")
     find.add_argument("topic_type", metavar="TYPE", help="package/msg/Name (or package/Name)")
@@ -352,10 +345,7 @@ def _add_find(group, run) -> None:
 
 def _add_echo(group, run) -> None:
     """`topic echo`: print the messages of a topic."""
-    from poulbot.tooling.cli_ros import add_verb
-
     echo = add_verb(group, run, "topic echo", cmd_echo, "print the messages of a topic",
-                    formatter_class=argparse.RawDescriptionHelpFormatter,
                     description="Print each message on TOPIC as YAML followed by '---', until Ctrl-C (or the first "
                                 "one with --once).\nThe QoS connects to every discovered publisher: best effort "
                                 "unless they are all reliable, transient local if they all are.\nWithout TYPE, the "
@@ -395,8 +385,6 @@ STATISTICS_VERBS = (
 
 def _add_statistics(group, run) -> None:
     """`topic hz`, `topic bw`, `topic delay`: a statistic of a topic, every second."""
-    from poulbot.tooling.cli_ros import add_verb
-
     for name, handler, help_text, description, window in STATISTICS_VERBS:
         verb = add_verb(group, run, f"topic {name}", handler, help_text, description=description)
         verb.add_argument("topic")
@@ -408,8 +396,6 @@ def _add_statistics(group, run) -> None:
 
 def _add_info(group, run) -> None:
     """`topic info`: the type and endpoints of a topic."""
-    from poulbot.tooling.cli_ros import add_verb
-
     info = add_verb(group, run, "topic info", cmd_info, "type and endpoints of a topic",
                     description="Print the type of TOPIC and how many publishers and subscriptions it has; with -v, "
                                 "each endpoint's node, type hash, GID and QoS.")
@@ -420,10 +406,7 @@ def _add_info(group, run) -> None:
 
 def _add_pub(group, run) -> None:
     """`topic pub`: publish messages on a topic."""
-    from poulbot.tooling.cli_ros import add_verb
-
     pub = add_verb(group, run, "topic pub", cmd_pub, "publish messages on a topic",
-                   formatter_class=argparse.RawDescriptionHelpFormatter,
                    description="Publish a message given in YAML, at --rate Hz until Ctrl-C, or --once, or --times N."
                                "\nA Header given as 'auto' and a Time given as 'now' are stamped with the current "
                                "time.\nExample: poulbot topic pub poulbot1/cmd_vel geometry_msgs/msg/Twist "

@@ -20,22 +20,35 @@ class RateStatistics:
                 f"std dev: {self.std_dev_s:.5f}s window: {self.window}")
 
 
-class RateWindow:
-    def __init__(self, window: int = 10000):
-        if window < 2:
-            raise ValueError(f"the window must hold at least 2 messages, got {window}")
-        self.times: deque[float] = deque(maxlen=window)
+class SlidingWindow:
+    """The last `window` samples of a topic (at least `minimum`), and how many arrived in all."""
+
+    minimum = 1
+
+    def __init__(self, window: int):
+        if window < self.minimum:
+            raise ValueError(f"the window must hold at least {self.minimum} messages, got {window}")
+        self.samples: deque = deque(maxlen=window)
         self.received = 0
 
-    def add(self, time_s: float) -> None:
-        self.times.append(time_s)
+    def add(self, *sample) -> None:
+        self.samples.append(sample[0] if len(sample) == 1 else sample)
         self.received += 1
+
+
+class RateWindow(SlidingWindow):
+    """Receive times (seconds): `topic hz`'s statistics."""
+
+    minimum = 2
+
+    def __init__(self, window: int = 10000):
+        super().__init__(window)
 
     def statistics(self) -> RateStatistics | None:
         """None until two messages have arrived."""
-        if len(self.times) < 2:
+        if len(self.samples) < 2:
             return None
-        times = list(self.times)
+        times = list(self.samples)
         intervals = [b - a for a, b in zip(times, times[1:])]
         mean, std_dev = _mean_and_std_dev(intervals)
         rate = 1.0 / mean if mean > 0 else math.inf
@@ -56,18 +69,11 @@ def bytes_text(count: float) -> str:
     return f"{count / 1000 ** 2:.2f} MB"
 
 
-class BandwidthWindow:
-    """Receive times and sizes of the last `window` messages: `topic bw`'s report."""
+class BandwidthWindow(SlidingWindow):
+    """(receive time in seconds, size in bytes) per message: `topic bw`'s report."""
 
     def __init__(self, window: int = 100):
-        if window < 1:
-            raise ValueError(f"the window must hold at least 1 message, got {window}")
-        self.samples: deque[tuple[float, int]] = deque(maxlen=window)
-        self.received = 0
-
-    def add(self, time_s: float, size_bytes: int) -> None:
-        self.samples.append((time_s, size_bytes))
-        self.received += 1
+        super().__init__(window)
 
     def report(self, now_s: float) -> str | None:
         """Bytes per second from the window's first message until `now_s` (on the same clock); None before one."""
@@ -79,23 +85,16 @@ class BandwidthWindow:
                 f"{bytes_text(sum(sizes) / len(sizes))} min: {bytes_text(min(sizes))} max: {bytes_text(max(sizes))}")
 
 
-class DelayWindow:
-    """Delays (receive time minus header stamp, seconds) of the last `window` messages: `topic delay`'s report."""
+class DelayWindow(SlidingWindow):
+    """Delays (receive time minus header stamp, seconds): `topic delay`'s report."""
 
     def __init__(self, window: int = 10000):
-        if window < 1:
-            raise ValueError(f"the window must hold at least 1 message, got {window}")
-        self.delays: deque[float] = deque(maxlen=window)
-        self.received = 0
-
-    def add(self, delay_s: float) -> None:
-        self.delays.append(delay_s)
-        self.received += 1
+        super().__init__(window)
 
     def report(self) -> str | None:
-        if not self.delays:
+        if not self.samples:
             return None
-        delays = list(self.delays)
+        delays = list(self.samples)
         mean, std_dev = _mean_and_std_dev(delays)
         return (f"average delay: {mean:.3f}\n\tmin: {min(delays):.3f}s max: {max(delays):.3f}s "
                 f"std dev: {std_dev:.5f}s window: {len(delays)}")
