@@ -90,7 +90,7 @@ def _check_rules(values) -> str | None:
 def _check_heartbeat(link_timeout_s: float, table) -> None:
     """A link timeout shorter than three heartbeats would drop a robot that is alive but has nothing to say."""
     heartbeat_s = table.constants.get("HEARTBEAT_MS", 0) / 1000.0
-    if 0 < link_timeout_s < 3 * heartbeat_s:
+    if 0 < link_timeout_s < 3 * heartbeat_s - 1e-9:
         raise ValueError(f"link_timeout_s = {link_timeout_s:g} s is shorter than three of the robot's heartbeats "
                          f"(HEARTBEAT_MS = {heartbeat_s * 1000:g} in {table.source}): use at least "
                          f"{3 * heartbeat_s:g} s, or 0")

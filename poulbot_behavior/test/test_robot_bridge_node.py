@@ -151,13 +151,12 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
     port = peer.port
     with _bridge(port, tmp_path) as bridge, ros_node("bridge_observer") as ros:
         observer = BridgeObserver(ros)
-        # First words on the link: stop, then node discovery and the speed limit written and read back.
-        ros.spin_until(lambda: len(peer.messages()) >= 4, 30.0, "the bridge's greeting")
-        greeting = peer.messages()[:4]
+        # First words on the link: stop, then node discovery and the program's own speed limit (mm/s).
+        ros.spin_until(lambda: len(peer.messages()) >= 3, 30.0, "the bridge's greeting")
+        greeting = peer.messages()[:3]
         assert greeting[0] == _stop()
-        assert [m.type for m in greeting[1:]] == [codec.MessageType.LIST_NODES, codec.MessageType.SET_VARIABLES,
-                                                  codec.MessageType.GET_VARIABLES]
-        assert greeting[2].words == (TABLE.node_id, TABLE.variables["speed_limit"].address, 300)
+        assert greeting[1].type == codec.MessageType.LIST_NODES
+        assert greeting[2] == codec.user_event(IDS["set_speed_limit"], [300])
         observer.wait_link(observer.RobotState.LINK_CONNECTED, 30.0, "link up in state")
 
         # The robot's events -> the simulator's topics, in SI units.
@@ -218,7 +217,7 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
                                         duration_s=0.2, repetition_rate_hz=2.5, repetitions=4, volume=0.8))
         ros.spin_until(lambda: len(peer.events("set_leds")) == 3 and peer.events("play_call"), 10.0, "leds, call")
         assert [e[:2] for e in peer.events("set_leds")] == [(0, 500), (1, 500), (2, 500)]
-        assert peer.events("set_leds")[0][2:5] == (50, 10, 0)
+        assert peer.events("set_leds")[0][2:4] == (0, (16 << 10) | (3 << 5))  # still; r 0.5, g 0.1 of 31
         assert peer.events("play_call")[0] == (TABLE.sounds.index("imprinting"), 3500, 200, 250, 4, 80)
         ros.spin_until(lambda: observer.states[-1].led_pattern == "imprinting", 10.0, "led pattern in state")
 
@@ -252,6 +251,59 @@ def test_bridge_drives_reports_stops_and_survives_a_lost_peer(tmp_path):
 
 
 ROBOT_TOPICS = {"subscriptions": ("cmd_vel", "leds", "call"), "publishers": ("state", "battery", "proximity")}
+
+
+def _heartbeats(peer: FakeRobot, period_s: float, stop: threading.Event) -> threading.Thread:
+    """The robot program's heartbeat (and nothing else) every `period_s` until `stop`."""
+    def beat():
+        count = 0
+        while not stop.wait(period_s):
+            if peer.connection is not None:
+                count += 1
+                try:
+                    peer.send(codec.Message(1, IDS["heartbeat"], codec.pack_words([count, 300, 0])))
+                except OSError:
+                    return
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_quiet_robot_that_beats_keeps_its_link_and_a_silent_one_is_dropped(tmp_path):
+    """Issue 23: with link_timeout_s 2.0 the link to a node that streamed nothing dropped and reconnected 8 times
+    in 10 s. The program's heartbeat (HEARTBEAT_MS) keeps it: over 10 link timeouts of heartbeats alone the link
+    stays the first one; when the beats stop, it is lost."""
+    peer, stop = FakeRobot(), threading.Event()
+    timeout_s = 5 * TABLE.constants["HEARTBEAT_MS"] / 1000.0  # (margin for a loaded machine)
+    try:
+        with _bridge(peer.port, tmp_path, "-p", f"link_timeout_s:={timeout_s}") as _, \
+                ros_node("quiet_robot") as ros:
+            observer = BridgeObserver(ros)
+            _heartbeats(peer, TABLE.constants["HEARTBEAT_MS"] / 1000.0, stop)
+            observer.wait_link(observer.RobotState.LINK_CONNECTED, 30.0, "link up")
+            start = time.monotonic()
+            ros.spin_until(lambda: time.monotonic() - start > 10 * timeout_s, 30 * timeout_s,
+                           "ten link timeouts of heartbeats")
+            assert peer.connections == 1 and observer.link() == observer.RobotState.LINK_CONNECTED
+            assert not any(e.type == e.TYPE_LINK_LOST for e in observer.events)
+            ros.spin_until(lambda: "robot speed limit = 0.3 m/s, as set" in (tmp_path / "bridge.log").read_text(),
+                           10.0, "the heartbeat's speed limit checked")
+            stop.set()
+            observer.wait_link(observer.RobotState.LINK_LOST, 30.0, "the link lost once the beats stop")
+    finally:
+        stop.set()
+        peer.close()
+
+
+def test_a_link_timeout_shorter_than_three_heartbeats_is_refused(rclpy_context):
+    from rclpy.parameter import Parameter
+
+    from poulbot.tooling.ros_params import ParameterError
+    from poulbot_behavior.robot_bridge_node import RobotBridgeNode
+
+    with pytest.raises(ParameterError, match=r"link_timeout_s = 0.3 s is shorter than three of the robot's "
+                                             r"heartbeats \(HEARTBEAT_MS = 200"):
+        RobotBridgeNode(context=rclpy_context, parameter_overrides=[Parameter("link_timeout_s", value=0.3)])
 
 
 def test_bridge_offers_the_simulator_topic_interface(tmp_path):
