@@ -320,25 +320,30 @@ A bag:
 """
 
 
+def add_value_options(group, options: dict[str, tuple[str, str]]) -> None:
+    """Options that take one text value and default to None: {flag: (metavar, help)}."""
+    for flag, (metavar, help_text) in options.items():
+        group.add_argument(flag, default=None, metavar=metavar, help=help_text)
+
+
 def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     from poulbot.vision.calibration import METHODS
 
     source = parser.add_argument_group("a real session")
     source.add_argument("--images", action="append", default=None, metavar="DIR_OR_GLOB",
                         help="checkerboard images: a folder, a glob pattern or a file (repeatable)")
-    source.add_argument("--floor-points", default=None, metavar="CSV",
-                        help="surveyed points: x_m,y_m,z_m,u_px,v_px[,held_out][,name] (z_m = height above the floor)")
-    source.add_argument("--image-size", default=None, metavar="WxH",
-                        help="image size, for a floor-only calibration without --images")
+    add_value_options(source, {
+        "--floor-points": ("CSV", "surveyed points: x_m,y_m,z_m,u_px,v_px[,held_out][,name] (z_m = height above the "
+                                  "floor)"),
+        "--image-size": ("WxH", "image size, for a floor-only calibration without --images")})
     sim = parser.add_argument_group("a simulated session")
-    sim.add_argument("--simulate", default=None, metavar="SCENARIO",
-                     help="render the board and targets in this scenario's arena with its camera, then calibrate; "
-                          "a top-level 'calibration:' mapping in the file may set views, board, grid, post heights...")
     sim.add_argument("--views", type=int, default=None, help="board views to render (default 10)")
-    sim.add_argument("--sim-distortion", default=None, metavar="K1,K2,P1,P2,K3",
-                     help="override the simulated camera's lens distortion, e.g. -0.2,0,0,0,0")
-    sim.add_argument("--save-data", default=None, metavar="DIR",
-                     help="also write the renders (boards/*.png, targets.png) and points.csv there")
+    add_value_options(sim, {
+        "--simulate": ("SCENARIO", "render the board and targets in this scenario's arena with its camera (a file, or "
+                                   "a name: group_test), then calibrate; a top-level 'calibration:' mapping in the "
+                                   "file may set views, board, grid, post heights..."),
+        "--sim-distortion": ("K1,K2,P1,P2,K3", "override the simulated camera's lens distortion, e.g. -0.2,0,0,0,0"),
+        "--save-data": ("DIR", "also write the renders (boards/*.png, targets.png) and points.csv there")})
     parser.add_argument("--board", default=None, metavar="COLSxROWS",
                         help="checkerboard inner corners (default 9x6)")
     parser.add_argument("--square-mm", type=float, default=None,
@@ -364,22 +369,20 @@ def _add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
 def _add_track_arguments(track: argparse.ArgumentParser) -> None:
     footage = track.add_argument_group("a video or an image folder")
     footage.add_argument("--animals", type=int, default=None, metavar="N", help="the number of animals in view")
-    footage.add_argument("--contrast", default=None, metavar="dark|bright|auto",
-                         help="animals darker or brighter than the background (default auto: found from the clip)")
-    footage.add_argument("--background", default=None, metavar="median|FILE",
-                         help="the background: the median of frames spread over the clip (default), or an image")
     footage.add_argument("--threshold", type=int, default=None, metavar="GREY",
                          help="grey levels from the background that are foreground (default: Otsu's, from the clip)")
-    footage.add_argument("--roi", default=None, metavar="x0,y0,x1,y1",
-                         help="track only inside this rectangle of pixels (x1, y1 excluded)")
-    footage.add_argument("--calibration", default=None, metavar="FILE",
-                         help="camera_info YAML with arena_to_camera (`poulbot calibrate`): positions in metres too")
-    footage.add_argument("--settings", default=None, metavar="FILE",
-                         help="a settings.yaml a run wrote: reproduce it (options given here override it); for a "
-                              "bag, the tracker's params file to re-track with (default: the bag's tracking/config)")
     footage.add_argument("--fps", type=float, default=None, help="frame rate (required for an image folder)")
-    footage.add_argument("--overlay-video", default=None, metavar="FILE",
-                         help="also write the clip with the tracks drawn (.avi: MJPG, .mp4: mp4v)")
+    add_value_options(footage, {
+        "--contrast": ("dark|bright|auto", "animals darker or brighter than the background (default auto: found from "
+                                           "the clip)"),
+        "--background": ("median|FILE", "the background: the median of frames spread over the clip (default), or an "
+                                        "image"),
+        "--roi": ("x0,y0,x1,y1", "track only inside this rectangle of pixels (x1, y1 excluded)"),
+        "--calibration": ("FILE", "camera_info YAML with arena_to_camera (`poulbot calibrate`): positions in metres "
+                                  "too"),
+        "--settings": ("FILE", "a settings.yaml a run wrote: reproduce it (options given here override it); for a bag, "
+                               "the tracker's params file to re-track with (default: the bag's tracking/config)"),
+        "--overlay-video": ("FILE", "also write the clip with the tracks drawn (.avi: MJPG, .mp4: mp4v)")})
     bag = track.add_argument_group("a bag")
     bag.add_argument("--corrections", default=None, metavar="YAML",
                      help="corrections to apply (format above): a bag is re-tracked with them; a video's table is "
