@@ -100,12 +100,12 @@ def add_verbs(verbs) -> None:
                               "the browser", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_folder", metavar="RUN_FOLDER|BAG",
                         help="the output folder of `poulbot track VIDEO -o OUT/`, or a recording's bag")
-    parser.add_argument("--source", default=None, metavar="VIDEO|FOLDER",
-                        help="the footage tracked (default: the one settings.yaml names)")
-    parser.add_argument("--video", default=None, metavar="FILE",
-                        help="a bag: the video recorded with it (the camera node's, with its .timestamps.csv)")
-    parser.add_argument("--calibration", default=None, metavar="FILE",
-                        help="a bag: the camera's calibration, for moving tracks (pixel -> metres)")
+    from poulbot.tooling.cli import add_value_options
+
+    add_value_options(parser, {
+        "--source": ("VIDEO|FOLDER", "the footage tracked (default: the one settings.yaml names)"),
+        "--video": ("FILE", "a bag: the video recorded with it (the camera node's, with its .timestamps.csv)"),
+        "--calibration": ("FILE", "a bag: the camera's calibration, for moving tracks (pixel -> metres)")})
     parser.add_argument("-o", "--output", default=None, metavar="DIR",
                         help="a bag: where the corrections and the corrected tracks go (default BAG_review/)")
     parser.add_argument("--port", type=int, default=0, help="port to serve on (default: a free one)")
