@@ -13,6 +13,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/experiments", glob("config/experiments/*.yaml")),
+        # The robot's program (AESL, for asebahttp / asebamassloader / Aseba Studio) and its sources.
+        ("share/" + package_name + "/aseba", glob("aseba/*.aesl") + glob("aseba/*.aseba")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
