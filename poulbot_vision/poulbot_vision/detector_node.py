@@ -24,7 +24,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from poulbot.robot.body import MARKER_COLOUR_SETS, MARKER_HEIGHT_M
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode
 from poulbot.tooling.stamps import stamp_to_s
 from poulbot.vision.camera_info_yaml import CalibrationFileError, read_arena_geometry
 from poulbot.vision.foreground import (FOREGROUND_PARAMETERS, FOREGROUND_SETTING_NAMES, foreground_from_settings,
@@ -69,12 +69,12 @@ def _validate(values, size_px: tuple[int, int] | None = None) -> str | None:
     return settings_problem(foreground_settings(values), *(size_px or (None, None)))
 
 
-class DetectorNode(Node):
+class DetectorNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("detector", **node_kwargs)
-        self.geometry = None
-        self.params = ParameterTable(PARAMETERS, validate=lambda values: _validate(values, self._size_px()))
-        p = self.params.declare(self)
+        self.geometry = None  # the table's rule reads the image size from it: none until the calibration is read
+        super().__init__("detector", PARAMETERS, validate=lambda values: _validate(values, self._size_px()),
+                         **node_kwargs)
+        p = self.params.values
         if not p["calibration_file"]:
             raise ParameterError("parameter 'calibration_file' is required: a camera_info YAML with the "
                                  "arena_to_camera pose (write one with `poulbot calibrate`)")
