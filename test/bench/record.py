@@ -5,6 +5,11 @@ sent that are not in the bag) and the recorder process's CPU (user + sys time / 
 window). The peer is the rosbags Writer alone, without ROS, writing the same messages (the recording's upper
 bound): the ratio is the recorder's CPU over the writer's for the same data.
 
+Then rosbag2's compression (--compression-mode message|file, zstd) on camera images: the simulator's rendered
+1032x778 frames and real footage (../shared/data's 14 zebrafish): bytes in the bag without and with
+compression (the ratio) and the writer's CPU per image on one core. The live peer above sends random pixels,
+which do not compress, so the ratio is measured on these frames, written by the recorder's own SplitBagWriter.
+
     python test/bench/record.py [--smoke] [--seconds S] [--storage mcap|sqlite3] [--rate HZ]
 """
 from __future__ import annotations
@@ -115,6 +120,55 @@ def direct_writer_cpu(bag: Path, storage: str, folder: Path) -> float:
     return spent + time.process_time() - started  # with the close (index, metadata)
 
 
+def camera_sources(count: int) -> dict[str, list]:
+    from test.bench.image_link import ZEBRAFISH, footage_frames, simulated_frames
+
+    sources = {"simulator (easy preset), 10 chicks": simulated_frames("easy", count)}
+    if ZEBRAFISH.is_dir():
+        sources["zebrafish footage (real)"] = footage_frames(count)
+    return sources
+
+
+def compressed_size(images: list, folder: Path, storage: str, mode: str) -> tuple[int, float]:
+    """Bytes of the bag's files and the writer's CPU seconds per image, for `images` as bgr8 Image messages
+    at 10 Hz written with --compression-mode `mode`."""
+    from poulbot.bag.typestore import BagTypestore
+    from poulbot.bag.writer import Compression, SplitBagWriter
+
+    store = BagTypestore()
+    types = store.store.types
+    messages = []
+    for index, image in enumerate(images):
+        height, width = image.shape[:2]
+        header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=index // 10,
+                                              nanosec=index % 10 * 100_000_000), frame_id="camera")
+        frame = types["sensor_msgs/msg/Image"](header=header, height=height, width=width, encoding="bgr8",
+                                               is_bigendian=0, step=width * 3, data=image.reshape(-1))
+        messages.append(bytes(store.store.serialize_cdr(frame, "sensor_msgs/msg/Image")))
+    bag = folder / f"{storage}_{mode}_{len(list(folder.iterdir()))}"
+    started = time.process_time()
+    writer = SplitBagWriter(bag, storage, typestore=store, compression=Compression(mode))
+    record = writer.add_topic("/camera/image_raw", "sensor_msgs/msg/Image", [])
+    for index, data in enumerate(messages):
+        writer.write(record, 10**18 + index * 100_000_000, data)
+    writer.close()
+    spent = time.process_time() - started
+    return sum(p.stat().st_size for p in writer.file_paths), spent / len(messages)
+
+
+def print_compression(storage: str, count: int, folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    print(f"compression of camera images ({storage}, {count} frames a source, zstd as rosbags writes it, one core):")
+    for name, images in camera_sources(count).items():
+        height, width = images[0].shape[:2]
+        raw, raw_cpu = compressed_size(images, folder, storage, "none")
+        for mode in ("message", "file"):
+            size, cpu = compressed_size(images, folder, storage, mode)
+            print(f"  {name} {width}x{height}: --compression-mode {mode}: {raw / size:.1f}x smaller "
+                  f"({raw / count / 1024:.0f} -> {size / count / 1024:.0f} KiB a frame), writer CPU "
+                  f"{1000 * cpu:.1f} ms a frame (uncompressed {1000 * raw_cpu:.1f} ms)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--smoke", action="store_true", help="a few seconds")
@@ -141,6 +195,7 @@ def main() -> None:
         peer_cpu = direct_writer_cpu(result["bag"], args.storage, folder) / window
         print(f"peer, the rosbags Writer alone on the same messages (no ROS): {100 * peer_cpu:.1f} % of one core")
         print(f"ratio recorder / writer alone: {result['cpu'] / peer_cpu:.1f}x the CPU")
+        print_compression(args.storage, 3 if args.smoke else 30, folder / "compression")
         if lost:
             sys.exit(1)
 
