@@ -27,11 +27,11 @@ from pathlib import Path
 ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
                "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_SECURITY_ENABLE",
                "ROS_SECURITY_KEYSTORE", "ROS_SECURITY_ENCLAVE_OVERRIDE")
-IDLE_EXIT_S = 2 * 3600.0
+IDLE_EXIT_S = 3600.0  # a test session's daemon must not outlive it by long
 START_TIMEOUT_S = 30.0  # the daemon's own start (imports, rclpy.init) on a loaded machine
 REPLY_MARGIN_S = 10.0   # beyond the wait asked for: a daemon slower than this is taken as hung
 STATUS_TIMEOUT_S = 3.0  # a daemon that takes longer to say its status is hung: it is replaced
-SAMPLE_PERIOD_S = 0.1
+SAMPLE_PERIOD_S = 0.2  # the graph watch: about 1 % of a core on a loaded machine
 MAX_REQUEST_BYTES = 1 << 16
 
 
