@@ -156,7 +156,7 @@ def test_the_cli_applies_a_corrections_file_without_the_page(run_folder, capsys)
 
 def test_the_cli_refuses_what_it_cannot_review(run_folder, tmp_path, capsys):
     assert review(run_folder / "tracks.csv", "--no-browser") == 2
-    assert "is a file: track it first" in capsys.readouterr().err
+    assert "is not tracked yet: run `poulbot track" in capsys.readouterr().err
     assert review(tmp_path / "nowhere", "--no-browser") == 2
     assert "is not a folder" in capsys.readouterr().err
     assert review(tmp_path, "--no-browser") == 2

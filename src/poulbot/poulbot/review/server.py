@@ -14,6 +14,8 @@ carries. Bad input is answered 400 with {"error": what was wrong and what to do}
     POST /api/corrections         {action, frame|from_s, track_id[, other_track_id][, x_px, y_px], who, why}
     POST /api/undo, /api/redo     take back the last correction, or make it again
     POST /api/apply               write tracks_corrected.csv in the run folder
+    POST /api/report              run `poulbot analyze` on the corrected tracks (RUN_FOLDER/report/)
+    GET  /report/TOKEN/FILE       a file of that report (index.html, its figures)
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
 from poulbot.review.corrections import CorrectionError
-from poulbot.review.session import ReviewSession
+from poulbot.review.session import REPORT_FOLDER, ReviewSession
 from poulbot.review.tracks import TracksTableError, tracks_csv_text, tracks_parquet_bytes
 
 WEB = Path(__file__).resolve().parent / "web"
@@ -98,6 +100,11 @@ class ReviewHandler(BaseHTTPRequestHandler):
             return self._send(HTTPStatus.OK, (WEB / name).read_bytes(), content_type)
         if url.path == "/favicon.ico":
             return self._send(HTTPStatus.NO_CONTENT, b"", "image/x-icon")
+        if url.path.startswith(f"/{REPORT_FOLDER}/"):  # the token in the path: the report's own links keep it
+            token, _, relative = url.path.removeprefix(f"/{REPORT_FOLDER}/").partition("/")
+            if not hmac.compare_digest(token.encode(), self.server.token.encode()):
+                return self._error(HTTPStatus.FORBIDDEN, "no or wrong token in the report's address")
+            return self._report_file(relative)
         if not url.path.startswith("/api/"):
             return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such page")
         if not self._authorised(parse_qs(url.query)):
@@ -133,7 +140,7 @@ class ReviewHandler(BaseHTTPRequestHandler):
             return None
         session = self.server.session
         actions = {"/api/corrections": None, "/api/undo": session.undo, "/api/redo": session.redo,
-                   "/api/apply": session.apply}
+                   "/api/apply": session.apply, "/api/report": session.report}
         if url.path not in actions:
             return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such endpoint")
         try:
@@ -146,10 +153,23 @@ class ReviewHandler(BaseHTTPRequestHandler):
             with session.lock:
                 result = action()
                 if isinstance(result, dict):
+                    if url.path == "/api/report":
+                        result["url"] = f"/{REPORT_FOLDER}/{self.server.token}/index.html"
                     return self._json(result)
                 return self._json({"changed": result.describe(), "corrections": session.corrections()})
         except CorrectionError as error:
             return self._error(HTTPStatus.BAD_REQUEST, str(error))
+
+    def _report_file(self, relative: str) -> None:
+        """A file of the analysis report (RUN_FOLDER/report/), never one outside it."""
+        folder = (self.server.session.source.run_folder / REPORT_FOLDER).resolve()
+        path = (folder / relative).resolve()
+        if not path.is_relative_to(folder) or not path.is_file():
+            return self._error(HTTPStatus.NOT_FOUND, f"{relative}: not a file of the report (make it first: "
+                                                     f"POST /api/report)")
+        types = {".html": "text/html; charset=utf-8", ".png": "image/png", ".csv": "text/csv",
+                 ".json": "application/json", ".svg": "image/svg+xml"}
+        return self._send(HTTPStatus.OK, path.read_bytes(), types.get(path.suffix, "application/octet-stream"))
 
     def _body(self) -> dict:
         try:

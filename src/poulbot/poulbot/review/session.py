@@ -7,6 +7,7 @@ join (a move fixes the one frame; re-tracking a bag with the file also follows t
 from __future__ import annotations
 
 import threading
+from pathlib import Path
 
 import numpy as np
 
@@ -101,3 +102,37 @@ class ReviewSession:
         table = self.log.corrected
         return {"tracks_csv": str(path), "rows": len(table), "ids": table.ids(), "corrections": len(self.log.edits),
                 "corrections_file": str(self.corrections_path)}
+
+    def report(self) -> dict:
+        """Run `poulbot analyze` on the corrected tracks (RUN_FOLDER/report/index.html); what it wrote. The
+        analysis is in metres: a table without them (footage tracked without a calibration) is refused."""
+        from poulbot.analysis.report import analyze
+
+        table = self.log.corrected
+        if not table.calibrated:
+            raise CorrectionError("the analysis needs positions in metres: track the footage with --calibration "
+                                  "FILE (`poulbot track VIDEO --calibration camera.yaml -o OUT/`), then review OUT/")
+        path = write_analysis_table(table, self.source.run_folder / ANALYSIS_TRACKS_FILE)
+        report = analyze([path], self.source.run_folder / REPORT_FOLDER)
+        return {"index": str(report.index),
+                "recordings": len(report.results), "skipped": [f"{name}: {why}" for name, why in report.skipped],
+                "corrections": len(self.log.edits), "tracks_csv": str(path)}
+
+
+ANALYSIS_TRACKS_FILE = "tracks_corrected_analysis.csv"
+REPORT_FOLDER = "report"
+
+
+def write_analysis_table(table, path) -> Path:
+    """The corrected tracks in the columns `poulbot analyze` reads (time_s, frame, track_id, x_m, y_m, status)."""
+    import csv
+
+    path = Path(path)
+    order = np.lexsort((table.track_id, table.frame))
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["time_s", "frame", "track_id", "x_m", "y_m", "status"])
+        for i in order:
+            writer.writerow([f"{table.time_s[i]:.6f}", int(table.frame[i]), int(table.track_id[i]),
+                             f"{table.x_m[i]:.5f}", f"{table.y_m[i]:.5f}", table.status[i]])
+    return path

@@ -185,7 +185,7 @@ async function submit(path, body, done) {
   try {
     const result = await api(path, body);
     state.lastResult = result;
-    if (path !== "/api/apply") await refresh();
+    if (path !== "/api/apply" && path !== "/api/report") await refresh();
     status(done(result));
   } catch (error) {
     status(error.message, true);
@@ -227,6 +227,18 @@ function apply() {
   });
 }
 
+function report() {
+  status("running poulbot analyze on the corrected tracks…");
+  submit("/api/report", {}, (r) => {
+    const link = $("report-link");
+    link.href = r.url;
+    link.hidden = false;
+    link.textContent = `open the report (${r.index})`;
+    const skipped = r.skipped.length ? `; skipped: ${r.skipped.join("; ")}` : "";
+    return `analysed ${r.recordings} recording with ${r.corrections} corrections: ${r.index}${skipped}`;
+  });
+}
+
 // -- the frame's clicks --------------------------------------------------------------------------------------
 function canvasPoint(event) {
   const box = canvas.getBoundingClientRect();
@@ -263,7 +275,7 @@ const KEYS = {
   "[": () => jumpToMoment(state.momentIndex - 1),
   "]": () => jumpToMoment(state.momentIndex + 1),
   s: () => correction("swap"), d: () => correction("delete"), m: startMove, x: () => correction("split"),
-  j: () => correction("join"), z: () => undo(false), y: () => undo(true), a: apply,
+  j: () => correction("join"), z: () => undo(false), y: () => undo(true), a: apply, r: report,
   Escape: () => { state.selected = []; state.moving = false; canvas.classList.remove("moving"); draw(); },
 };
 
@@ -303,6 +315,7 @@ async function start() {
   $("undo").addEventListener("click", () => undo(false));
   $("redo").addEventListener("click", () => undo(true));
   $("apply").addEventListener("click", apply);
+  $("report").addEventListener("click", report);
   try {
     await refresh();
   } catch (error) {
