@@ -5,8 +5,15 @@ import math
 
 import pytest
 
-from poulbot.bag.player import (KEYS, PlaybackClock, apply_command, key_commands, parse_remaps, progress_line,
-                                select_topics)
+from poulbot.bag.player import (
+    KEYS,
+    PlaybackClock,
+    apply_command,
+    key_commands,
+    parse_remaps,
+    progress_line,
+    select_topics,
+)
 from poulbot.bag.writer import BagError
 
 S = 1_000_000_000

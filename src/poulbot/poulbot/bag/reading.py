@@ -169,11 +169,16 @@ class Bag:
     """An open bag: rosbags' AnyReader behind it, its errors turned into BagErrors (see the module docstring).
     Attributes the code reads from an AnyReader (connections, topics, start_time, ...) pass through."""
 
-    def __init__(self, path: Path, info: dict, files: list[Path], check_cdr: bool = True, typestore=None):
+    def __init__(self, path: Path, info: dict, files: list[Path], check_cdr: bool = True, typestore=None,
+                 installed_types: bool = True):
         self.path, self.info, self.files, self.check_cdr = path, info, files, check_cdr
         self.typestore = typestore  # a BagTypestore for the CDR check (None: one of its own)
+        # False: check with the bag's own definitions only (one open of one bag, as `bag play`: no second type
+        # store to build and compile; the result is the same, the installed type's hash being the bag's).
+        self.installed_types = installed_types
         self._reader: AnyReader | None = None
         self._cdr: _CdrChecker | None = None
+        self._installed: dict[str, bool] = {}  # per type: checked with the installed definition
 
     def __enter__(self) -> "Bag":
         from rosbags.highlevel import AnyReader
@@ -240,17 +245,16 @@ class Bag:
         """Why `data` is not valid CDR of the connection's type (None: it is). With the installed definition
         when the bag's type hash is that of the installed type (its deserializers compiled once per type
         store); else (an older definition, a type not installed) with the bag's own, as AnyReader reads it."""
-        if self._cdr is None:
-            self._cdr = _CdrChecker(self.typestore)
-            self._installed: dict[str, bool] = {}
         msgtype = connection.msgtype
-        if msgtype not in self._installed:
+        if self._cdr is None and self.installed_types:
+            self._cdr = _CdrChecker(self.typestore)
+        if self._cdr is not None and msgtype not in self._installed:
             try:
                 self._installed[msgtype] = bool(connection.digest) and \
                     self._cdr.store.hash_rihs01(msgtype) == connection.digest
             except Exception:  # noqa: BLE001 - not installed, or its definition unusable: use the bag's
                 self._installed[msgtype] = False
-        if self._installed[msgtype]:
+        if self._cdr is not None and self._installed[msgtype]:
             return self._cdr.problem(data, msgtype)
         try:
             self._open_reader().deserialize(data, msgtype)
@@ -271,12 +275,12 @@ def connections_on(connections, topic: str) -> list:
     return [c for c in connections if c.topic == "/" + topic or c.topic.endswith("/" + topic)]
 
 
-def open_bag(path: Path | str, check_cdr: bool = True, typestore=None) -> Bag:
+def open_bag(path: Path | str, check_cdr: bool = True, typestore=None, installed_types: bool = True) -> Bag:
     """A checked bag, to use as `with open_bag(path) as bag:` (BagError: one line, what is wrong and what to do)."""
     path = check_bag_dir(path)
     info = read_metadata(path)
     files = bag_files(path, info)
-    return Bag(path, info, files, check_cdr, typestore)
+    return Bag(path, info, files, check_cdr, typestore, installed_types)
 
 
 def verify_bag(path: Path | str, typestore=None) -> list:

@@ -94,7 +94,7 @@ def play(options: PlayOptions) -> int:
     if options.start_offset_s < 0:
         raise BagError(f"--start-offset {options.start_offset_s:g}: must be >= 0 s")
     remaps = schedule.parse_remaps(options.remaps)
-    bag = open_bag(options.path)
+    bag = open_bag(options.path, installed_types=False)  # checked with its own definitions: a faster start
     path = bag.path
     with bag as reader:
         topics, own_clock = _played_topics(options, sorted(reader.topics))
@@ -112,7 +112,7 @@ class _Keys:
         self.fd = sys.stdin.fileno() if sys.stdin is not None and sys.stdin.isatty() else None
         if enabled is False:
             self.fd = None
-        self._saved = None
+        self._saved: list | None = None  # the terminal's attributes, restored on exit
 
     def __enter__(self) -> "_Keys":
         if self.fd is not None:

@@ -17,8 +17,8 @@ everything but the last --flush-interval of data stays readable.
 
 Compression, as rosbag2's: --compression-mode file compresses each closed file to NAME.zstd, message compresses
 each message (a zstd frame). Raw camera images get 3x (real footage) to 40x (the simulator's frames) smaller
-(test/bench/record.py prints the ratio); rosbags and `poulbot bag info|play` read both, the mcap tools read a message-compressed MCAP file with
-each payload decompressed, and a file-compressed one once decompressed.
+(test/bench/record.py prints the ratio). rosbags and `poulbot bag info|play` read both; the mcap tools read a
+message-compressed MCAP file with each payload decompressed, and a file-compressed one once decompressed.
 
 examples:
   poulbot bag record -a -o trial_03
