@@ -26,7 +26,8 @@ from test.helpers.ros_testing import ROOT
 
 pytestmark = pytest.mark.graph
 
-README = ROOT / "README.md"
+# POULBOT_README: another copy of the README to check (e.g. with a fix proposed for it).
+README = Path(os.environ.get("POULBOT_README", ROOT / "README.md"))
 # (pattern matched at the start of a command line, why it is not run here)
 EXCLUDED = [
     (r"make ", "long: `make demo` and `make test` are the whole demo and test suite"),
