@@ -163,7 +163,10 @@ def _is_bag(path: Path) -> bool:
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
-    path = Path(args.input)
+    from poulbot.tooling.cli_retrack import bag_of_run_folder
+
+    path = bag_of_run_folder(Path(args.input))  # a run folder holding its bag (make demo's): that bag
+    args.input = str(path)
     footage_only = {"--animals": args.animals, "--contrast": args.contrast, "--background": args.background,
                     "--roi": args.roi, "--calibration": args.calibration, "--fps": args.fps,
                     "--threshold": args.threshold}
