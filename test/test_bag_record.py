@@ -188,3 +188,77 @@ def test_a_late_recorder_still_gets_the_transient_local_history(tmp_path):
             assert recorder.wait(timeout=30) == 0
     messages, complete = mcap_messages(bag / "bag_0.mcap")
     assert complete and [sequence_number(t, m) for t, _s, m in messages] == list(range(events))
+
+
+def test_regex_file_compression_and_size_splits_make_one_bag_for_info_and_readers(tmp_path):
+    from backports import zstd
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    bag, sent, code, log, hashes = record_live_graph(
+        tmp_path, ["-e", "^/(camera|tracking|experiment)/", "--compression-mode", "file", "--max-bag-size",
+                   "3000000"], signal.SIGINT)
+    assert code == 0, log
+    info = YAML(typ="safe").load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    files = info["relative_file_paths"]
+    assert len(files) >= 3 and files == [f"bag_{i}.mcap.zstd" for i in range(len(files))]
+    assert (info["compression_mode"], info["compression_format"], info["ros_distro"]) == ("FILE", "zstd", "jazzy")
+    recorded = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    wanted = sent  # -e: the graph's topics, not /rosout or /parameter_events
+    assert recorded == wanted
+    with AnyReader([bag]) as reader:
+        decoded = [(c.topic, t, reader.deserialize(d, c.msgtype)) for c, t, d in reader.messages()]
+    check_messages(decoded, wanted)
+    first = tmp_path / "bag_0.mcap"
+    first.write_bytes(zstd.decompress((bag / files[0]).read_bytes()))
+    with first.open("rb") as stream:
+        channels = make_reader(stream).get_summary().channels.values()
+    assert {c.topic: c.metadata["topic_type_hash"] for c in channels} == \
+        {t: next(iter(hashes[t])) for t in wanted}  # rosbag2's channel metadata: the publishers' hashes
+    result = run_cli("bag", "info", str(bag))
+    assert result.returncode == 0, result.stderr
+    assert "Compression:       zstd (FILE)" in result.stdout
+    assert f"Messages:          {sum(wanted.values())}" in result.stdout and files[-1] in result.stdout
+
+
+def test_the_status_is_one_line_rewritten_on_a_terminal(tmp_path):
+    import os
+    import select
+    import time
+
+    controller, terminal = os.openpty()
+    bag = tmp_path / "bag"
+    counts = tmp_path / "sent.json"
+    recorder = subprocess.Popen(["poulbot", "bag", "record", "-a", "-x", "^/(rosout|parameter_events)$", "-o",
+                                 str(bag)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=terminal,
+                                start_new_session=True)
+    output = b""
+    try:
+        from test.helpers.bag_live import PEER
+
+        peer = [sys.executable, str(PEER), "--duration", "3", "--counts", str(counts), "--image-size", "64x48"]
+        with process(peer, tmp_path / "peer.log"):
+            deadline = time.monotonic() + 90
+            while output.count(b"\r\x1b[K[record]") < 3 and time.monotonic() < deadline:
+                if select.select([controller], [], [], 0.5)[0]:
+                    output += os.read(controller, 65536)
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=30) == 0
+        while select.select([controller], [], [], 0.5)[0]:
+            try:
+                output += os.read(controller, 65536)
+            except OSError:
+                break
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        os.close(controller)
+        os.close(terminal)
+    text = output.decode(errors="replace")
+    rewritten = [part.split("\r\n")[0] for part in text.split("\r\x1b[K")[1:]]
+    assert len(rewritten) >= 3, text
+    # One short line, rewritten in place: totals and the rate, not the 1.7 kB list of every topic.
+    assert all(line.startswith("[record] ") and " | " not in line and len(line) < 120 for line in rewritten)
+    assert re.search(r"\[record\] [\d.]+ s, \d+ topics, \d+ msgs [\d.]+ [KM]?i?B \(", rewritten[-1])
+    final = [line for line in text.split("\r\n") if line.startswith("[record] ") and " | " in line]
+    assert final, text  # at the end, the full per-topic status once
