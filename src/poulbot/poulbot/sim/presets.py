@@ -27,17 +27,36 @@ DEFAULT_PRESET = "easy"
 # isolated, sleep bouts of minutes and slow waking, freezing for a while after release. Sources in chick_model's
 # field comments; the values are ESTIMATES, checked against the paper's figures by test/bench/chick_calibration.py.
 LAB_POPULATION: dict = {
-    "imprinting_strength_spread": 0.5,
+    "imprinting_strength_spread": 0.35,
     "preferred_speed_spread": 0.35, "comfort_distance_m": (0.2, 0.25, 0.8), "comfort_distance_spread": 0.3,
     "follow_velocity_matching": 0.5, "cohesion_gain_spread": 0.4, "exploration_radius_spread": 0.5,
     "move_bout_s": (6.0, 4.0, 8.0), "pause_s": (3.0, 8.0, 2.0), "distress_speed_gain": (0.5, 0.5, 0.0),
     "sleep_probability_per_s": (0.01, 0.01, 0.0), "sleep_bout_s": (60.0, 120.0, 20.0), "wake_latency_s": 10.0,
-    "freeze_s": (40.0, 40.0, 10.0), "freeze_synchrony": 0.7,
+    "freeze_s": (10.0, 20.0, 5.0), "freeze_synchrony": 0.7,
 }
 # `hard`: a flock more varied than most (wider spreads, longer pauses).
 HARD_POPULATION: dict = {
     **LAB_POPULATION, "imprinting_strength_spread": 0.7, "preferred_speed_spread": 0.45,
     "comfort_distance_spread": 0.45, "pause_s": (5.0, 10.0, 3.0), "wall_affinity_spread": 0.4,
+}
+
+# How the arena sounds (poulbot.audio.simulation.Acoustics fields; rms levels re. full scale, where a distress
+# call peaks at 0.2 at 1 m, taken as 75 dB SPL: L dB SPL is an rms of 10^((L - 89) / 20)). `lab`: the arena's
+# walls and floor reflecting as 16 mm wood and linoleum do at 2-4 kHz (pyroomacoustics' material table: 7-8 % and
+# 2-3 % absorbed), heated for chicks of the first week (~30 C: the brooding temperatures of poultry management
+# guides), a quiet lab's ventilation (~40 dBA, room-criteria spectrum falling ~5 dB/octave), electret capsules'
+# self-noise (~30 dBA), the robot's wheels ~50 dB SPL at 1 m while it drives (ASSUMPTION), callers' heads
+# 3.5-6.5 cm up, microphones surveyed to ~5 mm (ASSUMPTION).
+LAB_ACOUSTICS: dict = {
+    "reverberant": True, "wall_material": "wood_16mm", "floor_material": "linoleum_on_concrete", "max_order": 4,
+    "temperature_c": 30.0, "noise_rms": 0.0011, "background_rms": 0.0035, "background_slope_db_per_octave": -5.0,
+    "motor_rms_at_1m": 0.011, "head_height_spread_m": 0.015, "microphone_survey_error_m": 0.005,
+}
+# `hard`: hard walls and a concrete floor, a noisy room (~50 dBA), a louder drive, a rougher survey.
+HARD_ACOUSTICS: dict = {
+    **LAB_ACOUSTICS, "wall_material": "hard_surface", "floor_material": "concrete_floor", "temperature_c": 32.0,
+    "noise_rms": 0.002, "background_rms": 0.011, "motor_rms_at_1m": 0.02, "head_height_spread_m": 0.02,
+    "microphone_survey_error_m": 0.01,
 }
 
 PRESETS: dict[str, dict[str, dict]] = {
@@ -59,6 +78,7 @@ PRESETS: dict[str, dict[str, dict]] = {
         },
         "appearance": {"size_cv": 0.03, "brightness_cv": 0.06, "dark_fraction": 0.1},
         "population": LAB_POPULATION,
+        "acoustics": LAB_ACOUSTICS,
     },
     "hard": {
         "camera": {"noise_sigma": 5.0, "blur_sigma_px": 1.0},
@@ -71,6 +91,7 @@ PRESETS: dict[str, dict[str, dict]] = {
         },
         "appearance": {"size_cv": 0.08, "brightness_cv": 0.12, "dark_fraction": 0.3},
         "population": HARD_POPULATION,
+        "acoustics": HARD_ACOUSTICS,
     },
 }
 
@@ -105,3 +126,12 @@ def preset_population(name: str, **overrides):
     if name not in PRESETS:
         raise PresetError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
     return ChickPopulation(**{**PRESETS[name].get("population", {}), **overrides})
+
+
+def preset_acoustics(name: str, **overrides):
+    """How the arena sounds on preset `name` (poulbot.audio.simulation.Acoustics), with `overrides` on top."""
+    from poulbot.audio.simulation import Acoustics
+
+    if name not in PRESETS:
+        raise PresetError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return Acoustics(**{**PRESETS[name].get("acoustics", {}), **overrides})
