@@ -149,3 +149,13 @@ def test_bad_options_are_clear_errors(tmp_path):
         result = subprocess.run(["poulbot", "bag", "play", str(bag), *args], capture_output=True, text=True,
                                 timeout=60)
         assert result.returncode == 2 and expected in result.stderr, (args, result.stderr)
+
+
+def test_bag_info_into_a_closed_pipe_exits_quietly(tmp_path):
+    """`poulbot bag info BAG | head -1`: the reader is gone before the report is written (here: at once)."""
+    bag = tmp_path / "bag"
+    write_bag(bag, seconds=0.5)
+    info = subprocess.Popen(["poulbot", "bag", "info", str(bag)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    info.stdout.close()  # as `head` does once it has its line
+    _out, errors = info.communicate(timeout=120)
+    assert info.returncode == 0 and errors == b"", errors.decode()
