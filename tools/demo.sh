@@ -9,13 +9,35 @@ cd "$(dirname "$0")/.."
 export POULBOT_CALIBRATION="$PWD/runs/calibration/group_test.yaml"
 poulbot calibrate --simulate poulbot_sim/config/scenarios/group_test.yaml -o "$POULBOT_CALIBRATION" | tail -n 2
 before=$(ls -1d runs/*_demo* 2>/dev/null | sort | tail -n 1 || true)
+# A bag of the run, started before the nodes so that it has their first messages: what the tracker took and gave
+# (its configuration too, for `poulbot track BAG`), the robot, the behaviour's events and the simulator's truth.
+# No camera images (a 40 s run would be ~1 GB); POULBOT_DEMO_TOPICS adds topics (e.g. "camera/image_raw").
+bag_tmp="runs/.demo_$$/bag"
+rm -rf "runs/.demo_$$"
+mkdir -p "runs/.demo_$$"
+# shellcheck disable=SC2086
+poulbot bag record -o "$bag_tmp" --status-interval 0 vision/foreground vision/robots tracking/chicks \
+  tracking/group tracking/config experiment/events sim/ground_truth ${POULBOT_DEMO_TOPICS:-} \
+  >"runs/.demo_$$/record.log" 2>&1 &
+recorder=$!
+stop_recorder() { kill -INT "$recorder" 2>/dev/null || true; wait "$recorder" 2>/dev/null || true; }
+trap stop_recorder EXIT
 status=0
 poulbot launch experiments/demo.launch.yaml "$@" || status=$?
+stop_recorder
+trap - EXIT
 run_dir=$(ls -1d runs/*_demo* 2>/dev/null | sort | tail -n 1 || true)
 if [ -z "$run_dir" ] || [ "$run_dir" = "$before" ]; then
   echo "demo: no run folder was made (launch exit status $status)" >&2; exit 1
 fi
 cp "$POULBOT_CALIBRATION" "$run_dir/calibration.yaml"
+if [ -d "$bag_tmp" ]; then
+  mv "$bag_tmp" "$run_dir/bag"
+  mv "runs/.demo_$$/record.log" "$run_dir/logs/record.log"
+  rmdir "runs/.demo_$$"
+else
+  echo "demo: the recorder wrote no bag (see runs/.demo_$$/record.log)" >&2; status=1
+fi
 python - "$run_dir" <<'PY'
 import csv, math, sys
 from pathlib import Path
@@ -65,4 +87,12 @@ print("\n".join(lines))
 if not changes:
     sys.exit("demo: the behaviour node reported no behaviour (see logs/behavior.log)")
 PY
+if [ -d "$run_dir/bag" ]; then
+  echo
+  # The recording read back: the analysis report (Fig. 8 for the demo's trials), and a re-tracking of the bag
+  # with the live tracker's recorded configuration, its ids compared with the live ones.
+  poulbot analyze "$run_dir" -o "$run_dir/report" --quiet | tail -n 3 || status=$?
+  poulbot track "$run_dir" --recorded-corrections -o "$run_dir/retracked_tracks.csv" || status=$?
+  echo "report: $run_dir/report/index.html"
+fi
 exit $status

@@ -72,13 +72,32 @@ def find_recordings(inputs: Sequence[str | Path]) -> list[Path]:
     it (one level down, and the bags two levels down); events side tables are not recordings."""
     found: list[Path] = []
     for item in map(Path, inputs):
-        if item.is_dir() and not (item / "metadata.yaml").exists() and not any(item.glob("*.mcap")):
+        if item.is_dir() and not _is_bag_folder(item):
             for child in sorted(item.iterdir()):
-                if child.is_dir() or (child.suffix in (".csv", ".parquet") and ".events." not in child.name):
+                if (child.is_dir() and _is_bag_folder(child)) or _is_table_of_tracks(child):
                     found.append(child)
         else:
             found.append(item)
     return found
+
+
+def _is_bag_folder(path: Path) -> bool:
+    return (path / "metadata.yaml").exists() or any(path.glob("*.mcap"))
+
+
+def _is_table_of_tracks(path: Path) -> bool:
+    """A .csv or .parquet of tracks (a run folder's logs beside its bag, such as `poulbot launch`'s group.csv
+    and behavior_trace.csv, which hold the group's statistics and the behaviour's trace, are not recordings:
+    the bag holds what they were computed from)."""
+    if path.suffix not in (".csv", ".parquet") or ".events." in path.name or not path.is_file():
+        return False
+    if path.suffix == ".parquet":
+        return True
+    from poulbot.analysis.trajectories import LONG_COLUMNS
+
+    with path.open(errors="replace") as handle:
+        header = set(handle.readline().strip().split(","))
+    return {"time_s", "track_id", "x_m", "y_m"} <= header or set(LONG_COLUMNS[:5]) <= header
 
 
 def recording_kind(trajectories: Trajectories) -> str:

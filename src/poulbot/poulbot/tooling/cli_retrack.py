@@ -88,3 +88,12 @@ def after_footage(args: argparse.Namespace, status: int) -> int:
     path = write_tracks_csv(log.corrected, out / "tracks_corrected.csv")
     print(f"applied {count} corrections of {args.corrections}: wrote {path}")
     return 0
+
+
+def bag_of_run_folder(path: Path) -> Path:
+    """The bag of a run folder (`make demo`'s, or any folder holding one bag folder, RUN/bag), else `path`: so that
+    `poulbot track RUN/` re-tracks the run's recording."""
+    if not path.is_dir() or (path / "metadata.yaml").is_file():
+        return path
+    bags = [child for child in sorted(path.iterdir()) if child.is_dir() and (child / "metadata.yaml").is_file()]
+    return bags[0] if len(bags) == 1 else path
