@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import event_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterTable
+from poulbot.tooling.ros_params import ParameterError, ParamSpec, ParameterNode
 from poulbot.tooling.stamps import stamp_to_s
 from poulbot.tracking.group_stats import group_statistics
 from poulbot.tracking.tracker import CONFIRMED, COASTING, LOST, Correction, TrackerInputError
@@ -139,11 +139,10 @@ def check_rules(values) -> str | None:
     return None
 
 
-class TrackerNode(Node):
+class TrackerNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("tracker", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS, validate=check_rules)
-        p = self.params.declare(self)
+        super().__init__("tracker", PARAMETERS, validate=check_rules, **node_kwargs)
+        p = self.params.values
         try:  # the whole configuration (calibration included), published for the recording: re-tracking uses it
             self.configuration = configuration_from_parameters(dict(p))
         except TrackerConfigurationError as error:
