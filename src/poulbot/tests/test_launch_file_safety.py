@@ -14,6 +14,13 @@ from poulbot.tooling.ros_params import (ParamsFileError, check_params_file, chec
 NODE = "{name: a, package: p, executable: e"
 
 
+def one_node(fields: str = "", launch: str = "") -> str:
+    """A launch file of one node (NODE and `fields`, in its flow mapping), after a one-line `launch:` header if
+    `launch` is given."""
+    header = f"launch: {launch}\n" if launch else ""
+    return f"{header}nodes:\n  - {NODE}{fields}}}\n"
+
+
 def billion_laughs() -> str:
     lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
     for previous, name in zip("abcdefgh", "bcdefghi"):
@@ -52,15 +59,15 @@ TRACEBACKS = {
     # (file text, line named, words the message must hold)
     "duration not a number": ("launch:\n  duration_s: soon\nnodes:\n  - " + NODE + "}\n", 2,
                               "'duration_s' must be a number of seconds, got str 'soon'"),
-    "stop timeout a mapping": ("launch: {stop_timeout_s: {}}\nnodes:\n  - " + NODE + "}\n", 1,
+    "stop timeout a mapping": (one_node(launch="{stop_timeout_s: {}}"), 1,
                                "'stop_timeout_s' must be a number"),
-    "restart delay not a number": ("nodes:\n  - " + NODE + ",\n     restart_delay_s: later}\n", 3,
+    "restart delay not a number": (one_node(",\n     restart_delay_s: later"), 3,
                                    "'restart_delay_s' must be a number"),
-    "env a list": ("nodes:\n  - " + NODE + ", env: [A]}\n", 2, "env must be a mapping"),
-    "arguments a number": ("nodes:\n  - " + NODE + ", arguments: 5}\n", 2, "arguments must be a list"),
+    "env a list": (one_node(", env: [A]"), 2, "env must be a mapping"),
+    "arguments a number": (one_node(", arguments: 5"), 2, "arguments must be a list"),
     "launch header a list": ("launch: [demo]\nnodes:\n  - " + NODE + "}\n", 1, "'launch' must be a mapping"),
     "recursive alias": ("nodes: &n\n  - " + NODE + ", arguments: *n}\n", 2, "recursive alias"),
-    "recursive alias in parameters": ("nodes:\n  - " + NODE + ",\n     parameters: [&p {a: *p}]}\n", 3,
+    "recursive alias in parameters": (one_node(",\n     parameters: [&p {a: *p}]"), 3,
                                       "recursive alias"),
 }
 
@@ -101,27 +108,27 @@ def test_an_inline_parameter_the_node_does_not_declare_is_refused_with_the_close
 
 
 SILENT = {
-    "negative duration": ("launch: {duration_s: -5}\nnodes:\n  - " + NODE + "}\n", 1, "'duration_s' must be >= 0"),
-    "negative stop timeout": ("launch: {stop_timeout_s: 0}\nnodes:\n  - " + NODE + "}\n", 1,
+    "negative duration": (one_node(launch="{duration_s: -5}"), 1, "'duration_s' must be >= 0"),
+    "negative stop timeout": (one_node(launch="{stop_timeout_s: 0}"), 1,
                               "'stop_timeout_s' must be above 0"),
-    "negative restart delay": ("nodes:\n  - " + NODE + ", restart_delay_s: -2}\n", 2,
+    "negative restart delay": (one_node(", restart_delay_s: -2"), 2,
                                "'restart_delay_s' must be >= 0"),
-    "boolean max_restarts": ("nodes:\n  - " + NODE + ", max_restarts: yes}\n", 2,
+    "boolean max_restarts": (one_node(", max_restarts: yes"), 2,
                              "max_restarts must be an integer >= 0, got bool True"),
-    "namespace a mapping": ("nodes:\n  - " + NODE + ", namespace: {a: 1}}\n", 2, "'namespace' must be a string"),
-    "run name a path": ("launch: {name: ../../elsewhere}\nnodes:\n  - " + NODE + "}\n", 1,
+    "namespace a mapping": (one_node(", namespace: {a: 1}"), 2, "'namespace' must be a string"),
+    "run name a path": (one_node(launch="{name: ../../elsewhere}"), 1,
                         "'name' '../../elsewhere' is not valid"),
     "node name with a space": ("nodes:\n  - {name: my node, package: p, executable: e}\n", 2,
                                "'name' 'my node' is not valid"),
-    "nan duration": ("launch: {duration_s: .nan}\nnodes:\n  - " + NODE + "}\n", 1, "must be a number"),
+    "nan duration": (one_node(launch="{duration_s: .nan}"), 1, "must be a number"),
     "unknown top-level key": ("launch: {}\nnode:\n  - x\nnodes:\n  - " + NODE + "}\n", 2,
                               "unknown key 'node' (did you mean 'nodes'?)"),
-    "typo in a launch key": ("launch: {duraton_s: 5}\nnodes:\n  - " + NODE + "}\n", 1,
+    "typo in a launch key": (one_node(launch="{duraton_s: 5}"), 1,
                              "unknown key 'duraton_s' (did you mean 'duration_s'?)"),
-    "typo in on_exit": ("nodes:\n  - " + NODE + ", on_exit: restrat}\n", 2, "(did you mean 'restart'?)"),
+    "typo in on_exit": (one_node(", on_exit: restrat"), 2, "(did you mean 'restart'?)"),
     "a key given twice": ("nodes:\n  - " + NODE + "}\nnodes:\n  - " + NODE + "}\n", 3, "key 'nodes' given twice"),
-    "env value a list": ("nodes:\n  - " + NODE + ", env: {A: [1]}}\n", 2, "env: A must be a string or a number"),
-    "bad remapping": ("nodes:\n  - " + NODE + ", remappings: {cmd vel: x}}\n", 2, "'cmd vel' is not a topic"),
+    "env value a list": (one_node(", env: {A: [1]}"), 2, "env: A must be a string or a number"),
+    "bad remapping": (one_node(", remappings: {cmd vel: x}"), 2, "'cmd vel' is not a topic"),
 }
 
 
@@ -131,7 +138,7 @@ def test_files_that_were_accepted_silently_are_refused(tmp_path, text, line, wor
 
 
 def test_zero_duration_still_means_until_stopped(tmp_path):
-    launch = load_launch_file(_write(tmp_path, "launch: {duration_s: 0}\nnodes:\n  - " + NODE + "}\n"))
+    launch = load_launch_file(_write(tmp_path, one_node(launch="{duration_s: 0}")))
     assert launch.duration_s == 0.0
 
 
@@ -140,7 +147,7 @@ def test_zero_duration_still_means_until_stopped(tmp_path):
 def test_billion_laughs_is_refused_with_what_it_is(tmp_path):
     text = billion_laughs()
     assert len(text) < 700
-    path = _write(tmp_path, text + "nodes:\n  - " + NODE + ", arguments: *i}\n")
+    path = _write(tmp_path, text + one_node(", arguments: *i"))
     message = _refusal(path)
     assert "expands to more than 200000 values through its aliases" in message, message
 
