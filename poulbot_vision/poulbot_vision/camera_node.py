@@ -32,7 +32,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import EXIT_CONFIGURATION_ERROR, main_for
 from poulbot.tooling.qos import event_qos, sensor_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode, not_above
 from poulbot.vision.camera_info_yaml import CalibrationFileError, read_calibration
 from poulbot.vision.camera_source import RATE_MODES, Pacer, ReconnectingSource, SourceError, source_from_spec
 from poulbot.vision.video_recorder import CODECS, RecorderError, VideoRecorder, free_path
@@ -78,10 +78,7 @@ PARAMETERS = [
 
 
 def _check(values) -> str | None:
-    if values["reconnect_initial_s"] > values["reconnect_max_s"]:
-        return (f"reconnect_initial_s ({values['reconnect_initial_s']}) must not exceed reconnect_max_s "
-                f"({values['reconnect_max_s']})")
-    return None
+    return not_above(values, "reconnect_initial_s", "reconnect_max_s")
 
 
 def _resolve_record_path(value: str) -> Path:
@@ -91,11 +88,10 @@ def _resolve_record_path(value: str) -> Path:
     return free_path(path)
 
 
-class CameraNode(Node):
+class CameraNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("camera", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS, validate=_check)
-        p = self.params.declare(self)
+        super().__init__("camera", PARAMETERS, validate=_check, **node_kwargs)
+        p = self.params.values
         try:
             self.source = source_from_spec(p["source"], loop=p["loop"], width_px=p["capture_width_px"],
                                            height_px=p["capture_height_px"], fps=p["capture_fps"])
