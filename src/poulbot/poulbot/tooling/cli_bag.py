@@ -180,14 +180,22 @@ def _bag_verb(bag_verbs, name: str, summary: str, description: str, handler):
 
 
 def add_verbs(verbs) -> None:
-    raw = argparse.RawDescriptionHelpFormatter
     bag = verbs.add_parser("bag", help="record, replay and describe rosbag2 bags (like `ros2 bag`)",
-                           description=__doc__, formatter_class=raw)
+                           description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     bag_verbs = bag.add_subparsers(dest="bag_verb", metavar="VERB")
     bag_verbs.required = True
+    _add_record(bag_verbs)
+    _add_play(bag_verbs)
+    info = _bag_verb(bag_verbs, "info", "describe and check a bag (files, duration, topics, counts)",
+                     INFO_DESCRIPTION, _cmd_info)
+    info.add_argument("--no-check", action="store_true",
+                      help="do not read every message first (faster on a large bag; damage goes unnoticed)")
+    _bag_verb(bag_verbs, "reindex", "recover a bag whose recorder was killed", REINDEX_DESCRIPTION, _cmd_reindex)
 
+
+def _add_record(bag_verbs) -> None:
     record = bag_verbs.add_parser("record", help="record live topics to a bag", description=RECORD_DESCRIPTION,
-                                  formatter_class=raw)
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     record.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record (relative names get a '/')")
     record.add_argument("-a", "--all", action="store_true", help="record every topic (with --exclude: but those)")
     record.add_argument("-o", "--output", default=None, metavar="DIR",
@@ -217,6 +225,8 @@ def add_verbs(verbs) -> None:
                              "terminal, where it is rewritten in place, else 10)")
     record.set_defaults(handler=_cmd_record)
 
+
+def _add_play(bag_verbs) -> None:
     play = _bag_verb(bag_verbs, "play", "replay a bag with its original timing and QoS", PLAY_DESCRIPTION, _cmd_play)
     play.add_argument("-r", "--rate", type=_positive, default=1.0, help="speed factor (default 1: real time)")
     play.add_argument("-l", "--loop", action="store_true", help="start again at the end, until Ctrl-C")
@@ -239,9 +249,3 @@ def add_verbs(verbs) -> None:
                       help="wait S seconds before the first message")
     play.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0, metavar="S",
                       help="before starting, wait up to S seconds until every played topic has a subscriber")
-
-    info = _bag_verb(bag_verbs, "info", "describe and check a bag (files, duration, topics, counts)",
-                     INFO_DESCRIPTION, _cmd_info)
-    info.add_argument("--no-check", action="store_true",
-                      help="do not read every message first (faster on a large bag; damage goes unnoticed)")
-    _bag_verb(bag_verbs, "reindex", "recover a bag whose recorder was killed", REINDEX_DESCRIPTION, _cmd_reindex)
