@@ -129,5 +129,6 @@ def test_shell_completion(tmp_path):
     assert complete("poulbot no", tmp_path) == ["node"]
     assert complete("poulbot node l", tmp_path) == ["list"]
     assert complete("poulbot node list --no-d", tmp_path) == ["--no-daemon"]
-    assert sorted(complete("poulbot topic ", tmp_path)) == ["bw", "delay", "echo", "find", "hz", "info", "list", "pub"]
+    verbs = [word for word in complete("poulbot topic ", tmp_path) if not word.startswith("-")]  # and -h, --help
+    assert sorted(verbs) == ["bw", "delay", "echo", "find", "hz", "info", "list", "pub"]
     assert "--simulate-series" in complete("poulbot analyze --sim", tmp_path)  # a verb built only when chosen
