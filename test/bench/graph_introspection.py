@@ -1,6 +1,6 @@
 """How fast `poulbot node list` answers, complete, with the graph daemon and without it (--no-daemon), beside
 the peer: a plain rclpy participant's own discovery time (from rclpy.init until it sees every node). NODES
-nodes run in separate processes, with a CPU hog on each core (--load, default on) as on a busy lab PC.
+nodes run in separate processes, with a CPU hog on each core (not with --no-load or --smoke) as on a busy lab PC.
 Goal: median answer time with the daemon under 0.5 s. The ros2 CLI is not installable here (PLATFORM.md),
 so its own figure is not measured.
 
@@ -117,6 +117,18 @@ def node_list(*options: str) -> tuple[float, list[str]]:
     return elapsed, ran.stdout.split()
 
 
+def daemon_round_trips_s(count: int) -> list[float]:
+    """The daemon's own answer time: one `node_names` request and its reply, from this process (no CLI start-up)."""
+    from poulbot.tooling import daemon
+
+    times = []
+    for _ in range(count):
+        started = time.monotonic()
+        daemon.query("node_names", {}, wait_s=10.0)
+        times.append(time.monotonic() - started)
+    return times
+
+
 def rclpy_discovery_s(names: list[str]) -> float:
     ran = subprocess.run([sys.executable, "-c", DISCOVERY_PROBE, *names], capture_output=True, text=True,
                          timeout=120, check=True)
@@ -130,29 +142,35 @@ def _figures(label: str, times: list[float], complete: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--smoke", action="store_true", help="a short run (CI): 3 nodes, 3 runs of each")
+    parser.add_argument("--smoke", action="store_true",
+                        help="a short run (CI): 3 nodes, 3 runs with the daemon, 1 without and 1 of the peer")
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--nodes", type=int, default=7)
     parser.add_argument("--no-load", action="store_true", help="without the CPU hogs")
     args = parser.parse_args()
     runs, nodes = (3, 3) if args.smoke else (args.runs, args.nodes)
+    slow_runs = 1 if args.smoke else runs  # --no-daemon and the peer take seconds each
     isolated_environment()
-    hogs = 0 if args.no_load else os.cpu_count() or 1
-    print(f"{nodes} nodes in separate processes, {hogs} CPU hogs, {runs} runs of each, domain "
+    hogs = 0 if args.no_load or args.smoke else os.cpu_count() or 1
+    print(f"{nodes} nodes in separate processes, {hogs} CPU hogs, {runs} runs with the daemon, {slow_runs} without "
+          f"and of the peer, domain "
           f"{os.environ['ROS_DOMAIN_ID']} (this machine is shared: other loads too)")
     subprocess.run([POULBOT, "daemon", "stop"], capture_output=True, timeout=60)
     try:
         with cpu_hogs(hogs), peer_nodes(nodes) as names:
-            peer = [rclpy_discovery_s(names) for _ in range(runs)]
+            peer = [rclpy_discovery_s(names) for _ in range(slow_runs)]
             first_s, first = node_list()
             daemon = [node_list() for _ in range(runs)]
-            direct = [node_list("--no-daemon") for _ in range(runs)]
+            round_trips = daemon_round_trips_s(runs)
+            direct = [node_list("--no-daemon") for _ in range(slow_runs)]
     finally:
         subprocess.run([POULBOT, "daemon", "stop"], capture_output=True, timeout=60)
     print(f"first call (starts the daemon, waits for its discovery): {first_s:.3f} s, "
           f"{'complete' if set(names) <= set(first) else 'INCOMPLETE'}")
     for label, results in (("poulbot node list (daemon)", daemon), ("poulbot node list --no-daemon", direct)):
         print(_figures(label, [t for t, _ in results], sum(set(names) <= set(listed) for _, listed in results)))
+    print(f"{'the daemon alone (request and reply)':<38} median {statistics.median(round_trips):6.3f} s, max "
+          f"{max(round_trips):6.3f} s (the rest of a command's time is its Python start-up)")
     print(f"{'peer: rclpy participant sees all nodes':<38} median {statistics.median(peer):6.3f} s, max "
           f"{max(peer):6.3f} s (its discovery only; no process start-up of a CLI)")
     print("goal: median with the daemon < 0.5 s")
