@@ -210,3 +210,57 @@ def test_jump_to_the_crossing_swap_two_ids_undo_redo_apply_and_export(tracked_ru
 
     assert browser.console_errors() == [], browser.console_errors()
     browser.screenshot(tmp_path / "review.png")
+
+
+@pytest.fixture(scope="module")
+def calibrated_run(tmp_path_factory) -> Path:
+    """The same clip tracked in metres (a pixel camera of 1 cm per pixel): what the analysis report needs."""
+    from poulbot.vision.camera_info_yaml import write_calibration
+    from poulbot.vision.footage import pixel_camera
+
+    folder = tmp_path_factory.mktemp("review_metres")
+    video = write_dots_video(folder / "crossing.avi")
+    calibration = write_calibration(folder / "camera.yaml", pixel_camera(160, 128, unit_per_px=0.01))
+    track = poulbot("track", video, "--animals", 3, "--contrast", "bright", "--calibration", calibration,
+                    "-o", folder / "run")
+    _, err = track.communicate(timeout=300)
+    assert track.returncode == 0, err
+    return folder / "run"
+
+
+def test_the_report_button_runs_the_analysis_of_the_corrected_tracks_and_links_it(calibrated_run, browser):
+    server = poulbot("review", calibrated_run, "--no-browser", start_new_session=True)
+    try:
+        url = None
+        deadline = time.monotonic() + 120
+        while url is None and time.monotonic() < deadline:
+            line = server.stdout.readline()
+            if not line and server.poll() is not None:
+                pytest.fail(f"poulbot review exited {server.returncode}: {server.stderr.read()}")
+            url = line.split()[1] if line.startswith("open http") else None
+        assert url, "poulbot review printed no URL within 120 s"
+        browser.navigate(url)
+        browser.wait_for("window.review && window.review.ready", 60, "the page")
+        a, b = browser.evaluate("window.review.tracks.ids").__getitem__(slice(0, 2))
+        browser.evaluate(f"window.review.selected = [{a}, {b}]")
+        press(browser, "s")
+        browser.wait_for("window.review.corrections.length === 1 && !window.review.busy", 20, "the swap saved")
+        click_element(browser, "#report")
+        href = browser.wait_for("!document.getElementById('report-link').hidden && "
+                                "document.getElementById('report-link').href", 240, "the report's link")
+        assert "/report/" in href and "index.html" in href
+        page = browser.evaluate(f"fetch({href!r}).then((r) => r.text())")
+        assert "<html" in page.lower() and "tracks_corrected_analysis" in page
+        analysed = rows_of(calibrated_run / "tracks_corrected_analysis.csv")
+        swapped_at = browser.evaluate("window.review.corrections[0].from_s")
+        late = [r for r in analysed if float(r["time_s"]) >= swapped_at + 1e-6]
+        original = rows_of(calibrated_run / "tracks.csv")
+        exchange = {str(a): str(b), str(b): str(a)}
+        expected = sorted((r["frame"], exchange.get(r["id"], r["id"])) for r in original
+                          if float(r["time_s"]) >= swapped_at + 1e-6)
+        assert sorted((r["frame"], r["track_id"]) for r in late) == expected
+        assert (calibrated_run / "report" / "index.html").is_file()
+        assert browser.console_errors() == [], browser.console_errors()
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
