@@ -457,12 +457,7 @@ def _described_by(module_name: str, prefix: str = ""):
     return finish
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="poulbot", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    verbs = typing.cast(LazyVerbs, parser.add_subparsers(dest="verb", metavar="VERB", action=LazyVerbs))
-    verbs.required = True
-
+def _add_launch_and_run(verbs: LazyVerbs) -> None:
     launch = verbs.add_parser("launch", help="start the nodes of a YAML launch file",
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs.on_choice("launch", _described_by("poulbot.tooling.launch_file"))
@@ -478,6 +473,24 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("executable")
     run.add_argument("arguments", nargs=argparse.REMAINDER, help="arguments, including --ros-args ...")
     run.set_defaults(handler=_cmd_run)
+
+
+def _add_completion(verbs: LazyVerbs) -> None:
+    completion = verbs.add_parser("completion", help="print the shell code of poulbot's tab completion",
+                                  description='Print the shell code that completes poulbot\'s verbs and options '
+                                              'with the Tab key (argcomplete). In ~/.bashrc, after sourcing env.sh: '
+                                              'eval "$(poulbot completion bash)"')
+    completion.add_argument("shell", nargs="?", default="bash", choices=COMPLETION_SHELLS)
+    completion.set_defaults(handler=_cmd_completion)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="poulbot", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = typing.cast(LazyVerbs, parser.add_subparsers(dest="verb", metavar="VERB", action=LazyVerbs))
+    verbs.required = True
+
+    _add_launch_and_run(verbs)
 
     from poulbot.sim import render_frame
 
@@ -517,12 +530,7 @@ def build_parser() -> argparse.ArgumentParser:
     from poulbot.tooling import cli_series
 
     cli_series.add_verbs(verbs)
-    completion = verbs.add_parser("completion", help="print the shell code of poulbot's tab completion",
-                                  description='Print the shell code that completes poulbot\'s verbs and options '
-                                              'with the Tab key (argcomplete). In ~/.bashrc, after sourcing env.sh: '
-                                              'eval "$(poulbot completion bash)"')
-    completion.add_argument("shell", nargs="?", default="bash", choices=COMPLETION_SHELLS)
-    completion.set_defaults(handler=_cmd_completion)
+    _add_completion(verbs)
     if "_ARGCOMPLETE" in os.environ:  # completing: argcomplete needs every parser now
         verbs.finish_all()
     return parser
