@@ -15,8 +15,8 @@ experiment:
 
 parameters:
   trials: 4
-  start_point: {value: corner_a, description: "where trial 1 starts (corner_a, corner_b, centre)"}
-  goal_point: {value: corner_b, description: "where trial 1 leads the group (corner_a, corner_b, centre)"}
+  start_point: {value: corner_a, description: "where trial 1 starts (corner_a, corner_b, centre, or a point below)"}
+  goal_point: {value: corner_b, description: "where trial 1 leads the group (corner_a, corner_b, centre, ...)"}
   corner_inset_m: 0.3
   speed_mps: 0.08
   fetch_speed_mps: 0.08
@@ -39,6 +39,12 @@ parameters:
   call_volume: 0.8
   call_duration_s: 0.3
   call_rate_hz: 1.0
+
+# A second robot's lane: parallel to the A-B diagonal, 0.42 m to its side, so that two robots leading from
+# opposite corners (start_point / goal_point) pass each other instead of meeting head on.
+points:
+  beside_a: [1.2, 0.6]
+  beside_b: [2.4, 1.8]
 
 thresholds:                  # reported in behavior/status and as events when crossed
   group_lagging: robot_group_distance_m > $wait_distance_m

@@ -454,7 +454,7 @@ SHARED_TOPICS = ("vision/robots", "vision/foreground", "tracking/chicks", "track
                  "experiment/events", "sim/ground_truth", "camera/image_raw", "camera/camera_info")
 ROBOT_TOPICS = ("cmd_vel", "leds", "call", "state", "battery", "proximity")
 _ROBOT_KEYS = ("id", "start", "goal", "markers", "parameters")
-_POINTS = ("corner_a", "corner_b", "centre")
+_POINTS = ("corner_a", "corner_b", "centre")  # the builtin ones; an experiment may name more (the node checks)
 
 
 @dataclass(frozen=True)
@@ -497,8 +497,9 @@ def _robot_entry(raw: Any, index: int, check: _Check, holder: list) -> RobotEntr
     points = {}
     for key in ("start", "goal"):
         value = entry.get(key, "")
-        if value and value not in _POINTS:
-            raise fail(key, f"{key} {value!r} is not one of {', '.join(_POINTS)}")
+        if value and not (isinstance(value, str) and _BASE_NAME.fullmatch(value)):
+            raise fail(key, f"{key} {value!r} is not a point name ({', '.join(_POINTS)}, or one of the "
+                            f"experiment's points)")
         points[key] = str(value or "")
     if points["start"] and points["start"] == points["goal"]:
         raise fail("goal", f"start and goal are both {points['start']}: a trial would end as it starts (in 0.0 s)")
