@@ -95,7 +95,12 @@ def request(message: dict, timeout_s: float, path: Path | None = None) -> dict:
         raise DaemonUnavailable(f"the daemon's connection failed: {error}") from None
     if not reply.endswith(b"\n"):
         raise DaemonUnavailable("the daemon closed the connection before answering (it died?)")
-    answer = json.loads(reply)
+    try:
+        answer = json.loads(reply)
+    except ValueError:
+        raise DaemonUnavailable(f"the daemon's answer is not JSON: {reply[:80]!r}") from None
+    if not isinstance(answer, dict):
+        raise DaemonUnavailable(f"the daemon's answer is not a JSON object: {reply[:80]!r}")
     if "error" in answer:
         raise DaemonUnavailable(f"the daemon refused the request: {answer['error']}")
     return answer
@@ -156,7 +161,8 @@ def stop(timeout_s: float = 5.0) -> bool:
     path = socket_path()
     pid = _daemon_pid(path)
     with contextlib.suppress(DaemonUnavailable):
-        request({"op": "stop"}, timeout_s=min(timeout_s, 2.0), path=path)
+        answer = request({"op": "stop"}, timeout_s=min(timeout_s, 2.0), path=path)
+        pid = pid if pid is not None or not _is_daemon(answer.get("stopped", -1)) else answer["stopped"]
     if pid is None:
         return False
     for signal_number in (15, 9):  # SIGTERM, then SIGKILL
