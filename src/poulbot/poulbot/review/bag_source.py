@@ -124,4 +124,5 @@ def open_bag_recording(bag: str | Path, video: str | Path, output: str | Path, c
     source = ReviewSource(output, table, footage, FrameReader(footage), length, "m", geometry, height)
     source.robots = robots_by_frame(table, detections)
     source.left_out = left_out
+    source.bag = bag
     return source

@@ -14,6 +14,7 @@ carries. Bad input is answered 400 with {"error": what was wrong and what to do}
     POST /api/corrections         {action, frame|from_s, track_id[, other_track_id][, x_px, y_px], who, why}
     POST /api/undo, /api/redo     take back the last correction, or make it again
     POST /api/apply               write tracks_corrected.csv in the run folder
+    POST /api/retrack             a bag's review: re-track the bag with the corrections (tracks_retracked.csv)
     POST /api/report              run `poulbot analyze` on the corrected tracks (RUN_FOLDER/report/)
     GET  /report/TOKEN/FILE       a file of that report (index.html, its figures)
 """
@@ -140,7 +141,7 @@ class ReviewHandler(BaseHTTPRequestHandler):
             return None
         session = self.server.session
         actions = {"/api/corrections": None, "/api/undo": session.undo, "/api/redo": session.redo,
-                   "/api/apply": session.apply, "/api/report": session.report}
+                   "/api/apply": session.apply, "/api/report": session.report, "/api/retrack": session.retrack}
         if url.path not in actions:
             return self._error(HTTPStatus.NOT_FOUND, f"{url.path}: no such endpoint")
         try:

@@ -11,7 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from poulbot.review.corrections import CorrectionError, CorrectionLog, Edit, as_dict, edit_from_mapping
+from poulbot.review.corrections import (
+    TRACKER_ACTIONS,
+    CorrectionError,
+    CorrectionLog,
+    Edit,
+    as_dict,
+    edit_from_mapping,
+    in_time_order,
+)
 from poulbot.review.moments import find_moments
 from poulbot.review.source import ReviewSource
 from poulbot.review.tracks import write_tracks_csv
@@ -41,7 +49,8 @@ class ReviewSession:
                 "fps": footage.fps, "width_px": footage.width_px,
                 "height_px": footage.height_px, "unit": s.unit, "body_length": s.body_length,
                 "start_s": self.log.start_s, "end_s": self.log.end_s,
-                "corrections_file": str(self.corrections_path), "left_out": s.left_out}
+                "corrections_file": str(self.corrections_path), "left_out": s.left_out,
+                "bag": None if s.bag is None else str(s.bag)}
 
     def tracks(self) -> dict:
         """Per frame number, its tracks as the corrections leave them: [id, x_px, y_px, status]."""
@@ -118,7 +127,29 @@ class ReviewSession:
                 "recordings": len(report.results), "skipped": [f"{name}: {why}" for name, why in report.skipped],
                 "corrections": len(self.log.edits), "tracks_csv": str(path)}
 
+    def retrack(self) -> dict:
+        """Re-track a bag's review with its corrections (the live tracker's recorded configuration, the live
+        corrections, the ids matched to the live ones: `poulbot.tracking.retrack`); RETRACKED_TRACKS_FILE."""
+        from poulbot.bag.writer import BagError
+        from poulbot.tracking.retrack import RetrackError, retrack, write_tracks_csv
+        from poulbot.tracking.tracker import Correction
 
+        if self.source.bag is None:
+            raise CorrectionError("re-tracking needs a bag: a footage run's corrections are applied to its table "
+                                  "(apply), or given to `poulbot track VIDEO --corrections corrections.yaml`")
+        edits = [e for e in in_time_order(self.log.edits) if e.action in TRACKER_ACTIONS]
+        corrections = [Correction(e.action, e.from_s, e.track_id, e.other_track_id, (e.x_m, e.y_m)) for e in edits]
+        try:
+            result = retrack(self.source.bag, corrections, use_recorded_corrections=True)
+        except (RetrackError, BagError) as error:
+            raise CorrectionError(str(error)) from None
+        path = write_tracks_csv(result.frames, self.source.run_folder / RETRACKED_TRACKS_FILE)
+        return {"tracks_csv": str(path), "frames": len(result.frames), "corrections": len(corrections),
+                "not_retracked": len(self.log.edits) - len(edits), "refused": [r for _, r in result.refused],
+                "live_id_agreement": result.live_id_agreement, "configuration": result.configuration_source}
+
+
+RETRACKED_TRACKS_FILE = "tracks_retracked.csv"
 ANALYSIS_TRACKS_FILE = "tracks_corrected_analysis.csv"
 REPORT_FOLDER = "report"
 

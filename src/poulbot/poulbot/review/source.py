@@ -145,6 +145,7 @@ class ReviewSource:
     chick_height: float  # the height of the animal's back the tracker positions are at
     robots: dict = field(default_factory=dict)  # frame -> (R, 2) robot positions, the table's unit
     left_out: int = 0  # tracks messages without a frame (a bag's)
+    bag: Path | None = None  # the recording a bag's review shows (re-tracked with the corrections on request)
 
     def floor_position(self, x_px: float, y_px: float) -> tuple[float, float]:
         """The tracker's floor position (its unit) of an image pixel."""

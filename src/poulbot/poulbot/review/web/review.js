@@ -185,7 +185,7 @@ async function submit(path, body, done) {
   try {
     const result = await api(path, body);
     state.lastResult = result;
-    if (path !== "/api/apply" && path !== "/api/report") await refresh();
+    if (!["/api/apply", "/api/report", "/api/retrack"].includes(path)) await refresh();
     status(done(result));
   } catch (error) {
     status(error.message, true);
@@ -224,6 +224,17 @@ function apply() {
   submit("/api/apply", {}, (r) => {
     $("applied").textContent = `wrote ${r.tracks_csv} (${r.rows} rows, ${r.corrections} corrections)`;
     return `applied ${r.corrections} corrections: ${r.tracks_csv}`;
+  });
+}
+
+function retrack() {
+  if (!state.info.bag) return;
+  status("re-tracking the bag with the corrections…");
+  submit("/api/retrack", {}, (r) => {
+    $("applied").textContent = `re-tracked ${r.frames} frames: ${r.tracks_csv}`;
+    const agreement = r.live_id_agreement === null ? "" : `, ${(100 * r.live_id_agreement).toFixed(2)} % on the live ids`;
+    const refused = r.refused.length ? `; not applied: ${r.refused.join("; ")}` : "";
+    return `re-tracked with ${r.corrections} corrections${agreement}: ${r.tracks_csv}${refused}`;
   });
 }
 
@@ -275,7 +286,7 @@ const KEYS = {
   "[": () => jumpToMoment(state.momentIndex - 1),
   "]": () => jumpToMoment(state.momentIndex + 1),
   s: () => correction("swap"), d: () => correction("delete"), m: startMove, x: () => correction("split"),
-  j: () => correction("join"), z: () => undo(false), y: () => undo(true), a: apply, r: report,
+  j: () => correction("join"), z: () => undo(false), y: () => undo(true), a: apply, r: report, t: retrack,
   Escape: () => { state.selected = []; state.moving = false; canvas.classList.remove("moving"); draw(); },
 };
 
@@ -316,6 +327,8 @@ async function start() {
   $("redo").addEventListener("click", () => undo(true));
   $("apply").addEventListener("click", apply);
   $("report").addEventListener("click", report);
+  $("retrack").addEventListener("click", retrack);
+  $("retrack").hidden = !state.info.bag;
   try {
     await refresh();
   } catch (error) {
