@@ -39,6 +39,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
+from poulbot.monitor.loop_thread import stop_serving
 from poulbot.monitor.nmea import (
     AUTH_ATTEMPTS,
     CONTROL_COMMANDS,
@@ -53,12 +54,6 @@ from poulbot.tooling.refusals import RefusalCounter
 Reply = Callable[[bool, str], None]
 ControlHandler = Callable[[str, Sequence[str], Reply], None]  # (command, fields, reply); must not block
 MAX_REFUSED_LINES = 100
-
-
-def _resolve(future: asyncio.Future) -> None:
-    """Resolve `future` (the server's stop signal) unless it is already."""
-    if not future.done():
-        future.set_result(None)
 
 
 @dataclass
@@ -373,13 +368,7 @@ class NmeaServer:
         return self
 
     def close(self) -> None:
-        stop = self._stop
-        if self._loop is not None and stop is not None and self._thread is not None:
-            try:
-                self._loop.call_soon_threadsafe(_resolve, stop)
-            except RuntimeError:  # the loop already ended
-                pass
-            self._thread.join(timeout=5.0)
+        stop_serving(self._loop, self._stop, self._thread)
 
     def __enter__(self) -> "NmeaServer":
         return self.start()

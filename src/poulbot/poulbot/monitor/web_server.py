@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Iterable
 from urllib.parse import urlsplit
 
+from poulbot.monitor.loop_thread import stop_serving
 from poulbot.tooling.refusals import RefusalCounter
 
 if TYPE_CHECKING:
@@ -52,12 +53,6 @@ UNSPECIFIED_ADDRESSES = ("", "0.0.0.0", "::")
 CONTENT_TYPES = {".js": "text/javascript; charset=utf-8", ".html": "text/html; charset=utf-8",
                  ".css": "text/css; charset=utf-8", ".json": "application/json", ".png": "image/png",
                  ".ico": "image/x-icon"}
-
-
-def _resolve(future: asyncio.Future) -> None:
-    """Resolve `future` (the server's stop signal) unless it is already."""
-    if not future.done():
-        future.set_result(None)
 
 
 @dataclass
@@ -180,14 +175,7 @@ class MonitorServer:
             raise self._error
 
     def close(self) -> None:
-        stop = self._stop
-        if self._loop is not None and stop is not None and not self._loop.is_closed():
-            try:
-                self._loop.call_soon_threadsafe(_resolve, stop)
-            except RuntimeError:
-                pass  # the loop already ended
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
+        stop_serving(self._loop, self._stop, self._thread)
 
     def _run(self) -> None:
         try:
