@@ -66,3 +66,25 @@ def test_a_parameter_node_module_still_gives_its_names_without_starting():
     from poulbot_tracking.group_stats_node import PARAMETERS
 
     assert static_parameter_names("poulbot_tracking.group_stats_node") == {spec.name for spec in PARAMETERS}
+
+
+def test_a_table_can_be_built_once_the_node_exists(rclpy_context):
+    """As the behaviour node's: a first parameter read from the start-up values chooses the table's defaults."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from poulbot.tooling.ros_params import ParameterNode
+
+    class ChosenNode(ParameterNode, Node):
+        def __init__(self, **node_kwargs):
+            super().__init__("chosen", self._table, **node_kwargs)
+
+        def _table(self):
+            scale = self.declare_parameter("scale", 1.0).value
+            return [ParamSpec("wait_s", 2.0 * scale, "a wait, scaled", range=(0.0, 100.0))]
+
+    node = ChosenNode(context=rclpy_context, parameter_overrides=[Parameter("scale", value=3.0)])
+    try:
+        assert node.params.values == {"wait_s": 6.0} and node.get_parameter("scale").value == 3.0
+    finally:
+        node.destroy_node()

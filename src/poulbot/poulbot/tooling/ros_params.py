@@ -391,12 +391,14 @@ class ParameterNode:
                 p = self.params.values
 
     `self.params.values` follows every accepted change (a node that must act on one adds its own post-set
-    callback)."""
+    callback). `parameters` may be a function of no argument, called once the node exists, for a table built from
+    what the node is given at start-up (the behaviour node's, from its experiment file)."""
 
     params: ParameterTable
 
-    def __init__(self, name: str, parameters: Sequence[ParamSpec], validate: Validator | None = None,
-                 **node_kwargs: Any) -> None:
+    def __init__(self, name: str, parameters: Sequence[ParamSpec] | Callable[[], Sequence[ParamSpec]],
+                 validate: Validator | None = None, **node_kwargs: Any) -> None:
         super().__init__(name, **node_kwargs)  # type: ignore[call-arg]  # rclpy's Node, after this in the MRO
-        self.params = ParameterTable(parameters, validate=validate)
+        specs = parameters() if callable(parameters) else parameters
+        self.params = ParameterTable(specs, validate=validate)
         self.params.declare(self)
