@@ -24,8 +24,8 @@ def launch_file(tmp_path, robots, nodes=None):
 
 
 def test_a_node_per_robot_in_its_namespace_with_its_remappings_and_corners(tmp_path):
-    launch = load_launch_file(launch_file(tmp_path, ["poulbot1", {"id": "poulbot2", "start": "corner_b",
-                                                                  "goal": "corner_a", "parameters": {"speed_mps": 0.1}}]))
+    second_robot = {"id": "poulbot2", "start": "corner_b", "goal": "corner_a", "parameters": {"speed_mps": 0.1}}
+    launch = load_launch_file(launch_file(tmp_path, ["poulbot1", second_robot]))
     assert [n.fully_qualified_name for n in launch.nodes] == ["/poulbot1/behavior", "/poulbot2/behavior"]
     first, second = launch.nodes
     assert first.parameters[-1] == {"robot_id": "poulbot1"}
