@@ -162,6 +162,8 @@ class WebMonitorNode(ParameterNode, Node):
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, state_qos(depth=50))
         for robot_id in robot_ids:
             self.monitor.robot(robot_id)
+            # A behaviour node per robot in the robot's namespace (launch files' `robots: each`): its status.
+            self.create_subscription(BehaviorStatus, f"/{robot_id}/behavior/status", self._on_status, state_qos())
             self.create_subscription(RobotState, f"{robot_id}/state",
                                      lambda m, r=robot_id: self.monitor.update_robot(r, **robot_state_fields(m)),
                                      state_qos())
