@@ -23,6 +23,8 @@ export class StatusPanel {
 
   update(frame) {
     this.robotBody.replaceChildren();
+    // Each robot's own behaviour node (one per robot, in its namespace): its phase and trial in its row.
+    const behaviours = Object.fromEntries((frame.behaviors || []).map((b) => [b.robot_id, b]));
     for (const r of frame.robots) {
       const row = this.robotBody.insertRow();
       row.dataset.robot = r.robot_id;
@@ -31,6 +33,9 @@ export class StatusPanel {
       const battery = r.battery_fraction !== null ? `${Math.round(r.battery_fraction * 100)} %` : "";
       cell(row, [fixed(r.battery_voltage_v, 2, " V"), battery].filter(Boolean).join(" · "));
       cell(row, r.behavior || "–");
+      const own = behaviours[r.robot_id];
+      cell(row, own ? (own.safety_stop ? `safety stop: ${own.safety_reason}` :
+        `${own.phase || "idle"}${own.trial ? ` · trial ${own.trial} of ${own.trials_total || "∞"}` : ""}`) : "–");
       cell(row, r.motors_enabled ? "on" : "held");
       cell(row, r.x_m === null ? "unknown" :
         `${fixed(r.x_m, 2)}, ${fixed(r.y_m, 2)} m · ${fixed((r.heading_rad * 180) / Math.PI, 0, "°")}` +

@@ -244,3 +244,16 @@ def test_a_browser_that_never_reads_skips_frames_and_does_not_hold_back_the_othe
     finally:
         stuck.close()
         server.close()
+
+
+def test_each_robot_keeps_its_own_behaviour_status():
+    monitor = ArenaMonitor()
+    for robot in ("poulbot1", "poulbot2"):
+        monitor.robot(robot)
+    monitor.update_behavior(BehaviorView("poulbot2", "leadership_test", "resting", "rest", 1, 2, True))
+    monitor.update_behavior(BehaviorView("poulbot1", "leadership_test", "leading", "goal_following", 2, 2, True))
+    monitor.update_behavior(BehaviorView("poulbot2", "leadership_test", "leading", "goal_following", 2, 2, True))
+    frame = json.loads(monitor.encode_frame())
+    assert [(b["robot_id"], b["phase"], b["trial"]) for b in frame["behaviors"]] == [
+        ("poulbot1", "leading", 2), ("poulbot2", "leading", 2)]
+    assert frame["behavior"]["robot_id"] == "poulbot2"  # the latest, for the one-robot panel

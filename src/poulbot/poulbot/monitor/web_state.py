@@ -140,7 +140,8 @@ class ArenaMonitor:
         self._frames_seen = 0
         self.robots: dict[str, RobotView] = {}
         self.group = GroupView()
-        self.behavior = BehaviorView()
+        self.behavior = BehaviorView()  # the latest status of any behaviour node (the panel's, with one robot)
+        self.behaviors: dict[str, BehaviorView] = {}  # robot id -> its behaviour node's latest status
         self.events: collections.deque[EventView] = collections.deque(maxlen=event_count)
         self.events_total = 0
         self.sequence = 0
@@ -183,7 +184,9 @@ class ArenaMonitor:
         self.group = group
 
     def update_behavior(self, behavior: BehaviorView) -> None:
+        """A behaviour node's status: several robots (one node each, in its namespace) are kept apart."""
         self.behavior = behavior
+        self.behaviors[behavior.robot_id] = behavior
 
     def add_event(self, event: EventView) -> None:
         self.events.append(event)
@@ -205,6 +208,7 @@ class ArenaMonitor:
                        for c in self.chicks],
             "group": self.group.as_json(),
             "behavior": self.behavior.as_json(),
+            "behaviors": [view.as_json() for _, view in sorted(self.behaviors.items())],
             "events": [event.as_json() for event in reversed(self.events)],  # newest first
             "events_total": self.events_total,
         }
