@@ -165,3 +165,21 @@ def test_bad_photo_input_exits_2(tmp_path, capsys):
         args = build_parser().parse_args(["calibrate", *argv, "-o", str(tmp_path / "c.yaml")])
         assert args.handler(args) == 2
         assert words in capsys.readouterr().err
+
+
+def test_a_short_video_is_calibrated_from_the_median_of_its_frames(simulated_photo, tmp_path):
+    from poulbot.vision.marker_targets import calibrate_photo, read_frames
+
+    folder, _ = simulated_photo
+    photo = cv2.imread(str(folder / "photo.png"))
+    rng = np.random.default_rng(3)
+    clip = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 10, (photo.shape[1], photo.shape[0]))
+    for _ in range(6):  # the camera's own noise differs from frame to frame
+        writer.write(np.clip(photo + rng.normal(0, 3, photo.shape), 0, 255).astype(np.uint8))
+    writer.release()
+    frames = read_frames(clip)
+    assert len(frames) == 6
+    calibration = calibrate_photo(frames, TargetsFile.load(folder / "targets.yaml"))
+    assert calibration.detections.frames == 6 and not calibration.missed
+    assert calibration.result.held_out.mean_mm <= 1.0
