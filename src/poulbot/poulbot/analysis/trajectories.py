@@ -182,10 +182,11 @@ def _events_path(path: Path, suffix: str) -> Path:
 
 # ---------------------------------------------------------------------- building from frames
 def from_frames(times, frame_ids, frame_xy, robot_samples=None, events=(), chick_classes=None,
-                source: str = "", corrections_applied: int = 0) -> Trajectories:
+                source: str = "", corrections_applied: int = 0, recording_start_s: float | None = None) -> Trajectories:
     """Trajectories from per-frame track lists: `frame_ids[k]` (K,) ids and `frame_xy[k]` (K, 2) at `times[k]`;
     `robot_samples`: {robot_id: (times (S,), poses (S, 3))}, each robot taken at the latest sample not older than
-    ROBOT_MAX_AGE_S at each frame."""
+    ROBOT_MAX_AGE_S at each frame. With `recording_start_s` (on the stamps' clock), the events before it are cut
+    away (events_from)."""
     times = np.asarray(times, dtype=float)
     order = np.argsort(times, kind="stable")
     times = times[order]
@@ -213,15 +214,16 @@ def from_frames(times, frame_ids, frame_xy, robot_samples=None, events=(), chick
         valid = (latest >= 0) & (times - sample_t[np.clip(latest, 0, None)] <= ROBOT_MAX_AGE_S)
         robot_xy[valid, j] = poses[latest[valid], :2]
         robot_heading[valid, j] = poses[latest[valid], 2]
-    return Trajectories(times, ids, chick_xy, robot_ids, robot_xy, robot_heading,
-                        events_from(events, float(times[0])) if len(times) else sorted(events, key=lambda e: e.time_s),
+    events = sorted(events, key=lambda e: e.time_s) if recording_start_s is None else \
+        events_from(events, recording_start_s)
+    return Trajectories(times, ids, chick_xy, robot_ids, robot_xy, robot_heading, events,
                         dict(chick_classes or {}), source, corrections_applied)
 
 
 def events_from(events, start_s: float) -> list[RecordedEvent]:
-    """The events from the recording's first frame on, in time order. A recorder started in the middle of an
+    """The events from the recording's start on, in time order. A recorder started in the middle of an
     experiment gets the session's earlier events too (the events topic is transient local): the sessions,
-    trials and corrections before its first frame are cut away; only the behaviour's state in force at the start
+    trials and corrections before its start are cut away; only the behaviour's state in force at the start
     (its last behavior_change before it) is kept, moved to the start, so that the first episode is known."""
     ordered = sorted(events, key=lambda e: e.time_s)
     kept = [e for e in ordered if e.time_s >= start_s]
@@ -304,6 +306,7 @@ def _matching(connections, suffix: str):
 class _BagContents:
     """What load_bag gathers from a bag's messages, in the order read."""
 
+    recording_start_s: float | None = None             # the bag's first receive time, on the stamps' clock
     times: list = field(default_factory=list)          # tracked frames: stamp, ids, (K, 2) positions
     frame_ids: list = field(default_factory=list)
     frame_xy: list = field(default_factory=list)
@@ -313,8 +316,12 @@ class _BagContents:
     truth_xy: list = field(default_factory=list)
     truth_class: list = field(default_factory=list)
 
-    def add(self, what: str, message) -> None:
-        """One message of the topic `what` (chicks, robots, events or truth)."""
+    def add(self, what: str, message, received_ns: int, bag_start_ns: int) -> None:
+        """One message of the topic `what` (chicks, robots, events or truth), received at `received_ns`. The first
+        live message (not an event: those may be held over from before) maps the bag's start onto the stamps'
+        clock: its stamp less the time from the bag's start to its reception."""
+        if self.recording_start_s is None and what != "events":
+            self.recording_start_s = _stamp(message.header) - (received_ns - bag_start_ns) / 1e9
         if what == "chicks":
             self.times.append(_stamp(message.header))
             self.frame_ids.append(np.array([c.id for c in message.chicks], dtype=np.int64))
@@ -364,7 +371,8 @@ def load_bag(path: str | Path, retrack: bool = False, progress: bool = False) ->
     samples = {rid: (np.array(t), np.array(p)) for rid, (t, p) in contents.robots.items()}
     classes = _classes_from_truth(np.asarray(times), frame_ids, frame_xy, contents.truth_t, contents.truth_xy,
                                   contents.truth_class)
-    return from_frames(times, frame_ids, frame_xy, samples, contents.events, classes, str(path), used)
+    start = contents.recording_start_s if contents.recording_start_s is not None else float(times[0])
+    return from_frames(times, frame_ids, frame_xy, samples, contents.events, classes, str(path), used, start)
 
 
 def _read_bag(path: Path, retrack: bool, progress: bool) -> tuple[_BagContents, bool]:
@@ -385,9 +393,10 @@ def _read_bag(path: Path, retrack: bool, progress: bool) -> tuple[_BagContents, 
             chosen, topic_of, use_tracks = _bag_topics(path, reader.connections, retrack)
             bar = tqdm(total=sum(c.msgcount for c in chosen), unit="msg", leave=False, disable=not progress,
                        desc=path.name[-24:])
-            for connection, _, raw in reader.messages(connections=chosen):
+            for connection, received_ns, raw in reader.messages(connections=chosen):
                 bar.update(1)
-                contents.add(topic_of[connection.id], reader.deserialize(raw, connection.msgtype))
+                contents.add(topic_of[connection.id], reader.deserialize(raw, connection.msgtype), received_ns,
+                             reader.start_time)
             bar.close()
     except RecordingError:
         raise

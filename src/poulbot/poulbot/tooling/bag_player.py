@@ -14,6 +14,7 @@ import os
 import select
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -24,7 +25,7 @@ from poulbot.bag.reading import open_bag
 from poulbot.bag.writer import BagError
 from poulbot.tooling.bag_recorder import message_class
 from poulbot.tooling.qos import bag_profile
-from poulbot.tooling.ros_context import private_node, wait_for_all_acked
+from poulbot.tooling.ros_context import PrivateNode, private_node, wait_for_all_acked
 from poulbot.tooling.stamps import stamp_from_ns
 
 PROGRESS_PERIOD_S = 10.0  # when stderr is not a terminal
@@ -94,15 +95,56 @@ def play(options: PlayOptions) -> int:
     if options.start_offset_s < 0:
         raise BagError(f"--start-offset {options.start_offset_s:g}: must be >= 0 s")
     remaps = schedule.parse_remaps(options.remaps)
-    bag = open_bag(options.path, installed_types=False)  # checked with its own definitions: a faster start
-    path = bag.path
-    with bag as reader:
-        topics, own_clock = _played_topics(options, sorted(reader.topics))
-        if not topics:
-            raise BagError(f"{path}: no topic left to play (--topics / --exclude leave none)")
-        connections = [c for c in reader.connections if c.topic in topics]
-        classes = _message_classes(path, topics, connections)
-        return Player(options, reader, path, topics, connections, classes, remaps, own_clock).run()
+    node = _NodeStarter()
+    node.start()
+    try:
+        bag = open_bag(options.path, installed_types=False)  # checked with its own definitions: a faster start
+        path = bag.path
+        with bag as reader:
+            topics, own_clock = _played_topics(options, sorted(reader.topics))
+            if not topics:
+                raise BagError(f"{path}: no topic left to play (--topics / --exclude leave none)")
+            connections = [c for c in reader.connections if c.topic in topics]
+            classes = _message_classes(path, topics, connections)
+            return Player(options, reader, path, topics, connections, classes, remaps, own_clock).run(node.result())
+    finally:
+        node.close()
+
+
+class _NodeStarter(threading.Thread):
+    """The player's rclpy context and node, made while the main thread opens the bag (a faster start)."""
+
+    def __init__(self) -> None:
+        super().__init__(name="poulbot_bag_player_node", daemon=True)
+        self.ros: PrivateNode | None = None
+        self.error: BaseException | None = None
+        self.argv = sys.argv
+
+    def start(self) -> None:
+        sys.argv = sys.argv[:1]  # rclpy.init reads sys.argv: --remap's FROM:=TO are not rcl's remap rules
+        super().start()
+
+    def run(self) -> None:
+        try:
+            self.ros = private_node("poulbot_bag_player", with_executor=False)
+        except BaseException as error:  # noqa: BLE001 - handed to the main thread by result()
+            self.error = error
+
+    def result(self) -> PrivateNode | None:
+        self.join()
+        sys.argv = self.argv
+        if self.error is not None:
+            raise self.error
+        return self.ros
+
+    def close(self) -> None:
+        """Shut the context down (also when the bag could not be opened and the node was never used)."""
+        try:
+            ros = self.result()
+        except BaseException:  # noqa: BLE001 - a failed start has nothing to close; its error was raised or moot
+            return
+        if ros is not None:
+            ros.close()
 
 
 class _Keys:
@@ -153,13 +195,9 @@ class Player:
     def _request_stop(self, _signum, _frame) -> None:
         self.stop = True
 
-    def run(self) -> int:
+    def run(self, ros) -> int:
+        """Play with the open rclpy node `ros` (closed by the caller)."""
         previous = {s: signal.signal(s, self._request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-        argv, sys.argv = sys.argv, sys.argv[:1]  # rclpy.init reads sys.argv: --remap's FROM:=TO are not rcl's
-        try:
-            ros = private_node("poulbot_bag_player", with_executor=False)
-        finally:
-            sys.argv = argv
         try:
             self._publishers(ros.node)
             self._wait_for_subscribers()
@@ -178,7 +216,6 @@ class Player:
             _log(f"[play] published {self.played} messages before the damage")
             raise
         finally:
-            ros.close()
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         _log(f"[play] published {self.played} messages")
