@@ -480,13 +480,13 @@ def test_bad_leds_cmd_vel_and_calls_are_refused_counted_and_the_bridge_obeys_the
 
         peer = FakeRobot(port)
         try:
-            ros.spin_until(lambda: len(peer.messages()) >= 4, 30.0, "the bridge's greeting")
+            ros.spin_until(lambda: len(peer.messages()) >= 3, 30.0, "the bridge's greeting")
             for message in bad_leds:
                 observer.leds.publish(message)
             observer.leds.publish(_led(0.5, 2.0, "good"))
             ros.spin_until(lambda: len(peer.events("set_leds")) >= 3, 10.0, "the valid pattern's events")
             assert [e[:2] for e in peer.events("set_leds")] == [(0, 2000), (1, 2000), (2, 2000)]
-            assert peer.events("set_leds")[0][2:5] == (0, 50, 0)
+            assert peer.events("set_leds")[0][2:4] == (0, 16 << 5)  # still; g 0.5 of 31
             ros.spin_until(lambda: observer.states and observer.states[-1].led_pattern == "good", 10.0,
                            "the valid pattern in state")
 
