@@ -57,7 +57,8 @@ def test_auto_contrast_and_threshold_find_dark_and_bright_animals(value, expecte
     assert detector.contrast_ == expected
     assert 8 <= detector.threshold_ < 60  # above 4 sigmas of the noise (2 levels), below the animals (70+)
     result = detector.detect(frames[5])
-    assert len(result.blobs) == 3 and result.pixel_count == pytest.approx(3 * 64, rel=0.15)
+    # (the automatic threshold lets a few floor pixels beside an animal through)
+    assert len(result.blobs) == 3 and result.pixel_count == pytest.approx(3 * 64, rel=0.2)
     # The other contrast finds nothing where the animals are: what is animal depends on it.
     other = "bright" if expected == "dark" else "dark"
     wrong = background_detector(contrast=other, min_difference=detector.threshold_).fit(frames)
@@ -69,7 +70,7 @@ def test_one_contrast_keeps_only_animals_of_its_sign():
     mixed = [np.where(d < 20, d, b) for d, b in zip(dark, bright)]
     for contrast, row in [("dark", 14), ("bright", 64)]:
         blobs = background_detector(contrast=contrast, min_difference=40).fit(mixed).detect(mixed[3]).blobs
-        assert [round(b.v_px) for b in blobs] == [row]
+        assert len(blobs) == 1 and abs(blobs[0].v_px - row) <= 1
     both = background_detector(contrast="either", min_difference=40).fit(mixed)
     assert len(both.detect(mixed[3]).blobs) == 2
 
@@ -84,7 +85,7 @@ def test_the_region_of_interest_leaves_out_the_blobs_outside_it():
                                                                   if b.u_px < 60]
     around_third = np.array([[70, 60], [119, 60], [119, 89], [70, 89]])  # the animal at x 80..88, y 70..78
     corner = background_detector(contrast="dark", min_difference=40, roi_polygon_px=around_third).fit(frames)
-    assert [round(b.u_px) for b in corner.detect(frame).blobs] == [84]
+    assert [abs(b.u_px - 83.5) <= 1 for b in corner.detect(frame).blobs] == [True]
     downsampled = background_detector(contrast="dark", min_difference=40, roi_px=(30, 30, 120, 90),
                                       downsample=2, min_blob_pixels=16).fit(frames)
     assert len(downsampled.detect(frame).blobs) == 2
@@ -92,19 +93,24 @@ def test_the_region_of_interest_leaves_out_the_blobs_outside_it():
 
 def test_the_minimum_blob_follows_the_animal_size_once_known():
     frames = scene([(5, 10), (60, 50)], 10, size=12)  # animals of 144 px
-    detector = background_detector(contrast="dark", min_difference=40).fit(frames)
+    # (No opening here: this is the size rule alone.)
+    detector = background_detector(contrast="dark", min_difference=40, open_thickness_fraction=0.0).fit(frames)
+    # Before the tracker says anything, one animal is the fit frames' typical blob.
+    assert detector.blob_pixels_ == pytest.approx(144, rel=0.1)
+    assert detector.effective_min_blob_pixels == pytest.approx(0.25 * detector.blob_pixels_)
+    detector.set_animal_pixels(80.0)  # the tracker says: one animal is about 80 px
     frame = frames[3].copy()
-    frame[70:77, 20:27] = 0  # a 7 x 7 speck of dirt, in this frame only
+    frame[70:76, 20:26] = 0  # a 6 x 6 speck of dirt, in this frame only
     before = detector.detect(frame)
     speck_pixels = int(np.count_nonzero(before.mask[65:80, 15:30]))
-    assert len(before.blobs) == 3 and 30 < speck_pixels <= 49  # the 16-pixel floor keeps the speck
+    assert len(before.blobs) == 3 and 30 < speck_pixels <= 36  # above a quarter of 80 px: kept
     detector.set_animal_pixels(300.0)  # the tracker says: one animal is about 300 px
     assert detector.effective_min_blob_pixels == 75.0  # 0.25 of it
     after = detector.detect(frame)
     # Gone from the blobs and from the points (dirt is not animal weight for the tracker).
     assert len(after.blobs) == 2 and after.pixel_count == before.pixel_count - speck_pixels
     detector.set_animal_pixels(None)
-    assert len(detector.detect(frame).blobs) == 3
+    assert len(detector.detect(frame).blobs) == 2  # a quarter of the fit frames' 144 px
     # Small footage: once one animal is known to be 40 px, blobs of 10 px are kept, below the 16 px floor.
     detector.set_animal_pixels(40.0)
     assert detector.effective_min_blob_pixels == 10.0
@@ -218,15 +224,19 @@ def test_real_zebrafish_are_dark_and_mostly_fourteen_blobs():
     results = [detector.detect(frame) for frame in frames]
     counts = np.array([len(result.blobs) for result in results])
     assert counts.max() == 14 and np.mean(counts >= 12) > 0.9  # 14 fish, a few touching at times
-    # The same frames at half size: a fish is a quarter of its pixels, below the 16 px floor for many. Told the
-    # animal's size, the minimum follows it and the fish are kept.
-    fish_px = np.median([blob.pixel_count for result in results for blob in result.blobs])
-    small = [cv2.resize(frame, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) for frame in frames]
-    detector = real_detector(small[0].shape[1], small[0].shape[0]).fit(small)
-    floor_only = np.array([len(detector.detect(frame).blobs) for frame in small])
-    detector.set_animal_pixels(fish_px / 4)
-    counts = np.array([len(detector.detect(frame).blobs) for frame in small])
-    assert np.mean(floor_only >= 12) < 0.25 and np.mean(counts >= 12) > 0.75
+    # The same frames at half and one and a half times the size: nothing in the detector is a size in pixels
+    # (its minimum blob and its opening follow the fish measured on the fit frames), so each fish keeps its share
+    # of the pixels and the blobs are as many, before the tracker has said anything.
+    pixels = np.mean([result.pixel_count for result in results])
+    for factor in (0.5, 1.5):
+        resized = [cv2.resize(frame, None, fx=factor, fy=factor,
+                              interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR) for frame in frames]
+        scaled = real_detector(resized[0].shape[1], resized[0].shape[0]).fit(resized)
+        assert scaled.thickness_px_ / factor == pytest.approx(detector.thickness_px_, rel=0.15)
+        scaled_results = [scaled.detect(frame) for frame in resized]
+        assert np.mean([r.pixel_count for r in scaled_results]) / factor ** 2 == pytest.approx(pixels, rel=0.1)
+        scaled_counts = np.array([len(r.blobs) for r in scaled_results])
+        assert np.mean(np.abs(scaled_counts - counts) <= 1) > 0.9
 
 
 def test_real_flies_are_bright():
@@ -248,3 +258,32 @@ def test_real_flies_are_bright():
     detector.set_animal_pixels(1800.0)  # one fly, as the tracker's animal model would hand it
     counts = np.array([len(detector.detect(frame).blobs) for frame in frames[::3]])
     assert np.mean(counts == 2) > 0.8
+
+
+def test_the_typical_blob_is_an_animal_however_many_specks_there_are():
+    from poulbot.vision.foreground import typical_blob_pixels
+
+    mask = np.zeros((60, 200), np.uint8)
+    for x in range(0, 200, 4):  # 50 specks of 1 pixel
+        mask[2, x] = 255
+    for x in (10, 60, 110):  # three animals of 100 px, and two touching (200 px)
+        mask[20:30, x:x + 10] = 255
+    mask[40:50, 150:170] = 255
+    assert typical_blob_pixels([mask]) == 100
+    assert typical_blob_pixels([np.zeros_like(mask)]) is None
+
+
+def test_the_opening_cuts_what_is_thinner_than_its_width_at_any_width():
+    from poulbot.vision.foreground import foreground_thickness, open_by_width
+
+    mask = np.zeros((40, 80), np.uint8)
+    mask[10:30, 5:25] = 255  # two animals 20 px across
+    mask[10:30, 55:75] = 255
+    mask[19:21, 25:55] = 255  # joined by a thread 2 px thick
+    opened = open_by_width(mask, 4.0)
+    assert not opened[19:21, 30:50].any()  # the thread is cut
+    assert np.count_nonzero(opened[10:30, 5:25]) > 0.95 * 400  # the animals stay
+    assert np.array_equal(open_by_width(mask, 0.9), mask)  # narrower than a pixel: nothing to cut
+    strip = np.zeros((40, 200), np.uint8)
+    strip[10:16, 10:190] = 255
+    assert foreground_thickness([strip]) == pytest.approx(6, rel=0.1)  # a strip: its width

@@ -145,7 +145,7 @@ def test_background_mode_finds_what_differs_from_the_scene_median():
     assert np.all(background == 200)
     detector = ForegroundDetector(config.geometry(), mode="background", background=background, downsample=1)
     result = detector.detect(frames[-1])
-    # One 6 x 6 animal; the opening that removes single-pixel noise trims its four corners.
-    assert len(result.blobs) == 1 and result.pixel_count == 32
+    # One 6 x 6 animal, whole: not fitted, the detector has measured no thickness to open by.
+    assert len(result.blobs) == 1 and result.pixel_count == 36
     with pytest.raises(ValueError, match="needs a background image"):
         ForegroundDetector(config.geometry(), mode="background")

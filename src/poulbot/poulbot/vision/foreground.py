@@ -17,11 +17,16 @@ foreground pixels are looked up in per-pixel arena maps computed once from the c
 height, and accumulated into square bins (`bin_size_m`, 1 cm by default): the tracker gets a few hundred to a
 few thousand weighted points per frame, not a million pixels. Weights are in full-resolution pixels.
 
-Blobs smaller than `min_blob_fraction` of one animal, once the tracker has said how many pixels one animal
-covers (`set_animal_pixels`), and until then smaller than `min_blob_pixels` (full-resolution pixels), are left
-out of the blobs; in background mode their pixels are left out of the points too (texture and specks are not
-animal). Once the animal is known the floor no longer applies, so that small footage (a fish of 25 px) keeps its
-animals: the rule follows the footage's scale.
+Blobs smaller than `min_blob_fraction` of one animal are left out of the blobs; in background mode their
+pixels are left out of the points too (texture and specks are not animal). One animal is what the tracker says
+(`set_animal_pixels`); until it has, in background mode the typical blob of the frames the detector was fitted
+on (`blob_pixels_`: the blob size that holds the lower quarter of the foreground pixels), in colour mode
+`min_blob_pixels` (full-resolution pixels, the simulated chicks' floor). In background mode no size is written in
+pixels, so that the same clip at two scales gives the same animals: besides that rule, the mask is opened by a
+disc `open_thickness_fraction` of the animals' thickness across (`thickness_px_`, measured on the fit frames), on
+the difference image enlarged until the animals are FINE_THICKNESS_PX thick (a fixed 3x3 opening would eat a fish
+3 px wide in small footage and hardly touch it in large footage). Colour mode (the simulated chicks, measured so)
+keeps a 3x3 opening.
 
 `foreground_from_settings` builds a detector from a plain dict with the detector node's parameter names
 (FOREGROUND_PARAMETERS), and `settings_of` gives that dict back with the automatic choices resolved.
@@ -55,6 +60,9 @@ MODES = ("colour", "background")
 BACKGROUND_SOURCES = ("median", "file", "running")
 # Frames (of those given to fit) on which the automatic contrast and threshold are decided: a histogram's worth.
 AUTO_FRAMES = 20
+# Background mode: thinner animals are measured and opened on the difference image enlarged to this thickness
+# (a binary mask a pixel or two across cannot be opened by a fraction of it).
+FINE_THICKNESS_PX = 8.0
 
 
 @dataclass
@@ -104,6 +112,10 @@ class ForegroundDetector:
     roi_px: Sequence[float] | None = None  # (x0, y0, x1, y1) full-resolution pixels, x1 and y1 excluded
     roi_polygon_px: np.ndarray | None = None  # (K, 2) corners in full-resolution pixels
     min_blob_fraction: float = 0.25  # of one animal's pixels (set_animal_pixels), when known
+    # Background mode: parts of the foreground thinner than this fraction of the animals' thickness are cut off
+    # (an opening by a disc of that width; 0: none): specks, and the thin threads that join neighbours.
+    open_thickness_fraction: float = 0.8
+    animal_thickness_px: float = 0.0  # background mode: the animals' thickness (full-res px) if known; 0 = measure
     background_file: str = ""  # where `background` was read from (kept for settings_of)
 
     def __post_init__(self) -> None:
@@ -127,10 +139,15 @@ class ForegroundDetector:
         rows, cols = np.nonzero(self._arena_mask)
         self._roi = (slice(int(rows.min()), int(rows.max()) + 1), slice(int(cols.min()), int(cols.max()) + 1))
         self._bins_per_side = int(np.ceil(self.arena.size_m / self.bin_size_m))
-        self._kernel = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))  # colour mode only (see above)
         # Around the animals, where the running background is not updated: their faint edges lie below threshold.
         self._margin_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
         self.animal_pixels_: float | None = None
+        self.blob_pixels_: float | None = None  # background mode: the fit frames' typical blob (full-res pixels)
+        self.thickness_px_: float | None = None  # background mode: the fit frames' foreground thickness (small px)
+        self.fine_factor_ = 1.0  # background mode: the enlargement at which thin animals are opened
+        if self.animal_thickness_px > 0:
+            self._set_thickness(self.animal_thickness_px / self.downsample)
         self.background_model = self._background_model()
         self.contrast_: str | None = None if self.contrast == "auto" else self.contrast
         self.threshold_: int | None = self.min_difference
@@ -163,6 +180,9 @@ class ForegroundDetector:
             raise ValueError(f"min_blob_fraction must be 0..1 (of one animal's pixels), got {self.min_blob_fraction}")
         if not self.min_blob_pixels >= 0:
             raise ValueError(f"min_blob_pixels must be >= 0 pixels, got {self.min_blob_pixels}")
+        if not (self.open_thickness_fraction >= 0 and self.animal_thickness_px >= 0):
+            raise ValueError(f"open_thickness_fraction ({self.open_thickness_fraction}) and animal_thickness_px "
+                             f"({self.animal_thickness_px}) must be >= 0 (0: no opening; 0: measured)")
         if self.background_frames < 1:
             raise ValueError(f"background_frames must be >= 1, got {self.background_frames}")
 
@@ -227,10 +247,12 @@ class ForegroundDetector:
 
     @property
     def effective_min_blob_pixels(self) -> float:
-        """The smallest blob kept (full-resolution pixels): a fraction of one animal once known, else the floor."""
-        if self.animal_pixels_ is None:
+        """The smallest blob kept (full-resolution pixels): a fraction of one animal once known, else (background
+        mode) of the fit frames' typical blob, else the floor `min_blob_pixels`."""
+        animal = self.animal_pixels_ if self.animal_pixels_ is not None else self.blob_pixels_
+        if animal is None:
             return float(self.min_blob_pixels)
-        return self.min_blob_fraction * self.animal_pixels_
+        return self.min_blob_fraction * animal
 
     @property
     def fitted(self) -> bool:
@@ -285,6 +307,9 @@ class ForegroundDetector:
         return self.fitted
 
     def _resolve_automatic(self, greys: Sequence[np.ndarray]) -> None:
+        """The automatic contrast and threshold, then what the fit frames say of the animals' size."""
+        import cv2
+
         background, region = self.background_model.background_, self._arena_mask[self._roi]
         if self.contrast == "auto":
             self.contrast_, dark, bright = choose_contrast(greys, background, region)
@@ -293,6 +318,66 @@ class ForegroundDetector:
             contrast = self.contrast_
             assert contrast is not None  # the given one, or chosen just above
             self.threshold_ = otsu_threshold([signed_difference(g, background, contrast) for g in greys], region)
+        masks = [self._threshold_mask(g) for g in greys]
+        typical = typical_blob_pixels(masks)
+        if not self.animal_thickness_px:  # else given (a settings file), as the run that wrote it measured it
+            self._measure_thickness(greys, foreground_thickness(masks))
+        if self.thickness_px_:  # the running background's margin round the animals: half their thickness
+            self._margin_kernel = cv2.getStructuringElement(
+                cv2.MORPH_ELLIPSE, (2 * int(np.ceil(0.5 * self.thickness_px_)) + 1,) * 2)
+        self.blob_pixels_ = None if typical is None else typical * self.downsample ** 2
+
+    def _set_thickness(self, thickness_px: float | None) -> None:
+        self.thickness_px_ = thickness_px
+        self.fine_factor_ = max(1.0, FINE_THICKNESS_PX / thickness_px) if thickness_px else 1.0
+
+    def _measure_thickness(self, greys: Sequence[np.ndarray], coarse_px: float | None) -> None:
+        """The animals' thickness (`thickness_px_`), measured where they are at least FINE_THICKNESS_PX thick
+        (the difference images enlarged by `fine_factor_`), since a binary mask cannot tell 1.6 px from 2."""
+        self.thickness_px_, self.fine_factor_ = coarse_px, 1.0
+        if coarse_px and coarse_px < FINE_THICKNESS_PX:
+            self.fine_factor_ = FINE_THICKNESS_PX / coarse_px
+            fine = foreground_thickness([self._fine_mask(g) for g in greys])
+            self._set_thickness(None if fine is None else fine / self.fine_factor_)
+
+    def _fine_mask(self, grey: np.ndarray) -> np.ndarray:
+        """The threshold mask of the difference image enlarged by `fine_factor_` (bilinear)."""
+        import cv2
+
+        difference = self._difference(grey)
+        if self.fine_factor_ > 1.0:
+            difference = cv2.resize(difference, None, fx=self.fine_factor_, fy=self.fine_factor_,
+                                    interpolation=cv2.INTER_LINEAR)
+        assert self.threshold_ is not None  # fitted
+        return cv2.threshold(difference, self.threshold_, 255, cv2.THRESH_BINARY)[1]
+
+    def _difference(self, grey: np.ndarray) -> np.ndarray:
+        assert self.contrast_ is not None  # fitted
+        return signed_difference(grey, self.background_model.background_, self.contrast_)
+
+    def _threshold_mask(self, grey: np.ndarray) -> np.ndarray:
+        """Background mode: 255 where the (downsampled, region) grey image differs from the background by more
+        than the threshold in the animals' direction, inside the arena and the region of interest."""
+        import cv2
+
+        assert self.threshold_ is not None  # fitted
+        _, mask = cv2.threshold(self._difference(grey), self.threshold_, 255, cv2.THRESH_BINARY)
+        return cv2.bitwise_and(mask, self._arena_mask[self._roi])
+
+    def _opened_mask(self, grey: np.ndarray) -> np.ndarray:
+        """Background mode: the threshold mask less what is thinner than `open_thickness_fraction` of the
+        animals' thickness, the opening made on the fine mask (`_measure_thickness`) and brought back to the
+        working resolution, inside the arena and the region of interest."""
+        import cv2
+
+        if not (self.thickness_px_ and self.open_thickness_fraction > 0):
+            return self._threshold_mask(grey)
+        fine = open_by_width(self._fine_mask(grey), self.open_thickness_fraction * self.thickness_px_
+                             * self.fine_factor_)
+        if self.fine_factor_ > 1.0:
+            fine = cv2.resize(fine, (grey.shape[1], grey.shape[0]), interpolation=cv2.INTER_AREA)
+            fine = cv2.threshold(fine, 127, 255, cv2.THRESH_BINARY)[1]
+        return cv2.bitwise_and(fine, self._arena_mask[self._roi])
 
     def background_image(self) -> np.ndarray:
         """The background model now, as a full-resolution grey image (0 outside the region worked on), e.g. to
@@ -353,16 +438,15 @@ class ForegroundDetector:
             robots = self.robot_footprint(robot_poses)[self._roi]
         if self.mode == "background":
             grey = as_grey(small)
-            assert self.contrast_ is not None and self.threshold_ is not None  # fitted: both resolved
-            difference = signed_difference(grey, self.background_model.background_, self.contrast_)
-            _, mask = cv2.threshold(difference, self.threshold_, 255, cv2.THRESH_BINARY)
+            mask = self._opened_mask(grey)
+            if robots is not None:
+                mask = cv2.bitwise_and(mask, cv2.bitwise_not(robots))
         else:
-            mask = self._colour_mask(small)
-        mask = cv2.bitwise_and(mask, self._arena_mask[self._roi])
-        if robots is not None:
-            mask = cv2.bitwise_and(mask, cv2.bitwise_not(robots))
-        # Single pixels are noise, not animals.
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
+            mask = cv2.bitwise_and(self._colour_mask(small), self._arena_mask[self._roi])
+            if robots is not None:
+                mask = cv2.bitwise_and(mask, cv2.bitwise_not(robots))
+            # Single pixels are noise, not chicks (background mode opens by the animals' thickness instead).
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
         contours = self._contours(mask)
         if self.mode == "background":
             self._update_background(grey, mask, robots, time_s)
@@ -459,6 +543,50 @@ class ForegroundDetector:
         return blobs
 
 
+def typical_blob_pixels(masks: Sequence[np.ndarray], mass_quantile: float = 0.25) -> float | None:
+    """The size (pixels) of the blob at `mass_quantile` of the foreground pixels of `masks`, blobs sorted by size:
+    the blobs of most pixels are animals (specks hold few pixels, however many they are), and the lower quarter
+    is a lone animal where some touch. None when the masks hold no foreground."""
+    import cv2
+
+    areas = np.concatenate([cv2.connectedComponentsWithStats(mask, connectivity=8)[2][1:, cv2.CC_STAT_AREA]
+                            for mask in masks] or [np.zeros(0)]).astype(float)
+    if not areas.size:
+        return None
+    areas.sort()
+    held = np.cumsum(areas)
+    return float(areas[np.searchsorted(held, mass_quantile * held[-1])])
+
+
+def _inside_distance(mask: np.ndarray) -> np.ndarray:
+    """(H, W) float32: each foreground pixel's centre's distance to the edge of the foreground (px), 0 outside."""
+    import cv2
+
+    distance = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.where(mask > 0, distance - 0.5, 0.0).astype(np.float32)
+
+
+def foreground_thickness(masks: Sequence[np.ndarray]) -> float | None:
+    """The foreground's thickness (px): 4 times its pixels' mean distance to its edge (a strip w wide: w). None
+    when the masks hold no foreground."""
+    inside = [_inside_distance(mask)[mask > 0] for mask in masks]
+    values = np.concatenate(inside) if inside else np.zeros(0)
+    return 4.0 * float(values.mean()) if values.size else None
+
+
+def open_by_width(mask: np.ndarray, width_px: float) -> np.ndarray:
+    """`mask` opened by a disc `width_px` across (any real width): the pixels within half of it of a pixel at
+    least half of it inside the foreground; what is thinner is cut off."""
+    import cv2
+
+    half = 0.5 * width_px
+    core = (_inside_distance(mask) >= half).astype(np.uint8)
+    if not core.any():
+        return np.zeros_like(mask)
+    to_core = cv2.distanceTransform(1 - core, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.where((to_core <= half + 0.5) & (mask > 0), 255, 0).astype(np.uint8)
+
+
 def check_rectangle(roi_px: Sequence[float], width_px: int, height_px: int) -> tuple[float, float, float, float]:
     """(x0, y0, x1, y1) of a region of interest inside a width x height image, or ValueError saying why not."""
     values = [float(v) for v in roi_px]
@@ -523,6 +651,11 @@ FOREGROUND_PARAMETERS = [
               "(animal_pixels; before, min_blob_pixels)", range=(0.0, 1.0)),
     ParamSpec("min_blob_pixels", 16, "smallest blob, full-resolution pixels, until one animal's size is known "
               "(animal_pixels; then min_blob_fraction of it)", range=(0, 10_000_000)),
+    ParamSpec("open_thickness_fraction", 0.8, "background mode: foreground parts thinner than this fraction of "
+              "the animals' thickness are cut off (specks, threads between neighbours); 0 = none", range=(0.0, 2.0)),
+    ParamSpec("animal_thickness_px", 0.0, "background mode: the animals' thickness, full-resolution pixels (4x "
+              "the mean distance of their pixels to their edge); 0 = measured on the first frames",
+              range=(0.0, 1e6)),
     ParamSpec("animal_pixels", 0.0, "one animal's foreground weight, full-resolution pixels, from the tracker's "
               "animal model; 0 = not known yet", range=(0.0, 1e9)),
 ]
@@ -630,7 +763,9 @@ def foreground_from_settings(settings: Mapping[str, Any], geometry: CameraGeomet
         background_frames=int(v["background_frames"]), background_time_s=float(v["background_time_s"]),
         roi_px=[float(x) for x in v["roi_px"]] if _given(v["roi_px"]) else None,
         roi_polygon_px=np.asarray(v["roi_polygon_px"], float).reshape(-1, 2) if _given(v["roi_polygon_px"]) else None,
-        min_blob_fraction=float(v["min_blob_fraction"]), background_file=str(v["background_file"]))
+        min_blob_fraction=float(v["min_blob_fraction"]), background_file=str(v["background_file"]),
+        open_thickness_fraction=float(v["open_thickness_fraction"]),
+        animal_thickness_px=float(v["animal_thickness_px"]))
     if v["animal_pixels"] > 0:
         detector.set_animal_pixels(float(v["animal_pixels"]))
     return detector
@@ -653,6 +788,8 @@ def settings_of(detector: ForegroundDetector) -> dict[str, Any]:
         "roi_px": [int(round(x)) for x in detector.roi_px] if detector.roi_px is not None else [0, 0, 0, 0],
         "roi_polygon_px": [float(x) for x in polygon] or [0.0] * 6,
         "min_blob_fraction": float(detector.min_blob_fraction), "min_blob_pixels": int(round(detector.min_blob_pixels)),
+        "open_thickness_fraction": float(detector.open_thickness_fraction),
+        "animal_thickness_px": float((detector.thickness_px_ or 0.0) * detector.downsample),
         "animal_pixels": float(detector.animal_pixels_ or 0.0),
     }
 
