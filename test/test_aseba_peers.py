@@ -20,13 +20,16 @@ import pytest
 
 from poulbot.robot import aseba_codec as codec
 from poulbot.robot.aseba_link import AsebaLink, Backoff
-from poulbot.robot.aseba_table import load_table
+from poulbot.robot.aseba_table import VariableSpec, load_table
 from poulbot.robot.wheels import MARXBOT_WHEEL_BASE_M, twist_to_wheels
 from test.helpers.ros_testing import ROOT, process, ros_node
 
 pytestmark = pytest.mark.graph
 
-TABLE = load_table(ROOT / "poulbot_behavior" / "config" / "aseba_table.yaml")
+# The shipped table, plus the variable slice the capture below writes and reads on asebadummynode (the robot's
+# program has no variables the bridge reads: its speed limit is an event, said back in its heartbeat).
+TABLE = dataclasses.replace(load_table(ROOT / "poulbot_behavior" / "config" / "aseba_table.yaml"),
+                            variables={"speed_limit": VariableSpec("speed_limit", address=2, scale=1000)})
 IDS = {name: spec.id for name, spec in TABLE.events.items()}
 
 
@@ -97,12 +100,10 @@ def test_asebadump_decodes_the_speed_led_and_call_events_the_bridge_sends(tmp_pa
         _wait_for(lambda: states and states[-1].link == RobotState.LINK_CONNECTED, 30.0, "the link up", ros)
         dumped = lambda: dump_log.read_text()  # noqa: E731
 
-        # The greeting, as asebadump reads it: the stop, node listing, the speed limit written and read.
-        _wait_for(lambda: "get variables" in dumped(), 10.0, "the greeting in asebadump", ros)
-        assert _dumped_events(dumped())[0] == (IDS["set_speed"], (0, 0))
+        # The greeting, as asebadump reads it: the stop, node listing, the program's speed limit (mm/s).
+        _wait_for(lambda: len(_dumped_events(dumped())) >= 2, 10.0, "the greeting in asebadump", ros)
+        assert _dumped_events(dumped())[:2] == [(IDS["set_speed"], (0, 0)), (IDS["set_speed_limit"], (300,))]
         assert "list nodes from 0 : protocol version 5" in dumped()
-        assert "set variables from 0 : dest 1 start 2, variables vector of size 1" in dumped()  # (values not shown)
-        assert "get variables from 0 : dest 1 start 2, length 1" in dumped()
 
         twist = Twist()
         twist.linear.x, twist.angular.z = 0.12, -0.8
@@ -121,7 +122,7 @@ def test_asebadump_decodes_the_speed_led_and_call_events_the_bridge_sends(tmp_pa
         assert (IDS["set_speed"], (round(left * 1000), round(right * 1000))) in events
         rings = [words for kind, words in events if kind == IDS["set_leds"]]
         assert [r[:2] for r in rings] == [(0, 0), (1, 0), (2, 0)]
-        assert rings[0][2:] == (0, 0, 100) * 24 and rings[1][2:] == (100,) * 72
+        assert rings[0][2:] == (0,) + (31,) * 24 and rings[1][2:] == (0,) + (0x7FFF,) * 24  # still; packed 5 bits
         assert (IDS["play_call"], (TABLE.sounds.index("maternal"), 0, 150, 100, 0, 50)) in events
         assert events[-1] == (IDS["stop_call"], ())
 
@@ -198,26 +199,6 @@ def test_asebadummynode_lists_itself_and_serves_the_variables_the_link_writes(tm
             assert link.stream_stats.rejected == 0
         finally:
             link.close()
-
-
-def test_the_bridge_sets_and_confirms_the_robot_speed_limit_on_asebadummynode(tmp_path):
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    port = _free_port()
-    log = tmp_path / "bridge.log"
-    with process([_tool("asebadummynode"), "--port", str(port), "0"], tmp_path / "dummynode.log"), \
-            _bridge(port, log), ros_node("param_caller") as ros:
-        _wait_for(lambda: "ASEBA node 1 present (protocol 5)" in log.read_text(), 30.0, "the node listing", ros)
-        _wait_for(lambda: "robot speed_limit = 0.3 m/s, as set" in log.read_text(), 10.0, "the limit read back", ros)
-        client = ros.node.create_client(SetParameters, "/robot_bridge/set_parameters")
-        _wait_for(client.service_is_ready, 30.0, "the parameter service", ros)
-        future = client.call_async(SetParameters.Request(
-            parameters=[Parameter("max_wheel_mps", value=0.2).to_parameter_msg()]))
-        _wait_for(future.done, 10.0, "the parameter answer", ros)
-        assert future.result().results[0].successful
-        _wait_for(lambda: "robot speed_limit = 0.2 m/s, as set" in log.read_text(), 10.0,
-                  "the new limit written and read back", ros)
 
 
 # --- the decoder on the reference tools' own bytes, whole, truncated and corrupted (issue 21) ---------------
