@@ -1,13 +1,16 @@
 """Band-limited spectral detection of chick calls, with start and end, peak frequency, level and a call-type
 label, on a stream of multichannel blocks.
 
-Detection: a short-time spectrum (Hann window, `frame` samples, `hop` apart) of every channel; the band power
-(2.5-5 kHz by default, where chick peeps lie) averaged over the channels, in dB re. a full-scale sine. A noise
-floor follows the band level between calls (fast down, slow up). A call starts when the level is `on_db` above
-the floor and the spectrum is tonal (the band's peak bin `tonality_db` above the band's mean: a peep is a
-whistle, a click or a rustle is not), and lasts while the level stays `off_db` above it (hysteresis) and within
-`drop_db` of the call's loudest frame (so that the walls' reverberation does not join calls repeated fast),
-bridging gaps shorter than `max_gap_s`; shorter than `min_duration_s` is not a call.
+Detection: a short-time spectrum (Hann window, `frame` samples, `hop` apart) of every channel; the power in each
+bin of the band (2.5-5 kHz by default, where chick peeps lie) averaged over the channels. The noise is estimated
+per bin by minimum statistics (Martin 2001, IEEE Trans. Speech Audio Process. 9:504): the least power of the
+last `noise_window_s`, corrected for its bias. Calls come and go within that window and do not raise it, while a
+steady sound (a robot's motor whine, a fan) is noise in its own bins within a window's time. The signal-to-noise
+ratio is the band's power above the noise over the noise's. A call starts when it is `on_db` and the spectrum,
+whitened by the noise, is tonal (its peak bin `tonality_db` above its mean: a peep is a whistle, a click or a
+rustle is not), and lasts while it stays `off_db` (hysteresis) and the band level within `drop_db` of the call's
+loudest frame (so that the walls' reverberation does not join calls repeated fast), bridging gaps shorter than
+`max_gap_s`; shorter than `min_duration_s` is not a call.
 
 Call type (the rule): the pitch contour (the peak frequency of each frame within 12 dB of the call's loudest)
 is fitted with a line. A falling contour (slope <= -`slope_hz_per_s`) is a distress call, a rising one (>=
@@ -34,7 +37,7 @@ class DetectorConfig:
     band_hz: tuple[float, float] = (2500.0, 5000.0)
     frame: int = 1024                  # samples per spectrum (21 ms at 48 kHz)
     hop: int = 512                     # samples between spectra (10.7 ms)
-    on_db: float = 12.0                # start: band level this far above the noise floor ...
+    on_db: float = 12.0                # start: band power this far above the noise (SNR, dB) ...
     off_db: float = 6.0                # ... continue while above this
     drop_db: float = 20.0              # ... and while no more than this below the call's loudest frame
     tonality_db: float = 6.0           # band peak over band mean needed to start
@@ -42,7 +45,7 @@ class DetectorConfig:
     min_duration_s: float = 0.025
     max_gap_s: float = 0.015
     max_duration_s: float = 1.0        # a longer "call" is cut here (continuous noise in the band)
-    noise_rise_time_s: float = 2.0     # the floor climbs this slowly between calls (falls 10 x faster)
+    noise_window_s: float = 1.5        # minimum statistics over this: longer than a call, shorter than a bout
     slope_hz_per_s: float = 2000.0     # contour slope that decides falling / rising
     long_call_s: float = 0.12
     distress_repetition_hz: float = 2.5
@@ -56,6 +59,8 @@ class DetectorConfig:
             raise ValueError("off_db must not exceed on_db (hysteresis)")
         if self.hop <= 0 or self.frame < self.hop:
             raise ValueError("need 0 < hop <= frame")
+        if self.noise_window_s <= self.max_duration_s / 4:
+            raise ValueError(f"noise_window_s {self.noise_window_s} s: must be well over a call's length")
 
 
 @dataclass
@@ -101,7 +106,13 @@ class CallDetector:
         self.buffer = np.zeros((0, channel_count), np.float32)
         self.buffer_start: int | None = None     # absolute index of buffer[0]
         self.next_frame: int | None = None       # absolute index of the next frame's first sample
-        self.floor_db: float | None = None
+        self.window_frames = max(2, int(round(c.noise_window_s * self.fs / c.hop)))
+        self.recent_power = np.zeros((0, len(self.band)))   # the band's power in the last window's frames
+        # E[min] of the window's channel-averaged powers (chi-square, 2 x channels degrees of freedom; frames
+        # overlapping by half count as one), relative to the mean: the minimum's bias, by simulation.
+        dof = 2 * channel_count
+        draws = np.random.default_rng(0).chisquare(dof, (max(1, self.window_frames * c.hop // c.frame), 2000))
+        self.noise_bias = 1.0 / float(draws.min(axis=0).mean() / dof)
         self.frames_seen = 0
         self.gaps = 0
         self._open: list | None = None     # [(frame's first sample, level, peak Hz)...] of the current call
@@ -146,15 +157,31 @@ class CallDetector:
             power = np.mean(spectra.real ** 2 + spectra.imag ** 2, axis=1)[:, self.band]   # (count, B)
             band_ms = power.sum(axis=1) * self.norm
             level = 10 * np.log10(np.maximum(band_ms, 1e-20))
-            tonal = 10 * np.log10(np.maximum(power.max(axis=1), 1e-30) / np.maximum(power.mean(axis=1), 1e-30))
-            peak_hz = self._peak_frequencies(power)
+            noise = self._noise(power)
+            excess = np.maximum(power - noise, 0.0)
+            snr = 10 * np.log10(np.maximum(excess.sum(axis=1), 1e-30) / np.maximum(noise.sum(axis=1), 1e-30))
+            ratio = power / np.maximum(noise, 1e-30)
+            tonal = 10 * np.log10(ratio.max(axis=1) / np.maximum(ratio.mean(axis=1), 1e-30))
+            peak_hz = self._peak_frequencies(excess + 1e-30)
             for k in range(count):
-                events += self._frame(self.next_frame + k * c.hop, level[k], tonal[k], peak_hz[k])
+                events += self._frame(self.next_frame + k * c.hop, level[k], snr[k], tonal[k], peak_hz[k])
             self.next_frame += count * c.hop
         keep_from = self.next_frame - self.buffer_start
         self.buffer = self.buffer[keep_from:]
         self.buffer_start = self.next_frame
         return events
+
+    def _noise(self, power: np.ndarray) -> np.ndarray:
+        """Per frame and bin (count, B): the bias-corrected least power of the window ending at the frame."""
+        from scipy.ndimage import minimum_filter1d
+
+        history = np.concatenate([self.recent_power, power])
+        w = self.window_frames
+        # a trailing window: the minimum of history[i - w + 1 .. i] (fewer at the stream's start)
+        padded = np.concatenate([np.full((w - 1, history.shape[1]), np.inf), history])
+        least = minimum_filter1d(padded, w, axis=0, origin=(w - 1) // 2)[w - 1:]
+        self.recent_power = history[-(w - 1):]
+        return self.noise_bias * least[-len(power):]
 
     def _peak_frequencies(self, power: np.ndarray) -> np.ndarray:
         k = np.argmax(power, axis=1)
@@ -167,14 +194,12 @@ class CallDetector:
         delta = np.where(np.abs(denom) > 1e-12, 0.5 * (lp - ln) / np.where(denom == 0, 1, denom), 0.0)
         return (self.band[k] + np.clip(delta, -0.5, 0.5)) * self.bin_hz
 
-    def _frame(self, frame_start: int, level: float, tonal: float, peak_hz: float) -> list[CallEvent]:
+    def _frame(self, frame_start: int, level: float, snr_db: float, tonal: float, peak_hz: float) -> list[CallEvent]:
         c = self.config
         self.frames_seen += 1
-        if self.floor_db is None:
-            self.floor_db = level
-        on = level >= max(self.floor_db + c.on_db, c.min_level_dbfs) and tonal >= c.tonality_db
-        above = level >= max(self.floor_db + c.off_db, c.min_level_dbfs)
-        floor_only = above
+        audible = level >= c.min_level_dbfs
+        on = audible and snr_db >= c.on_db and tonal >= c.tonality_db
+        above = audible and snr_db >= c.off_db
         if self._open is not None:   # a reverberant tail is not the call: the end is relative to its peak too
             above = above and level >= self._open_peak - c.drop_db
         events = []
@@ -192,11 +217,6 @@ class CallDetector:
             too_long = frame_start - self._open[0][0] >= c.max_duration_s * self.fs
             if self._gap_frames * c.hop > c.max_gap_s * self.fs or too_long:
                 events = self._close_open()
-        if self._open is None and not floor_only:
-            # the floor follows the band level between calls: fast down, slow up
-            dt = c.hop / self.fs
-            tau = c.noise_rise_time_s if level > self.floor_db else c.noise_rise_time_s / 10
-            self.floor_db += (level - self.floor_db) * min(1.0, dt / tau)
         return events
 
     def _close_open(self) -> list[CallEvent]:

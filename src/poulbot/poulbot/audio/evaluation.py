@@ -48,29 +48,53 @@ def truth_events(calls: list[EmittedCall], merge_gap_s: float = 0.015) -> list[t
     return events
 
 
-def score_detections(detections: list[CallEvent], calls: list[EmittedCall], sample_rate_hz: int,
-                     merge_gap_s: float = 0.015, first_arrival_s: float = 0.0) -> DetectionScore:
-    """`first_arrival_s`: a typical propagation delay to the nearest microphone, added to truth times."""
+def _members(calls: list[EmittedCall], merge_gap_s: float, first_arrival_s: float):
+    """The truth events, their member calls as (event index, call), and the members' arrival windows."""
     events = truth_events(calls, merge_gap_s)
     members = [(k, call) for k, event in enumerate(events) for call in event[2]]
     starts = np.array([c.start_s for _, c in members]) + first_arrival_s
     ends = starts + np.array([c.duration_s for _, c in members]) + 0.015
-    used = np.zeros(len(members), bool)
-    matched_events = np.zeros(len(events), bool)
-    matched_detections = typed = correct = 0
-    onset_errors = []
+    return events, members, starts, ends
+
+
+def _match(detections: list[CallEvent], starts: np.ndarray, ends: np.ndarray, sample_rate_hz: int) -> list:
+    """Per detection, the member it matches (the free one overlapping it with the nearest onset) or None."""
+    used = np.zeros(len(starts), bool)
+    matches: list[int | None] = []
     for d in detections:
         t0, t1 = d.start_index / sample_rate_hz, d.end_index / sample_rate_hz
         free = np.flatnonzero((starts < t1) & (ends > t0) & ~used)
         if len(free) == 0:      # nothing (left) there: a false detection, or a second piece of one call
+            matches.append(None)
             continue
-        m = free[np.argmin(np.abs(starts[free] - t0))]
+        m = int(free[np.argmin(np.abs(starts[free] - t0))])
         used[m] = True
+        matches.append(m)
+    return matches
+
+
+def matched_calls(detections: list[CallEvent], calls: list[EmittedCall], sample_rate_hz: int,
+                  merge_gap_s: float = 0.015, first_arrival_s: float = 0.0) -> list[EmittedCall | None]:
+    """Per detection, the emitted call it was matched to by `score_detections`' rule, or None (false)."""
+    _, members, starts, ends = _members(calls, merge_gap_s, first_arrival_s)
+    return [None if m is None else members[m][1] for m in _match(detections, starts, ends, sample_rate_hz)]
+
+
+def score_detections(detections: list[CallEvent], calls: list[EmittedCall], sample_rate_hz: int,
+                     merge_gap_s: float = 0.015, first_arrival_s: float = 0.0) -> DetectionScore:
+    """`first_arrival_s`: a typical propagation delay to the nearest microphone, added to truth times."""
+    events, members, starts, ends = _members(calls, merge_gap_s, first_arrival_s)
+    matched_events = np.zeros(len(events), bool)
+    matched_detections = typed = correct = 0
+    onset_errors = []
+    for d, m in zip(detections, _match(detections, starts, ends, sample_rate_hz)):
+        if m is None:
+            continue
         matched_detections += 1
         k = members[m][0]
         if not matched_events[k]:
             matched_events[k] = True
-            onset_errors.append(t0 - starts[m])
+            onset_errors.append(d.start_index / sample_rate_hz - starts[m])
             if len(events[k][2]) == 1:
                 typed += 1
                 correct += int(d.call_type == events[k][2][0].call_type)

@@ -14,7 +14,10 @@ Uncertainty: at the peak, each pair's measured delay (its GCC peak nearest to th
 parabola) is compared with the predicted delay; the spread of these residuals (robust: median absolute
 deviation) gives the delay noise sigma, and the least-squares covariance sigma^2 (J^T J)^-1, with J the
 derivatives of the pairs' delays with respect to (x, y), inflated by pairs / (mics - 1) because the pairs' delays
-are not independent (only mics - 1 of them are). A floor of the fine grid's quantisation is added.
+are not independent (only mics - 1 of them are). A floor of the fine grid's quantisation is added, and
+`model_error_m`: the errors the delays' spread cannot show, common to every pair (the array surveyed to ~1 cm,
+the caller's head 3-7 cm up where the plane is assumed at 5 cm, the air's temperature and so the speed of sound
+off by a few degrees): without it a call localised 3 cm off in a reverberant arena is declared 10 sigma away.
 
 `pyroomacoustics_srp_phat` runs pyroomacoustics' SRP implementation on the same grid as a peer.
 """
@@ -46,7 +49,8 @@ class SrpPhatLocaliser:
                  band_hz: tuple[float, float] = (2500.0, 5000.0), arena: Arena | None = None,
                  source_height_m: float = 0.05, grid_step_m: float = 0.02, fine_step_m: float = 0.0025,
                  speed_of_sound_mps: float = SPEED_OF_SOUND_MPS, interpolation: int = 2,
-                 max_samples: int = 8192, min_coherence: float = 0.05, search_radius_m: float = 0.07):
+                 max_samples: int = 8192, min_coherence: float = 0.05, search_radius_m: float = 0.07,
+                 model_error_m: float = 0.015, phat_beta: float = 0.7):
         self.mics = np.asarray(microphone_positions_m, float).reshape(-1, 3)
         if len(self.mics) < 3:
             raise ValueError("localisation on the floor needs at least 3 microphones")
@@ -56,6 +60,10 @@ class SrpPhatLocaliser:
         self.step, self.fine_step = float(grid_step_m), float(fine_step_m)
         self.interp, self.max_samples, self.min_coherence = int(interpolation), int(max_samples), min_coherence
         self.search_radius_m = float(search_radius_m)
+        self.model_error_m = float(model_error_m)
+        if not 0.0 <= phat_beta <= 1.0:
+            raise ValueError(f"phat_beta {phat_beta}: must be in [0, 1] (1 = the plain phase transform)")
+        self.phat_beta = float(phat_beta)
         m = len(self.mics)
         self.pairs = np.array([(i, j) for i in range(m) for j in range(i + 1, m)])
         axis = np.arange(0.0, self.arena.size_m + 1e-9, self.step)
@@ -94,7 +102,12 @@ class SrpPhatLocaliser:
         freqs = np.fft.rfftfreq(n_fft, 1.0 / self.fs)
         band = (freqs >= self.band[0]) & (freqs <= self.band[1])
         cross = spectra[band][:, self.pairs[:, 0]] * np.conj(spectra[band][:, self.pairs[:, 1]])   # (B, P)
-        cross /= np.maximum(np.abs(cross), 1e-20)
+        # PHAT-beta (Donohue, Hannemann & Dietz 2007, Signal Processing 87:1677): whitening all but a little of
+        # the magnitude, so that the bins the call fills outweigh those only noise fills (a robot's motor whine,
+        # a fan) while reverberation is still whitened; weights of mean 1 per pair keep a coherent source at 1.
+        magnitude = np.maximum(np.abs(cross), 1e-20)
+        weight = magnitude ** (1.0 - self.phat_beta)
+        cross *= weight / np.maximum(weight.mean(axis=0, keepdims=True), 1e-30) / magnitude
         length = n_fft * self.interp
         full = np.zeros((len(self.pairs), length), np.complex64)    # single precision: twice as fast, enough
         full[:, np.flatnonzero(band)] = cross.T * (length / band.sum())   # 1 = a fully coherent pair's peak
@@ -156,7 +169,7 @@ class SrpPhatLocaliser:
         jac = (direction[self.pairs[:, 0], :2] - direction[self.pairs[:, 1], :2]) / self.c   # (P, 2)
         inflation = len(self.pairs) / (len(self.mics) - 1)
         covariance = sigma ** 2 * inflation * np.linalg.inv(jac.T @ jac)
-        covariance += np.eye(2) * self.fine_step ** 2 / 12
+        covariance += np.eye(2) * (self.fine_step ** 2 / 12 + self.model_error_m ** 2)
         return covariance, sigma
 
 

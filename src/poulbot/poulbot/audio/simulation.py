@@ -219,55 +219,171 @@ class ArrayRenderer:
         return out
 
 
+def material_absorption(name: str, band_hz: tuple[float, float] = (2000.0, 4000.0)) -> float:
+    """A surface's energy absorption coefficient, the mean of its octave bands within `band_hz`, from
+    pyroomacoustics' material table (after Vorlaender 2008, "Auralization", appendix A): the calls' band."""
+    import pyroomacoustics as pra
+
+    data = pra.materials_data
+    for materials in data["absorption"].values():
+        if name in materials:
+            centres = np.array(data["center_freqs"][:len(materials[name]["coeffs"])], float)
+            coeffs = np.array(materials[name]["coeffs"], float)
+            inside = (centres >= band_hz[0]) & (centres <= band_hz[1])
+            return float(coeffs[inside].mean() if inside.any() else np.interp(np.mean(band_hz), centres, coeffs))
+    raise ValueError(f"unknown material {name!r}: see pyroomacoustics.materials_data['absorption']")
+
+
 def room_impulse_responses(microphone_positions_m: np.ndarray, sample_rate_hz: int = 48000,
                            arena: Arena | None = None, wall_absorption: float = 0.35, max_order: int = 3,
-                           temperature_c: float | None = None):
+                           temperature_c: float | None = None, floor_absorption: float | None = None,
+                           cache_step_m: float = 0.0):
     """A callable position -> (M, L) impulse responses of the arena by pyroomacoustics' image-source model:
-    a shoebox 3 x 3 x wall height, wooden walls and a painted floor reflecting (energy absorption
-    `wall_absorption`, an estimate), the open top absorbing everything. Scaled so that the direct path keeps
-    the 1/r law of the free-field renderer (1 at 1 m). `temperature_c` sets the speed of sound (None: 343 m/s;
-    a brooding arena at 30 C: 349 m/s)."""
+    a shoebox 3 x 3 x wall height, the walls and the floor reflecting (energy absorption `wall_absorption`, by
+    default an estimate, and `floor_absorption`, by default the walls'), the open top absorbing everything.
+    Scaled so that the direct path keeps the 1/r law of the free-field renderer (1 at 1 m). `temperature_c` sets
+    the speed of sound (None: 343 m/s; a brooding arena at 30 C: 349 m/s). `cache_step_m` > 0 keeps the responses
+    of positions rounded to that step (a moving robot's noise, rendered every step)."""
     import pyroomacoustics as pra
 
     arena = arena or Arena()
     mics = np.asarray(microphone_positions_m, float).reshape(-1, 3)
     walls = pra.Material(energy_absorption=wall_absorption)
-    materials = {name: walls for name in ("east", "west", "north", "south", "floor")}
+    materials = {name: walls for name in ("east", "west", "north", "south")}
+    materials["floor"] = pra.Material(energy_absorption=wall_absorption if floor_absorption is None
+                                      else floor_absorption)
     materials["ceiling"] = pra.Material(energy_absorption=0.99)
+    cache: dict[tuple, np.ndarray] = {}
 
-    def responses(position_m) -> np.ndarray:
+    def cached(position_m) -> np.ndarray:
+        key = tuple(np.round(np.asarray(position_m, float) / cache_step_m).astype(int))
+        if key not in cache:
+            cache[key] = responses(np.array(key, float) * cache_step_m)
+        return cache[key]
+
+    def computed(position_m, microphones: np.ndarray, order: int) -> np.ndarray:
         room = pra.ShoeBox([arena.size_m, arena.size_m, arena.wall_height_m], fs=sample_rate_hz,
-                           materials=materials, max_order=max_order, air_absorption=False,
+                           materials=materials, max_order=order, air_absorption=False,
                            temperature=temperature_c, humidity=None if temperature_c is None else 50.0)
         room.add_source(np.asarray(position_m, float))
-        room.add_microphone_array(mics.T)
+        room.add_microphone_array(microphones.T)
         room.compute_rir()
         length = max(len(r[0]) for r in room.rir)
-        rirs = np.zeros((len(mics), length))
+        rirs = np.zeros((len(microphones), length))
         for m, r in enumerate(room.rir):
             rirs[m, :len(r[0])] = r[0]
-        return rirs * 4 * np.pi  # pyroomacoustics' direct path is 1 / (4 pi r)
+        return rirs
 
-    return responses
+    # The direct path's gain differs between pyroomacoustics versions (1 / r, or 1 / (4 pi r)): measured once, on
+    # the direct path alone 1 m from the source (the fractional-delay filter's taps sum to its gain).
+    centre = np.array([arena.size_m / 2, arena.size_m / 2, 0.3])
+    one_metre = computed(centre, (centre + [1.0, 0.0, 0.0])[None, :], 0)
+    scale = 1.0 / float(one_metre.sum())
+
+    def responses(position_m) -> np.ndarray:
+        return computed(position_m, mics, max_order) * scale  # the direct path at 1 / r, 1 at 1 m
+
+    return cached if cache_step_m > 0 else responses
+
+
+@dataclass(frozen=True)
+class Acoustics:
+    """How the arena sounds beyond the calls themselves (poulbot.sim.presets' `acoustics` sections: `easy` is
+    the free field with white noise, as before). Levels are relative to full scale = 1, where a distress call
+    peaks at 0.2 at 1 m (SHAPES); taking that peak as 75 dB SPL (an ASSUMPTION: loud peeps, heard across a
+    room), full scale is 89 dB SPL peak, and an rms of 10^((L - 89) / 20) is L dB SPL."""
+
+    reverberant: bool = False
+    wall_material: str = "wood_16mm"              # pyroomacoustics' table: 16 mm wood on studs
+    floor_material: str = "linoleum_on_concrete"  # a smooth, washable floor
+    max_order: int = 4                            # image-source reflections (the open top takes the rest)
+    temperature_c: float | None = None            # the air's (the localiser assumes 343 m/s, dry air at 20 C)
+    noise_rms: float = 0.003                      # each microphone's own white noise
+    background_rms: float = 0.0                   # the room's (ventilation) noise, per microphone, uncorrelated
+    background_slope_db_per_octave: float = -5.0  # ... its spectrum above 500 Hz (falling as room criteria curves)
+    motor_rms_at_1m: float = 0.0                  # the robot's drive while it moves faster than 1 cm/s
+    motor_tone_hz_per_mps: float = 5000.0         # its gear whine's fundamental per unit speed (400 Hz at 8 cm/s)
+    head_height_spread_m: float = 0.0             # callers' heads above or below the localiser's source plane
+    microphone_survey_error_m: float = 0.0        # true microphones off their surveyed positions (sd, per axis)
+
+    def impulse_responses(self, microphones_m: np.ndarray, sample_rate_hz: int, arena: Arena | None = None):
+        if not self.reverberant:
+            return None
+        return room_impulse_responses(microphones_m, sample_rate_hz, arena, material_absorption(self.wall_material),
+                                      self.max_order, self.temperature_c, material_absorption(self.floor_material),
+                                      cache_step_m=0.02)
+
+    def true_microphones(self, surveyed_m: np.ndarray, seed: int) -> np.ndarray:
+        """Where the microphones really are, given where they were surveyed."""
+        rng = np.random.default_rng([seed, 7])
+        surveyed = np.asarray(surveyed_m, float).reshape(-1, 3)
+        return surveyed + self.microphone_survey_error_m * rng.standard_normal(surveyed.shape)
+
+
+def background_noise(count: int, channels: int, sample_rate_hz: int, rms: float, slope_db_per_octave: float,
+                     rng: np.random.Generator, corner_hz: float = 500.0) -> np.ndarray:
+    """(count, channels) noise of total `rms` per channel, flat below `corner_hz` and falling by
+    `slope_db_per_octave` above it."""
+    if rms <= 0 or count == 0:
+        return np.zeros((count, channels), np.float32)
+    spectrum = np.fft.rfft(rng.standard_normal((channels, count)), axis=1)
+    freqs = np.fft.rfftfreq(count, 1.0 / sample_rate_hz)
+    gain = 10 ** (slope_db_per_octave / 20 * np.log2(np.maximum(freqs, corner_hz) / corner_hz))
+    noise = np.fft.irfft(spectrum * gain[None, :], count, axis=1).T
+    return (noise * rms / max(float(noise.std()), 1e-12)).astype(np.float32)
+
+
+def motor_noise(speed_mps: float, start_s: float, duration_s: float, acoustics: Acoustics, sample_rate_hz: int,
+                rng: np.random.Generator) -> np.ndarray:
+    """The robot's drive over one step, as heard at 1 m: a gear whine (harmonics of a speed-proportional
+    fundamental falling 6 dB per harmonic, phase-continuous in absolute time) and as much broadband noise."""
+    t = start_s + np.arange(int(round(duration_s * sample_rate_hz))) / sample_rate_hz
+    f0 = acoustics.motor_tone_hz_per_mps * speed_mps
+    harmonics = np.arange(1, max(2, int(8000.0 / max(f0, 1.0))) + 1)
+    tone = (np.sin(2 * np.pi * f0 * harmonics[:, None] * t[None, :]) / harmonics[:, None]).sum(axis=0)
+    hiss = rng.standard_normal(len(t))
+    wave = tone / max(float(tone.std()), 1e-12) + hiss
+    return (acoustics.motor_rms_at_1m * wave / np.sqrt(2.0)).astype(np.float32)
 
 
 def simulate_recording(scene, duration_s: float, microphone_positions_m: np.ndarray, policy: CallPolicy,
                        sample_rate_hz: int = 48000, noise_rms: float = 0.003, seed: int = 0,
-                       impulse_responses=None, step_s: float = 0.1) -> tuple[np.ndarray, list[EmittedCall]]:
+                       impulse_responses=None, step_s: float = 0.1,
+                       acoustics: Acoustics | None = None) -> tuple[np.ndarray, list[EmittedCall]]:
     """A whole recording (n, M) and the calls in it. `scene(time_s)` gives (chick positions (N, 2), robot
-    positions (R, 2), sleeping (N,) or None) at each step of `step_s`."""
+    positions (R, 2), sleeping (N,) or None) at each step of `step_s`. `acoustics`, if given, replaces
+    `noise_rms` and `impulse_responses` and adds the room's background, the robots' motor noise, callers' head
+    heights and the microphones' survey error (the recording is what the true microphones hear)."""
     rng = np.random.default_rng(seed)
-    renderer = ArrayRenderer(microphone_positions_m, sample_rate_hz, noise_rms, seed=seed + 1,
-                             impulse_responses=impulse_responses)
+    mics = np.asarray(microphone_positions_m, float).reshape(-1, 3)
+    if acoustics is not None:
+        mics = acoustics.true_microphones(mics, seed)
+        noise_rms, impulse_responses = acoustics.noise_rms, acoustics.impulse_responses(mics, sample_rate_hz)
+    renderer = ArrayRenderer(mics, sample_rate_hz, noise_rms, seed=seed + 1, impulse_responses=impulse_responses)
     calls: list[EmittedCall] = []
+    previous_robots = None
     for k in range(int(np.ceil(duration_s / step_s))):
         t = k * step_s
         chicks, robots, sleeping = scene(t)
+        robots = np.asarray(robots, float).reshape(-1, 2)
+        if acoustics is not None and acoustics.motor_rms_at_1m > 0 and previous_robots is not None:
+            speeds = np.linalg.norm(robots - previous_robots, axis=1) / step_s
+            for position, speed in zip(robots, speeds):
+                if speed > 0.01:   # the drive's own height: its wheels, on the floor
+                    renderer.add(motor_noise(speed, t, step_s, acoustics, sample_rate_hz, rng),
+                                 [position[0], position[1], 0.02], t)
+        previous_robots = robots
         for call in policy.step(t, step_s, chicks, robots, sleeping):
             if call.start_s + 0.3 > duration_s:
                 continue
+            if acoustics is not None and acoustics.head_height_spread_m > 0:
+                call.position_m[2] += acoustics.head_height_spread_m * np.clip(rng.standard_normal(), -2, 2)
             wave = synthesise_call(call.call_type, sample_rate_hz, rng)
             call.duration_s = len(wave) / sample_rate_hz
             renderer.add(wave, call.position_m, call.start_s)
             calls.append(call)
-    return renderer.render(0, int(duration_s * sample_rate_hz)), calls
+    samples = renderer.render(0, int(duration_s * sample_rate_hz))
+    if acoustics is not None:
+        samples += background_noise(len(samples), len(mics), sample_rate_hz, acoustics.background_rms,
+                                    acoustics.background_slope_db_per_octave, rng)
+    return samples, calls
