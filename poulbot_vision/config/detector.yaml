@@ -32,5 +32,7 @@
     roi_px: [0, 0, 0, 0]          # [x0, y0, x1, y1] pixels; all zeros = the whole image
     roi_polygon_px: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # x, y, ... (3 corners or more); all zeros = none
     min_blob_fraction: 0.25       # of one animal's pixels (animal_pixels), once known
-    min_blob_pixels: 16           # full-resolution pixels, until animal_pixels is known
+    min_blob_pixels: 16           # colour mode: full-resolution pixels, until animal_pixels is known
+    open_thickness_fraction: 0.8  # background mode: parts thinner than this fraction of the animals are cut
+    animal_thickness_px: 0.0      # background mode: the animals' thickness in pixels; 0 = measured
     animal_pixels: 0.0            # one animal's pixels, from the tracker's animal model; 0 = not known
