@@ -185,7 +185,8 @@ def _mixed_sizes(tmp_path: Path) -> Path:
     ("unknown contrast", "--contrast 'purple': give dark"),
     ("roi outside", "0 <= x0 < x1 <= 160"),
     ("roi not numbers", "give four whole numbers"),
-    ("bag options", "--corrections and --recorded-corrections apply to a bag"),
+    ("bag options", "--recorded-corrections applies to a bag"),
+    ("corrections file missing", "c.yaml: no such corrections file"),
     ("settings typo", "'threshhold' is not a setting of the detector (did you mean 'threshold'?)"),
     ("background size", "is 80x64 px, the camera's frames are 160x128"),
 ])
@@ -199,7 +200,8 @@ def test_errors_exit_with_2_and_say_what_is_wrong(case, words, dots_video, tmp_p
         "unknown contrast": [dots_video, "--contrast", "purple"],
         "roi outside": [dots_video, "--roi", "10,10,200,100"],
         "roi not numbers": [dots_video, "--roi", "a,b,c,d"],
-        "bag options": [dots_video, "--corrections", tmp_path / "c.yaml"],
+        "bag options": [dots_video, "--recorded-corrections"],
+        "corrections file missing": [dots_video, "--corrections", tmp_path / "c.yaml"],
         "settings typo": [dots_video, "--settings", tmp_path / "s.yaml"],
         "background size": [dots_video, "--background", tmp_path / "mixed" / "frame2.png"],
     }[case]
