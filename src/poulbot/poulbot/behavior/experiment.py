@@ -164,9 +164,14 @@ class _Parser:
         """The whole document, section by section; the first problem found is an ExperimentError."""
         document = self.mapping(document, "top level")
         unknown = set(document) - {"experiment", "parameters", "points", "thresholds", "primitives", "layers",
-                                   "initial", "states"}
+                                   "initial", "states", "led_patterns"}
         if unknown:
             self.fail("top level", f"unknown keys {sorted(unknown)}")
+        from poulbot.robot.led_patterns import LedPatternError, patterns_from_dict  # (issue 23, H_aseba)
+        try:
+            self.led_patterns = patterns_from_dict(document.get("led_patterns"), self.source)
+        except LedPatternError as error:
+            raise ExperimentError(str(error)) from None
         header = self.mapping(document.get("experiment"), "experiment")
         name = str(header.get("name") or Path(self.source).stem)
         settings = self.settings_section(header)
