@@ -2,8 +2,8 @@
 checked, and the colours of every LED at a time (pure numpy). The simulator shows `colours_at(t)`; the robot's
 program turns and blinks the rings itself from what the bridge sends once per ring (`ring_commands`), with the
 same rule: LED 0 faces forward, indices run counter-clockwise seen from above, a ring turning at +r rev/s
-counter-clockwise shows at time t the colour that LED i had at 0 on LED i + floor(r * t * LEDS_PER_RING), and a
-blinking ring is lit for the first half of each period.
+counter-clockwise shows at time t the colour that LED i had at 0 on LED i + floor(r * t * LEDS_PER_RING) (clockwise:
+i - floor(|r| * t * LEDS_PER_RING)), and a blinking ring is lit for the first half of each period.
 
     led_patterns:
       imprinting_spin:
@@ -57,7 +57,8 @@ class LedPatternSpec:
     def colours_at(self, time_s: float) -> np.ndarray:
         """(rings x leds, 3) colours at `time_s` (turned and blinked; intensity not applied)."""
         rings, leds = self.colours.shape[:2]
-        shift = np.floor(self.rotation_rps * time_s * leds).astype(int) % leds  # (rings,)
+        turned_leds = np.floor(np.abs(self.rotation_rps) * time_s * leds)  # whole LEDs, as the robot steps
+        shift = (np.sign(self.rotation_rps) * turned_leds).astype(int) % leds  # (rings,)
         source = (np.arange(leds)[None, :] - shift[:, None]) % leds  # LED i shows what LED i - shift had
         turned = np.take_along_axis(self.colours, source[:, :, None], axis=1)
         period = self.blink_period_s

@@ -210,6 +210,7 @@ class SimRobot:
     led_rgb: np.ndarray = field(default_factory=lambda: np.zeros((LED_RING_COUNT * LEDS_PER_RING, 3)))
     led_intensity: float = 0.0
     pattern_name: str = ""
+    led_pattern: Any = None  # a moving poulbot.robot.led_patterns.LedPatternSpec, shown at every control step
 
 
 class MujocoArena:
@@ -302,6 +303,17 @@ class MujocoArena:
         index = list(self.robots).index(robot_id)
         shown = 0.1 + 0.9 * robot.led_rgb * robot.led_intensity  # an unlit LED is dark grey, not black
         self.model.geom_rgba[self._led_geoms[index], :3] = shown
+        robot.led_pattern = None  # (a static set replaces a moving pattern)
+
+    def set_led_pattern(self, robot_id: str, pattern: Any) -> None:
+        """A pattern (poulbot.robot.led_patterns.LedPatternSpec) shown turned and blinked at the arena's time."""
+        self.set_leds(robot_id, pattern.colours_at(self.time_s), pattern.intensity, pattern.name)
+        self.robots[robot_id].led_pattern = pattern if pattern.moving else None
+
+    def _show_led_patterns(self) -> None:
+        for robot_id, robot in self.robots.items():
+            if robot.led_pattern is not None:
+                self.set_led_pattern(robot_id, robot.led_pattern)
 
     def play_call(self, robot_id: str, duration_s: float, sound_name: str = "") -> None:
         """The robot calls for `duration_s` from now (inf = until `stop_call`)."""
@@ -404,6 +416,7 @@ class MujocoArena:
         self._mj.mj_step(self.model, self.data, nstep=steps)
         self.step_count += steps
         self.time_s = self.step_count * self.scenario.time_step_s
+        self._show_led_patterns()
 
     def step_frame(self) -> None:
         """Advance one camera period."""
