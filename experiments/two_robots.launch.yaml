@@ -42,3 +42,12 @@ nodes:
          fetch_speed_mps: 0.15, rest_s: 2.0, react_after_s: 3.0, wait_timeout_s: 2.0, fetch_distance_m: 4.0,
          wait_distance_m: 3.5, dispersion_threshold_m: 3.0,
          pose_timeout_s: 1.5, tracking_timeout_s: 1.5}
+  # One web monitor per robot, in its namespace: the arena with both robots (and each one's behaviour state),
+  # that robot's behaviour panel (parameters, start / pause / stop, emergency stop). Ports: any free one (0),
+  # logged as "web monitor on http://...".
+  - name: web_monitor
+    package: poulbot_monitor
+    executable: web_monitor
+    robots: each
+    parameters:
+      - {use_sim_time: true, port: 0}

@@ -2,7 +2,8 @@
 the MuJoCo arena (no images, ideal perception), the group statistics and one behaviour node per robot in its
 namespace with its remappings derived and its own start corner and goal; both robots complete their leadership
 trials (poulbot2, released in corner B, heads for A: its first trial is not "done in 0.0 s"), the run is
-recorded by `poulbot bag record`, and the analysis report of the bag has the who-follows-whom table."""
+recorded by `poulbot bag record`, each robot's web monitor loads that robot's behaviour panel, and the analysis
+report of the bag has the who-follows-whom table."""
 from __future__ import annotations
 
 import re
@@ -49,6 +50,10 @@ def test_a_two_robot_leadership_run_from_one_yaml(tmp_path):
             return int(counts[-1]) if counts else 0
 
         ros.spin_until(lambda: recorded_events() >= seen, 30.0, f"the recorder counting the {seen} events")
+    log = (tmp_path / "launch.log").read_text()
+    for robot in ("poulbot1", "poulbot2"):  # each robot's web monitor, with its own behaviour node's panel
+        assert re.search(rf"\[{robot}/web_monitor\].*web monitor on http://127\.0\.0\.1:\d+/", log), log[-3000:]
+        assert re.search(rf"\[{robot}/web_monitor\].*parameter panel: \d+ parameters of /{robot}/behavior", log)
     trial_ends = [e for e in events if e.type == ExperimentEvent.TYPE_TRIAL_END]
     for robot in ("poulbot1", "poulbot2"):
         ends = [e for e in trial_ends if e.robot_id == robot]

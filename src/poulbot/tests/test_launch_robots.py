@@ -95,3 +95,16 @@ def test_who_follows_whom_is_the_robot_a_chick_stays_near():
     assert verdict == {"7": "poulbot1", "8": "none"}
     pair = next(r for r in rows if r["chick_id"] == "7" and r["robot"] == "poulbot1")
     assert pair["near_fraction"] == pytest.approx(1.0) and pair["correlation"] > 0.99
+
+
+def test_a_web_monitor_per_robot_sees_every_robot_and_drives_its_own_behaviour_node(tmp_path):
+    monitor = {"name": "web_monitor", "package": "poulbot_monitor", "executable": "web_monitor", "robots": "each",
+               "parameters": [{"port": 0}]}
+    launch = load_launch_file(launch_file(tmp_path, ["poulbot1", "poulbot2"], [BEHAVIOUR, monitor]))
+    monitors = [n for n in launch.nodes if n.name == "web_monitor"]
+    assert [n.fully_qualified_name for n in monitors] == ["/poulbot1/web_monitor", "/poulbot2/web_monitor"]
+    given = monitors[1].parameters[-1]
+    assert given.get("robot_ids", ["poulbot1", "poulbot2"]) == ["poulbot1", "poulbot2"]
+    assert "start_point" not in given and "speed_mps" not in given  # the behaviour's, not the monitor's
+    remaps = dict(monitors[1].remappings)
+    assert remaps["poulbot1/state"] == "/poulbot1/state" and remaps["poulbot2/leds"] == "/poulbot2/leds"

@@ -41,13 +41,23 @@ def _intervals(time_s: np.ndarray) -> np.ndarray:
     return (np.concatenate([[0.0], gaps]) + np.concatenate([gaps, [0.0]])) / 2.0
 
 
+def _sessions_span(trajectories: Trajectories) -> tuple[float, float] | None:
+    """From the first robot's session start to the last one's end (each robot's behaviour has its own
+    session); None when no session was recorded."""
+    starts = [e.time_s for e in trajectories.events if e.kind == "session_start"]
+    if not starts or not len(trajectories.time_s):
+        return None
+    ends = [e.time_s for e in trajectories.events if e.kind == "session_end" and e.time_s >= min(starts)]
+    return min(starts), (max(ends) if len(ends) >= len(starts) else float(trajectories.time_s[-1]))
+
+
 def following_table(trajectories: Trajectories, settings: FollowingSettings | None = None,
                     arena: Arena | None = None) -> list[dict]:
     """One row per chick per robot (COLUMNS); `follows` is the robot the chick followed ('' on the other rows,
     'none' when it followed no robot)."""
     s = settings or FollowingSettings()
     arena = arena or Arena()
-    span = trajectories.session_span()
+    span = _sessions_span(trajectories)
     traj = trajectories.between(*span) if span is not None else trajectories
     weight = _intervals(traj.time_s)
     rows: list[dict] = []

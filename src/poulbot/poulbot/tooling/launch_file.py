@@ -24,11 +24,13 @@
       - poulbot1                 # a name: its marker colour set is its place in the list
       - {id: poulbot2, start: corner_b, goal: corner_a, markers: 1, parameters: {speed_mps: 0.1}}
 
-Several robots: a node with `robots: each` runs once per robot, in the robot's namespace (/poulbot2/behavior),
-with `robot_id` set, the robot's `start`/`goal` as the leadership test's start_point/goal_point and its
-`parameters`; its remappings are derived: the shared topics (vision/robots, tracking/..., experiment/events,
-audio/calls, sim/ground_truth, camera/...) stay global, the robot's own (cmd_vel, leds, call, state, battery,
-proximity) go to /ROBOT/..., and its status and services stay in the namespace (/poulbot2/behavior/status,
+Several robots: a node with `robots: each` runs once per robot, in the robot's namespace (/poulbot2/behavior).
+The behaviour node gets `robot_id`, the robot's `start`/`goal` as the leadership test's start_point/goal_point
+and the robot's `parameters`; another node its `robot_id` and/or `robot_ids` (all of them), where it has them
+(e.g. one web monitor per robot: the arena with every robot, that robot's behaviour panel). Remappings are
+derived: the shared topics (vision/robots, tracking/..., experiment/events, audio/calls, sim/ground_truth,
+camera/...) stay global, each robot's own (ROBOT/cmd_vel, leds, call, state, battery, proximity) go to
+/ROBOT/..., and its status and services stay in the namespace (/poulbot2/behavior/status,
 /poulbot2/behavior/emergency_stop, /poulbot2/experiment/start ...). A node with `robots: all` gets
 `robot_ids` (and `marker_colours`, where it has that parameter) for every robot; `robot: ID` names one robot's
 node (it gets `robot_id`). Two robots with one id or one marker colour set, and an unknown robot, are refused.
@@ -530,10 +532,27 @@ def _robots(document: dict, check: _Check) -> list[RobotEntry]:
     return robots
 
 
-def derived_remappings(robot_id: str) -> list[tuple[str, str]]:
-    """A node in the robot's namespace: the shared topics stay global, the robot's own go to /ROBOT/..."""
+def derived_remappings(robot_ids: Sequence[str]) -> list[tuple[str, str]]:
+    """A node in a robot's namespace: the shared topics stay global, each robot's own (ROBOT/cmd_vel, as the
+    nodes name them) go to /ROBOT/... (its own robot's, and the others' for a node that watches them all)."""
     return ([(topic, f"/{topic}") for topic in SHARED_TOPICS]
-            + [(f"{robot_id}/{topic}", f"/{robot_id}/{topic}") for topic in ROBOT_TOPICS])
+            + [(f"{robot}/{topic}", f"/{robot}/{topic}") for robot in robot_ids for topic in ROBOT_TOPICS])
+
+
+def _robot_parameters(node: NodeSpec, robot: RobotEntry, ids: list[str]) -> dict[str, Any]:
+    """What a node run for one robot is given: the behaviour node its robot, start, goal and the robot's
+    parameters; another node its robot_id and/or robot_ids (every robot: e.g. the web monitor's arena), where
+    its parameter table has them."""
+    if node.package == "poulbot_behavior" and node.executable == "behavior":
+        return robot.behaviour_parameters()
+    module = _node_module({"package": node.package, "executable": node.executable, "plugin": node.plugin})
+    known = static_parameter_names(module) if module else None
+    given: dict[str, Any] = {}
+    if known is None or "robot_id" in known:
+        given["robot_id"] = robot.robot_id
+    if known is not None and "robot_ids" in known:
+        given["robot_ids"] = list(ids)
+    return given
 
 
 def _for_robots(nodes: list[NodeSpec], robots: list[RobotEntry], check: _Check, raw_nodes: list) -> list[NodeSpec]:
@@ -556,8 +575,9 @@ def _for_robots(nodes: list[NodeSpec], robots: list[RobotEntry], check: _Check, 
         if node.robots == "each":
             for robot in robots:
                 expanded.append(dataclasses.replace(
-                    node, namespace=robot.robot_id, remappings=node.remappings + derived_remappings(robot.robot_id),
-                    parameters=[*node.parameters, robot.behaviour_parameters()], robots="", robot=robot.robot_id))
+                    node, namespace=robot.robot_id, remappings=node.remappings + derived_remappings(ids),
+                    parameters=[*node.parameters, _robot_parameters(node, robot, ids)], robots="",
+                    robot=robot.robot_id))
             continue
         if node.robots == "all":
             colours = [float(v) for r in robots for marker in MARKER_COLOUR_SETS[r.markers] for v in marker]
