@@ -7,7 +7,9 @@ stops the wheels.
 Why a Thymio and not asebadummynode: Debian's asebadummynode (1.6.99) crashes (SIGSEGV in strlen) on the
 description request that every compiler front end sends first (asebahttp, asebamassloader, Studio), so no
 program can be compiled for it; Playground's robots are the Thymio II and the e-puck (no marXbot). The program's
-core is the marXbot's too; only its glue file (thymio2.aseba) is the Thymio's.
+core (poulbot.aseba) is target-independent; only its glue file (thymio2.aseba) is the Thymio's. Playground
+runs headless with QT_QPA_PLATFORM=offscreen; its robot is reached through asebaswitch, which asebahttp and
+the bridge share.
 
 asebahttp compiles with std::locale("en_US.UTF-8"): without that locale every compilation fails with
 "locale::facet::_S_create_c_locale name not valid", so the test builds it into a private LOCPATH with
@@ -128,8 +130,8 @@ class Http:
 
 
 def _robot_events(port: int, duration_s: float, timeout_s: float = 30.0) -> list:
-    """The events the program streams to a plain ASEBA client over `duration_s`, decoded with the table. Playground
-    closes a connection while another one is still open, so the client reconnects until it can listen."""
+    """The events the program streams to a plain ASEBA client over `duration_s`, decoded with the table (retried
+    until the switch has the robot)."""
     deadline, problem = time.monotonic() + timeout_s, ""
     while time.monotonic() < deadline:
         events, decoder = [], StreamDecoder(TABLE.frame_rules())
@@ -163,8 +165,9 @@ def _last(events: list, name: str):
 
 @pytest.fixture()
 def playground(tmp_path):
-    """A Playground world with one Thymio II running the program: asebahttp compiles and loads it, then leaves
-    (Playground serves one client at a time: it closes any other connection); yields the robot's port."""
+    """A Playground world with one Thymio II behind asebaswitch (Playground's robot serves one client well: a
+    second is closed, and one that leaves while the program streams can hang it), asebahttp on the switch with
+    the program compiled and loaded; yields the switch's port (the robot, for the bridge) and asebahttp."""
     missing = _missing()
     if missing:
         pytest.skip(f"Aseba program test skipped: {missing}")
@@ -173,7 +176,7 @@ def playground(tmp_path):
     locale_dir.mkdir()
     subprocess.run(["localedef", "-i", "en_US", "-f", "UTF-8", str(locale_dir / "en_US.UTF-8")], check=True,
                    capture_output=True, timeout=120)
-    robot_port, http_port = _free_port(), _free_port()
+    robot_port, switch_port, http_port = _free_port(), _free_port(), _free_port()
     world = tmp_path / "arena.playground"
     world.write_text('<!DOCTYPE aseba-playground>\n<aseba-playground>\n<color name="wall" r="0.9" g="0.9" b="0.9"/>\n'
                      '<world w="300" h="300" color="wall"/>\n'
@@ -183,8 +186,10 @@ def playground(tmp_path):
                LOCPATH=str(locale_dir))
     with _tool(["asebaplayground", str(world)], tmp_path / "playground.log", env):
         _wait(lambda: _listening(robot_port), 60.0, "Playground's robot port", tmp_path / "playground.log")
-        with _tool(["asebahttp", "-v", "-p", str(http_port), "-s", str(_free_port()),
-                    f"tcp:127.0.0.1;{robot_port}"], tmp_path / "asebahttp.log", env):
+        with _tool(["asebaswitch", "-p", str(switch_port), f"tcp:127.0.0.1;{robot_port}"],
+                   tmp_path / "asebaswitch.log", env), \
+                _tool(["asebahttp", "-v", "-p", str(http_port), "-s", str(_free_port()),
+                       f"tcp:127.0.0.1;{switch_port}"], tmp_path / "asebahttp.log", env):
             http = Http(http_port)
             _wait(http.described, 60.0, "the Thymio's description in asebahttp", tmp_path / "asebahttp.log")
             # asebahttp loads an empty program into a node it has just described: wait for that, or it would
@@ -197,12 +202,12 @@ def playground(tmp_path):
             ticks = http.variable("ticks")[0]
             _wait(lambda: http.variable("ticks")[0] > ticks + 5, 20.0, "the program's timer")
             assert http.variable("speed_limit") == [TABLE.constants["SPEED_LIMIT_MMPS"]]
-        yield robot_port
+            yield switch_port, http
 
 
 def test_the_program_runs_on_its_own_and_streams_its_events(playground):
-    """asebahttp gone, the program goes on: heartbeats counting up, its state and proximity, in the table's ids."""
-    events = _robot_events(playground, 1.5)
+    """The program streams by itself: heartbeats counting up, its state and proximity, in the table's ids."""
+    events = _robot_events(playground[0], 1.5)
     beats = [e.values["count"] for e in events if e.name == "heartbeat"]
     assert len(beats) >= 3 and beats == sorted(beats) and len(set(beats)) == len(beats), \
         [e.name for e in events]
@@ -218,7 +223,7 @@ def test_the_bridge_drives_the_program_in_playground_and_its_watchdog_stops_the_
 
     from poulbot.tooling.qos import command_qos, state_qos
 
-    robot_port = playground
+    robot_port, http = playground
     log = tmp_path / "bridge.log"
     with process(["poulbot", "run", "poulbot_behavior", "robot_bridge", "--ros-args",
                   "-p", f"port_url:=socket://127.0.0.1:{robot_port}", "-p", "cmd_timeout_s:=1.0",
@@ -247,6 +252,9 @@ def test_the_bridge_drives_the_program_in_playground_and_its_watchdog_stops_the_
             return bool(states) and states[-1].behavior == "remote" and \
                 abs(states[-1].linear_velocity_mps - 0.1) < 0.01 and abs(states[-1].angular_velocity_radps) < 0.05
         ros.spin_until(moving, 30.0, "the robot's measured speed at the commanded 0.1 m/s")
+        cmd.publish(forward)
+        packed = (31 << 10) | 16  # r 1, g 0, b 0.5 in 5 bits
+        assert http.variable("ring_colour") == [packed] * 72 and http.variable("ring_blink_ms") == [500] * 3
         cmd.publish(forward)
 
         # Killed while driving (SIGKILL: no stop from it): the program's watchdog stops the wheels by itself.
