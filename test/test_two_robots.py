@@ -17,6 +17,7 @@ pytestmark = pytest.mark.graph
 TRIALS = 2
 
 
+@pytest.mark.timeout(480)  # about 90 s of sim time; 2-4 min of wall time on a loaded 2-core machine
 def test_a_two_robot_leadership_run_from_one_yaml(tmp_path):
     from poulbot_msgs.msg import BehaviorStatus, ExperimentEvent
 
