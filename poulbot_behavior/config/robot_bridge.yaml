@@ -8,7 +8,7 @@
     table_file: ""                  # empty = config/aseba_table.yaml of this package
     reconnect_initial_s: 0.2
     reconnect_max_s: 5.0
-    link_timeout_s: 2.0             # the robot streams battery/proximity/state; silence means a dead link
+    link_timeout_s: 2.0             # the program beats every HEARTBEAT_MS (0.2 s): silence means a dead link
     cmd_timeout_s: 0.5
     max_linear_mps: 0.3
     max_angular_radps: 3.0

@@ -265,3 +265,31 @@ def test_the_bridge_drives_the_program_in_playground_and_its_watchdog_stops_the_
                                             "left": 0.0, "right": 0.0}
     assert _last(events, "heartbeat")["watchdog_stops"] == 1
     assert "stop sent, link closed" not in log.read_text()  # (the stop came from the robot, not from the bridge)
+
+
+def test_the_program_turns_its_rings_each_way_as_led_patterns_does(playground):
+    """set_leds with a rotation: the program turns the ring itself, counter-clockwise (LED index up) for a
+    positive speed and clockwise for a negative one, as poulbot.robot.led_patterns.colours_at does."""
+    from poulbot.robot.led_patterns import pattern_from_dict
+
+    _, http = playground
+    red = 31 << 10
+    speed_mrps = 100  # 2.4 LEDs/s: the first moves are seen one by one
+    for ring, rotation in ((0, speed_mrps), (1, -speed_mrps)):
+        words = [red] + [0] * 23
+        status, body = http.request(f"/{NODE}/set_leds/{ring}/0/{rotation}/" + "/".join(map(str, words)))
+        assert status in (200, 204), (status, body)
+
+    def lit() -> tuple[int, int] | None:
+        shown = http.variable("shown")
+        indices = [[i for i in range(24) if shown[ring * 24 + i]] for ring in (0, 1)]
+        return (indices[0][0], indices[1][0]) if all(len(i) == 1 for i in indices) and indices[0][0] else None
+
+    first, second = _wait(lit, 20.0, "the rings turning")
+    assert 1 <= first <= 6 and (first + second) % 24 in (0, 1, 23)  # mirror images, give or take a tick
+    pattern = pattern_from_dict("p", {"leds": [{"ring": 0, "led": 0, "colour": [1, 0, 0]},
+                                               {"ring": 1, "led": 0, "colour": [1, 0, 0]}],
+                                      "rings": {0: {"rotation": {"speed_rps": 0.1}},
+                                                1: {"rotation": {"speed_rps": 0.1, "direction": "clockwise"}}}})
+    colours = pattern.colours_at(first / (0.1 * 24) + 1e-6)
+    assert colours[first, 0] == 1.0 and colours[24 + (-first) % 24, 0] == 1.0  # the same way round
