@@ -11,7 +11,8 @@ poulbot calibrate --simulate poulbot_sim/config/scenarios/group_test.yaml -o "$P
 before=$(ls -1d runs/*_demo* 2>/dev/null | sort | tail -n 1 || true)
 # A bag of the run, started before the nodes so that it has their first messages: what the tracker took and gave
 # (its configuration too, for `poulbot track BAG`), the robot, the behaviour's events and the simulator's truth.
-# No camera images (a 40 s run would be ~1 GB); POULBOT_DEMO_TOPICS adds topics (e.g. "camera/image_raw").
+# No camera images in the bag (a 40 s run would be ~1 GB); POULBOT_DEMO_TOPICS adds topics. POULBOT_DEMO_VIDEO=1
+# also records the camera as an MJPG video with its timestamps (RUN/camera.avi), for `poulbot review RUN`.
 bag_tmp="runs/.demo_$$/bag"
 rm -rf "runs/.demo_$$"
 mkdir -p "runs/.demo_$$"
@@ -20,7 +21,16 @@ poulbot bag record -o "$bag_tmp" --status-interval 0 vision/foreground vision/ro
   tracking/group tracking/config experiment/events sim/ground_truth ${POULBOT_DEMO_TOPICS:-} \
   >"runs/.demo_$$/record.log" 2>&1 &
 recorder=$!
-stop_recorder() { kill -INT "$recorder" 2>/dev/null || true; wait "$recorder" 2>/dev/null || true; }
+video_recorder=""
+if [ "${POULBOT_DEMO_VIDEO:-0}" = "1" ]; then
+  poulbot run poulbot_vision video_recorder --ros-args -p use_sim_time:=true -p codec:=MJPG \
+    -p record_path:="$PWD/runs/.demo_$$/camera.avi" >"runs/.demo_$$/video.log" 2>&1 &
+  video_recorder=$!
+fi
+stop_recorder() {
+  for pid in "$recorder" $video_recorder; do kill -INT "$pid" 2>/dev/null || true; done
+  for pid in "$recorder" $video_recorder; do wait "$pid" 2>/dev/null || true; done
+}
 trap stop_recorder EXIT
 status=0
 poulbot launch experiments/demo.launch.yaml "$@" || status=$?
@@ -34,7 +44,11 @@ cp "$POULBOT_CALIBRATION" "$run_dir/calibration.yaml"
 if [ -d "$bag_tmp" ]; then
   mv "$bag_tmp" "$run_dir/bag"
   mv "runs/.demo_$$/record.log" "$run_dir/logs/record.log"
-  rmdir "runs/.demo_$$"
+  for file in camera.avi camera.timestamps.csv; do
+    if [ -f "runs/.demo_$$/$file" ]; then mv "runs/.demo_$$/$file" "$run_dir/$file"; fi
+  done
+  if [ -f "runs/.demo_$$/video.log" ]; then mv "runs/.demo_$$/video.log" "$run_dir/logs/video_recorder.log"; fi
+  rmdir "runs/.demo_$$" 2>/dev/null || true
 else
   echo "demo: the recorder wrote no bag (see runs/.demo_$$/record.log)" >&2; status=1
 fi
@@ -94,5 +108,6 @@ if [ -d "$run_dir/bag" ]; then
   poulbot analyze "$run_dir" -o "$run_dir/report" --quiet | tail -n 3 || status=$?
   poulbot track "$run_dir" --recorded-corrections -o "$run_dir/retracked_tracks.csv" || status=$?
   echo "report: $run_dir/report/index.html"
+  if [ -f "$run_dir/camera.avi" ]; then echo "review: poulbot review $run_dir"; fi
 fi
 exit $status

@@ -57,3 +57,27 @@ def test_a_footage_review_has_no_bag_to_re_track():
     session.source = SimpleNamespace(bag=None)
     with pytest.raises(CorrectionError, match="re-tracking needs a bag"):
         session.retrack()
+
+
+def test_review_opens_a_demo_run_folder_with_its_bag_and_camera_video(tmp_path, capsys):
+    """RUN/bag and RUN/camera.avi (`make demo` with POULBOT_DEMO_VIDEO=1): `poulbot review RUN` takes both;
+    without the video it says how to get one (exit code 2)."""
+    from poulbot.tooling.cli import main
+
+    run = tmp_path / "2026-12-21T10-00-00_demo"
+    run.mkdir()
+    write_bag(run / "bag", live_ids={"a": 7, "b": 3})
+
+    def review() -> int:
+        with pytest.raises(SystemExit) as exit_:
+            main(["review", str(run), "--body-length", "0.05", "--apply"])
+        return exit_.value.code
+
+    assert review() == 2
+    err = capsys.readouterr().err
+    assert "holds a bag" in err and "no camera video" in err and "POULBOT_DEMO_VIDEO=1" in err
+    write_video(run / "camera.avi")
+    assert review() == 0
+    assert (run / "review" / "tracks_corrected.csv").is_file()
+    with open(run / "review" / "tracks_corrected.csv") as handle:
+        assert {r["id"] for r in csv.DictReader(handle)} == {"7", "3"}

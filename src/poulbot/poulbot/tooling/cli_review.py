@@ -28,6 +28,16 @@ def _open(args: argparse.Namespace):
     from poulbot.review.source import ReviewSourceError, open_run_folder
 
     path = Path(args.run_folder)
+    if not is_bag(path) and not (path / "tracks.csv").exists() and is_bag(path / "bag"):
+        # a `make demo` run folder: its bag, the camera video recorded beside it, its calibration
+        args.video = args.video or (str(path / "camera.avi") if (path / "camera.avi").is_file() else None)
+        args.calibration = args.calibration or (str(path / "calibration.yaml")
+                                                if (path / "calibration.yaml").is_file() else None)
+        args.output = args.output or str(path / "review")
+        if not args.video:
+            raise ReviewSourceError(f"{path} holds a bag ({path / 'bag'}) but no camera video: give --video FILE, or "
+                                    f"run the demo with POULBOT_DEMO_VIDEO=1 (it records {path / 'camera.avi'})")
+        path = path / "bag"
     if not is_bag(path):
         if args.video or args.calibration or args.output:
             raise ReviewSourceError(f"--video, --calibration and -o apply to a bag; {path} is not one (a run folder "
