@@ -11,7 +11,15 @@ time (message header stamps), exactly as it would have live:
       - {action: move, from_s: 1765550012.0, track_id: 2, x_m: 1.20, y_m: 0.85}
       - {action: delete, from_s: 1765550020.0, track_id: 9}
 
-A track id in a correction is the id the re-tracker gives (the same as live when the tracker settings are).
+The tracker is the live one: built from the configuration the live tracker recorded in the bag
+(`tracking/config`: its parameters, calibration and seed), or from `--settings FILE` (a tracker params file, e.g.
+the X_tracker_config.yaml a re-tracking writes beside its table X.csv). When the bag holds the live tracks
+(`tracking/chicks`), the frames the live tracker answered are replayed (`--all-frames`: every one); the ids of a
+correction are the live tracks' at its time, matched to the re-tracker's over the 2 s before it (Hungarian
+assignment), and the table written carries the live ids, so that a correction lands on the chick it was made
+for. One that cannot be placed (its live track has no re-tracked twin) is reported with its time and ids and
+applied nowhere (exit code 1); one naming an id the live tracks never had, or a time outside them, is refused
+before anything is written (exit code 2). Without live tracks, the ids are the re-tracker's own.
 """
 from __future__ import annotations
 
