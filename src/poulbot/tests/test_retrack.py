@@ -249,3 +249,31 @@ def test_a_bag_without_foreground_exits_2(tmp_path):
                           str(tmp_path / "tracks.csv")], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and "no vision/foreground topic" in run.stderr
     assert not (tmp_path / "tracks.csv").exists()
+
+
+def test_settings_given_for_a_bag_are_used_and_the_config_written_reproduces_the_run(tmp_path):
+    """A bag without tracking/config is re-tracked with the defaults, said; `--settings FILE` (a tracker params
+    file) is used instead, and the X_tracker_config.yaml written beside the table gives the same table again."""
+    write_bag(tmp_path / "bag")
+    (tmp_path / "settings.yaml").write_text("tracker:\n  ros__parameters: {animals: 2, seed: 5, confirm_frames: 4}\n")
+
+    def track(*extra):
+        return subprocess.run([sys.executable, "-m", "poulbot.tooling.cli", "track", str(tmp_path / "bag"), *extra],
+                              capture_output=True, text=True, timeout=120)
+
+    plain = track("-o", str(tmp_path / "plain.csv"))
+    assert plain.returncode == 0 and "the defaults" in plain.stdout and "has no tracking/config" in plain.stdout
+    given = track("--settings", str(tmp_path / "settings.yaml"), "-o", str(tmp_path / "given.csv"))
+    assert given.returncode == 0 and "with the settings given" in given.stdout, given.stderr
+    written = tmp_path / "given_tracker_config.yaml"
+    import yaml
+
+    parameters = yaml.safe_load(written.read_text())["tracker"]["ros__parameters"]
+    assert (parameters["animals"], parameters["seed"], parameters["confirm_frames"]) == (2, 5, 4)
+    again = track("--settings", str(written), "-o", str(tmp_path / "again.csv"))
+    assert again.returncode == 0, again.stderr
+    assert (tmp_path / "again.csv").read_bytes() == (tmp_path / "given.csv").read_bytes()
+    (tmp_path / "typo.yaml").write_text("tracker:\n  ros__parameters: {animalz: 2}\n")
+    typo = track("--settings", str(tmp_path / "typo.yaml"), "-o", str(tmp_path / "typo.csv"))
+    assert typo.returncode == 2 and "'animalz' is not a setting of the tracker" in typo.stderr
+    assert not (tmp_path / "typo.csv").exists()
