@@ -45,3 +45,13 @@ else:
         database=None, print_blob=True,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
     _hypothesis_settings.load_profile("poulbot")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The graph daemon that this session's `poulbot` commands started (one per domain) goes with the session."""
+    import subprocess
+    import sys
+
+    poulbot = Path(sys.executable).parent / "poulbot"
+    if poulbot.exists():
+        subprocess.run([str(poulbot), "daemon", "stop"], capture_output=True, timeout=60)
