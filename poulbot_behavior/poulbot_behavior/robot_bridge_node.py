@@ -42,11 +42,11 @@ from poulbot.robot.aseba_table import FROM_ROBOT, TableError, check_bridge_event
 from poulbot.robot.body import IR_RANGE_M, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, WHEEL_BASE_M
 from poulbot.robot.led_patterns import check_ring_rotations
 from poulbot.robot.wheels import cap_wheels, twist_to_wheels, wheels_to_twist
+from poulbot.tooling.config_files import package_config_file
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
-from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode, not_above
 from poulbot_behavior.conversions import (bridge_battery_message, bridge_proximity_message, bridge_state_message,
                                           led_ring_values)
 
@@ -81,10 +81,7 @@ PARAMETERS = [
 
 
 def _check_rules(values) -> str | None:
-    if values["reconnect_initial_s"] > values["reconnect_max_s"]:
-        return (f"reconnect_initial_s ({values['reconnect_initial_s']}) must not exceed reconnect_max_s "
-                f"({values['reconnect_max_s']})")
-    return None
+    return not_above(values, "reconnect_initial_s", "reconnect_max_s")
 
 
 def _check_heartbeat(link_timeout_s: float, table) -> None:
@@ -97,23 +94,17 @@ def _check_heartbeat(link_timeout_s: float, table) -> None:
 
 
 def _table_path(value: str) -> Path:
-    if value:
-        return Path(value)
-    try:
-        return package_share("poulbot_behavior") / "config" / "aseba_table.yaml"
-    except PackageNotFoundError:
-        return Path(__file__).resolve().parents[1] / "config" / "aseba_table.yaml"
+    return Path(value) if value else package_config_file("poulbot_behavior", "aseba_table.yaml", __file__)
 
 
 _LINK_FIELD = {LinkState.CONNECTING: RobotState.LINK_UNKNOWN, LinkState.CONNECTED: RobotState.LINK_CONNECTED,
                LinkState.LOST: RobotState.LINK_LOST}
 
 
-class RobotBridgeNode(Node):
+class RobotBridgeNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("robot_bridge", **node_kwargs)
-        self.params = ParameterTable(PARAMETERS, validate=_check_rules)
-        p = self.params.declare(self)
+        super().__init__("robot_bridge", PARAMETERS, validate=_check_rules, **node_kwargs)
+        p = self.params.values
         self.robot_id = p["robot_id"]
         try:
             check_port_url(p["port_url"])
