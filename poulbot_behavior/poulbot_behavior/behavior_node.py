@@ -43,7 +43,8 @@ from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
-from poulbot_behavior.conversions import (call_message, chick_positions, distress_call_position, event_message,
+from poulbot_behavior.conversions import (call_message, chick_positions, decision_input_stamp,
+                                          distress_call_position, event_message,
                                           group_measures, led_message, proximity_arrays, robot_pose,
                                           status_message, twist)
 
@@ -53,7 +54,8 @@ PARAMETERS = [
     EXPERIMENT,
     ParamSpec("robot_id", "poulbot1", "namespace of the robot to drive", read_only=True),
     ParamSpec("control_rate_hz", 20.0, "rate of the control loop", range=(1.0, 50.0), read_only=True),
-    ParamSpec("tick_on_pose", True, "also decide at once on each new pose (camera frame to command latency)",
+    ParamSpec("tick_on_pose", True, "also decide at once on each new pose and group state (camera frame to command "
+              "latency)",
               read_only=True),
     ParamSpec("autostart", True, "start the experiment at once (else on experiment/start)", read_only=True),
     ParamSpec("seed", 0, "seed of the random walk", range=(0, 2**31 - 1), read_only=True),
@@ -189,7 +191,7 @@ class BehaviorNode(Node):
         self.emergency_stop = False
         self.paused = False
         self.observation = Observation()
-        self.pose_stamp = None
+        self.pose_stamp = self.group_stamp = None  # the camera frames the newest pose and group answered
         # The freshness of each stamped input the safety layer and the primitives read (message_time: the age is
         # the time since the last accepted message on this node's clock, whatever the stamps say).
         self.pose_time = StampedInput("vision/robots")
@@ -267,6 +269,9 @@ class BehaviorNode(Node):
         if self._fresh(self.tracking_time, message.header):
             o = self.observation
             o.group_count, o.group_centre_m, o.group_dispersion_m, o.robot_group_distance_m = measures
+            self.group_stamp = message.header.stamp
+            if self.params.values["tick_on_pose"]:
+                self._tick()
 
     def _on_chicks(self, message: TrackedChickArray) -> None:
         positions, dropped = chick_positions(message)
@@ -455,7 +460,8 @@ class BehaviorNode(Node):
         self.signal_subscribers = subscribers
         for event in decision.events:
             self._publish_event(event.kind, event.description, event.data)
-        self.status_pub.publish(status_message(decision.status, self.robot_id, stamp, self.pose_stamp))
+        self.status_pub.publish(status_message(decision.status, self.robot_id, stamp,
+                                              decision_input_stamp(self.pose_stamp, self.group_stamp)))
         if self.trace is not None:
             self._trace(decision)
 

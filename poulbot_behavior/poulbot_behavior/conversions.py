@@ -70,6 +70,14 @@ def call_message(call, stamp) -> SoundCall:
     return message
 
 
+def decision_input_stamp(pose_stamp, group_stamp):
+    """The camera frame a decision fully reflects: the older of the robot pose's and the tracker's group state's
+    stamps (both answer camera frames), so that frame -> command latency runs through the tracker; either alone
+    when the other has not come yet, None before both."""
+    stamps = [s for s in (pose_stamp, group_stamp) if s is not None]
+    return min(stamps, key=lambda s: (s.sec, s.nanosec)) if stamps else None
+
+
 def status_message(status, robot_id: str, stamp, input_stamp) -> BehaviorStatus:
     """A BehaviorStatus from a poulbot.behavior.runner.Status."""
     message = BehaviorStatus(robot_id=robot_id, experiment=status.experiment, phase=status.phase,
