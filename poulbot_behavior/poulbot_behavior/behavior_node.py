@@ -37,12 +37,12 @@ from poulbot.behavior.inputs import InputRefused
 from poulbot.behavior.primitives import PRIMITIVES
 from poulbot.behavior.runner import ExperimentRunner
 from poulbot.behavior.types import EventKind, Observation
+from poulbot.tooling.config_files import named_config_file
 from poulbot.tooling.message_time import FUTURE_TOLERANCE_S, Refusal, StampedInput, stamp_seconds
 from poulbot.tooling.node_health import health_of
 from poulbot.tooling.node_runner import main_for
-from poulbot.tooling.packages import PackageNotFoundError, package_share
 from poulbot.tooling.qos import command_qos, event_qos, sensor_qos, state_qos
-from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterTable
+from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode
 from poulbot_behavior.conversions import (call_message, chick_positions, decision_input_stamp,
                                           distress_call_position, event_message,
                                           group_measures, led_message, proximity_arrays, robot_pose,
@@ -138,13 +138,7 @@ def _rules(values) -> str | None:
 
 
 def experiment_path(value: str) -> Path:
-    path = Path(value)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return path
-    try:
-        return package_share("poulbot_behavior") / "config" / "experiments" / f"{value}.yaml"
-    except PackageNotFoundError:
-        return Path(__file__).resolve().parents[1] / "config" / "experiments" / f"{value}.yaml"
+    return named_config_file(value, "poulbot_behavior", "experiments", __file__)
 
 
 def _with_experiment_defaults(experiment: Experiment) -> list[ParamSpec]:
@@ -174,18 +168,11 @@ def _with_experiment_defaults(experiment: Experiment) -> list[ParamSpec]:
     return specs
 
 
-class BehaviorNode(Node):
+class BehaviorNode(ParameterNode, Node):
     def __init__(self, **node_kwargs):
-        super().__init__("behavior", **node_kwargs)
-        source = self.declare_parameter(EXPERIMENT.name, EXPERIMENT.default, EXPERIMENT.descriptor()).value
-        try:
-            experiment = Experiment.load(experiment_path(source))
-        except ExperimentError as error:
-            raise ParameterError(str(error)) from None
-        self.params = ParameterTable(_with_experiment_defaults(experiment), validate=_rules)
-        p = self.params.declare(self)
+        super().__init__("behavior", self._experiment_table, validate=_rules, **node_kwargs)
+        p, experiment = self.params.values, self.experiment
         self.robot_id = p["robot_id"]
-        self.experiment = experiment
         self.runner = self._runner(experiment)
         self.session_id = ""
         self.emergency_stop = False
@@ -228,6 +215,15 @@ class BehaviorNode(Node):
         self.create_timer(1.0 / p["control_rate_hz"], self._tick)
         self.get_logger().info(f"{self.robot_id}: experiment '{experiment.name}' from {experiment.source}"
                                f"{'' if p['autostart'] else ' (waiting for experiment/start)'}")
+
+    def _experiment_table(self) -> list[ParamSpec]:
+        """The `experiment` parameter first: its file gives the table's defaults and its own parameters."""
+        source = self.declare_parameter(EXPERIMENT.name, EXPERIMENT.default, EXPERIMENT.descriptor()).value
+        try:
+            self.experiment = Experiment.load(experiment_path(source))
+        except ExperimentError as error:
+            raise ParameterError(str(error)) from None
+        return _with_experiment_defaults(self.experiment)
 
     def _runner(self, experiment: Experiment) -> ExperimentRunner:
         # The node's live values first; an experiment started later may bring values the node does not have.
