@@ -147,13 +147,22 @@ class _NodeStarter(threading.Thread):
             ros.close()
 
 
+def _foreground_terminal() -> bool:
+    """stdin is a terminal, and not the controlling terminal of a background job (`... &` from a shell: changing
+    its mode would stop the job with SIGTTOU)."""
+    if sys.stdin is None or not sys.stdin.isatty():
+        return False
+    try:
+        return os.tcgetpgrp(sys.stdin.fileno()) == os.getpgrp()
+    except OSError:  # a terminal that is not this process's controlling terminal: no job control applies
+        return True
+
+
 class _Keys:
     """Keys typed on the terminal (cbreak mode while playing, restored after); nothing when not a terminal."""
 
     def __init__(self, enabled: bool | None):
-        self.fd = sys.stdin.fileno() if sys.stdin is not None and sys.stdin.isatty() else None
-        if enabled is False:
-            self.fd = None
+        self.fd = sys.stdin.fileno() if enabled is not False and _foreground_terminal() else None
         self._saved: list | None = None  # the terminal's attributes, restored on exit
 
     def __enter__(self) -> "_Keys":
@@ -201,9 +210,9 @@ class Player:
         try:
             self._publishers(ros.node)
             self._wait_for_subscribers()
-            self._announce()
             with _Keys(self.options.keyboard) as keys:
                 self.keys = keys
+                self._announce()
                 while not self.stop:
                     self._one_pass()
                     if not self.options.loop:
@@ -255,7 +264,7 @@ class Player:
         offset = f" from {self.options.start_offset_s:g} s" if self.options.start_offset_s else ""
         _log(f"[play] {self.path}: {count} messages on {len(self.topics)} topics, {self.reader.duration / 1e9:.3f} s"
              f"{offset} at rate {self.options.rate:g}{renamed}")
-        if sys.stdin is not None and sys.stdin.isatty() and self.options.keyboard is not False:
+        if self.keys.fd is not None:
             _log(f"[play] keys: {schedule.KEY_HELP}" + (" (paused: space starts)" if self.options.start_paused else ""))
 
     def _one_pass(self) -> None:
