@@ -156,14 +156,18 @@ def _load_labelled(paths, settings: FeatureSettings, skipped: list, progress) ->
 
 def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaModel | None = None,
             train_inputs: Sequence[str | Path] = (), settings: FeatureSettings | None = None, kind: str = "auto",
-            retrack: bool = False, show_progress: bool = False) -> Report:
+            retrack: bool = False, show_progress: bool = False, jobs: int = 1, scheduler: str | None = None) -> Report:
     """Analyse every recording of `inputs` into the report folder. `train_inputs`: individual-test recordings
-    with known classes to fit the classifier on (else `model`, else no classification)."""
+    with known classes to fit the classifier on (else `model`, else no classification). `jobs`: worker processes
+    (0: all cores), `scheduler`: a Dask scheduler's address (poulbot.analysis.batch); the report is the same."""
     from tqdm import tqdm
+
+    from poulbot.analysis.batch import RecordingJob, check_jobs, run_jobs
 
     if kind not in ("auto", "individual", "group"):
         raise ValueError(f"kind {kind!r}: choose auto, individual or group")
     settings = settings or FeatureSettings()
+    check_jobs(jobs)
     report = Report(Path(folder))
     report.folder.mkdir(parents=True, exist_ok=True)
     own = report.folder.resolve()
@@ -179,17 +183,13 @@ def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaMod
         except classify.ModelError as error:
             report.skipped.append(("training", str(error)))
     taken: set[str] = set()
-    for path in recordings:
-        bar.set_postfix_str(path.name[-30:])
-        try:
-            trajectories = load_recording(path, retrack=retrack, progress=show_progress)
-            report.results.append(_analyse_one(trajectories, path, _unique_name(path, taken), report.folder,
-                                               settings, kind))
-        except RecordingError as error:
-            report.skipped.append((str(path), str(error).removeprefix(f"{path}: ")))
-        except Exception as error:  # noqa: BLE001 - one odd recording must not end the analysis of the others
-            report.skipped.append((str(path), f"cannot be analysed ({type(error).__name__}: {error})"))
-        bar.update(1)
+    work = [RecordingJob(path, _unique_name(path, taken), report.folder, settings, kind, retrack)
+            for path in recordings]
+    for outcome in run_jobs(work, jobs, scheduler, bar.update, show_progress):
+        if outcome.skipped:
+            report.skipped.append((str(outcome.path), outcome.skipped))
+        else:
+            report.results.append(outcome.result)
     bar.close()
     report.model = model
     _classification(report, settings)

@@ -31,6 +31,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
+    from poulbot.analysis.batch import BatchError
     from poulbot.analysis.classify import LdaModel, ModelError
     from poulbot.analysis.features import FeatureSettings
     from poulbot.analysis.report import analyze
@@ -52,8 +53,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         from poulbot.tooling.cli_series import analyze_series_folder
 
         return analyze_series_folder(args, model, settings)
-    report = analyze(args.inputs, args.output, model=model, train_inputs=args.train or [], settings=settings,
-                     kind=args.kind, retrack=args.retrack, show_progress=not args.quiet)
+    try:
+        report = analyze(args.inputs, args.output, model=model, train_inputs=args.train or [], settings=settings,
+                         kind=args.kind, retrack=args.retrack, show_progress=not args.quiet, jobs=args.jobs,
+                         scheduler=args.dask_scheduler)
+    except BatchError as error:
+        print(f"poulbot analyze: {error}", file=sys.stderr)
+        return 2
     for name, why in report.skipped:
         print(f"poulbot analyze: skipped {name}: {why}", file=sys.stderr)
     if args.save_model and report.model is not None:
@@ -93,6 +99,11 @@ def add_verbs(verbs) -> None:
     parser.add_argument("--near-wall", type=float, default=defaults.near_wall_m, metavar="M",
                         help=f"distance to a wall under which a chick is near it (default {defaults.near_wall_m})")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="analyse N recordings at once on this machine's cores (0: all cores; default 1)")
+    parser.add_argument("--dask-scheduler", metavar="ADDRESS",
+                        help="analyse on a Dask cluster, e.g. tcp://labserver:8786 (needs `distributed`; the report "
+                             "folder and recordings on a file system its workers share)")
     parser.add_argument("--simulate-series", type=int, default=0, metavar="N",
                         help="instead: write N simulated individual-test series as CSV into the output folder")
     parser.add_argument("--chicks", type=int, default=20, help="chicks per simulated series (default 20)")
