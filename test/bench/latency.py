@@ -1,12 +1,15 @@
-"""Camera frame -> robot command latency through the graph: the simulator's camera (1032x778 bgr8) -> detector
-(robot markers, foreground) -> behaviour node, which decides on each new robot pose and publishes its command
-with `behavior/status`, whose `input_stamp` is the camera frame's stamp. Side by side in the same run, a peer
-that does no work: a relay node answering each camera frame at once with a BehaviorStatus carrying its stamp,
-so the ratio shows what the detector and the behaviour add to DDS's own two hops of a camera frame.
+"""Camera frame -> robot command latency through the whole loop: the simulator's camera (1032x778 bgr8, 10
+chicks) -> detector (robot markers, foreground) -> tracker (`tracking/group`, stamped with the camera frame it
+answered) -> behaviour node, which decides at once on each new pose and group state and publishes its command
+with `behavior/status`, whose `input_stamp` is the camera frame the decision fully reflects (the older of the
+pose's and the group state's stamps: a frame counts as decided on once the tracker's answer to it was used).
+Side by side in the same run, a peer that does no work: a relay node answering each camera frame at once with a
+BehaviorStatus carrying its stamp, so the ratio shows what the detector, tracker and behaviour add to DDS's own
+two hops of a camera frame.
 
 One observer process timestamps, on its own wall clock, each camera frame and each status naming that frame:
 latency = status receipt - frame receipt (the frame's one-way transport to the observer is left out of both).
-Goal (issue 6): p99 <= 50 ms.
+Goal (issue 26): p99 <= 30 ms, median <= 10 ms for 10 chicks. The machine's load average is printed beside.
 
     python test/bench/latency.py [--smoke] [--seconds S]
 """
@@ -73,7 +76,7 @@ def main() -> None:
     sim_time = ["-p", "use_sim_time:=true"]
     commands = {
         "sim": ["poulbot", "run", "poulbot_sim", "mujoco_sim", "--ros-args", "-p", "scenario:=group_test",
-                "-p", "real_time_factor:=1.0"],
+                "-p", "chick_count:=10", "-p", "real_time_factor:=1.0"],
         "detector": ["poulbot", "run", "poulbot_vision", "detector", "--ros-args", "-p",
                      f"calibration_file:={calibration}", *sim_time],
         "tracker": ["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", *sim_time],
@@ -132,13 +135,17 @@ def main() -> None:
     if not ms_graph or not ms_relay:
         raise SystemExit(f"latency: too few answers (graph {len(ms_graph)}, relay {len(ms_relay)}); logs in {folder}")
     p99 = percentile(ms_graph, 0.99)
-    print(f"camera frame -> command latency over {seconds:g} s ({len(ms_graph)} frames decided on):")
-    print(f"  graph (detector + behaviour): median {statistics.median(ms_graph):6.1f} ms, p99 {p99:6.1f} ms, "
+    median = statistics.median(ms_graph)
+    print(f"camera frame -> command latency over {seconds:g} s ({len(ms_graph)} frames decided on), load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
+    print(f"  full loop (detector + tracker + behaviour): median {median:6.1f} ms, p99 {p99:6.1f} ms, "
           f"max {max(ms_graph):6.1f} ms")
-    print(f"  relay peer (no work):        median {statistics.median(ms_relay):6.1f} ms, p99 "
+    print(f"  relay peer (no work):                       median {statistics.median(ms_relay):6.1f} ms, p99 "
           f"{percentile(ms_relay, 0.99):6.1f} ms ({len(ms_relay)} frames)")
-    print(f"  ratio graph / relay: median {statistics.median(ms_graph) / statistics.median(ms_relay):.1f}x, "
-          f"p99 {p99 / percentile(ms_relay, 0.99):.1f}x;   goal p99 <= 50 ms: {'met' if p99 <= 50 else 'NOT met'}")
+    print(f"  ratio graph / relay: median {median / statistics.median(ms_relay):.1f}x, "
+          f"p99 {p99 / percentile(ms_relay, 0.99):.1f}x")
+    print(f"  goal p99 <= 30 ms: {'met' if p99 <= 30 else 'NOT met'}; median <= 10 ms: "
+          f"{'met' if median <= 10 else 'NOT met'}")
 
 
 if __name__ == "__main__":
