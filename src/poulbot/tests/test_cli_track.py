@@ -138,7 +138,7 @@ def test_progress_ends_with_one_line_when_not_on_a_terminal(dots_video, tmp_path
 def test_on_a_terminal_the_bar_shows_frames_done_of_all_then_the_final_line():
     import io
 
-    from poulbot.tracking.footage_output import Progress
+    from poulbot.tooling.progress import Progress
 
     class Terminal(io.StringIO):
         def isatty(self):

@@ -268,14 +268,8 @@ def _track_footage(args: argparse.Namespace) -> int:
 
 def _run_with_outputs(tracking, footage, out: Path, overlay_video: str | None):
     """Track with tracks.csv, the progress bar, the contact sheet and the overlay video fed frame by frame."""
-    from poulbot.tracking.footage_output import (
-        ContactSheet,
-        OverlayVideo,
-        Progress,
-        TrackDrawing,
-        TracksCsv,
-        sheet_frame_indices,
-    )
+    from poulbot.tooling.progress import Progress
+    from poulbot.tracking.footage_output import ContactSheet, OverlayVideo, TrackDrawing, TracksCsv, sheet_frame_indices
 
     drawing = TrackDrawing(trail_frames=max(2, int(round(footage.fps))))  # a second of trail
     sheet = ContactSheet(sheet_frame_indices(footage.frame_count))

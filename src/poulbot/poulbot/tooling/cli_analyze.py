@@ -15,18 +15,26 @@ non-zero only when nothing could be analysed.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 
 def _simulate(args: argparse.Namespace) -> int:
     from poulbot.sim.recordings import individual_series
+    from poulbot.tooling.progress import Progress
 
     out = Path(args.output)
-    for seed in range(1, args.simulate_series + 1):
-        for trajectories in individual_series(seed, args.chicks, args.duration):
-            trajectories.write_csv(out / f"series{seed}" / f"{trajectories.source}.csv")
-        print(f"wrote {out / f'series{seed}'} ({args.chicks} individual tests)")
+    progress = Progress(args.simulate_series * args.chicks, "simulating", unit="test", done="simulated",
+                        stream=None if not args.quiet else open(os.devnull, "w"))
+    try:
+        for seed in range(1, args.simulate_series + 1):
+            for trajectories in individual_series(seed, args.chicks, args.duration):
+                trajectories.write_csv(out / f"series{seed}" / f"{trajectories.source}.csv")
+                progress.update()
+            print(f"wrote {out / f'series{seed}'} ({args.chicks} individual tests)")
+    finally:
+        progress.close()
     return 0
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 def retrack_bag(args: argparse.Namespace) -> int:
     from poulbot.bag.writer import BagError
+    from poulbot.tooling.progress import Progress
     from poulbot.tracking.retrack import RetrackError, read_corrections, retrack, write_tracks_csv
     from poulbot.tracking.settings_file import SettingsFileError
     from poulbot.tracking.tracker_configuration import TrackerConfigurationError, configuration_from_settings
@@ -17,8 +18,13 @@ def retrack_bag(args: argparse.Namespace) -> int:
     try:
         configuration = configuration_from_settings(args.settings) if args.settings else None
         corrections = read_corrections(args.corrections) if args.corrections else []
-        result = retrack(args.input, corrections, use_recorded_corrections=args.recorded_corrections,
-                         configuration=configuration, all_frames=bool(getattr(args, "all_frames", False)))
+        progress = Progress(0, "re-tracking", unit="frame", done="re-tracked")
+        try:
+            result = retrack(args.input, corrections, use_recorded_corrections=args.recorded_corrections,
+                             configuration=configuration, all_frames=bool(getattr(args, "all_frames", False)),
+                             progress=progress)
+        finally:
+            progress.close()
     except (RetrackError, BagError, SettingsFileError, TrackerConfigurationError, OSError) as error:
         print(f"poulbot track: {error}", file=sys.stderr)
         return 2

@@ -9,8 +9,6 @@ coasting (unseen, predicted) or lost (the last row of a track, the frame it is g
 from __future__ import annotations
 
 import csv
-import sys
-import time
 from collections import defaultdict, deque
 from pathlib import Path
 
@@ -167,35 +165,6 @@ class OverlayVideo:
 
     def close(self) -> None:
         self.writer.release()
-
-
-class Progress:
-    """Frames done / total, rate and time left on `stream`: a live bar (tqdm) on a terminal; elsewhere (a log,
-    a pipe) silent until one final line."""
-
-    def __init__(self, total: int, description: str = "tracking", stream=None):
-        self.stream = stream if stream is not None else sys.stderr
-        self.total, self.done, self.started = total, 0, time.monotonic()
-        self.bar = None
-        if getattr(self.stream, "isatty", lambda: False)():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, desc=description, unit="frame", file=self.stream, dynamic_ncols=True)
-
-    def update(self, frames: int = 1) -> None:
-        self.done += frames
-        if self.bar is not None:
-            if self.done > self.bar.total:  # a container that stated too few frames
-                self.bar.total = self.done
-            self.bar.update(frames)
-
-    def close(self) -> str:
-        if self.bar is not None:
-            self.bar.close()
-        elapsed = time.monotonic() - self.started
-        line = (f"tracked {self.done} frames in {elapsed:.1f} s ({self.done / max(elapsed, 1e-9):.1f} frames/s)")
-        print(line, file=self.stream)
-        return line
 
 
 RUN_FILE = "run.yaml"

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from poulbot.tooling.progress import Progress
 from poulbot.tooling.stamps import stamp_to_s
 from poulbot.tracking.id_matching import TrackTable, match_whole, match_window, relabelling, stamp_key
 from poulbot.tracking.tracker import LOST, ChickTracker, Correction, Track
@@ -165,7 +166,8 @@ class RetrackResult:
 
 def retrack(bag: str | Path, corrections: list[Correction] | None = None, use_recorded_corrections: bool = False,
             tracker: ChickTracker | None = None, configuration: TrackerConfiguration | None = None,
-            all_frames: bool = False, match_distance_m: float | None = None, window_s: float = 2.0) -> RetrackResult:
+            all_frames: bool = False, match_distance_m: float | None = None, window_s: float = 2.0,
+            progress: Progress | None = None) -> RetrackResult:
     """Run the tracker over the bag's foreground in time order, with the robot detections of each frame's
     stamp, and apply the corrections at their times.
 
@@ -174,7 +176,8 @@ def retrack(bag: str | Path, corrections: list[Correction] | None = None, use_re
     (`tracking/chicks`), only the frames the live tracker answered are replayed (`all_frames`: every one), each
     correction's ids are matched to the re-tracker's over the `window_s` before it (Hungarian, within
     `match_distance_m`, default one body length as the tracker learnt it), and the table written carries the
-    live ids (Hungarian over every frame)."""
+    live ids (Hungarian over every frame). `progress` (a bar: tooling.progress) is told the number of foreground
+    messages, then each one read."""
     from poulbot.bag.reading import open_bag
 
     checked = open_bag(bag)  # a broken bag: a BagError saying what is wrong and what to do
@@ -185,7 +188,7 @@ def retrack(bag: str | Path, corrections: list[Correction] | None = None, use_re
         replay = _Replay(recording, tracker, corrections or [], use_recorded_corrections, all_frames,
                          match_distance_m, window_s)
         replay.check_file_corrections()
-        replay.run(reader)
+        replay.run(reader, progress)
     return replay.result()
 
 
@@ -284,10 +287,12 @@ class _Replay:
         index = int(np.searchsorted(self.stamps, time_s + 1e-7, side="right")) - 1
         return self.recording.robots[index][1] if index >= 0 else np.zeros((0, 2))
 
-    def run(self, reader) -> None:
+    def run(self, reader, progress: Progress | None = None) -> None:
         import copy
 
         configs = self.recording.configs
+        if progress is not None:
+            progress.set_total(sum(int(getattr(c, "msgcount", 0) or 0) for c in self.recording.foreground))
         first_config = True
         replayed: dict[int, int] = {}  # per frame key, the copies replayed (as many as the live tracker answered)
         for connection, _, raw in reader.messages(connections=self.recording.foreground + configs):
@@ -297,6 +302,8 @@ class _Replay:
                     retune(self.tracker, configuration_from_yaml(message.data, connection.topic))
                 first_config = False
                 continue
+            if progress is not None:
+                progress.update()
             time_s = stamp_s(message.header)
             key = stamp_key(time_s)
             if self.live is not None and not self.all_frames:
