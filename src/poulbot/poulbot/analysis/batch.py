@@ -12,9 +12,12 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 from poulbot.analysis.features import FeatureSettings
+
+if TYPE_CHECKING:
+    from poulbot.analysis.report import RecordingResult
 
 
 class BatchError(ValueError):
@@ -36,7 +39,7 @@ class RecordingJob:
 class RecordingOutcome:
     """The result of one job: a RecordingResult, or why the recording was skipped."""
     path: Path
-    result: object = None   # poulbot.analysis.report.RecordingResult
+    result: RecordingResult | None = None
     skipped: str = ""
 
 

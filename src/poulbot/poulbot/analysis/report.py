@@ -186,7 +186,7 @@ def analyze(inputs: list[str | Path], folder: str | Path, model: classify.LdaMod
     work = [RecordingJob(path, _unique_name(path, taken), report.folder, settings, kind, retrack)
             for path in recordings]
     for outcome in run_jobs(work, jobs, scheduler, bar.update, show_progress):
-        if outcome.skipped:
+        if outcome.result is None:
             report.skipped.append((str(outcome.path), outcome.skipped))
         else:
             report.results.append(outcome.result)
