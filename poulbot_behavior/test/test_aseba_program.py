@@ -192,17 +192,30 @@ def playground(tmp_path):
                        f"tcp:127.0.0.1;{switch_port}"], tmp_path / "asebahttp.log", env):
             http = Http(http_port)
             _wait(http.described, 60.0, "the Thymio's description in asebahttp", tmp_path / "asebahttp.log")
-            # asebahttp loads an empty program into a node it has just described: wait for that, or it would
-            # replace ours.
-            _wait(lambda: b"Loaded aesl script in-memory buffer" in (tmp_path / "asebahttp.log").read_bytes(), 30.0,
-                  "asebahttp's own (empty) program", tmp_path / "asebahttp.log")
-            status, body = http.request(f"/{NODE}", PROGRAM.read_bytes(), "PUT")
-            log = (tmp_path / "asebahttp.log").read_text(errors="replace")
-            assert status == 204, f"the program did not compile or load ({status} {body!r}):\n{log[-2000:]}"
-            ticks = http.variable("ticks")[0]
-            _wait(lambda: http.variable("ticks")[0] > ticks + 5, 20.0, "the program's timer")
+            _load_program(http, tmp_path / "asebahttp.log")
             assert http.variable("speed_limit") == [TABLE.constants["SPEED_LIMIT_MMPS"]]
             yield switch_port, http
+
+
+def _load_program(http: Http, log: Path) -> None:
+    """PUT the program and see its clock run. asebahttp loads an empty program into a node it has just described,
+    at a moment of its own (seconds later, or not at all): that one would replace ours, so ours goes in after it
+    was seen, or again if it took our place."""
+    for _ in range(3):
+        try:
+            _wait(lambda: b"Loaded aesl script in-memory buffer" in log.read_bytes(), 10.0, "")
+        except TimeoutError:
+            pass
+        status, body = http.request(f"/{NODE}", PROGRAM.read_bytes(), "PUT")
+        assert status == 204, f"the program did not compile or load ({status} {body!r}):\n" \
+                              f"{log.read_text(errors='replace')[-2000:]}"
+        try:
+            ticks = http.variable("ticks")[0]
+            _wait(lambda: http.variable("ticks")[0] > ticks + 5, 20.0, "the program's timer")
+            return
+        except AssertionError:  # (404: the empty program took its place)
+            continue
+    raise AssertionError(f"the program did not stay loaded:\n{log.read_text(errors='replace')[-2000:]}")
 
 
 def test_the_program_runs_on_its_own_and_streams_its_events(playground):
