@@ -147,7 +147,9 @@ def main() -> None:
                 scores_met = ours.mota >= 0.97 and ours.idf1 >= 0.95
                 verdict = "met" if scores_met and rate <= 1.0 else "NOT met"
                 minutes = sequence.duration_s / 60.0
-                if minutes < RATE_MINUTES:  # switches are rare: a short run's rate is mostly chance
+                # Switches are rare: a short run's rate is mostly chance. (Pooled runs span their frames less one
+                # frame's interval: 40 one-minute runs are 40 minutes.)
+                if round(minutes) < RATE_MINUTES:
                     verdict = (f"{'not judged' if scores_met else 'NOT met'}: {minutes:.0f} min is too short to "
                                f"judge the switch rate (run >= {RATE_MINUTES} min, e.g. --chicks 10 --seeds "
                                "$(seq 81 120))")
