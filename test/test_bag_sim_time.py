@@ -5,6 +5,7 @@ tracks, frame by frame, as the live tracker did (the live tracks are in the bag)
 from __future__ import annotations
 
 import signal
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -33,21 +34,25 @@ def track_rows(message) -> tuple:
 
 
 def read_bag(bag: Path):
-    """The live tracks by frame stamp, the foreground frames (bag time, stamp) and the recorded /clock."""
+    """The live tracks by frame stamp, the foreground frames (bag time, stamp), the recorded /clock, the bag's
+    start and the stamp of the first frame the live tracker took (its first output may precede the recorder's
+    subscription to it; the frames it took are all in the bag: the recorder took them before it started)."""
     from poulbot.bag.reading import open_bag
 
-    tracks, frames, clock = {}, [], []
+    tracks, frames, clock, born = {}, [], [], None
     with open_bag(bag) as reader:
         for connection, timestamp, data in reader.messages():
             message = reader.deserialize(data, connection.msgtype)
             if connection.topic == "/tracking/chicks":
                 tracks[stamp_ns(message)] = track_rows(message)
+                if born is None and message.chicks:  # the live tracker's first frame: its first tracks' birth
+                    born = min(stamp_ns(message) - round(c.age_s * 1e9) for c in message.chicks)
             elif connection.topic == "/vision/foreground":
                 frames.append((timestamp, stamp_ns(message)))
             elif connection.topic == "/clock":
                 clock.append(message.clock.sec * 10**9 + message.clock.nanosec)
         start = reader.start_time
-    return tracks, frames, clock, start
+    return tracks, frames, clock, start, born
 
 
 def record_live(tmp_path: Path, calibration: Path) -> Path:
@@ -82,26 +87,35 @@ def test_a_sim_time_recording_replays_on_its_own_clock_and_a_tracker_gives_the_l
 
     calibration = write_calibration(tmp_path / "calibration.yaml", CameraConfig().geometry())
     bag = record_live(tmp_path, calibration)
-    live, frames, recorded_clock, bag_start = read_bag(bag)
+    live, frames, recorded_clock, bag_start, born = read_bag(bag)
     assert len(live) >= LIVE_TRACK_FRAMES and recorded_clock
     # The bag is on sim time: its receive times are the simulator's (seconds since it started, not the epoch),
     # at or after each frame's stamp (by the detector's latency in sim time).
     assert all(0 <= timestamp - stamp < 10**9 for timestamp, stamp in frames) and bag_start < 10**12
     recorded_at = {stamp: timestamp for timestamp, stamp in frames}
     # Replay from the frame the live tracker saw first: the replayed tracker starts where the live one did.
-    first = min(live)
-    index = next(i for i, (_t, stamp) in enumerate(frames) if stamp == first)
+    assert born is not None
+    index = int(np.argmin([abs(stamp - born) for _t, stamp in frames]))
+    first = frames[index][1]
+    assert abs(first - born) < FRAME_PERIOD_NS / 2
     offset_s = (frames[index - 1][0] + 1 - bag_start) / 1e9 if index else 0.0
 
-    replayed, clock_values, clock_at_frame = {}, [], []
+    replayed, clock_values, clock_received, frame_received = {}, [], [], []
+
+    def received_ns(info) -> int:  # the middleware's receive time (this process's executor may lag behind it)
+        return info.get("received_timestamp", 0) or time.time_ns()
+
+    def on_clock(message, info) -> None:
+        clock_values.append(message.clock.sec * 10**9 + message.clock.nanosec)
+        clock_received.append(received_ns(info))
+
     with process(["poulbot", "run", "poulbot_tracking", "tracker", "--ros-args", "-p", "use_sim_time:=true",
                   "-p", f"calibration_file:={calibration}"], tmp_path / "replay_tracker.log"), \
             ros_node("replay_observer") as ros:
-        ros.node.create_subscription(Clock, "/clock", lambda m: clock_values.append(
-            m.clock.sec * 10**9 + m.clock.nanosec), 100)
-        ros.node.create_subscription(
-            Foreground, "vision/foreground",
-            lambda m: clock_at_frame.append((clock_values[-1] if clock_values else None, stamp_ns(m))), sensor_qos(50))
+        ros.node.create_subscription(Clock, "/clock", on_clock, 100)
+        ros.node.create_subscription(Foreground, "vision/foreground",
+                                     lambda m, info: frame_received.append((received_ns(info), stamp_ns(m))),
+                                     sensor_qos(50))
         ros.node.create_subscription(TrackedChickArray, "tracking/chicks",
                                      lambda m: replayed.setdefault(stamp_ns(m), track_rows(m)), state_qos(depth=100))
         play_log = tmp_path / "play.log"
@@ -114,8 +128,11 @@ def test_a_sim_time_recording_replays_on_its_own_clock_and_a_tracker_gives_the_l
     assert "playing the recorded one (the player publishes none)" in play_log.read_text()
     # One clock: the recording's /clock values, in order, and nothing else.
     assert clock_values == sorted(clock_values) and set(clock_values) <= set(recorded_clock)
-    # Each replayed frame arrives when /clock says the time it was recorded at, to within a frame period.
-    lags = np.array([clock - recorded_at[stamp] for clock, stamp in clock_at_frame if clock is not None])
+    # Each replayed frame arrives when /clock says the time it was recorded at, to within a frame period: the
+    # /clock last received before the frame (by the middleware's receive times).
+    latest = np.searchsorted(np.array(clock_received), [received for received, _s in frame_received], "right") - 1
+    lags = np.array([clock_values[k] - recorded_at[stamp] for k, (_r, stamp) in zip(latest, frame_received)
+                     if k >= 0])
     assert len(lags) >= 0.9 * len(frames[index:])
     print(f"\n/clock minus the recorded time at each replayed frame: {lags.min() / 1e6:.1f} to "
           f"{lags.max() / 1e6:.1f} ms over {len(lags)} frames; {len(replayed)} replayed track frames vs {len(live)} "
