@@ -73,8 +73,11 @@ def find_recordings(inputs: Sequence[str | Path]) -> list[Path]:
     found: list[Path] = []
     for item in map(Path, inputs):
         if item.is_dir() and not _is_bag_folder(item):
+            # A run folder (`poulbot launch`, `make demo`: its bag in bag/) gives its bags; in a folder of
+            # recordings every folder is one, so that one that is not a bag is named as skipped, not lost.
+            run_folder = _is_bag_folder(item / "bag")
             for child in sorted(item.iterdir()):
-                if (child.is_dir() and _is_bag_folder(child)) or _is_table_of_tracks(child):
+                if (child.is_dir() and (not run_folder or _is_bag_folder(child))) or _is_table_of_tracks(child):
                     found.append(child)
         else:
             found.append(item)
@@ -86,18 +89,22 @@ def _is_bag_folder(path: Path) -> bool:
 
 
 def _is_table_of_tracks(path: Path) -> bool:
-    """A .csv or .parquet of tracks (a run folder's logs beside its bag, such as `poulbot launch`'s group.csv
-    and behavior_trace.csv, which hold the group's statistics and the behaviour's trace, are not recordings:
-    the bag holds what they were computed from)."""
+    """A .csv or .parquet in a folder of recordings, except a run folder's logs beside its bag (`poulbot launch`'s
+    group.csv and behavior_trace.csv hold the group's statistics and the behaviour's trace, computed from what
+    the bag holds). Any other table is taken, so that one that cannot be read is named as skipped, not lost."""
     if path.suffix not in (".csv", ".parquet") or ".events." in path.name or not path.is_file():
         return False
-    if path.suffix == ".parquet":
-        return True
+    return path.suffix == ".parquet" or not _is_run_log(path)
+
+
+def _is_run_log(path: Path) -> bool:
     from poulbot.analysis.trajectories import LONG_COLUMNS
 
     with path.open(errors="replace") as handle:
         header = set(handle.readline().strip().split(","))
-    return {"time_s", "track_id", "x_m", "y_m"} <= header or set(LONG_COLUMNS[:5]) <= header
+    if {"time_s", "track_id", "x_m", "y_m"} <= header or set(LONG_COLUMNS[:5]) <= header:
+        return False  # tracks, even with extra columns
+    return {"centre_x_m", "dispersion_m"} <= header or {"time_s", "robot_x_m", "robot_y_m"} <= header
 
 
 def recording_kind(trajectories: Trajectories) -> str:
