@@ -98,7 +98,7 @@ def clump_goal(args, with_sklearn: bool) -> str:
 
     duration = 3.0 if args.smoke else CLUMP_SECONDS
     sequence = simulated(not args.no_cache, chicks=CLUMP_CHICKS, duration_s=duration, seed=args.seeds[0],
-                         release_radius_m=CLUMP_RADIUS_M)
+                         release_radius_m=CLUMP_RADIUS_M, preset=args.preset)
     start = sequence.truth[0].positions
     spread = np.linalg.norm(start - start.mean(axis=0), axis=1).max()
     print(f"clump: {CLUMP_CHICKS} chicks asked within {CLUMP_RADIUS_M * 100:.0f} cm of one point; at frame 0 they "
@@ -130,6 +130,8 @@ def main() -> None:
     parser.add_argument("--no-sklearn", action="store_true", help="leave out the (slow) scikit-learn peer")
     parser.add_argument("--no-clump", action="store_true", help="leave out the 25-chick clump")
     parser.add_argument("--no-cache", action="store_true", help="render again rather than use cached sequences")
+    parser.add_argument("--preset", choices=["easy", "lab", "hard"], default=None,
+                        help="simulator preset (poulbot.sim.presets); default: the scenario's")
     args = parser.parse_args()
     duration, counts = (8.0, [5]) if args.smoke else (args.duration, args.chicks)
     with_sklearn = not args.no_sklearn
@@ -139,7 +141,8 @@ def main() -> None:
     with threadpool_limits(1):
         for chicks in counts:
             seeds = args.seeds[:1] if args.smoke else args.seeds
-            results, sequence = run_table([simulated(not args.no_cache, chicks=chicks, duration_s=duration, seed=seed)
+            results, sequence = run_table([simulated(not args.no_cache, chicks=chicks, duration_s=duration, seed=seed,
+                                                     preset=args.preset)
                                            for seed in seeds], CHICK_SETTINGS, with_sklearn, chicks)
             if chicks == 10:
                 ours = results[OURS][0]

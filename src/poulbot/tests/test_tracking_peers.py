@@ -8,6 +8,7 @@ from poulbot.evaluation.accuracy import NEAREST_NEIGHBOUR, clip_trackers, score,
 from poulbot.evaluation.peers import BlobNearestNeighbourTracker, SklearnMixture, trackpy_tracks
 from poulbot.evaluation.real_clips import ZEBRAFISH_FOLDER, read_fasttrack_reference, zebrafish_sequence
 from poulbot.evaluation.sequences import Observation, Sequence, TruthFrame
+from poulbot.robot.body import ROBOT_RADIUS_M, ROBOT_TOP_HEIGHT_M
 from poulbot.tracking.particle_filter import ParticleFilterBank
 from poulbot.tracking.tracker import CONFIRMED, ChickTracker, TrackerConfig
 from poulbot.tracking.vbgmm import VBGMM
@@ -200,11 +201,11 @@ def test_a_chick_hidden_by_the_robot_is_looked_for_in_the_robots_shadow(camera):
     for k in range(30, 50):  # hidden: no foreground at all
         tracks = tracker.update(0.1 * k, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 5)), robot)
     assert tracks[0].status == 2  # coasting, identity kept
-    scale = (2.6 - 0.04) / (2.6 - 0.166)
+    scale = (2.6 - 0.04) / (2.6 - ROBOT_TOP_HEIGHT_M)
     shadow_centre = np.array([1.5, 1.5]) + scale * (robot[0] - 1.5)
     # (1 cm of slack: the mean of particles held on the region's curved edges lies a little inside the curve)
-    in_shadow = (np.linalg.norm(tracks[0].position - shadow_centre) <= scale * 0.085 + 0.01
-                 and np.linalg.norm(tracks[0].position - robot[0]) >= 0.085 + 0.03 - 0.01)
+    in_shadow = (np.linalg.norm(tracks[0].position - shadow_centre) <= scale * ROBOT_RADIUS_M + 0.01
+                 and np.linalg.norm(tracks[0].position - robot[0]) >= ROBOT_RADIUS_M + 0.03 - 0.01)
     assert in_shadow == (camera is not None), tracks[0].position
     if camera is not None:
         assert np.linalg.norm(tracks[0].position - hidden_at) < 0.1
