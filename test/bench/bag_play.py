@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -113,17 +114,32 @@ def play(bag: Path, expected: int, rate: float) -> dict:
         ros.node.create_subscription(Image, "/camera/image_raw", on("/camera/image_raw"), sensor_qos(50))
         ros.node.create_subscription(TrackedChickArray, "/tracking/chicks", on("/tracking/chicks"), state_qos(50))
         started = time.monotonic()
-        player = subprocess.Popen(["poulbot", "bag", "play", str(bag), "--rate", str(rate), "--no-progress"],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        # --wait-for-subscribers: no message lost while discovery matches this process's subscriptions.
+        player = subprocess.Popen(["poulbot", "bag", "play", str(bag), "--rate", str(rate), "--no-progress",
+                                   "--wait-for-subscribers", "30"], stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.PIPE, text=True)
+        ready: list[float] = []  # when the player said it starts playing (its announce line)
+        reader = threading.Thread(target=_watch_announce, args=(player.stderr, ready), daemon=True)
+        reader.start()
         first = ros.spin_until(lambda: any(arrivals.values()) and time.monotonic(), 120, "the first message")
         ros.spin_until(lambda: player.poll() is not None, 600, "the player to exit")
         exited, exited_ns = time.monotonic(), time.time_ns()
+        reader.join(timeout=5)
         if player.returncode != 0:
-            raise RuntimeError(player.stderr.read()[-2000:])
+            raise RuntimeError(f"the player exited with {player.returncode}")
     received = sum(map(len, arrivals.values()))
     last_ns = max(r for values in arrivals.values() for _s, r in values)
-    return {"startup_s": first - started, "total_s": exited - started, "arrivals": arrivals, "received": received,
+    return {"startup_s": first - started, "ready_s": (ready[0] - started) if ready else float("nan"),
+            "total_s": exited - started, "arrivals": arrivals, "received": received,
             "after_last_s": max(exited_ns - last_ns, 0) / 1e9}
+
+
+def _watch_announce(stream, ready: list[float]) -> None:
+    for line in stream:
+        if not ready and " messages on " in line:
+            ready.append(time.monotonic())
+        if line.startswith("poulbot bag play: error"):
+            sys.stderr.write(line)
 
 
 def timing_errors_ms(arrivals: dict[str, list[tuple[int, int]]], rate: float) -> dict[str, np.ndarray]:
@@ -151,8 +167,9 @@ def main() -> None:
     print(f"poulbot bag play, {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f}): {seconds:g} s bag, "
           f"{expected} messages ({size_mb:.0f} MB: {WIDTH}x{HEIGHT} bgr8 images and tracks, 10 Hz each), rate "
           f"{args.rate:g}")
-    print(f"  start-up (command started -> first message received): {result['startup_s']:.2f} s; in a fresh "
-          f"process: " + ", ".join(f"{name} {value:.2f} s" for name, value in parts.items()))
+    print(f"  start-up: command started -> player ready (publishers matched) {result['ready_s']:.2f} s, -> first "
+          f"message received {result['startup_s']:.2f} s; in a fresh process: "
+          + ", ".join(f"{name} {value:.2f} s" for name, value in parts.items()))
     print(f"  whole run {result['total_s']:.2f} s for {span_s / args.rate:.2f} s of messages; "
           f"{result['after_last_s']:.2f} s from the last message to the player's exit")
     print(f"  received {result['received']} of {expected} messages")
