@@ -6,6 +6,8 @@ Subscribes `tracking/chicks` (one frame pushed per tracked frame, so at the came
 node through its parameter services and its `experiment/start`, `behavior/pause`, `experiment/stop` services;
 each of them needs the token read from `token_file`. The page's emergency stop button engages the behaviour
 node's `behavior/emergency_stop` without the token (any viewer may stop the robot); releasing it needs the token.
+Several robots on one page: `behavior_node: /{robot}/behavior` gives one panel per robot of `robot_ids` (a
+launch file's `robots: all`), each request naming its robot; the emergency stop stops every robot.
 The HTTP + WebSocket server (poulbot.monitor.web_server) runs in a thread of its own; requests cross to the
 executor through a guard condition. Every refused request or connection is counted by kind, on /diagnostics
 and on the page."""
@@ -59,7 +61,9 @@ PARAMETERS = [
     ParamSpec("web_root", "", "folder of the page (empty = the package's web/ folder)", read_only=True),
     ParamSpec("robot_ids", ["poulbot1"], "namespaces of the robots shown", read_only=True),
     ParamSpec("behavior_node", "behavior", "name of the behaviour node whose parameters and services the panel "
-              "uses (relative names resolve in this node's namespace)", read_only=True),
+              "uses (relative names resolve in this node's namespace); with {robot} in it (e.g. /{robot}/behavior) "
+              "one panel per robot of robot_ids, each robot's node with its services in its namespace",
+              read_only=True),
     ParamSpec("token_file", "", "file holding the control token (one line, at least 8 characters); empty = "
               "view only: every change is refused", read_only=True),
     ParamSpec("arena_size_m", 3.0, "side of the square arena", range=(0.5, 20.0), read_only=True),
@@ -101,11 +105,7 @@ class WebMonitorNode(ParameterNode, Node):
         self.status_shown: dict | None = None
         self.monitor = ArenaMonitor(Arena(size_m=p["arena_size_m"]), trail_length=p["trail_length"],
                                     event_count=p["event_count"])
-        behavior = p["behavior_node"]
-        self.behavior_name = behavior if behavior.startswith("/") else \
-            f"{self.get_namespace().rstrip('/')}/{behavior}"
-        self.panel = ParameterPanel(self.behavior_name)
-        self.panel_loaded = False
+        self.links = self._behavior_links(p["behavior_node"], p["robot_ids"])
         self.requests: collections.deque = collections.deque(maxlen=256)
         self.urgent_requests: collections.deque = collections.deque(maxlen=64)
         self.requests_lock = threading.Lock()
@@ -116,7 +116,6 @@ class WebMonitorNode(ParameterNode, Node):
         self.recent_pushes: collections.deque[float] = collections.deque()
         self.frames_pushed = 0
 
-        self._connect_to_behavior(p["behavior_node"])
         self._subscribe(p["robot_ids"])
         self.wake = self.create_guard_condition(self._drain_requests)
         self.create_timer(1.0 / p["idle_rate_hz"], self._on_idle)
@@ -126,6 +125,31 @@ class WebMonitorNode(ParameterNode, Node):
         self._start_server(web_root, p)
         self.create_timer(1.0, self._show_refusals)
         self._load_panel_if_needed()
+
+    @property
+    def behavior_name(self) -> str:
+        """The behaviour node's name (the first one's, with one panel per robot)."""
+        return next(iter(self.links.values())).name
+
+    def _behavior_links(self, behavior: str, robot_ids) -> dict[str, BehaviorLink]:
+        """The behaviour node(s) the panels follow, keyed by robot ("" for the single node of `behavior_node`
+        without {robot}, whose services resolve in this node's namespace, as they always did)."""
+        if "{robot}" not in behavior:
+            name = behavior if behavior.startswith("/") else f"{self.get_namespace().rstrip('/')}/{behavior}"
+            return {"": BehaviorLink(self, "", name, name, ("experiment/start", "behavior/pause",
+                                                            "behavior/emergency_stop", "experiment/stop"))}
+        if not robot_ids:
+            raise ParameterError(f"behavior_node {behavior!r} names one node per robot, but robot_ids is empty: "
+                                 f"give the robots' namespaces (-p robot_ids:=[poulbot1,poulbot2])")
+        links = {}
+        for robot_id in robot_ids:
+            name = behavior.replace("{robot}", robot_id)
+            name = name if name.startswith("/") else f"{self.get_namespace().rstrip('/')}/{name}"
+            space = name.rsplit("/", 1)[0]  # the node's services live in its namespace (/poulbot2/experiment/...)
+            links[robot_id] = BehaviorLink(self, robot_id, name, name, tuple(
+                f"{space}/{service}" for service in ("experiment/start", "behavior/pause", "behavior/emergency_stop",
+                                                     "experiment/stop")))
+        return links
 
     @staticmethod
     def _web_root(p, logger) -> Path:
@@ -138,19 +162,6 @@ class WebMonitorNode(ParameterNode, Node):
             logger.warning(f"three.js is not installed under {web_root}/node_modules: the 3D view will not load "
                            f"(run `make build`, which runs npm ci there)")
         return web_root
-
-    def _connect_to_behavior(self, behavior: str) -> None:
-        """Clients of the behaviour node's parameter services and of the experiment services."""
-        self.behavior_services = {
-            "list": self.create_client(ListParameters, f"{behavior}/list_parameters"),
-            "describe": self.create_client(DescribeParameters, f"{behavior}/describe_parameters"),
-            "get": self.create_client(GetParameters, f"{behavior}/get_parameters"),
-            "set": self.create_client(SetParameters, f"{behavior}/set_parameters"),
-            "start": self.create_client(StartExperiment, "experiment/start"),
-            "pause": self.create_client(SetBool, "behavior/pause"),
-            "emergency_stop": self.create_client(SetBool, "behavior/emergency_stop"),
-            "stop": self.create_client(StopExperiment, "experiment/stop"),
-        }
 
     def _subscribe(self, robot_ids) -> None:
         """The arena's data, the behaviour's status and events, parameter events, and each robot's topics."""
@@ -187,7 +198,9 @@ class WebMonitorNode(ParameterNode, Node):
                                  f"another port with -p port:=N)") from None
         control = f"needs the token of {self.token.source}" if self.token.enabled else "disabled: view only"
         self.server.retain("hello", json.dumps({"type": "hello", "control_enabled": self.token.enabled,
-                                                "behavior_node": self.behavior_name}))
+                                                "behavior_node": self.behavior_name,
+                                                "behavior_nodes": {robot: link.name
+                                                                   for robot, link in self.links.items()}}))
         self.get_logger().info(f"web monitor on http://{p['host']}:{self.server.port}/ (page from {web_root}; "
                                f"control {control}; serves the names {', '.join(sorted(self.server.names))})")
 
@@ -235,42 +248,13 @@ class WebMonitorNode(ParameterNode, Node):
 
     # --- the behaviour node's parameters -----------------------------------------------------------------------
     def _load_panel_if_needed(self) -> None:
-        if self.panel_loaded or not self.behavior_services["list"].service_is_ready():
-            return
-        future = self.behavior_services["list"].call_async(ListParameters.Request())
-        future.add_done_callback(self._on_listed)
-
-    def _on_listed(self, future) -> None:
-        result = future.result()
-        if result is None:
-            return
-        names = list(result.result.names)
-        describe = self.behavior_services["describe"].call_async(DescribeParameters.Request(names=names))
-        values = self.behavior_services["get"].call_async(GetParameters.Request(names=names))
-
-        def on_both(_):
-            if describe.done() and values.done() and describe.result() and values.result():
-                infos = [parameter_info(d, v) for d, v in zip(describe.result().descriptors, values.result().values)]
-                self.panel = ParameterPanel.of(self.behavior_name, [i for i in infos if i.name != "use_sim_time"])
-                self.panel_loaded = True
-                self.server.retain("parameters", self.panel.encode())
-                self.get_logger().info(f"parameter panel: {len(self.panel.parameters)} parameters of "
-                                       f"{self.behavior_name}")
-
-        describe.add_done_callback(on_both)
-        values.add_done_callback(on_both)
+        for link in self.links.values():
+            link.load_if_needed()
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
-        if event.node != self.behavior_name or not self.panel_loaded:
-            return
-        if event.new_parameters or event.deleted_parameters:
-            self.panel_loaded = False  # its table changed (a new experiment): read it again
-            self._load_panel_if_needed()
-            return
-        for parameter in event.changed_parameters:
-            self.panel.set_value(parameter.name, parameter_python_value(parameter.value))
-        if event.changed_parameters:
-            self.server.retain("parameters", self.panel.encode())
+        for link in self.links.values():
+            if event.node == link.name:
+                link.on_parameter_event(event)
 
     # --- requests from the page (server thread -> executor) ----------------------------------------------------
     def _on_page_message(self, client_id: int, address: str, text) -> None:
@@ -342,52 +326,90 @@ class WebMonitorNode(ParameterNode, Node):
             total = sum(status["requests"].values()) + sum(status["connections"].values())
             self.server.retain("monitor_status", json.dumps({**status, "refused_total": total}))
 
-    def _handle(self, client_id: int, request) -> None:
-        if request.op == "emergency_stop":  # no token: anyone who sees the page may stop the robot
-            self.estop_requests += 1
-            self._call("emergency_stop", SetBool.Request(data=True), client_id, request.request_id,
-                       "emergency stop")
-            return
-        if request.op == "release_emergency_stop":
-            self._call("emergency_stop", SetBool.Request(data=False), client_id, request.request_id,
-                       "release of the emergency stop")
-            return
-        if request.op == "get_parameters":
-            self.server.send_to(client_id, self.panel.encode())
-            return
-        if request.op == "set_parameter":
-            if not self.panel_loaded:
-                raise RequestError(f"the parameters of {self.behavior_name} are not known yet (is the behaviour "
-                                   f"node running?)", "behaviour node unavailable")
-            value = self.panel.check(request.name, request.value)
-            kind = self.panel.parameters[request.name].type
-            service_request = SetParameters.Request(parameters=[parameter_message(request.name, kind, value)])
-            self._call("set", service_request, client_id, request.request_id,
-                       f"{request.name} = {value}", parameter=(request.name, value))
-            return
-        if request.op == "start":
-            self._call("start", StartExperiment.Request(operator_note=request.text), client_id, request.request_id,
-                       "start")
-        elif request.op in ("pause", "resume"):
-            self._call("pause", SetBool.Request(data=request.op == "pause"), client_id, request.request_id,
-                       request.op)
-        elif request.op == "stop":
-            self._call("stop", StopExperiment.Request(reason=request.text or "stopped from the web monitor"),
-                       client_id, request.request_id, "stop")
+    def _link_of(self, request) -> BehaviorLink:
+        """The behaviour node a request names (its `robot`); with one node the robot may be left out."""
+        if request.robot in self.links:
+            return self.links[request.robot]
+        if not request.robot and len(self.links) == 1:
+            return next(iter(self.links.values()))
+        known = ", ".join(robot for robot in self.links if robot)
+        raise RequestError(f"{request.op}: " + (f"no robot {request.robot!r} on this monitor" if request.robot else
+                                                "name the robot") + f" (robots: {known})", "unknown robot")
 
-    def _call(self, which: str, service_request, client_id: int, request_id, what: str, parameter=None) -> None:
-        client = self.behavior_services[which]
+    def _handle(self, client_id: int, request) -> None:
+        if request.op in ("emergency_stop", "release_emergency_stop"):
+            self._emergency_stop(client_id, request, engage=request.op == "emergency_stop")
+            return
+        link = self._link_of(request)
+        if request.op == "get_parameters":
+            self.server.send_to(client_id, link.panel.encode())
+            return
+        answer = self._answer_to(client_id, request.request_id)
+        if request.op == "set_parameter":
+            if not link.loaded:
+                raise RequestError(f"the parameters of {link.name} are not known yet (is the behaviour node "
+                                   f"running?)", "behaviour node unavailable")
+            value = link.panel.check(request.name, request.value)
+            kind = link.panel.parameters[request.name].type
+            service_request = SetParameters.Request(parameters=[parameter_message(request.name, kind, value)])
+            self._call(link, "set", service_request, client_id, f"{request.name} = {value}", answer,
+                       parameter=(request.name, value))
+        elif request.op == "start":
+            self._call(link, "start", StartExperiment.Request(operator_note=request.text), client_id, "start", answer)
+        elif request.op in ("pause", "resume"):
+            self._call(link, "pause", SetBool.Request(data=request.op == "pause"), client_id, request.op, answer)
+        elif request.op == "stop":
+            self._call(link, "stop", StopExperiment.Request(reason=request.text or "stopped from the web monitor"),
+                       client_id, "stop", answer)
+
+    def _answer_to(self, client_id: int, request_id, **extra):
+        """The reply to one request, sent once its behaviour node answered (or did not in time)."""
+        def answer(ok: bool, message: str) -> None:
+            self.server.send_to(client_id, reply(request_id, ok, message, **extra))
+        return answer
+
+    def _emergency_stop(self, client_id: int, request, engage: bool) -> None:
+        """Engaging (no token: anyone who sees the page may stop the robots) or releasing the emergency stop of
+        the named robot, or of every robot when none is named; one reply once every node answered."""
+        if engage:
+            self.estop_requests += 1
+        links = [self._link_of(request)] if request.robot or len(self.links) == 1 else list(self.links.values())
+        what = "emergency stop" if engage else "release of the emergency stop"
+        answers: dict[str, tuple[bool, str]] = {}
+
+        def answered(link, ok: bool, message: str) -> None:
+            answers[link.robot] = (ok, message if len(links) == 1 else f"{link.robot}: {message}")
+            if len(answers) == len(links):
+                self.get_logger().info(f"page client {client_id}: {what}: "
+                                       f"{'; '.join(m for _, m in answers.values())}")
+                # answered_at_s: wall clock, so that the page can tell where time went
+                self.server.send_to(client_id, reply(request.request_id, all(ok for ok, _ in answers.values()),
+                                                     "; ".join(m for _, m in answers.values()),
+                                                     answered_at_s=time.time()))
+        for link in links:
+            try:
+                self._call(link, "emergency_stop", SetBool.Request(data=engage), client_id, what,
+                           lambda ok, message, link=link: answered(link, ok, message))
+            except RequestError as error:  # one robot's node down: the others are stopped all the same
+                if len(links) == 1:
+                    raise
+                self.gate.refuse(error)
+                answered(link, False, str(error))
+
+    def _call(self, link: BehaviorLink, which: str, service_request, client_id: int, what: str, answer,
+              parameter=None) -> None:
+        client = link.services[which]
         if not client.service_is_ready():
             raise RequestError(f"{what}: the behaviour node does not answer on "
                                f"{self.resolve_service_name(client.srv_name)} (is it running?)",
                                "behaviour node unavailable")
-        self.get_logger().info(f"page client {client_id}: {what}")
+        self.get_logger().info(f"page client {client_id}: {what}" + (f" ({link.robot})" if link.robot else ""))
         future = client.call_async(service_request)
-        self.pending.append((future, client_id, request_id, time.monotonic() + self.params.values[
-            "service_timeout_s"], what))
-        future.add_done_callback(lambda f: self._on_answer(f, client_id, request_id, what, parameter))
+        self.pending.append((future, client_id, time.monotonic() + self.params.values["service_timeout_s"], what,
+                             link, answer))
+        future.add_done_callback(lambda f: self._on_answer(f, client_id, link, what, parameter, answer))
 
-    def _on_answer(self, future, client_id: int, request_id, what: str, parameter) -> None:
+    def _on_answer(self, future, client_id: int, link: BehaviorLink, what: str, parameter, answer) -> None:
         self.pending = [entry for entry in self.pending if entry[0] is not future]
         if future.cancelled():
             return
@@ -395,34 +417,31 @@ class WebMonitorNode(ParameterNode, Node):
         if parameter is not None:
             result = response.results[0]
             ok = bool(result.successful)
-            message = (f"{self.behavior_name} took {what}" if ok else
-                       f"{self.behavior_name} refused {what}: {result.reason or 'no reason given'}")
+            message = (f"{link.name} took {what}" if ok else
+                       f"{link.name} refused {what}: {result.reason or 'no reason given'}")
             if ok:
-                self.panel.set_value(*parameter)
-                self.server.retain("parameters", self.panel.encode())
+                link.panel.set_value(*parameter)
+                link.show_panel()
         else:
             ok, message = bool(response.success), response.message
-        extra = {}
-        if which_is_estop(what):
-            self.get_logger().info(f"page client {client_id}: {message}")
-            extra["answered_at_s"] = time.time()  # wall clock, so that the page can tell where time went
         if not ok:
             self.requests_refused += 1
             self.gate.refuse(RequestError(message, "refused by the behaviour node"))
             self.health.refuse("web request: refused by the behaviour node", f"page client {client_id}: {message}")
-        self.server.send_to(client_id, reply(request_id, ok, message, **extra))
+        answer(ok, message)
 
     def _expire_pending(self) -> None:
         now = time.monotonic()
-        for future, client_id, request_id, deadline, what in list(self.pending):
+        for entry in list(self.pending):
+            future, _client_id, deadline, what, link, answer = entry
             if now > deadline:
-                self.pending.remove((future, client_id, request_id, deadline, what))
+                self.pending.remove(entry)
                 future.cancel()
                 self.requests_refused += 1
                 self.gate.refuse(RequestError(what, "behaviour node timeout"))
                 self.health.refuse("web request: behaviour node timeout", f"{what}: no answer in time")
-                self.server.send_to(client_id, reply(request_id, False, f"{what}: {self.behavior_name} did not "
-                                                     f"answer within {self.params.values['service_timeout_s']:g} s"))
+                answer(False, f"{what}: {link.name} did not answer within "
+                              f"{self.params.values['service_timeout_s']:g} s")
 
     def close(self) -> None:
         self.server.close()
@@ -433,8 +452,68 @@ class WebMonitorNode(ParameterNode, Node):
                                                            f"{s.frames_skipped} skipped" for s in stats), flush=True)
 
 
-def which_is_estop(what: str) -> bool:
-    return "emergency stop" in what
+class BehaviorLink:
+    """One behaviour node the page steers: its service clients, its parameter panel (read when the node
+    answers, kept current from /parameter_events) and the robot it is keyed by ("" with a single node)."""
+
+    def __init__(self, node: WebMonitorNode, robot: str, name: str, parameters_of: str,
+                 experiment_services: tuple[str, str, str, str]):
+        self.node, self.robot, self.name = node, robot, name
+        start, pause, estop, stop = experiment_services
+        self.services = {
+            "list": node.create_client(ListParameters, f"{parameters_of}/list_parameters"),
+            "describe": node.create_client(DescribeParameters, f"{parameters_of}/describe_parameters"),
+            "get": node.create_client(GetParameters, f"{parameters_of}/get_parameters"),
+            "set": node.create_client(SetParameters, f"{parameters_of}/set_parameters"),
+            "start": node.create_client(StartExperiment, start),
+            "pause": node.create_client(SetBool, pause),
+            "emergency_stop": node.create_client(SetBool, estop),
+            "stop": node.create_client(StopExperiment, stop),
+        }
+        self.panel = ParameterPanel(name, robot=robot)
+        self.loaded = False
+        # The single node's panel keeps its old key, so that a page without a robot selector works as before.
+        self.retain_key = f"parameters:{robot}" if robot else "parameters"
+
+    def show_panel(self) -> None:
+        self.node.server.retain(self.retain_key, self.panel.encode())
+
+    def load_if_needed(self) -> None:
+        if self.loaded or not self.services["list"].service_is_ready():
+            return
+        self.services["list"].call_async(ListParameters.Request()).add_done_callback(self._on_listed)
+
+    def _on_listed(self, future) -> None:
+        result = future.result()
+        if result is None:
+            return
+        names = list(result.result.names)
+        describe = self.services["describe"].call_async(DescribeParameters.Request(names=names))
+        values = self.services["get"].call_async(GetParameters.Request(names=names))
+
+        def on_both(_):
+            if describe.done() and values.done() and describe.result() and values.result() and not self.loaded:
+                infos = [parameter_info(d, v) for d, v in zip(describe.result().descriptors, values.result().values)]
+                self.panel = ParameterPanel.of(self.name, [i for i in infos if i.name != "use_sim_time"], self.robot)
+                self.loaded = True
+                self.show_panel()
+                self.node.get_logger().info(f"parameter panel: {len(self.panel.parameters)} parameters of "
+                                            f"{self.name}")
+
+        describe.add_done_callback(on_both)
+        values.add_done_callback(on_both)
+
+    def on_parameter_event(self, event: ParameterEvent) -> None:
+        if not self.loaded:
+            return
+        if event.new_parameters or event.deleted_parameters:
+            self.loaded = False  # its table changed (a new experiment): read it again
+            self.load_if_needed()
+            return
+        for parameter in event.changed_parameters:
+            self.panel.set_value(parameter.name, parameter_python_value(parameter.value))
+        if event.changed_parameters:
+            self.show_panel()
 
 
 main = main_for(WebMonitorNode)

@@ -434,3 +434,83 @@ def test_a_view_only_monitor_refuses_control_and_bad_settings_stop_it_with_the_r
                              capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2 and "token file" in missing.stderr and "create it" in missing.stderr, \
         missing.stderr
+
+
+def _choose_robot(browser, robot: str) -> None:
+    browser.evaluate(f"(() => {{ const s = document.getElementById('robot-select'); s.value = {json.dumps(robot)};"
+                     f" s.dispatchEvent(new Event('change')); }})()")
+    browser.wait_for(f"poulbotMonitor.parameters && poulbotMonitor.parameters.robot === {json.dumps(robot)}"
+                     f" && document.querySelector('tr[data-parameter=\"speed_mps\"]') ? true : null", 15.0,
+                     f"{robot}'s panel shown")
+
+
+@needs_chromium
+def test_one_page_shows_each_robots_behaviour_panel_and_a_change_reaches_that_robot_only(tmp_path):
+    """Two behaviour nodes, one per robot in its namespace, and one monitor (`behavior_node: /{robot}/behavior`,
+    as a launch file's `robots: all` gives it): both panels on one page; speed_mps set on poulbot2's panel is
+    taken by /poulbot2/behavior and not by /poulbot1/behavior; the emergency stop stops both robots."""
+    from poulbot_msgs.msg import BehaviorStatus
+    from rcl_interfaces.srv import GetParameters
+
+    from poulbot.tooling.qos import state_qos
+
+    token_file = tmp_path / "monitor.token"
+    token_file.write_text(TOKEN + "\n")
+    port = _free_port()
+    robots = ("poulbot1", "poulbot2")
+    commands = {robot: ["poulbot", "run", "poulbot_behavior", "behavior", "--ros-args", "-r", f"__ns:=/{robot}",
+                        "-p", f"robot_id:={robot}", "-p", "experiment:=individual_test"] for robot in robots}
+    commands["monitor"] = ["poulbot", "run", "poulbot_monitor", "web_monitor", "--ros-args", "-p", f"port:={port}",
+                           "-p", f"token_file:={token_file}", "-p", f"robot_ids:=[{','.join(robots)}]",
+                           "-p", "behavior_node:=/{robot}/behavior"]
+    statuses: dict[str, BehaviorStatus] = {}
+    with contextlib.ExitStack() as nodes, ros_node("two_panels_observer") as ros:
+        started = {name: nodes.enter_context(process(command, tmp_path / f"{name}.log"))
+                   for name, command in commands.items()}
+        clients = {robot: ros.node.create_client(GetParameters, f"/{robot}/behavior/get_parameters")
+                   for robot in robots}
+        for robot in robots:
+            ros.node.create_subscription(BehaviorStatus, f"/{robot}/behavior/status",
+                                         lambda m, r=robot: statuses.__setitem__(r, m), state_qos())
+
+        def speed_of(robot: str) -> float:
+            ros.spin_until(clients[robot].service_is_ready, 30.0, f"/{robot}/behavior/get_parameters")
+            future = clients[robot].call_async(GetParameters.Request(names=["speed_mps"]))
+            ros.spin_until(future.done, 10.0, f"{robot}'s speed_mps")
+            return future.result().values[0].double_value
+
+        before = {robot: speed_of(robot) for robot in robots}
+        new_speed = round(before["poulbot2"] + 0.01, 3)
+        _wait_http(f"http://127.0.0.1:{port}/", started["monitor"], 30.0, tmp_path / "monitor.log")
+        browser = HeadlessChromium(tmp_path / "chromium-profile", tmp_path / "chromium.log")
+        try:
+            browser.navigate(f"http://127.0.0.1:{port}/")
+            panels = browser.wait_for(
+                "(() => { const p = window.poulbotMonitor && poulbotMonitor.panels;"
+                " return p && p.poulbot1 && p.poulbot2 && p.poulbot1.parameters.length"
+                " && p.poulbot2.parameters.length ? Object.fromEntries(Object.entries(p).map(([r, m]) =>"
+                " [r, m.node])) : null; })()", 60.0, "both robots' parameter panels on the page")
+            assert panels == {"poulbot1": "/poulbot1/behavior", "poulbot2": "/poulbot2/behavior"}, panels
+            options = browser.evaluate("[...document.querySelectorAll('#robot-select option')].map(o => o.value)")
+            assert options == list(robots), options
+            _choose_robot(browser, "poulbot2")
+            assert browser.evaluate("document.getElementById('parameter-node').textContent") == "/poulbot2/behavior"
+            answer = _set_parameter(browser, "speed_mps", str(new_speed))
+            assert f"/poulbot2/behavior took speed_mps = {new_speed}" in answer, answer
+            assert speed_of("poulbot2") == pytest.approx(new_speed)
+            assert speed_of("poulbot1") == pytest.approx(before["poulbot1"])  # the other robot's node untouched
+            _choose_robot(browser, "poulbot1")  # its panel shows its own value, not the other robot's
+            shown = browser.evaluate("document.querySelector('tr[data-parameter=\"speed_mps\"] td:nth-child(2)')"
+                                     ".textContent")
+            assert float(shown) == pytest.approx(before["poulbot1"]), shown
+
+            # One emergency stop for every robot: both nodes engage theirs, in one reply.
+            browser.evaluate("document.getElementById('emergency-stop').click()")
+            estop = browser.wait_for("poulbotMonitor.estop && poulbotMonitor.estop.answeredMs ?"
+                                     " poulbotMonitor.estop : null", 15.0, "the emergency stop's answer")
+            assert estop["ok"] and "poulbot1:" in estop["message"] and "poulbot2:" in estop["message"], estop
+            ros.spin_until(lambda: all(robot in statuses and statuses[robot].safety_stop for robot in robots), 15.0,
+                           "both robots' status showing the safety stop")
+            assert not browser.console_errors(), browser.console_errors()
+        finally:
+            browser.close()

@@ -10,6 +10,8 @@ const monitor = window.poulbotMonitor = {
   drawn: null,  // {frame_number, top: chick ids, view3d: chick ids, robots} of the last drawing
   // The last emergency stop pressed: wall-clock ms (epoch) of the click and of the answer shown, and the answer.
   estop: null, monitorStatus: null,
+  // Several robots: every behaviour node's panel by robot id ("" = the single node), and the robot chosen.
+  panels: {}, behaviorNodes: {}, selectedRobot: "",
 };
 
 let socket = null;
@@ -31,10 +33,41 @@ const topView = new TopView(document.getElementById("top-view"));
 const status = new StatusPanel();
 const events = new EventList(document.getElementById("event-list"));
 const tokenInput = document.getElementById("token");
+// Requests go to the chosen robot's behaviour node (no robot field with a single node).
+function robotField() {
+  return monitor.selectedRobot ? { robot: monitor.selectedRobot } : {};
+}
 const control = new ControlPanel(document.getElementById("control"), (op, onReply) =>
-  send(op, { token: tokenInput.value }, onReply));
+  send(op, { token: tokenInput.value, ...robotField() }, onReply));
 const parameters = new ParameterPanel(document.getElementById("parameter-table"), (name, value, onReply) =>
-  send("set_parameter", { name, value, token: tokenInput.value }, onReply));
+  send("set_parameter", { name, value, token: tokenInput.value, ...robotField() }, onReply));
+const robotSelect = document.getElementById("robot-select");
+
+function showPanel() {
+  const message = monitor.panels[monitor.selectedRobot];
+  document.getElementById("parameter-node").textContent =
+    message ? message.node : (monitor.behaviorNodes[monitor.selectedRobot] ?? "the behaviour node");
+  monitor.parameters = message ?? null;
+  parameters.update(message ? message.parameters : []);
+}
+
+function showRobots(behaviorNodes) {
+  monitor.behaviorNodes = behaviorNodes;
+  const robots = Object.keys(behaviorNodes).filter(Boolean);
+  document.getElementById("robot-select-box").hidden = robots.length === 0;
+  if (!robots.length) return;
+  if (!robots.includes(monitor.selectedRobot)) monitor.selectedRobot = robots[0];
+  robotSelect.replaceChildren(...robots.map((robot) => new Option(`${robot} (${behaviorNodes[robot]})`, robot)));
+  robotSelect.value = monitor.selectedRobot;
+  showPanel();
+}
+
+robotSelect.addEventListener("change", () => {
+  monitor.selectedRobot = robotSelect.value;
+  parameters.clear();  // the other robot's table: its own rows and answers
+  control.show("", "");
+  showPanel();
+});
 let view3d = null;
 
 // The emergency stop: one click, no token, the behaviour node's answer shown beside the button.
@@ -163,12 +196,12 @@ function connect() {
       // Taken: the monitor keeps at most a few frames ahead of what the page took.
       socket.send(JSON.stringify({ op: "ack", frames: monitor.framesReceived - framesBeforeConnect }));
     } else if (message.type === "parameters") {
-      monitor.parameters = message;
-      document.getElementById("parameter-node").textContent = message.node;
-      parameters.update(message.parameters);
+      monitor.panels[message.robot ?? ""] = message;
+      if ((message.robot ?? "") === monitor.selectedRobot) showPanel();
     } else if (message.type === "hello") {
       monitor.controlEnabled = message.control_enabled;
       control.showMode(message.control_enabled);
+      showRobots(message.behavior_nodes ?? { "": message.behavior_node });
     } else if (message.type === "monitor_status") {
       showRefusals(message);
     } else if (message.type === "reply") {

@@ -123,6 +123,10 @@ export class ParameterPanel {
     this.names = "";
   }
 
+  clear() {
+    this.names = null;  // the next update builds the table afresh
+  }
+
   update(parameters) {
     const names = parameters.map((p) => p.name).join();
     if (names !== this.names) this._build(parameters);

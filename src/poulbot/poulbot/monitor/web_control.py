@@ -22,7 +22,7 @@ MAX_REQUEST_BYTES = 8192
 # keep the parser's recursion far from Python's limit.
 MAX_NESTING = 8
 MAX_NUMBER_CHARS = 32  # a JavaScript number never needs more; Python would otherwise parse 4300-digit integers
-MAX_FIELD_CHARS = {"token": 256, "name": 128, "text": 1000, "request_id": 64}
+MAX_FIELD_CHARS = {"token": 256, "name": 128, "text": 1000, "request_id": 64, "robot": 64}
 MIN_TOKEN_CHARS = 8
 # Requests that change the experiment: each needs the token.
 CONTROL_OPS = ("set_parameter", "start", "pause", "resume", "stop", "release_emergency_stop")
@@ -49,6 +49,7 @@ class Request:
     name: str = ""  # set_parameter
     value: Any = None  # set_parameter
     text: str = ""  # start: operator note; stop: reason
+    robot: str = ""  # whose behaviour node (several robots: one each); "" = the only one, or every one (e-stop)
 
 
 def nesting_depth(text: str) -> int:
@@ -143,7 +144,9 @@ def parse_request(raw: str | bytes) -> Request:
     if request_id is not None and (isinstance(request_id, bool) or not isinstance(request_id, (int, str))):
         raise RequestError("request_id must be a number or a string", "bad field")
     token, name, text = message.get("token", ""), message.get("name", ""), message.get("text", "")
-    for key, value in (("token", token), ("name", name), ("text", text), ("request_id", request_id)):
+    robot = message.get("robot", "")
+    for key, value in (("token", token), ("name", name), ("text", text), ("robot", robot),
+                       ("request_id", request_id)):
         if key != "request_id" and not isinstance(value, str):
             raise RequestError(f"'{key}' must be a string", "bad field")
         if isinstance(value, str) and len(value) > MAX_FIELD_CHARS[key]:
@@ -157,7 +160,7 @@ def parse_request(raw: str | bytes) -> Request:
             raise RequestError("'engaged' must be true (stop) or false (release, with the token)", "bad field")
         if not engaged:
             op = "release_emergency_stop"
-    return Request(op, request_id, token, name, message.get("value"), text)
+    return Request(op, request_id, token, name, message.get("value"), text, robot)
 
 
 def _short(value: Any) -> str:
@@ -332,11 +335,13 @@ class ParameterPanel:
     parameters: dict[str, ParameterInfo] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, node_name: str, infos: Sequence[ParameterInfo]) -> "ParameterPanel":
-        return cls(node_name, {info.name: info for info in sorted(infos, key=lambda i: i.name)})
+    def of(cls, node_name: str, infos: Sequence[ParameterInfo], robot: str = "") -> "ParameterPanel":
+        return cls(node_name, {info.name: info for info in sorted(infos, key=lambda i: i.name)}, robot)
+
+    robot: str = ""  # the robot whose behaviour node this is, when the monitor shows one panel per robot
 
     def as_json(self) -> dict:
-        return {"type": "parameters", "node": self.node_name,
+        return {"type": "parameters", "node": self.node_name, "robot": self.robot,
                 "parameters": [info.as_json() for info in self.parameters.values()]}
 
     def encode(self) -> str:
