@@ -262,6 +262,16 @@ class Bag:
             return f"not valid CDR of {msgtype} ({type(error).__name__}: {error})"
         return None
 
+    def prepare(self, msgtypes) -> None:
+        """Build the deserializers of these types now (rosbags builds each on its type's first message): a
+        player that starts its clock after this plays every type's first message on time."""
+        reader = self._open_reader()
+        for msgtype in msgtypes:
+            try:
+                reader.typestore.get_msgdef(msgtype)
+            except Exception:  # noqa: BLE001 - an unusable definition is reported by the message's own check
+                pass
+
     def deserialize(self, data, msgtype: str):
         reader = self._open_reader()
         try:

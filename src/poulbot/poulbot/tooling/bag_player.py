@@ -268,6 +268,7 @@ class Player:
             _log(f"[play] keys: {schedule.KEY_HELP}" + (" (paused: space starts)" if self.options.start_paused else ""))
 
     def _one_pass(self) -> None:
+        self.reader.prepare({c.msgtype for c in self.connections})
         messages = self.reader.messages(connections=self.connections, start=self.bag_start_ns)
         first = next(messages, None)  # read (and checked) before the clock starts: it is due at once
         clock = PlaybackClock(self.bag_start_ns, time.monotonic() + self.options.delay_s, self.options.rate,
