@@ -240,7 +240,8 @@ def test_the_core_installs_into_a_fresh_venv_from_its_pyproject_alone_and_every_
     install = ("install", "--no-index", "--find-links", str(wheelhouse), "--no-compile", target,
                "-c", str(ROOT / "constraints.txt"))
     result = _pip(python, *install, timeout_s=600)
-    if result.returncode != 0 and "No matching distribution" in result.stderr + result.stdout:
+    missing_wheel = ("No matching distribution", "ResolutionImpossible", "conflict is caused by")
+    if result.returncode != 0 and any(text in result.stderr + result.stdout for text in missing_wheel):
         _fill_wheelhouse(python, wheelhouse, target)  # the first run, or a new dependency
         result = _pip(python, *install, timeout_s=600)
     assert result.returncode == 0, f"pip install failed:\n{result.stdout[-2000:]}\n{result.stderr[-3000:]}"
