@@ -78,7 +78,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     for result in report.results:
         if result.leadership is not None:
             lead = result.leadership
-            print(f"{result.name}: group follows with correlation {lead.correlation:.3f}, lag {lead.lag_s:.1f} s")
+            print(f"{result.name}: {lead.headline()}")
     print(f"analysed {len(report.results)} recording(s), skipped {len(report.skipped)}: open {report.index}")
     return 0 if report.results else 1
 

@@ -39,7 +39,8 @@ def private_node(name: str, with_executor: bool = True, enable_rosout: bool = Tr
     from rclpy.signals import SignalHandlerOptions
 
     context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    # args=[]: a tool's own command line (e.g. `bag play --remap a:=b`) must not become global remap rules
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node(name, context=context, start_parameter_services=False, enable_rosout=enable_rosout)
     except BaseException:
