@@ -13,8 +13,14 @@ import pytest
 from poulbot.robot.aseba_table import load_table
 from poulbot.robot.body import LED_RING_COUNT, LEDS_PER_RING
 from poulbot.robot.commands import CommandError
-from poulbot.robot.led_patterns import (LedPatternError, check_ring_rotations, pattern_from_dict,
-                                        pattern_from_message, patterns_from_dict)
+from poulbot.robot.led_patterns import (
+    LedPatternError,
+    check_ring_blinks,
+    check_ring_rotations,
+    pattern_from_dict,
+    pattern_from_message,
+    patterns_from_dict,
+)
 
 RED, GREEN, BLUE = [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]
 
@@ -108,6 +114,39 @@ def test_a_message_becomes_a_pattern_with_its_rings_rotation_where_the_message_h
     for bad in ([0.0, 6.0, 0.0], [math.nan, 0.0, 0.0], [1.0]):
         with pytest.raises(CommandError, match="ring_rotation_rps"):
             check_ring_rotations(_message(ring_rotation_rps=bad))
+
+    assert check_ring_blinks(_message(), 0.5) == [0.5] * 3  # (no per-ring field: the message's period)
+    pattern = pattern_from_message(_message(blink_period_s=0.0, ring_blink_period_s=[0.0, 2.0, 0.0]))
+    assert pattern.blink_period_s.tolist() == [0.0, 2.0, 0.0]  # one ring blinking, the others steady
+    for bad in ([0.0, 40.0, 0.0], [0.0, -1.0, 0.0], [math.inf, 0.0, 0.0]):
+        with pytest.raises(CommandError, match="ring_blink_period_s"):
+            pattern_from_message(_message(ring_blink_period_s=bad))
+
+
+def test_a_colour_primitive_naming_an_experiment_pattern_commands_it_even_through_a_parameter():
+    from poulbot.behavior.experiment import Experiment
+    from poulbot.behavior.runner import ExperimentRunner
+    from poulbot.behavior.types import Observation
+
+    doc = {"experiment": {"require_tracking": False},
+           "parameters": {"shown": {"value": "spin", "description": "the pattern shown"}},
+           "led_patterns": {"spin": {"rotation": {"speed_rps": 0.5}, "blink_period_s": 1.0,
+                                     "sectors": [{"from_deg": -15, "to_deg": 15, "colour": RED}]},
+                            "other": {"colour": GREEN}},
+           "primitives": {"show": {"primitive": "colour_pattern", "pattern_name": "$shown", "intensity": 0.5}},
+           "states": {"s": {"do": ["show"]}}}
+    experiment = Experiment.from_dict(doc, "exp.yaml")
+    assert set(experiment.led_patterns) == {"spin", "other"}
+    runner = ExperimentRunner(experiment, dict(experiment.parameters))
+    runner.start()
+    leds = runner.step(Observation(pose=np.array([1.0, 1.0, 0.0]), pose_age_s=0.0, tracking_age_s=0.0), 0.1).leds
+    assert leds is not None and leds.pattern is experiment.led_patterns["spin"] and leds.intensity == 0.5
+    runner.values["shown"] = "not_a_pattern"  # a name no pattern has: the primitive's own one colour
+    leds = runner.step(Observation(pose=np.array([1.0, 1.0, 0.0]), pose_age_s=0.0, tracking_age_s=0.0), 0.1).leds
+    assert leds is not None and leds.pattern is None and leds.rgb == (1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="no parameter 'led_patterns'"):  # (the parser's, not a setting)
+        Experiment.from_dict({**doc, "primitives": {"show": {"primitive": "colour_pattern", "led_patterns": {}}}},
+                             "exp.yaml")
 
 
 def test_an_experiment_with_a_bad_pattern_is_refused_naming_file_and_key():

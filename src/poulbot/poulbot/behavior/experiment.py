@@ -33,12 +33,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping, NoReturn
 
 from poulbot.behavior.conditions import Condition, ConditionError, compile_condition
 from poulbot.behavior.primitives import PRIMITIVES, SETTING_RANGES, parameter_names
+from poulbot.robot.led_patterns import LedPatternError, LedPatternSpec, patterns_from_dict
 from poulbot.yaml_files import read_yaml
 
 # What conditions can measure (the runner fills them at every tick) and the flags it computes.
@@ -113,6 +114,7 @@ class Experiment:
     initial: str
     states: dict[str, StateSpec]
     source: str = ""
+    led_patterns: dict[str, LedPatternSpec] = field(default_factory=dict)  # `led_patterns:`, by name
 
     @classmethod
     def load(cls, path: str | Path) -> "Experiment":
@@ -167,7 +169,6 @@ class _Parser:
                                    "initial", "states", "led_patterns"}
         if unknown:
             self.fail("top level", f"unknown keys {sorted(unknown)}")
-        from poulbot.robot.led_patterns import LedPatternError, patterns_from_dict  # (issue 23, H_aseba)
         try:
             self.led_patterns = patterns_from_dict(document.get("led_patterns"), self.source)
         except LedPatternError as error:
@@ -191,7 +192,7 @@ class _Parser:
         if initial not in states:
             self.fail("initial", f"unknown state '{initial}' (states: {', '.join(states)})")
         return Experiment(name, str(header.get("description", "")), settings, self.parameters, self.extras,
-                          self.points, self.thresholds, layers, initial, states, self.source)
+                          self.points, self.thresholds, layers, initial, states, self.source, self.led_patterns)
 
     def settings_section(self, header: dict) -> dict:
         """SETTINGS with the experiment header's values (its name and description aside)."""
@@ -312,6 +313,8 @@ class _Parser:
             self.check_value(value, f"{where}.{key}")
         if primitive == "goal_following" and target is None:
             target = "goal"
+        if primitive == "colour_pattern" and self.led_patterns:
+            body["led_patterns"] = self.led_patterns  # (looked up by pattern_name as it runs: it may be a $parameter)
         return PrimitiveSpec(name or primitive, primitive, body, target)
 
     def state(self, name: str, body: dict) -> StateSpec:

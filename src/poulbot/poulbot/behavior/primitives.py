@@ -6,7 +6,8 @@ the group joined, rested long enough); the composition decides what follows."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
+from typing import Mapping
 
 import numpy as np
 
@@ -14,6 +15,7 @@ from poulbot.arena import Arena
 from poulbot.behavior.proximity import bearing_offsets, sector
 from poulbot.behavior.random_walk import RandomWalk
 from poulbot.behavior.types import CallCommand, Command, LedCommand, Observation
+from poulbot.robot.led_patterns import LedPatternSpec
 
 
 def _heading_error(pose: np.ndarray, target_m) -> float:
@@ -297,10 +299,13 @@ class ColourPatternParams:
     blue: float = 0.0
     intensity: float = 1.0
     blink_period_s: float = 0.0
+    # The experiment's `led_patterns:` (set by its parser, not a setting): a pattern_name naming one shows it.
+    led_patterns: Mapping[str, LedPatternSpec] = field(default_factory=dict)
 
 
 class ColourPattern(Primitive):
-    """Show one colour on the LED rings; the LEDs keep it until another pattern is shown."""
+    """Show one colour, or the experiment's pattern that `pattern_name` names, on the LED rings; the LEDs keep it
+    until another pattern is shown."""
 
     kind = "signal"
     Params = ColourPatternParams
@@ -311,7 +316,8 @@ class ColourPattern(Primitive):
 
     def current(self) -> LedCommand:
         p = self.params
-        return LedCommand(p.pattern_name, (p.red, p.green, p.blue), p.intensity, p.blink_period_s)
+        return LedCommand(p.pattern_name, (p.red, p.green, p.blue), p.intensity, p.blink_period_s,
+                          p.led_patterns.get(p.pattern_name))
 
     def step(self, observation: Observation, dt_s: float) -> Command:
         self.elapsed_s += dt_s
@@ -421,7 +427,7 @@ PRIMITIVES: dict[str, type[Primitive]] = {
 
 def parameter_names(primitive: str) -> list[str]:
     """The settable parameters of a primitive (the random walk's arena and seed are fixed at construction)."""
-    return [f.name for f in fields(PRIMITIVES[primitive].Params) if f.name not in ("arena",)]
+    return [f.name for f in fields(PRIMITIVES[primitive].Params) if f.name not in ("arena", "led_patterns")]
 
 
 def make_primitive(primitive: str, values: dict, arena: Arena | None = None) -> Primitive:

@@ -8,6 +8,8 @@ from enum import Enum
 
 import numpy as np
 
+from poulbot.robot.led_patterns import LedPatternSpec
+
 IR_SENSOR_COUNT = 24  # marXbot base: sensor 0 forward, counter-clockwise (poulbot_msgs/Proximity)
 
 
@@ -68,12 +70,14 @@ class Observation:
 @dataclass(frozen=True)
 class LedCommand:
     """One colour on all 72 LEDs of the three rings (the patterns of the paper are one colour, steady or
-    blinking); `pattern_name` names it for the record."""
+    blinking), or, with `pattern`, an experiment's spatial pattern (its colours, rotation and blink; `intensity`
+    scales its own); `pattern_name` names it for the record."""
 
     pattern_name: str = "imprinting"
     rgb: tuple[float, float, float] = (1.0, 0.0, 0.0)
     intensity: float = 1.0
     blink_period_s: float = 0.0
+    pattern: LedPatternSpec | None = None
 
 
 @dataclass(frozen=True)

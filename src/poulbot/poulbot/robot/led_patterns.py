@@ -42,7 +42,7 @@ class LedPatternError(ValueError):
     """A pattern that cannot be shown; the text names the file, the key, the value and what is accepted."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # (compared by identity: an experiment's pattern is one object)
 class LedPatternSpec:
     name: str
     colours: np.ndarray  # (rings, leds per ring, 3) base colours in 0..1
@@ -189,23 +189,36 @@ def patterns_from_dict(doc: Any, source: str = "<experiment>") -> dict[str, LedP
 
 # --- LedPattern messages --------------------------------------------------------------------------------------------
 
+def _ring_values(message: Any, field: str, low: float, high: float, unit: str) -> list[float]:
+    """A LedPattern's per-ring field (absent in an older message type: zeros); CommandError outside [low, high]."""
+    values = list(getattr(message, field, [0.0] * LED_RING_COUNT))
+    if len(values) != LED_RING_COUNT:
+        raise CommandError(KIND_LEDS, f"{field} has {len(values)} entries, a pattern needs {LED_RING_COUNT}; "
+                                      "message ignored")
+    for ring, value in enumerate(values):
+        if not (math.isfinite(value) and low <= value <= high):
+            raise CommandError(KIND_LEDS, f"{field}[{ring}] = {value!r} {unit} is outside [{low:g}, {high:g}] "
+                                          f"{unit}; message ignored")
+    return [float(v) for v in values]
+
+
 def check_ring_rotations(message: Any) -> list[float]:
     """The per-ring rotation (rev/s, + counter-clockwise) of a LedPattern: its `ring_rotation_rps` where the message
     type has that field, else still rings; CommandError (an LED refusal) outside +-MAX_ROTATION_RPS or not finite."""
-    rotations = list(getattr(message, "ring_rotation_rps", [0.0] * LED_RING_COUNT))
-    if len(rotations) != LED_RING_COUNT:
-        raise CommandError(KIND_LEDS, f"ring_rotation_rps has {len(rotations)} entries, a pattern needs "
-                                      f"{LED_RING_COUNT}; message ignored")
-    for ring, value in enumerate(rotations):
-        if not (math.isfinite(value) and abs(value) <= MAX_ROTATION_RPS):
-            raise CommandError(KIND_LEDS, f"ring_rotation_rps[{ring}] = {value!r} rev/s is outside "
-                                          f"[{-MAX_ROTATION_RPS:g}, {MAX_ROTATION_RPS:g}] rev/s; message ignored")
-    return [float(v) for v in rotations]
+    return _ring_values(message, "ring_rotation_rps", -MAX_ROTATION_RPS, MAX_ROTATION_RPS, "rev/s")
+
+
+def check_ring_blinks(message: Any, blink_period_s: float) -> list[float]:
+    """The per-ring blink period (s, 0 = steady) of a checked LedPattern: its `ring_blink_period_s`, a ring's 0
+    meaning the message's `blink_period_s`; CommandError outside [0, BLINK_PERIOD_MAX_S]."""
+    rings = _ring_values(message, "ring_blink_period_s", 0.0, BLINK_PERIOD_MAX_S, "s")
+    return [period if period > 0 else blink_period_s for period in rings]
 
 
 def pattern_from_message(message: Any) -> LedPatternSpec:
     """A checked LedPattern message as a pattern the simulator shows over time (blink and rotation included)."""
     rgb, intensity, blink_s = check_leds(message)
     rotations = check_ring_rotations(message)
+    blinks = check_ring_blinks(message, blink_s)
     return LedPatternSpec(str(message.pattern_name), np.array(rgb).reshape(LED_RING_COUNT, LEDS_PER_RING, 3),
-                          np.array(rotations), np.full(LED_RING_COUNT, blink_s), intensity)
+                          np.array(rotations), np.array(blinks), intensity)
