@@ -42,12 +42,12 @@ nodes:
          fetch_speed_mps: 0.15, rest_s: 2.0, react_after_s: 3.0, wait_timeout_s: 2.0, fetch_distance_m: 4.0,
          wait_distance_m: 3.5, dispersion_threshold_m: 3.0,
          pose_timeout_s: 1.5, tracking_timeout_s: 1.5}
-  # One web monitor per robot, in its namespace: the arena with both robots (and each one's behaviour state),
-  # that robot's behaviour panel (parameters, start / pause / stop, emergency stop). Ports: any free one (0),
-  # logged as "web monitor on http://...".
+  # One web monitor for both robots: the arena with both, each robot's behaviour state, and a behaviour panel
+  # per robot (a robot selector: its parameters, start / pause / stop); its emergency stop stops both robots.
+  # Port: any free one (0), logged as "web monitor on http://...".
   - name: web_monitor
     package: poulbot_monitor
     executable: web_monitor
-    robots: each
+    robots: all
     parameters:
-      - {use_sim_time: true, port: 0}
+      - {use_sim_time: true, port: 0, behavior_node: "/{robot}/behavior"}

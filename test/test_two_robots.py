@@ -2,11 +2,13 @@
 the MuJoCo arena (no images, ideal perception), the group statistics and one behaviour node per robot in its
 namespace with its remappings derived and its own start corner and goal; both robots complete their leadership
 trials (poulbot2, released in corner B, heads for A: its first trial is not "done in 0.0 s"), the run is
-recorded by `poulbot bag record`, each robot's web monitor loads that robot's behaviour panel, and the analysis
-report of the bag has the who-follows-whom table."""
+recorded by `poulbot bag record`, one web monitor (`robots: all`) serves both robots' behaviour panels on one
+page, and the analysis report of the bag has the who-follows-whom table."""
 from __future__ import annotations
 
+import json
 import re
+import time
 
 import pytest
 
@@ -15,6 +17,33 @@ from test.helpers.ros_testing import ROOT, process, ros_node
 pytestmark = pytest.mark.graph
 
 TRIALS = 2
+
+
+def _monitor_panels(log_file, timeout_s: float) -> tuple[dict, dict]:
+    """The one web monitor's hello (its behaviour nodes by robot) and the parameter panels it serves a page, by
+    robot, read over its WebSocket once both panels are loaded."""
+    from websockets.sync.client import connect
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        log = log_file.read_text()
+        port = re.search(r"\[web_monitor\].*web monitor on http://127\.0\.0\.1:(\d+)/", log)
+        loaded = re.findall(r"\[web_monitor\].*parameter panel: \d+ parameters of (/\w+/behavior)", log)
+        if port and len(set(loaded)) == 2:
+            break
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the web monitor did not load both robots' panels in {timeout_s:g} s: "
+                                 f"{log[-3000:]}")
+        time.sleep(0.5)
+    hello, panels = {}, {}
+    with connect(f"ws://127.0.0.1:{port.group(1)}/ws", open_timeout=10) as page:
+        while not hello or len(panels) < 2:
+            message = json.loads(page.recv(timeout=10))
+            if message["type"] == "hello":
+                hello = message
+            elif message["type"] == "parameters":
+                panels[message["robot"]] = message
+    return hello, panels
 
 
 @pytest.mark.timeout(480)  # about 90 s of sim time; 2-4 min of wall time on a loaded 2-core machine
@@ -42,6 +71,7 @@ def test_a_two_robot_leadership_run_from_one_yaml(tmp_path):
 
         with process(launch, tmp_path / "launch.log"):
             ros.spin_until(lambda: len(statuses) == 2, 60.0, f"both robots' behavior/status (logs in {tmp_path})")
+            hello, panels = _monitor_panels(tmp_path / "launch.log", 60.0)
             ros.spin_until(lambda: session_ends() >= {"poulbot1", "poulbot2"}, 200.0,
                            f"both robots' sessions ending (logs in {tmp_path})")
         seen = len(events)
@@ -52,9 +82,13 @@ def test_a_two_robot_leadership_run_from_one_yaml(tmp_path):
 
         ros.spin_until(lambda: recorded_events() >= seen, 30.0, f"the recorder counting the {seen} events")
     log = (tmp_path / "launch.log").read_text()
-    for robot in ("poulbot1", "poulbot2"):  # each robot's web monitor, with its own behaviour node's panel
-        assert re.search(rf"\[{robot}/web_monitor\].*web monitor on http://127\.0\.0\.1:\d+/", log), log[-3000:]
-        assert re.search(rf"\[{robot}/web_monitor\].*parameter panel: \d+ parameters of /{robot}/behavior", log)
+    # One web monitor for both robots: each robot's behaviour node has its panel on the one page.
+    assert len(re.findall(r"web monitor on http://", log)) == 1, log[-3000:]
+    assert hello["behavior_nodes"] == {"poulbot1": "/poulbot1/behavior", "poulbot2": "/poulbot2/behavior"}, hello
+    for robot in ("poulbot1", "poulbot2"):
+        assert panels[robot]["node"] == f"/{robot}/behavior"
+        values = {p["name"]: p["value"] for p in panels[robot]["parameters"]}
+        assert values["robot_id"] == robot, values  # each node's own table, not a copy of the other's
     trial_ends = [e for e in events if e.type == ExperimentEvent.TYPE_TRIAL_END]
     for robot in ("poulbot1", "poulbot2"):
         ends = [e for e in trial_ends if e.robot_id == robot]
