@@ -163,6 +163,23 @@ class ExperimentRunner:
                     + (f", {total} trial(s)" if total else ""), experiment=self.experiment.name)
         self._start_trial_event()
         self._enter(self.experiment.initial)
+        self._refuse_a_trial_that_ends_as_it_starts()
+
+    def _refuse_a_trial_that_ends_as_it_starts(self) -> None:
+        """A start within arrival_radius_m of the goal would end every trial "done in 0.0 s": the session stops
+        at once, the trial unfinished, with the reason and what to change (not counted as a trial done)."""
+        states = self.experiment.states.values()
+        heads_for_goal = any(spec.target == "goal" for state in states for spec in state.do) or any(
+            "goal" in transition.when.text for state in states for transition in state.transitions)
+        if not heads_for_goal:  # e.g. the individual test: its start and goal do not matter
+            return
+        start, goal = self.point("start"), self.point("goal")
+        radius_m = float(self.values.get("arrival_radius_m", FLAG_DEFAULTS["arrival_radius_m"]))
+        gap_m = float(np.hypot(*(goal - start)))
+        if gap_m < radius_m:
+            self.stop(f"refused: the start ({self.setting('start')}) and the goal ({self.setting('goal')}) are "
+                      f"{gap_m:.2f} m apart, within arrival_radius_m = {radius_m:g} m, so every trial would end as "
+                      f"it starts; give the robot a start and a goal apart (start_point / goal_point)")
 
     def stop(self, reason: str, completed: bool = False) -> None:
         """End the session; an open trial ends with it, `completed` when its end is the session's (a timed
