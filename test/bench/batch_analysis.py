@@ -38,10 +38,13 @@ def simulate(folder: Path, recordings: int, duration_s: float, group_tests: int 
 
 
 def timed(label: str, run, count: int) -> list:
-    start = time.perf_counter()
+    """Wall time and throughput; the CPU seconds of this process and its finished children (the pool's workers,
+    not the cluster's, which outlive the run) show how much of the wall time a loaded machine gave it."""
+    start, cpu_start = time.perf_counter(), os.times()
     report = run()
-    elapsed_s = time.perf_counter() - start
-    print(f"  {label:<34} {elapsed_s:7.1f} s   {count / elapsed_s:6.2f} recordings/s   "
+    elapsed_s, cpu_end = time.perf_counter() - start, os.times()
+    cpu_s = sum(cpu_end[:4]) - sum(cpu_start[:4])
+    print(f"  {label:<34} {elapsed_s:7.1f} s   {count / elapsed_s:6.2f} recordings/s   CPU {cpu_s:6.1f} s   "
           f"({len(report.results)} analysed, {len(report.skipped)} skipped)")
     return json.loads((report.folder / "summary.json").read_text())["recordings"]
 
