@@ -120,11 +120,16 @@ def test_camera_robot_motion_ir_and_battery(tmp_path):
         rate = (headings[-1] - headings[0]) / (sim.sim_time(steady[-1]) - sim.sim_time(steady[0]))
         assert rate == pytest.approx(0.5, rel=0.05), f"measured {rate:.4f} rad/s"
 
-        # Commands stop: the robot stops by itself after the 0.5 s command timeout (plus braking).
+        # Commands stop: the robot stops by itself after the 0.5 s command timeout (plus braking). The stop is
+        # timed from the simulator's own report (motors disabled), not from the test's view of the last command:
+        # under load the last command reaches the simulator later than the test's latest ground truth shows.
         truth = sim.drive(0.2, 0.0, 2.0)
-        last_command = sim.now()
-        ros.spin_until(lambda: sim.now() > last_command + 2.0, 30.0, "2 s of sim time without commands")
-        after = [m for m in sim.truth if sim.sim_time(m) > last_command + 1.0]
+        states_before = len(sim.states)
+        disabled = ros.spin_until(lambda: next((m for m in sim.states[states_before:] if not m.motors_enabled), None),
+                                  30.0, "the simulator disabling the motors after the command timeout")
+        stopped_at = stamp_to_s(disabled.header.stamp)
+        ros.spin_until(lambda: sim.now() > stopped_at + 1.5, 30.0, "1.5 s of sim time after the stop")
+        after = [m for m in sim.truth if sim.sim_time(m) > stopped_at + 0.5]  # braking done
         moving = [math.hypot(sim.robot(m).vx_mps, sim.robot(m).vy_mps) for m in after]
         assert max(moving) < 0.005, f"still moving {max(moving):.3f} m/s after the command timeout"
         assert sim.states[-1].motors_enabled is False
