@@ -50,12 +50,24 @@ def proximity_arrays(message: Proximity) -> tuple[np.ndarray, np.ndarray]:
 
 
 def led_message(leds, stamp) -> LedPattern:
-    """A LedPattern from a poulbot.behavior.types.LedCommand (one colour on all 72 LEDs)."""
-    r, g, b = (float(c) for c in leds.rgb)
-    message = LedPattern(pattern_name=leds.pattern_name, intensity=float(leds.intensity),
-                         blink_period_s=float(leds.blink_period_s),
-                         colors=[ColorRGBA(r=r, g=g, b=b, a=1.0) for _ in range(LedPattern.RING_COUNT *
-                                                                                 LedPattern.LEDS_PER_RING)])
+    """A LedPattern from a poulbot.behavior.types.LedCommand: one colour on all 72 LEDs, or its `pattern` (a
+    poulbot.robot.led_patterns.LedPatternSpec: colours, per-ring rotation and blink, its intensity scaled by the
+    command's)."""
+    pattern = leds.pattern
+    if pattern is None:
+        r, g, b = (float(c) for c in leds.rgb)
+        message = LedPattern(pattern_name=leds.pattern_name, intensity=float(leds.intensity),
+                             blink_period_s=float(leds.blink_period_s),
+                             colors=[ColorRGBA(r=r, g=g, b=b, a=1.0) for _ in range(LedPattern.RING_COUNT *
+                                                                                     LedPattern.LEDS_PER_RING)])
+    else:
+        blinks = [float(period) for period in pattern.blink_period_s]
+        message = LedPattern(pattern_name=leds.pattern_name, intensity=float(leds.intensity * pattern.intensity),
+                             blink_period_s=blinks[0] if len(set(blinks)) == 1 else 0.0,  # (for a reader of one)
+                             ring_blink_period_s=blinks,
+                             ring_rotation_rps=[float(rps) for rps in pattern.rotation_rps],
+                             colors=[ColorRGBA(r=float(r), g=float(g), b=float(b), a=1.0)
+                                     for r, g, b in pattern.colours.reshape(-1, 3)])
     message.header.stamp = stamp
     return message
 

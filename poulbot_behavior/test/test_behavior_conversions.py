@@ -30,3 +30,24 @@ def test_a_partly_hidden_robot_gives_no_pose():
 def test_twist_sets_linear_x_and_angular_z_only():
     message = twist(0.08, -0.5)
     assert (message.linear.x, message.linear.y, message.angular.z) == (0.08, 0.0, -0.5)
+
+
+def test_led_message_carries_an_experiment_pattern_that_the_simulator_reads_back():
+    import numpy as np
+    from builtin_interfaces.msg import Time
+
+    from poulbot.behavior.types import LedCommand
+    from poulbot.robot.led_patterns import pattern_from_dict, pattern_from_message
+    from poulbot_behavior.conversions import led_message
+
+    declared = pattern_from_dict("spin", {
+        "intensity": 0.5, "rotation": {"speed_rps": 0.25, "direction": "clockwise"},
+        "rings": {1: {"blink_period_s": 2.0}}, "leds": [{"ring": 0, "led": 3, "colour": [0.0, 1.0, 0.0]}]})
+    message = led_message(LedCommand("spin", intensity=0.5, pattern=declared), Time())
+    assert message.blink_period_s == 0.0 and list(message.ring_blink_period_s) == [0.0, 2.0, 0.0]
+    read = pattern_from_message(message)
+    assert read.intensity == 0.25 and read.rotation_rps.tolist() == [-0.25] * 3  # the command's 0.5 x the pattern's
+    assert read.blink_period_s.tolist() == [0.0, 2.0, 0.0]
+    np.testing.assert_array_equal(read.colours, declared.colours)
+    plain = pattern_from_message(led_message(LedCommand("imprinting", blink_period_s=0.5), Time()))
+    assert plain.blink_period_s.tolist() == [0.5] * 3 and not plain.rotation_rps.any()

@@ -9,3 +9,5 @@ string pattern_name              # e.g. "imprinting"; informative
 std_msgs/ColorRGBA[72] colors    # r, g, b in 0..1; a is ignored
 float32 intensity                # 0..1, scales every colour
 float32 blink_period_s           # 0 = steady; otherwise on for half the period, off for the other half
+float32[3] ring_blink_period_s   # per ring (0 = top), s; a ring's 0 = the blink_period_s above
+float32[3] ring_rotation_rps     # per ring (0 = top), rev/s, + = counter-clockwise seen from above, 0 = still

@@ -23,7 +23,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState, CameraInfo, Image
 
-from poulbot.robot.commands import CommandError, check_call, check_leds, check_twist
+from poulbot.robot.commands import CommandError, check_call, check_twist
+from poulbot.robot.led_patterns import pattern_from_message
 from poulbot.sim.mujoco_arena import IR_RANGE_M, MujocoArena
 from poulbot.sim.presets import PRESETS
 from poulbot.sim.scenario import ScenarioError, load_scenario
@@ -33,7 +34,7 @@ from poulbot.tooling.node_runner import main_for
 from poulbot.tooling.qos import command_qos, sensor_qos, state_qos
 from poulbot.tooling.ros_params import ParamSpec, ParameterError, ParameterNode
 from poulbot_sim.conversions import (battery_message, call_duration_s, camera_info_message, ground_truth_message,
-                                     image_message, led_colours, proximity_message, robot_state_message,
+                                     image_message, proximity_message, robot_state_message,
                                      stamp_from_ns)
 
 PARAMETERS = [
@@ -179,11 +180,11 @@ class MujocoSimNode(ParameterNode, Node):
 
     def _on_leds(self, robot_id: str, message: LedPattern) -> None:
         try:
-            check_leds(message)
+            pattern = pattern_from_message(message)  # (checked as the bridge checks it)
         except CommandError as error:
             self._refuse(robot_id, error)
             return
-        self.arena.set_leds(robot_id, led_colours(message), message.intensity, message.pattern_name)
+        self.arena.set_led_pattern(robot_id, pattern)
 
     def _on_call(self, robot_id: str, message: SoundCall) -> None:
         try:
