@@ -95,7 +95,8 @@ def test_a_rotating_sector_from_the_experiment_yaml_turns_on_the_simulated_robot
             seen = []
             for _ in range(2):
                 start_s = arena.time_s
-                _spin_until(executor, lambda: arena.time_s >= start_s + 0.5, 30.0, "half a second of sim time")
+                _spin_until(executor, lambda start_s=start_s: arena.time_s >= start_s + 0.5, 30.0,
+                            "half a second of sim time")
                 seen.append((arena.time_s, arena.model.geom_rgba[geoms, :3].copy()))
             for time_s, shown in seen:  # an unlit LED is dark grey: 0.1 + 0.9 x colour x intensity
                 expected = 0.1 + 0.9 * declared.colours_at(time_s) * intensity
