@@ -148,7 +148,7 @@ function draw() {
   const started = performance.now();
   topView.draw(frame);
   if (view3d) view3d.update(frame);
-  status.update(frame);
+  status.update(frame, monitor.selectedRobot);
   events.update(frame.events);
   monitor.framesDrawn++;
   monitor.drawMs = performance.now() - started;

@@ -21,7 +21,7 @@ export class StatusPanel {
     this.chickList = document.getElementById("chick-list");
   }
 
-  update(frame) {
+  update(frame, robot = "") {
     this.robotBody.replaceChildren();
     // Each robot's own behaviour node (one per robot, in its namespace): its phase and trial in its row.
     const behaviours = Object.fromEntries((frame.behaviors || []).map((b) => [b.robot_id, b]));
@@ -41,7 +41,8 @@ export class StatusPanel {
         `${fixed(r.x_m, 2)}, ${fixed(r.y_m, 2)} m · ${fixed((r.heading_rad * 180) / Math.PI, 0, "°")}` +
         (r.pose_ok ? "" : " (not seen)"));
     }
-    const b = frame.behavior;
+    // Several robots: the experiment of the robot chosen for the panels (else the latest status).
+    const b = (robot && behaviours[robot]) || frame.behavior;
     this.fields.experiment.textContent = b.experiment || "idle";
     this.fields.phase.textContent = b.phase ? `${b.phase} (${b.active_primitive})` : "–";
     this.fields.trial.textContent = b.trial ? `${b.trial} of ${b.trials_total || "∞"}` : "–";
