@@ -5,7 +5,8 @@ draws every chick id of the published frames and the robot, both moving; it keep
 parameter set through the panel is taken by the behaviour node, a refused one shows the node's reason; pause
 without the token is refused, with it the behaviour pauses. A screenshot is saved. The page's emergency stop
 button (no token) stops the robot: zero cmd_vel within 0.2 s of the click, confirmed on the page; releasing it
-needs the token."""
+needs the token. Two robots on one page (one behaviour node each): both panels shown, a parameter set on
+poulbot2's panel reaches /poulbot2/behavior only, the emergency stop stops both."""
 from __future__ import annotations
 
 import contextlib
