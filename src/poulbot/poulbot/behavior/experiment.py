@@ -15,10 +15,13 @@ key but `states` optional; see poulbot_behavior/config/experiments/ for the pape
       speed_mps: 0.08          # one of the node's own parameters: its range applies
       my_threshold_m: {value: 0.5, range: [0.0, 3.0], description: "what it is"}   # a new one
     points: {nest: [1.0, 2.0]} # more named points, arena frame (m)
+    led_patterns:              # spatial and moving LED patterns (layout: poulbot.robot.led_patterns)
+      spin: {rotation: {speed_rps: 0.5}, sectors: [{from_deg: -15, to_deg: 15, colour: [1, 0, 0]}]}
     thresholds:                # named conditions, reported in behavior/status while they hold
       far: robot_group_distance_m > $wait_distance_m
     primitives:                # configured primitives, named for the states
       lead: {primitive: goal_following, target: goal, speed_mps: $speed_mps}
+      show: {primitive: colour_pattern, pattern_name: spin}   # names a pattern: shows it (intensity scales it)
     layers:                    # above the state machine, highest first: a layer drives while its condition holds
       - {primitive: obstacle_avoidance, when: obstacle_ahead, hold_s: 0.5}
     initial: heading
