@@ -40,7 +40,7 @@ from poulbot.robot.commands import KIND_CALL, KIND_LEDS, CommandError, check_cal
 from poulbot.robot.aseba_link import AsebaLink, Backoff, LinkState, check_port_url
 from poulbot.robot.aseba_table import FROM_ROBOT, TableError, check_bridge_events, load_table
 from poulbot.robot.body import IR_RANGE_M, MAX_ANGULAR_RADPS, MAX_LINEAR_MPS, WHEEL_BASE_M
-from poulbot.robot.led_patterns import check_ring_rotations
+from poulbot.robot.led_patterns import check_ring_blinks, check_ring_rotations
 from poulbot.robot.wheels import cap_wheels, twist_to_wheels, wheels_to_twist
 from poulbot.tooling.config_files import package_config_file
 from poulbot.tooling.node_health import health_of
@@ -192,8 +192,10 @@ class RobotBridgeNode(ParameterNode, Node):
         try:
             _rgb, _intensity, blink_s = check_leds(message)
             rotations = check_ring_rotations(message)
-            events = [self.table.encode("set_leds", ring=ring, blink_period=blink_s, rotation=rotation, rgb=values)
-                      for ring, (values, rotation) in enumerate(zip(led_ring_values(message), rotations))]
+            blinks = check_ring_blinks(message, blink_s)
+            events = [self.table.encode("set_leds", ring=ring, blink_period=blink, rotation=rotation, rgb=values)
+                      for ring, (values, rotation, blink) in
+                      enumerate(zip(led_ring_values(message), rotations, blinks))]
         except (CommandError, TableError) as error:  # (TableError: a table whose words cannot carry the values)
             self._refuse(KIND_LEDS, str(error))
             return

@@ -121,9 +121,10 @@ def test_emergency_stop_and_pause_over_dds_hold_the_motors_until_released(tmp_pa
         ros.spin_until(lambda: feed.speed() > 0.05, 30.0, f"the robot moving (log {tmp_path})")
         answer = _call(ros, SetBool, "behavior/emergency_stop", SetBool.Request(data=True))
         assert answer.success and "engaged" in answer.message
-        count = len(feed.commands)
-        ros.spin_until(lambda: len(feed.commands) > count, 5.0, "a command after the stop")
-        assert feed.commands[-1].linear.x == 0.0 and feed.commands[-1].angular.z == 0.0
+        # A command sent just before the answer may still arrive after it: wait for the zero one (the ten below
+        # then show the stop holds).
+        ros.spin_until(lambda: feed.commands and feed.commands[-1].linear.x == 0.0
+                       and feed.commands[-1].angular.z == 0.0, 5.0, "a zero command after the stop")
         ros.spin_until(lambda: feed.statuses and feed.statuses[-1].safety_reason == "emergency stop", 5.0, "status")
         stopped = len(feed.commands)
         ros.spin_until(lambda: len(feed.commands) > stopped + 10, 5.0, "ten more commands")

@@ -27,7 +27,8 @@
 Several robots: a node with `robots: each` runs once per robot, in the robot's namespace (/poulbot2/behavior).
 The behaviour node gets `robot_id`, the robot's `start`/`goal` as the leadership test's start_point/goal_point
 and the robot's `parameters`; another node its `robot_id` and/or `robot_ids` (all of them), where it has them
-(e.g. one web monitor per robot: the arena with every robot, that robot's behaviour panel). Remappings are
+(e.g. one web monitor for all robots: `robots: all` with `behavior_node: /{robot}/behavior` gives a behaviour
+panel per robot). Remappings are
 derived: the shared topics (vision/robots, tracking/..., experiment/events, audio/calls, sim/ground_truth,
 camera/...) stay global, each robot's own (ROBOT/cmd_vel, leds, call, state, battery, proximity) go to
 /ROBOT/..., and its status and services stay in the namespace (/poulbot2/behavior/status,
