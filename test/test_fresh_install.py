@@ -36,7 +36,7 @@ from packaging.utils import canonicalize_name
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "src" / "poulbot"
-INSTALLED_EXTRAS = ("analysis", "eval", "audio", "sim")
+INSTALLED_EXTRAS = ("analysis", "eval", "audio", "sim", "cluster")
 # A module that is the standard library's from Python 3.14 (the code falls back to backports.zstd before).
 STDLIB_LATER = {"compression"}
 # Imports whose rosdep key is the Python package's Debian name.
