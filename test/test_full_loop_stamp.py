@@ -77,9 +77,13 @@ def test_in_the_graph_every_status_names_a_frame_the_tracker_answered(tmp_path):
                                      lambda m: group_stamps.add(stamp_to_ns(m.header.stamp)), state_qos(depth=50))
         ros.node.create_subscription(BehaviorStatus, "behavior/status",
                                      lambda m: named.append(stamp_to_ns(m.input_stamp)), state_qos(depth=50))
-        ros.spin_until(lambda: len({s for s in named if s}) >= 10, 180.0,
-                       f"statuses naming 10 camera frames (logs in {tmp_path})")
-        frames = sorted({s for s in named if s})
+        # Statuses on group states published before this observer matched the tracker are left out.
+        def seen_frames():
+            return sorted({s for s in named if s and group_stamps and s >= min(group_stamps)})
+
+        ros.spin_until(lambda: len(seen_frames()) >= 10, 180.0,
+                       f"statuses naming 10 camera frames after the observer's first group state (logs in {tmp_path})")
+        frames = seen_frames()
         # The observer's own copy of a group state may come a little after the status that used it.
         ros.spin_until(lambda: max(group_stamps, default=0) >= frames[-1], 10.0, "the tracker's newest answer")
         assert set(frames) <= group_stamps, f"frames never answered by the tracker: {set(frames) - group_stamps}"
