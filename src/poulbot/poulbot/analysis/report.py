@@ -141,7 +141,10 @@ def _write_json(path: Path, document) -> Path:
     return path
 
 
-def _write_rows(path: Path, rows: list[dict], header: list[str]) -> Path:
+def write_rows(path: Path, rows: list[dict], header: list[str] | None = None) -> Path:
+    """A CSV of `rows` (floats to 6 significant digits); `header` defaults to every key, in first-seen order."""
+    if header is None:
+        header = list(dict.fromkeys(k for row in rows for k in row))
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=header)
         writer.writeheader()
@@ -221,20 +224,20 @@ def _analyse_one(trajectories: Trajectories, path: Path, name: str, folder: Path
         lead = leadership(trajectories)
         result.leadership = lead
         plot_diagonal(lead, out / "fig8_diagonal.png", title=f"{name}: {lead.headline()}")
-        _write_rows(out / "leadership.csv",
+        write_rows(out / "leadership.csv",
                     [{"time_s": float(t), "robot_diagonal_m": float(r), "group_diagonal_m": float(g),
                       "dispersion_m": float(d), "robot_group_distance_m": float(q)}
                      for t, r, g, d, q in zip(lead.time_s, lead.robot_diagonal_m, lead.group_diagonal_m,
                                               lead.dispersion_m, lead.robot_group_distance_m)],
                     ["time_s", "robot_diagonal_m", "group_diagonal_m", "dispersion_m", "robot_group_distance_m"])
-        _write_rows(out / "episodes.csv", lead.episodes_rows(), ["state", "start_s", "end_s", "duration_s"])
+        write_rows(out / "episodes.csv", lead.episodes_rows(), ["state", "start_s", "end_s", "duration_s"])
         _write_json(out / "leadership.json", {**lead.summary(), "cross_correlation": {
             "lags_s": lead.lags_s.tolist(), "correlation": lead.correlations.tolist()}})
     if len(trajectories.robot_ids) > 1:  # several robots: which one each chick followed
         from poulbot.analysis.following import COLUMNS, following_table
 
         result.following = following_table(trajectories)
-        _write_rows(out / "who_follows_whom.csv", result.following, list(COLUMNS))
+        write_rows(out / "who_follows_whom.csv", result.following, list(COLUMNS))
     return result
 
 

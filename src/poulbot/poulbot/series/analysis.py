@@ -19,7 +19,6 @@ accuracy, not a test).
 """
 from __future__ import annotations
 
-import csv
 import html
 import json
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from poulbot.analysis.features import FEATURE_COLUMNS, FeatureSettings, FeatureTable, recording_features
+from poulbot.analysis.report import write_rows
 from poulbot.analysis.trajectories import Trajectories
 from poulbot.chicks import CLASS_CODES, CLASS_CODES_BY_NAME, CLASS_NAMES
 from poulbot.series.runner import SERIES_COPY, STATE_FILE, TRIAL_FILE
@@ -217,16 +217,6 @@ def analyze_series(series_folder: str | Path, folder: str | Path, model=None,
     return report
 
 
-def _write_csv(path: Path, rows: list[dict]) -> Path:
-    header = list(dict.fromkeys(k for row in rows for k in row))
-    with path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=header)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    return path
-
-
 def _write_tables(report: SeriesReport, columns: list[dict]) -> None:
     assert report.animal_trials is not None and report.animals is not None
     animal_rows = {r["chick_id"]: r for r in (columns[i] for i in range(len(columns)))}
@@ -234,7 +224,7 @@ def _write_tables(report: SeriesReport, columns: list[dict]) -> None:
     trial_rows = [{**meta, **{k: v for k, v in row.items() if k not in ("recording", "chick_id")},
                    "predicted_class_of_animal": predicted.get(row["chick_id"], "")}
                   for meta, row in zip(columns, report.animal_trials.rows())]
-    _write_csv(report.folder / "animal_trials.csv", trial_rows)
+    write_rows(report.folder / "animal_trials.csv", trial_rows)
     led: dict[str, list[str]] = {}
     for row in report.leadership_rows:
         for chick in row["chick_ids"].split():
@@ -246,13 +236,13 @@ def _write_tables(report: SeriesReport, columns: list[dict]) -> None:
         rows.append({**record, "individual_tests": sum(c == animal for c in report.animal_trials.chick_id),
                      **{k: v for k, v in row.items() if k not in ("recording", "chick_id")},
                      "predicted_class": predicted.get(animal, ""), "leadership_trials": " ".join(led.get(animal, []))})
-    _write_csv(report.folder / "animals.csv", rows)
-    _write_csv(report.folder / "trials.csv", [
+    write_rows(report.folder / "animals.csv", rows)
+    write_rows(report.folder / "trials.csv", [
         {**t.columns, "chick_ids": " ".join(str(c.get("chick_id")) for c in t.metadata.get("chicks", [])),
          "groups": " ".join(sorted({str(c.get("group", "")) for c in t.metadata.get("chicks", [])})),
          "tracks": len(t.trajectories.chick_ids), "recorded_s": t.trajectories.duration_s} for t in report.trials])
     if report.leadership_rows:
-        _write_csv(report.folder / "leadership.csv", report.leadership_rows)
+        write_rows(report.folder / "leadership.csv", report.leadership_rows)
 
 
 def _html(report: SeriesReport) -> str:
