@@ -144,11 +144,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     print(f"held-out error: mean {held.mean_mm:.3f} mm, max {held.max_mm:.3f} mm over {held.count} points, "
           f"reprojection RMS {held.reprojection_rms_px:.3f} px")
     print(f"wrote {path}")
-    if args.max_error_mm is not None and held.mean_mm > args.max_error_mm:
-        print(f"poulbot calibrate: held-out mean error {held.mean_mm:.3f} mm is above --max-error-mm "
-              f"{args.max_error_mm:g}", file=sys.stderr)
-        return 1
-    return 0
+    from poulbot.tooling.cli_calibrate_photo import held_out_verdict
+
+    return held_out_verdict(held.mean_mm, args.max_error_mm)
 
 
 def _is_bag(path: Path) -> bool:

@@ -111,8 +111,13 @@ def run(args: argparse.Namespace) -> int:
     held = result.held_out
     print(f"held-out error: mean {held.mean_mm:.3f} mm, max {held.max_mm:.3f} mm over {held.count} points")
     print(f"wrote {path}, {check}, {residuals}")
-    if args.max_error_mm is not None and held.mean_mm > args.max_error_mm:
-        print(f"poulbot calibrate: held-out mean error {held.mean_mm:.3f} mm is above --max-error-mm "
-              f"{args.max_error_mm:g}", file=sys.stderr)
+    return held_out_verdict(held.mean_mm, args.max_error_mm)
+
+
+def held_out_verdict(mean_mm: float, max_error_mm: float | None) -> int:
+    """Exit status of a calibration: 1 (and why on stderr) when the held-out mean error is above --max-error-mm."""
+    if max_error_mm is not None and mean_mm > max_error_mm:
+        print(f"poulbot calibrate: held-out mean error {mean_mm:.3f} mm is above --max-error-mm {max_error_mm:g}",
+              file=sys.stderr)
         return 1
     return 0
