@@ -9,11 +9,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
+from test.helpers.ros_testing import wait_for
 
 from poulbot.series.analysis import merge_tracks
 from poulbot.series.schedule import Series, SeriesError
@@ -44,16 +44,6 @@ def series_file(folder: Path, **changes) -> Path:
     path = folder / "series.yaml"
     path.write_text(yaml.safe_dump(document, sort_keys=False))
     return path
-
-
-def wait_for(predicate, timeout_s: float, what: str):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
 
 
 def done_trials(folder: Path) -> dict:
